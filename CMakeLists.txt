@@ -1,0 +1,79 @@
+cmake_minimum_required(VERSION 3.18)
+project(gpis_grasp LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+
+option(GPIS_GRASP_BUILD_TESTS "Build the GoogleTest binaries" OFF)
+option(GPIS_GRASP_BUILD_PYTHON "Build the pybind11 extension gpis_grasp._core" ON)
+
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(PkgConfig REQUIRED)
+find_package(OpenMP REQUIRED COMPONENTS CXX)
+# OpenBLAS carries both BLAS and LAPACK: the Cholesky and triangular solves of the GP go to it.
+pkg_check_modules(OPENBLAS REQUIRED IMPORTED_TARGET openblas)
+
+set(GPIS_GRASP_WARNINGS -Wall -Wextra -Wpedantic)
+# Release builds tune for the machine they run on unless a portable wheel is asked for.
+option(GPIS_GRASP_NATIVE "Compile with -march=native" ON)
+if(GPIS_GRASP_NATIVE)
+  set(GPIS_GRASP_ARCH -march=native)
+endif()
+
+# ---- gpis: kernels, observations, posterior, potentials (Eigen + LAPACK only) ----
+add_library(gpis STATIC
+  cpp/gpis/kernel.cpp
+  cpp/gpis/linalg.cpp
+  cpp/gpis/gpis.cpp
+  cpp/gpis/potential.cpp
+)
+target_include_directories(gpis PUBLIC cpp)
+target_link_libraries(gpis PUBLIC Eigen3::Eigen PRIVATE PkgConfig::OPENBLAS OpenMP::OpenMP_CXX)
+target_compile_options(gpis PRIVATE ${GPIS_GRASP_WARNINGS} ${GPIS_GRASP_ARCH})
+
+# ---- controller: robot model (urdfdom -> KDL), task variables, solver ----
+# (added by the robot and controller work)
+
+# ---- sim: Bullet world (double precision) ----
+# (added by the simulation work)
+
+# ---- Python extension ----
+if(GPIS_GRASP_BUILD_PYTHON)
+  find_package(Python 3.9 REQUIRED COMPONENTS Interpreter Development.Module)
+  find_package(pybind11 CONFIG REQUIRED)
+  pybind11_add_module(_core
+    cpp/bindings/module.cpp
+    cpp/bindings/bind_gpis.cpp
+  )
+  target_link_libraries(_core PRIVATE gpis)
+  target_compile_options(_core PRIVATE ${GPIS_GRASP_WARNINGS})
+  if(SKBUILD)
+    install(TARGETS _core LIBRARY DESTINATION gpis_grasp)
+  else()
+    # Plain CMake builds put the extension in <build>/gpis_grasp_core; point GPIS_GRASP_CORE_DIR there.
+    set_target_properties(_core PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/gpis_grasp_core)
+  endif()
+endif()
+
+# ---- C++ tests ----
+if(GPIS_GRASP_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  include(GoogleTest)
+  function(gpis_grasp_test name)
+    add_executable(${name} ${ARGN})
+    target_include_directories(${name} PRIVATE tests/cpp)
+    target_compile_options(${name} PRIVATE ${GPIS_GRASP_WARNINGS})
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+  endfunction()
+
+  gpis_grasp_test(test_gpis
+    tests/cpp/gpis/test_kernel.cpp
+    tests/cpp/gpis/test_gpis.cpp
+  )
+  target_link_libraries(test_gpis PRIVATE gpis GTest::gtest_main)
+endif()

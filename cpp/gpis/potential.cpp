@@ -1,0 +1,51 @@
+#include "gpis/potential.hpp"
+
+#include <stdexcept>
+#include <string>
+
+namespace gpis_grasp::gpis {
+
+void check_points(const PointsRef& x, int dim, const char* name) {
+  if (x.cols() != dim) {
+    throw std::invalid_argument(std::string(name) + " has " + std::to_string(x.cols()) +
+                                " columns, expected " + std::to_string(dim) +
+                                " (one point of dimension " + std::to_string(dim) + " per row)");
+  }
+  if (!x.allFinite()) {
+    for (Eigen::Index i = 0; i < x.rows(); ++i) {
+      if (!x.row(i).allFinite()) {
+        throw std::invalid_argument(std::string(name) + " row " + std::to_string(i) +
+                                    " holds NaN or inf");
+      }
+    }
+  }
+}
+
+PotentialValues Potential::evaluate(const PointsRef& x, bool gradient, bool hessian) const {
+  const int d = dim();
+  check_points(x, d, "points");
+  const Eigen::Index n = x.rows();
+  PotentialValues out;
+  out.value.resize(n);
+  if (gradient) out.gradient.resize(n, d);
+  if (hessian) out.hessian.resize(n, d * d);
+  // x may be a strided view; evaluate_into wants a dense row-major block.
+  const RowMatrixXd dense = x;
+  evaluate_into(dense.data(), n, out.value.data(), gradient ? out.gradient.data() : nullptr,
+                hessian ? out.hessian.data() : nullptr);
+  return out;
+}
+
+ConstantPotential::ConstantPotential(int dim, double value) : dim_(dim), value_(value) {
+  if (dim < 1) throw std::invalid_argument("dim must be at least 1, got " + std::to_string(dim));
+  if (!std::isfinite(value)) throw std::invalid_argument("value must be finite");
+}
+
+void ConstantPotential::evaluate_into(const double*, Eigen::Index n, double* value,
+                                      double* gradient, double* hessian) const {
+  for (Eigen::Index i = 0; i < n; ++i) value[i] = value_;
+  if (gradient) std::fill(gradient, gradient + n * dim_, 0.0);
+  if (hessian) std::fill(hessian, hessian + n * dim_ * dim_, 0.0);
+}
+
+}  // namespace gpis_grasp::gpis

@@ -1,0 +1,57 @@
+#pragma once
+/// @file The potential interface: anything that gives f, grad f and the Hessian of f at points.
+///
+/// The controller sees shapes only through this interface, so a GPIS posterior mean and an analytic
+/// shape plug in alike. The convention is the paper's eq. (1): f = 0 on the surface, f < 0 inside,
+/// f > 0 outside.
+
+#include <memory>
+
+#include "gpis/types.hpp"
+
+namespace gpis_grasp::gpis {
+
+/// Values and derivatives of a potential at N points of dimension d.
+struct PotentialValues {
+  Eigen::VectorXd value;  ///< f(x_i), shape (N,)
+  RowMatrixXd gradient;   ///< grad f(x_i), shape (N, d); empty when not asked for
+  RowMatrixXd hessian;    ///< Hessian of f at x_i, row-major d x d per row, shape (N, d*d); empty when not asked for
+};
+
+/// Interface of a scalar potential on R^d.
+class Potential {
+ public:
+  virtual ~Potential() = default;
+
+  /// Dimension d of the input space.
+  virtual int dim() const = 0;
+
+  /// Evaluates at the n points in `x` (row-major, n x d). Outputs are caller-owned, row-major buffers:
+  /// `value` holds n doubles; `gradient` n*d or nullptr; `hessian` n*d*d or nullptr.
+  /// Must not allocate for small n: the control loop calls it every step.
+  /// Precondition: the inputs are finite (checked by the public `evaluate`).
+  virtual void evaluate_into(const double* x, Eigen::Index n, double* value, double* gradient,
+                             double* hessian) const = 0;
+
+  /// Checked, allocating convenience form of `evaluate_into` for points (N, dim()).
+  PotentialValues evaluate(const PointsRef& x, bool gradient = true, bool hessian = false) const;
+};
+
+/// A constant potential f(x) = c: the paper's bias, the default prior mean of a GPIS.
+class ConstantPotential final : public Potential {
+ public:
+  ConstantPotential(int dim, double value);
+  int dim() const override { return dim_; }
+  double constant() const { return value_; }
+  void evaluate_into(const double* x, Eigen::Index n, double* value, double* gradient,
+                     double* hessian) const override;
+
+ private:
+  int dim_;
+  double value_;
+};
+
+/// Throws std::invalid_argument naming `name` when `x` is not (N, dim) or holds NaN or inf.
+void check_points(const PointsRef& x, int dim, const char* name);
+
+}  // namespace gpis_grasp::gpis
