@@ -17,11 +17,14 @@ find_package(OpenMP REQUIRED COMPONENTS CXX)
 # OpenBLAS carries both BLAS and LAPACK: the Cholesky and triangular solves of the GP go to it.
 pkg_check_modules(OPENBLAS REQUIRED IMPORTED_TARGET openblas)
 
-set(GPIS_GRASP_WARNINGS -Wall -Wextra -Wpedantic)
-# Release builds tune for the machine they run on unless a portable wheel is asked for.
+# -Wmaybe-uninitialized: GCC 12 reports false positives inside Eigen's AVX-512 packet code.
+set(GPIS_GRASP_WARNINGS -Wall -Wextra -Wpedantic -Wno-maybe-uninitialized)
+# Tune for the machine the project is built on unless a portable wheel is asked for. This must
+# apply to every target alike: Eigen's allocation alignment follows the instruction set, and objects
+# allocated in one translation unit are freed in another.
 option(GPIS_GRASP_NATIVE "Compile with -march=native" ON)
 if(GPIS_GRASP_NATIVE)
-  set(GPIS_GRASP_ARCH -march=native)
+  add_compile_options(-march=native)
 endif()
 
 # ---- gpis: kernels, observations, posterior, potentials (Eigen + LAPACK only) ----
@@ -33,10 +36,20 @@ add_library(gpis STATIC
 )
 target_include_directories(gpis PUBLIC cpp)
 target_link_libraries(gpis PUBLIC Eigen3::Eigen PRIVATE PkgConfig::OPENBLAS OpenMP::OpenMP_CXX)
-target_compile_options(gpis PRIVATE ${GPIS_GRASP_WARNINGS} ${GPIS_GRASP_ARCH})
+target_compile_options(gpis PRIVATE ${GPIS_GRASP_WARNINGS})
 
 # ---- controller: robot model (urdfdom -> KDL), task variables, solver ----
-# (added by the robot and controller work)
+find_package(orocos_kdl REQUIRED)  # gives orocos_kdl_INCLUDE_DIRS / orocos_kdl_LIBRARIES, no target
+find_package(urdfdom REQUIRED)
+add_library(controller STATIC
+  cpp/controller/robot_model.cpp
+)
+target_include_directories(controller PUBLIC cpp ${orocos_kdl_INCLUDE_DIRS})
+# The robot model needs no GP; link gpis here when the controller starts using gpis/potential.hpp.
+target_link_libraries(controller PUBLIC Eigen3::Eigen ${orocos_kdl_LIBRARIES} urdfdom::urdfdom_model)
+# No -march=native here: robot_model.hpp passes Eigen fixed-size types (Isometry3d) by value, and
+# _core and the tests are built without it; differing Eigen alignment across TUs breaks the ABI.
+target_compile_options(controller PRIVATE ${GPIS_GRASP_WARNINGS})
 
 # ---- sim: Bullet world (double precision) ----
 # (added by the simulation work)
@@ -48,11 +61,14 @@ if(GPIS_GRASP_BUILD_PYTHON)
   pybind11_add_module(_core
     cpp/bindings/module.cpp
     cpp/bindings/bind_gpis.cpp
+    cpp/bindings/bind_controller.cpp
   )
-  target_link_libraries(_core PRIVATE gpis)
+  target_link_libraries(_core PRIVATE gpis controller)
   target_compile_options(_core PRIVATE ${GPIS_GRASP_WARNINGS})
   if(SKBUILD)
     install(TARGETS _core LIBRARY DESTINATION gpis_grasp)
+    # The robot description ships inside the package: gpis_grasp/urdf/*.urdf, *.json.
+    install(DIRECTORY urdf/ DESTINATION gpis_grasp/urdf FILES_MATCHING PATTERN "*.urdf" PATTERN "*.json")
   else()
     # Plain CMake builds put the extension in <build>/gpis_grasp_core; point GPIS_GRASP_CORE_DIR there.
     set_target_properties(_core PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/gpis_grasp_core)
@@ -76,4 +92,16 @@ if(GPIS_GRASP_BUILD_TESTS)
     tests/cpp/gpis/test_gpis.cpp
   )
   target_link_libraries(test_gpis PRIVATE gpis GTest::gtest_main)
+
+  gpis_grasp_test(test_controller
+    tests/cpp/controller/test_robot_model.cpp
+  )
+  target_link_libraries(test_controller PRIVATE controller GTest::gtest_main)
+  target_compile_definitions(test_controller PRIVATE GPIS_GRASP_URDF_DIR="${PROJECT_SOURCE_DIR}/urdf")
+
+  # Benchmarks print microseconds per call beside a baseline measured in the same run.
+  add_executable(bench_kinematics bench/bench_kinematics.cpp)
+  target_link_libraries(bench_kinematics PRIVATE controller)
+  target_compile_options(bench_kinematics PRIVATE ${GPIS_GRASP_WARNINGS})
+  target_compile_definitions(bench_kinematics PRIVATE GPIS_GRASP_URDF_DIR="${PROJECT_SOURCE_DIR}/urdf")
 endif()

@@ -1,5 +1,7 @@
 #include "gpis/potential.hpp"
 
+#include <algorithm>
+#include <cmath>
 #include <stdexcept>
 #include <string>
 

@@ -1,0 +1,235 @@
+// Bindings of cpp/gpis: kernels, potentials and the GPIS.
+#include <pybind11/eigen.h>
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <stdexcept>
+
+#include "bindings/numpy_views.hpp"
+#include "gpis/gpis.hpp"
+#include "gpis/kernel.hpp"
+#include "gpis/potential.hpp"
+
+namespace py = pybind11;
+using namespace py::literals;
+using gpis_grasp::bindings::to_numpy;
+using namespace gpis_grasp::gpis;
+
+namespace {
+
+/// Lets Python classes implement Potential: they define dim() and
+/// evaluate_batch(points (n, d), gradient: bool, hessian: bool) -> (value, gradient|None, hessian|None).
+class PyPotential : public Potential {
+ public:
+  int dim() const override { PYBIND11_OVERRIDE_PURE(int, Potential, dim, ); }
+
+  void evaluate_into(const double* x, Eigen::Index n, double* value, double* gradient,
+                     double* hessian) const override {
+    py::gil_scoped_acquire gil;
+    py::function f = py::get_override(static_cast<const Potential*>(this), "evaluate_batch");
+    if (!f) throw std::runtime_error("a Python Potential must define evaluate_batch()");
+    const int d = dim();
+    py::array_t<double> pts({py::ssize_t(n), py::ssize_t(d)});
+    std::copy(x, x + n * d, pts.mutable_data());
+    py::tuple res = f(pts, gradient != nullptr, hessian != nullptr);
+    if (res.size() != 3) throw std::runtime_error("evaluate_batch must return a 3-tuple");
+    auto take = [&](py::handle h, double* out, py::ssize_t count, const char* what) {
+      if (!out) return;
+      auto a = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(h);
+      if (!a || a.size() != count) {
+        throw std::runtime_error(std::string("evaluate_batch returned a ") + what +
+                                 " of the wrong size: expected " + std::to_string(count) +
+                                 " numbers");
+      }
+      std::copy(a.data(), a.data() + count, out);
+    };
+    take(res[0], value, n, "value");
+    take(res[1], gradient, n * d, "gradient");
+    take(res[2], hessian, n * d * d, "hessian");
+  }
+};
+
+py::object hessian_view(RowMatrixXd&& h, int d) {
+  const auto m = h.rows();
+  return to_numpy(std::move(h), {m, d, d});
+}
+
+py::object vector_view(Eigen::VectorXd&& v) {
+  const auto m = v.size();
+  return to_numpy(std::move(v), {m});
+}
+
+py::object matrix_view(RowMatrixXd&& g) {
+  const auto r = g.rows(), c = g.cols();
+  return to_numpy(std::move(g), {r, c});
+}
+
+}  // namespace
+
+void bind_gpis(py::module_& m) {
+  py::class_<Kernel> kernel(m, "Kernel",
+                            "A stationary isotropic covariance k(x, x') = variance * psi(|x - x'| / "
+                            "length_scale), with the derivatives gradient observations need.");
+  kernel.def_property_readonly("length_scale", &Kernel::length_scale)
+      .def_property_readonly("variance", &Kernel::variance, "k(x, x): the prior variance of f.")
+      .def_property_readonly("name", &Kernel::name)
+      .def("with_parameters", &Kernel::with_parameters, "length_scale"_a, "variance"_a,
+           "A kernel of the same kind with other hyperparameters.")
+      .def(
+          "radial",
+          [](const Kernel& k, double r2) {
+            const Radial g = k.radial(r2);
+            return py::make_tuple(g.g0, g.g1, g.g2, g.g3);
+          },
+          "r2"_a,
+          "(phi, g1, g2, g3) at squared distance r2: d_a phi = g1 d_a, d_a d_b phi = g1 delta_ab + "
+          "g2 d_a d_b, and so on (see kernel.hpp).")
+      .def(
+          "radial_dlog_length_scale",
+          [](const Kernel& k, double r2) {
+            const Radial g = k.radial_dlog_length_scale(r2);
+            return py::make_tuple(g.g0, g.g1, g.g2);
+          },
+          "r2"_a, "d/dlog(length_scale) of (phi, g1, g2) in the same radial form.")
+      .def("covariance", &Kernel::covariance, "a"_a, "b"_a,
+           "Prior covariance K[i, j] = k(a_i, b_j) of values, shape (Na, Nb).")
+      .def("joint_covariance", &Kernel::joint_covariance, "points"_a, "gradients"_a = true,
+           "Prior joint covariance of [f, grad f] per point, shape (N (1+d), N (1+d)).")
+      .def("__repr__",
+           [](const Kernel& k) {
+             return k.name() + "(length_scale=" + std::to_string(k.length_scale()) +
+                    ", variance=" + std::to_string(k.variance()) + ")";
+           })
+      .def(py::pickle(
+          [](const Kernel& k) {
+            return py::make_tuple(static_cast<int>(k.type()), k.length_scale(), k.variance());
+          },
+          [](const py::tuple& t) {
+            return Kernel(static_cast<Kernel::Type>(t[0].cast<int>()), t[1].cast<double>(),
+                          t[2].cast<double>());
+          }));
+
+  py::class_<SquaredExponential, Kernel>(m, "SquaredExponential",
+                                         "The paper's kernel variance * exp(-r^2 / (2 l^2)).")
+      .def(py::init<double, double>(), "length_scale"_a, "variance"_a = 1.0);
+  py::class_<ThinPlate, Kernel>(m, "ThinPlate",
+                                "Williams & Fitzgibbon's variance (2 r^3 - 3 R r^2 + R^3) / R^3; "
+                                "choose the radius R at least the diameter of the region.")
+      .def(py::init<double, double>(), "radius"_a, "variance"_a = 1.0)
+      .def_property_readonly("radius", &Kernel::length_scale);
+  py::class_<Matern52, Kernel>(m, "Matern52",
+                               "Matern 5/2: variance (1 + a r + a^2 r^2 / 3) exp(-a r), "
+                               "a = sqrt(5) / l.")
+      .def(py::init<double, double>(), "length_scale"_a, "variance"_a = 1.0);
+
+  py::class_<PotentialValues>(m, "PotentialValues")
+      .def_property_readonly("value",
+                             [](const PotentialValues& p) { return Eigen::VectorXd(p.value); })
+      .def_property_readonly("gradient",
+                             [](const PotentialValues& p) -> py::object {
+                               return matrix_view(RowMatrixXd(p.gradient));
+                             })
+      .def_property_readonly("hessian", [](const PotentialValues& p) -> py::object {
+        const int d = static_cast<int>(p.gradient.cols() ? p.gradient.cols()
+                                                         : std::lround(std::sqrt(p.hessian.cols())));
+        return hessian_view(RowMatrixXd(p.hessian), d);
+      });
+
+  py::class_<Potential, PyPotential, std::shared_ptr<Potential>>(
+      m, "Potential",
+      "A scalar potential on R^d: f = 0 on the surface, < 0 inside, > 0 outside. Subclass it in "
+      "Python by defining dim() and evaluate_batch(points, gradient, hessian).")
+      .def(py::init<>())
+      .def("dim", &Potential::dim)
+      .def("evaluate", &Potential::evaluate, "points"_a, "gradient"_a = true, "hessian"_a = false,
+           py::call_guard<py::gil_scoped_release>(),
+           "Value (N,), gradient (N, d) and Hessian (N, d, d) at points (N, d).");
+
+  py::class_<ConstantPotential, Potential, std::shared_ptr<ConstantPotential>>(
+      m, "ConstantPotential", "f(x) = value everywhere.")
+      .def(py::init<int, double>(), "dim"_a, "value"_a)
+      .def_property_readonly("value", &ConstantPotential::constant);
+
+  py::class_<Hyperparameters>(m, "Hyperparameters")
+      .def(py::init<double, double, double, double>(), "length_scale"_a, "variance"_a,
+           "value_noise_scale"_a = 1.0, "gradient_noise_scale"_a = 1.0)
+      .def_readwrite("length_scale", &Hyperparameters::length_scale)
+      .def_readwrite("variance", &Hyperparameters::variance)
+      .def_readwrite("value_noise_scale", &Hyperparameters::value_noise_scale)
+      .def_readwrite("gradient_noise_scale", &Hyperparameters::gradient_noise_scale)
+      .def("__repr__", [](const Hyperparameters& h) {
+        return "Hyperparameters(length_scale=" + std::to_string(h.length_scale) +
+               ", variance=" + std::to_string(h.variance) +
+               ", value_noise_scale=" + std::to_string(h.value_noise_scale) +
+               ", gradient_noise_scale=" + std::to_string(h.gradient_noise_scale) + ")";
+      });
+
+  py::class_<Gpis, Potential, std::shared_ptr<Gpis>>(
+      m, "GPIS",
+      "Gaussian-process implicit surface (C++ core). Use gpis_grasp.GPIS, which adds argument "
+      "broadcasting, warnings and hyperparameter fitting.")
+      .def(py::init<const Kernel&, double>(), "kernel"_a, "prior_mean"_a = 1.0)
+      .def(py::init([](const Kernel& k, std::shared_ptr<Potential> prior) {
+             if (!prior) throw std::invalid_argument("prior_mean must be a number or a Potential");
+             return std::make_shared<Gpis>(k, 0.0, std::move(prior));
+           }),
+           "kernel"_a, "prior_mean"_a)
+      .def(py::init([](const Gpis& other) { return std::make_shared<Gpis>(other); }), "other"_a,
+           "A copy of another GPIS.")
+      .def("_add", &Gpis::add, "points"_a, "normals"_a, "values"_a, "value_noise"_a,
+           "gradient_noise"_a, "point_covariance"_a, py::call_guard<py::gil_scoped_release>())
+      .def(
+          "predict",
+          [](const Gpis& g, const PointsRef& queries, bool gradient, bool hessian, bool variance) {
+            Prediction p;
+            {
+              py::gil_scoped_release release;
+              p = g.predict(queries, gradient, hessian, variance);
+            }
+            py::object out = py::module_::import("types").attr("SimpleNamespace")();
+            out.attr("mean") = vector_view(std::move(p.mean));
+            out.attr("gradient") = matrix_view(std::move(p.gradient));
+            out.attr("hessian") = hessian_view(std::move(p.hessian), g.dim());
+            out.attr("variance") = vector_view(std::move(p.variance));
+            return out;
+          },
+          "queries"_a, "gradient"_a = true, "hessian"_a = false, "variance"_a = true,
+          "Posterior mean (M,), gradient (M, d), Hessian (M, d, d) and variance (M,) at queries "
+          "(M, d); what was not asked for is None.")
+      .def("log_marginal_likelihood", &Gpis::log_marginal_likelihood,
+           py::call_guard<py::gil_scoped_release>(), "log p(y | X, theta), R&W eq. 2.30.")
+      .def("log_marginal_likelihood_gradient", &Gpis::log_marginal_likelihood_gradient,
+           py::call_guard<py::gil_scoped_release>(),
+           "d log p / d(log length_scale, log variance, log value_noise_scale, "
+           "log gradient_noise_scale), R&W eq. 5.9.")
+      .def("set_hyperparameters", &Gpis::set_hyperparameters, "hyperparameters"_a,
+           py::call_guard<py::gil_scoped_release>(), "Refit with other hyperparameters.")
+      .def_property_readonly("hyperparameters", &Gpis::hyperparameters)
+      .def_property_readonly("kernel", &Gpis::kernel)
+      .def_property_readonly("prior_mean",
+                             [](const Gpis& g) -> py::object {
+                               if (g.prior_mean()) return py::cast(g.prior_mean());
+                               return py::float_(g.bias());
+                             })
+      .def_property_readonly("num_observations", &Gpis::num_observations)
+      .def_property_readonly("num_unknowns", &Gpis::num_unknowns)
+      .def_property_readonly("dim", &Gpis::dim)
+      .def_property_readonly("jitter", &Gpis::jitter)
+      .def_property_readonly("alpha", &Gpis::alpha)
+      .def("cholesky_factor", &Gpis::cholesky_factor)
+      .def_property_readonly("observations",
+                             [](const Gpis& g) {
+                               const Observations& o = g.observations();
+                               py::dict d;
+                               d["points"] = o.points;
+                               d["normals"] = o.normals;
+                               d["has_normal"] = Eigen::VectorXi(o.has_normal).cast<bool>().eval();
+                               d["values"] = o.values;
+                               d["value_noise"] = o.value_noise;
+                               d["gradient_noise"] = o.gradient_noise;
+                               d["input_noise"] = o.input_noise;
+                               return d;
+                             })
+      .def("_take_warnings", &Gpis::take_warnings);
+}

@@ -1,0 +1,640 @@
+#include "gpis/gpis.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <utility>
+
+#include "gpis/linalg.hpp"
+
+namespace gpis_grasp::gpis {
+namespace {
+
+using Eigen::Index;
+
+// A new Cholesky pivot whose square is below this fraction of its unknown's noisy prior variance
+// means the new unknown is (numerically) determined by the old ones: duplicate points with little
+// noise. Jitter then starts at kJitterStart and grows tenfold up to kJitterMax (7 tries at most).
+constexpr double kPivotTolerance = 1e-12;
+constexpr double kJitterStart = 1e-10;
+constexpr double kJitterMax = 1e-4;
+// Below this many query-observation pairs a batched query runs on the calling thread.
+constexpr Index kParallelPairs = 1 << 16;
+
+std::string shape(Index r, Index c) {
+  return "(" + std::to_string(r) + ", " + std::to_string(c) + ")";
+}
+
+/// Per-thread scratch for the streamed prediction, grown on demand and then reused, so the
+/// control loop's calls allocate nothing once warm.
+struct Workspace {
+  std::vector<double> buf;
+  double* get(Index n, int arrays) {
+    const std::size_t need = static_cast<std::size_t>(n) * arrays;
+    if (buf.size() < need) buf.resize(need);
+    return buf.data();
+  }
+};
+Workspace& thread_workspace() {
+  thread_local Workspace ws;
+  return ws;
+}
+
+}  // namespace
+
+Gpis::Gpis(const Kernel& kernel, double bias, std::shared_ptr<const Potential> prior_mean)
+    : kernel_(kernel), bias_(bias), prior_(std::move(prior_mean)) {
+  if (!std::isfinite(bias)) throw std::invalid_argument("prior_mean (bias) must be finite");
+  if (prior_) {
+    dim_ = prior_->dim();
+    if (dim_ < 1 || dim_ > 3) {
+      throw std::invalid_argument("prior_mean has dim " + std::to_string(dim_) +
+                                  ", expected 1, 2 or 3");
+    }
+  }
+  offset_.push_back(0);
+}
+
+double Gpis::prior_diag(int component) const {
+  const Radial g = kernel_.radial(0.0);
+  return component == 0 ? g.g0 : -g.g1;
+}
+
+double Gpis::diag_noise(const Observations& o, Index i, int component) const {
+  if (component == 0) return value_noise_scale_ * o.value_noise(i) + o.input_noise(i);
+  return gradient_noise_scale_ * o.gradient_noise(i, component - 1);
+}
+
+void Gpis::evaluate_prior(const double* x, Index n, double* value, double* gradient,
+                          double* hessian) const {
+  if (prior_) {
+    prior_->evaluate_into(x, n, value, gradient, hessian);
+    return;
+  }
+  std::fill(value, value + n, bias_);
+  if (gradient) std::fill(gradient, gradient + n * dim_, 0.0);
+  if (hessian) std::fill(hessian, hessian + n * dim_ * dim_, 0.0);
+}
+
+void Gpis::evaluate_into(const double* x, Index n, double* value, double* gradient,
+                         double* hessian) const {
+  evaluate_prior(x, n, value, gradient, hessian);
+  data_term(x, n, value, gradient, hessian);
+}
+
+// Adds the data part k_*^T alpha of the posterior mean (R&W (2006) eq. 2.25) and its derivatives
+// at n queries. With D = q - X (per axis), s = alpha_grad . D and the kernel's radial functions:
+//   mean      += sum_j g0 a_v - g1 s
+//   grad_c    += sum_j (g1 a_v - g2 s) D_c - g1 a_g,c
+//   hess_ce   += sum_j delta_ce (g1 a_v - g2 s) + (g2 a_v - g3 s) D_c D_e - g2 (a_g,c D_e + a_g,e D_c)
+void Gpis::data_term(const double* x, Index m, double* value, double* gradient,
+                     double* hessian) const {
+  const Index n = num_observations();
+  if (n == 0 || m == 0) return;
+  const int d = dim_;
+  const bool need_derivs = gradient != nullptr || hessian != nullptr;
+  const bool need_g3 = hessian != nullptr;
+  using Arr = Eigen::Map<Eigen::ArrayXd>;
+  using CArr = Eigen::Map<const Eigen::ArrayXd>;
+
+  auto one_query = [&](Index i, double* scratch) {
+    // scratch layout: D (d arrays), r2, g0, g1, g2, g3, s, u, t
+    const double* q = x + i * d;
+    Arr r2(scratch + d * n, n), g0(scratch + (d + 1) * n, n), g1(scratch + (d + 2) * n, n),
+        g2(scratch + (d + 3) * n, n), g3(scratch + (d + 4) * n, n), s(scratch + (d + 5) * n, n),
+        u(scratch + (d + 6) * n, n), t(scratch + (d + 7) * n, n);
+    r2.setZero();
+    s.setZero();
+    for (int c = 0; c < d; ++c) {
+      Arr D(scratch + c * n, n);
+      D = q[c] - pts_soa_.col(c).array();
+      r2 += D.square();
+      s += alpha_grad_.col(c).array() * D;
+    }
+    kernel_.radial(r2.data(), n, g0.data(), g1.data(), g2.data(), need_g3 ? g3.data() : nullptr);
+    const CArr av(alpha_value_.data(), n);
+    value[i] += (g0 * av - g1 * s).sum();
+    if (!need_derivs) return;
+    u = g1 * av - g2 * s;
+    if (gradient) {
+      for (int c = 0; c < d; ++c) {
+        const Arr D(scratch + c * n, n);
+        gradient[i * d + c] += (u * D - g1 * alpha_grad_.col(c).array()).sum();
+      }
+    }
+    if (hessian) {
+      t = g2 * av - g3 * s;
+      const double usum = u.sum();
+      double* H = hessian + i * d * d;
+      for (int c = 0; c < d; ++c) {
+        const Arr Dc(scratch + c * n, n);
+        for (int e = c; e < d; ++e) {
+          const Arr De(scratch + e * n, n);
+          double h = (t * Dc * De - g2 * (alpha_grad_.col(c).array() * De +
+                                          alpha_grad_.col(e).array() * Dc))
+                         .sum();
+          if (c == e) h += usum;
+          H[c * d + e] += h;
+          if (e != c) H[e * d + c] += h;
+        }
+      }
+    }
+  };
+
+  const int arrays = d + 8;
+  if (m * n < kParallelPairs) {
+    double* scratch = thread_workspace().get(n, arrays);
+    for (Index i = 0; i < m; ++i) one_query(i, scratch);
+    return;
+  }
+#pragma omp parallel
+  {
+    double* scratch = thread_workspace().get(n, arrays);
+#pragma omp for schedule(static)
+    for (Index i = 0; i < m; ++i) one_query(i, scratch);
+  }
+}
+
+Prediction Gpis::predict(const PointsRef& queries, bool gradient, bool hessian,
+                         bool variance) const {
+  if (dim_ == 0) {
+    throw std::invalid_argument(
+        "this GPIS has no observations and no prior-mean potential, so its dimension is unknown; "
+        "add observations first");
+  }
+  check_points(queries, dim_, "queries");
+  const Index m = queries.rows();
+  const int d = dim_;
+  // A row-major Ref may still have an outer stride; the streamed loops want dense rows.
+  RowMatrixXd dense;
+  const double* x = queries.data();
+  if (queries.outerStride() != queries.cols() && m > 1) {
+    dense = queries;
+    x = dense.data();
+  }
+  Prediction p;
+  p.mean.resize(m);
+  if (gradient) p.gradient.resize(m, d);
+  if (hessian) p.hessian.resize(m, d * d);
+  evaluate_into(x, m, p.mean.data(), gradient ? p.gradient.data() : nullptr,
+                hessian ? p.hessian.data() : nullptr);
+
+  if (variance) {
+    const double prior_var = kernel_.radial(0.0).g0;
+    p.variance.setConstant(m, prior_var);
+    const Index n = num_observations();
+    if (n > 0) {
+      // R&W (2006) eq. 2.26: V = k(x, x) - v^T v, v = L^-1 k_*, in blocks of B queries so that
+      // memory stays O(n_u B).
+      const Index B = std::max<Index>(16, std::min<Index>(512, (Index(1) << 22) / (n_u_ + 1)));
+      Eigen::MatrixXd Ks;
+      for (Index q0 = 0; q0 < m; q0 += B) {
+        const Index nb = std::min(B, m - q0);
+        Ks.setZero(n_u_, nb);
+        const bool par = nb * n >= kParallelPairs;
+#pragma omp parallel for schedule(static) if (par)
+        for (Index k = 0; k < nb; ++k) {
+          const double* q = x + (q0 + k) * d;
+          for (Index j = 0; j < n; ++j) {
+            double dv[3];
+            double r2 = 0.0;
+            for (int c = 0; c < d; ++c) {
+              dv[c] = q[c] - obs_.points(j, c);
+              r2 += dv[c] * dv[c];
+            }
+            const Radial g = kernel_.radial(r2);
+            const Index o = offset_[j];
+            Ks(o, k) = g.g0;
+            if (obs_.has_normal(j)) {
+              for (int b = 0; b < d; ++b) Ks(o + 1 + b, k) = -g.g1 * dv[b];
+            }
+          }
+        }
+        linalg::solve_lower({const_cast<double*>(chol_.data()), int(n_u_), int(n_u_),
+                             int(chol_.rows())},
+                            linalg::block_of(Ks, int(n_u_), int(nb)), false);
+        for (Index k = 0; k < nb; ++k) {
+          p.variance(q0 + k) =
+              std::clamp(prior_var - Ks.col(k).squaredNorm(), 0.0, prior_var);
+        }
+      }
+    }
+  }
+  return p;
+}
+
+namespace {
+
+/// Offsets of each observation's first unknown, for observations [0, n), plus the total at the end.
+std::vector<Index> unknown_offsets(const Observations& o) {
+  const Index n = o.points.rows();
+  const Index d = o.points.cols();
+  std::vector<Index> off(n + 1, 0);
+  for (Index i = 0; i < n; ++i) off[i + 1] = off[i] + 1 + (o.has_normal(i) ? d : 0);
+  return off;
+}
+
+/// Fills rows of observations [obs_begin, n) against columns of observations [0, i] (the lower block
+/// triangle) of K at absolute unknown indices, then adds diag_extra(i, component) on the diagonal.
+template <class DiagExtra>
+void assemble_lower(const Kernel& kernel, const Observations& o, const std::vector<Index>& off,
+                    Index obs_begin, Eigen::MatrixXd& K, const DiagExtra& diag_extra) {
+  const Index n = o.points.rows();
+  const int d = static_cast<int>(o.points.cols());
+  const Index ld = K.rows();
+  const bool par = (n - obs_begin) * n > 4096;
+#pragma omp parallel for schedule(dynamic, 8) if (par)
+  for (Index i = obs_begin; i < n; ++i) {
+    double dv[3];
+    for (Index j = 0; j <= i; ++j) {
+      double r2 = 0.0;
+      for (int c = 0; c < d; ++c) {
+        dv[c] = o.points(i, c) - o.points(j, c);
+        r2 += dv[c] * dv[c];
+      }
+      covariance_block(kernel.radial(r2), dv, d, o.has_normal(i) != 0, o.has_normal(j) != 0,
+                       K.data() + off[i] + off[j] * ld, ld);
+    }
+    for (Index u = off[i]; u < off[i + 1]; ++u) K(u, u) += diag_extra(i, int(u - off[i]));
+  }
+}
+
+/// True when every pivot L(u, u), u in [u0, u1), keeps at least kPivotTolerance of its unknown's
+/// variance diag(u - u0): the new unknowns are not (numerically) copies of earlier ones.
+bool pivots_ok(const Eigen::MatrixXd& L, Index u0, Index u1, const Eigen::VectorXd& diag) {
+  for (Index u = u0; u < u1; ++u) {
+    const double p = L(u, u);
+    if (!std::isfinite(p) || p * p < kPivotTolerance * diag(u - u0)) return false;
+  }
+  return true;
+}
+
+Observations concatenate(const Observations& a, const Observations& b) {
+  if (a.points.rows() == 0) return b;
+  Observations o;
+  auto vcat_rows = [](const RowMatrixXd& x, const RowMatrixXd& y) {
+    RowMatrixXd z(x.rows() + y.rows(), x.cols());
+    z << x, y;
+    return z;
+  };
+  auto vcat = [](const auto& x, const auto& y) {
+    std::decay_t<decltype(x)> z(x.size() + y.size());
+    z << x, y;
+    return z;
+  };
+  o.points = vcat_rows(a.points, b.points);
+  o.normals = vcat_rows(a.normals, b.normals);
+  o.gradient_noise = vcat_rows(a.gradient_noise, b.gradient_noise);
+  o.has_normal = vcat(a.has_normal, b.has_normal);
+  o.values = vcat(a.values, b.values);
+  o.value_noise = vcat(a.value_noise, b.value_noise);
+  o.input_noise = vcat(a.input_noise, b.input_noise);
+  return o;
+}
+
+void check_finite_nonnegative(const Eigen::Ref<const RowMatrixXd>& x, const char* name) {
+  if (!x.allFinite()) throw std::invalid_argument(std::string(name) + " holds NaN or inf");
+  if ((x.array() < 0.0).any()) {
+    throw std::invalid_argument(std::string(name) + " holds a negative variance");
+  }
+}
+
+}  // namespace
+
+Eigen::VectorXd Gpis::residuals(const Observations& obs, const std::vector<Index>& off,
+                                Index obs_begin) const {
+  const Index n = obs.points.rows();
+  const Index k = n - obs_begin;
+  const int d = static_cast<int>(obs.points.cols());
+  Eigen::VectorXd m_value(k);
+  RowMatrixXd m_grad(k, d);
+  if (prior_) {
+    const RowMatrixXd pts = obs.points.bottomRows(k);
+    prior_->evaluate_into(pts.data(), k, m_value.data(), m_grad.data(), nullptr);
+  } else {
+    m_value.setConstant(bias_);
+    m_grad.setZero();
+  }
+  Eigen::VectorXd r(off[n] - off[obs_begin]);
+  for (Index i = obs_begin; i < n; ++i) {
+    const Index o = off[i] - off[obs_begin];
+    r(o) = obs.values(i) - m_value(i - obs_begin);
+    if (obs.has_normal(i)) {
+      for (int b = 0; b < d; ++b) r(o + 1 + b) = obs.normals(i, b) - m_grad(i - obs_begin, b);
+    }
+  }
+  return r;
+}
+
+void Gpis::refit(Observations obs, double start_jitter) {
+  const std::vector<Index> off = unknown_offsets(obs);
+  const Index nu = off.back();
+  const Index cap = nu + std::max<Index>(64, nu / 4);
+  Eigen::MatrixXd L(cap, cap);
+  Eigen::VectorXd diag;
+  double jitter = start_jitter;
+  for (;;) {
+    assemble_lower(kernel_, obs, off, 0, L, [&](Index i, int comp) {
+      return diag_noise(obs, i, comp) + jitter * prior_diag(comp);
+    });
+    diag = L.diagonal().head(nu);
+    const int info = linalg::cholesky_lower({L.data(), int(nu), int(nu), int(cap)});
+    if (info == 0 && pivots_ok(L, 0, nu, diag)) break;
+    jitter = jitter == 0.0 ? kJitterStart : jitter * 10.0;
+    if (jitter > kJitterMax * 1.0001) {
+      throw std::runtime_error(
+          "the Gram matrix is not positive definite even with diagonal jitter " +
+          std::to_string(kJitterMax) +
+          " x prior variance: look for duplicate points with conflicting values or normals and "
+          "zero noise");
+    }
+  }
+  if (jitter > start_jitter) {
+    warnings_.push_back("GPIS: the Gram matrix is near-singular (duplicate or near-duplicate "
+                        "observations with little noise); added diagonal jitter " +
+                        std::to_string(jitter) + " x prior variance");
+  }
+  Eigen::VectorXd resid = residuals(obs, off, 0);
+  Eigen::VectorXd w = resid;
+  const linalg::Block Lb{L.data(), int(nu), int(nu), int(cap)};
+  linalg::solve_lower(Lb, {w.data(), int(nu), 1, int(std::max<Index>(nu, 1))}, false);
+  Eigen::VectorXd alpha = w;
+  linalg::solve_lower(Lb, {alpha.data(), int(nu), 1, int(std::max<Index>(nu, 1))}, true);
+
+  dim_ = static_cast<int>(obs.points.cols());
+  obs_ = std::move(obs);
+  offset_ = off;
+  n_u_ = nu;
+  chol_ = std::move(L);
+  resid_ = std::move(resid);
+  w_ = std::move(w);
+  alpha_ = std::move(alpha);
+  jitter_ = jitter;
+  rebuild_prediction_arrays();
+}
+
+bool Gpis::try_incremental(Observations& obs, Index obs_begin) {
+  const std::vector<Index> off = unknown_offsets(obs);
+  const Index n0 = n_u_;
+  const Index nu = off.back();
+  const Index m = nu - n0;
+  if (nu > chol_.rows()) {
+    // Grow the storage with headroom, so that a stream of touches copies the factor rarely.
+    const Index cap = nu + std::max<Index>(64, nu / 4);
+    Eigen::MatrixXd grown(cap, cap);
+    grown.topLeftCorner(n0, n0).triangularView<Eigen::Lower>() =
+        chol_.topLeftCorner(n0, n0).triangularView<Eigen::Lower>();
+    chol_.swap(grown);
+  }
+  const int ld = static_cast<int>(chol_.rows());
+  // Rows of the new unknowns: [K21 K22]; the old factor L11 is not touched, so a failure below
+  // leaves the GP as it was.
+  assemble_lower(kernel_, obs, off, obs_begin, chol_, [&](Index i, int comp) {
+    return diag_noise(obs, i, comp) + jitter_ * prior_diag(comp);
+  });
+  const Eigen::VectorXd diag = chol_.diagonal().segment(n0, m);
+  double* L11 = chol_.data();
+  double* L21 = chol_.data() + n0;
+  double* L22 = chol_.data() + n0 + n0 * ld;
+  // L21 = K21 L11^-T; L22 L22^T = K22 - L21 L21^T. O(n0^2 m).
+  linalg::solve_lower_right_transpose({L11, int(n0), int(n0), ld}, {L21, int(m), int(n0), ld});
+  linalg::subtract_aat_lower({L21, int(m), int(n0), ld}, {L22, int(m), int(m), ld});
+  if (linalg::cholesky_lower({L22, int(m), int(m), ld}) != 0) return false;
+  if (!pivots_ok(chol_, n0, nu, diag)) return false;
+
+  // w2 = L22^-1 (r2 - L21 w1); alpha = L^-T w.
+  Eigen::VectorXd resid(nu), w(nu);
+  resid << resid_.head(n0), residuals(obs, off, obs_begin);
+  w.head(n0) = w_.head(n0);
+  w.tail(m) = resid.tail(m);
+  linalg::subtract_ab({L21, int(m), int(n0), ld}, {w.data(), int(n0), 1, int(std::max<Index>(n0, 1))},
+                      {w.data() + n0, int(m), 1, int(m)});
+  linalg::solve_lower({L22, int(m), int(m), ld}, {w.data() + n0, int(m), 1, int(m)}, false);
+  Eigen::VectorXd alpha = w;
+  linalg::solve_lower({L11, int(nu), int(nu), ld}, {alpha.data(), int(nu), 1, int(nu)}, true);
+
+  obs_ = std::move(obs);
+  offset_ = off;
+  n_u_ = nu;
+  resid_ = std::move(resid);
+  w_ = std::move(w);
+  alpha_ = std::move(alpha);
+  rebuild_prediction_arrays();
+  return true;
+}
+
+void Gpis::rebuild_prediction_arrays() {
+  const Index n = obs_.points.rows();
+  const int d = dim_;
+  pts_soa_ = obs_.points;
+  alpha_value_.resize(n);
+  alpha_grad_.setZero(n, d);
+  for (Index i = 0; i < n; ++i) {
+    alpha_value_(i) = alpha_(offset_[i]);
+    if (obs_.has_normal(i)) {
+      for (int b = 0; b < d; ++b) alpha_grad_(i, b) = alpha_(offset_[i] + 1 + b);
+    }
+  }
+}
+
+void Gpis::add(const PointsRef& points, const std::optional<RowMatrixXd>& normals,
+               const std::optional<Eigen::VectorXd>& values, const Eigen::VectorXd& value_noise,
+               const RowMatrixXd& gradient_noise,
+               const std::optional<RowMatrixXd>& point_covariance) {
+  const Index k = points.rows();
+  const Index d = points.cols();
+  if (d < 1 || d > 3) {
+    throw std::invalid_argument("points has " + std::to_string(d) +
+                                " columns: expected points (N, d) with d in {1, 2, 3}");
+  }
+  if (dim_ != 0 && d != dim_) {
+    throw std::invalid_argument("points has dimension " + std::to_string(d) +
+                                ", but this GPIS holds points of dimension " +
+                                std::to_string(dim_));
+  }
+  check_points(points, static_cast<int>(d), "points");
+  if (k == 0) return;
+
+  Observations o;
+  o.points = points;
+  o.normals.setZero(k, d);
+  o.has_normal.setZero(k);
+  if (normals) {
+    if (normals->rows() != k || normals->cols() != d) {
+      throw std::invalid_argument("normals has shape " + shape(normals->rows(), normals->cols()) +
+                                  ", points has shape " + shape(k, d));
+    }
+    for (Index i = 0; i < k; ++i) {
+      if (!normals->row(i).allFinite()) {
+        throw std::invalid_argument("normals row " + std::to_string(i) + " holds NaN or inf");
+      }
+      const double len = normals->row(i).norm();
+      if (!(len > 1e-12)) {
+        throw std::invalid_argument("normals row " + std::to_string(i) +
+                                    " has zero length: a normal needs a direction");
+      }
+      o.normals.row(i) = normals->row(i) / len;
+    }
+    o.has_normal.setOnes();
+  }
+  if (values) {
+    if (values->size() != k) {
+      throw std::invalid_argument("values has " + std::to_string(values->size()) +
+                                  " entries, points has " + std::to_string(k) + " rows");
+    }
+    if (!values->allFinite()) throw std::invalid_argument("values holds NaN or inf");
+    o.values = *values;
+  } else {
+    o.values.setZero(k);
+  }
+  if (value_noise.size() != k) {
+    throw std::invalid_argument("value_noise has " + std::to_string(value_noise.size()) +
+                                " entries, points has " + std::to_string(k) + " rows");
+  }
+  check_finite_nonnegative(value_noise.transpose(), "value_noise");
+  o.value_noise = value_noise;
+  if (gradient_noise.rows() != k || gradient_noise.cols() != d) {
+    throw std::invalid_argument("gradient_noise has shape " +
+                                shape(gradient_noise.rows(), gradient_noise.cols()) +
+                                ", expected " + shape(k, d));
+  }
+  check_finite_nonnegative(gradient_noise, "gradient_noise");
+  o.gradient_noise = gradient_noise;
+  o.input_noise.setZero(k);
+  if (point_covariance) {
+    const RowMatrixXd& S = *point_covariance;
+    if (S.rows() != k || (S.cols() != d && S.cols() != d * d)) {
+      throw std::invalid_argument("point_covariance has " + shape(S.rows(), S.cols()) +
+                                  " entries per point layout, expected (N, d) = " + shape(k, d) +
+                                  " or (N, d*d) = " + shape(k, d * d));
+    }
+    if (!S.allFinite()) throw std::invalid_argument("point_covariance holds NaN or inf");
+    // g: the observed normal, else the current posterior mean gradient (0 for an empty GP with a
+    // constant prior, where the first-order input noise then vanishes).
+    RowMatrixXd g = o.normals;
+    if (!normals && dim_ != 0) {
+      Eigen::VectorXd tmp(k);
+      const RowMatrixXd pts = o.points;
+      evaluate_into(pts.data(), k, tmp.data(), g.data(), nullptr);
+    }
+    for (Index i = 0; i < k; ++i) {
+      Eigen::MatrixXd Si = Eigen::MatrixXd::Zero(d, d);
+      if (S.cols() == d) {
+        Si.diagonal() = S.row(i).transpose();
+      } else {
+        for (Index a = 0; a < d; ++a)
+          for (Index b = 0; b < d; ++b) Si(a, b) = S(i, a * d + b);
+      }
+      if ((Si - Si.transpose()).cwiseAbs().maxCoeff() > 1e-12 * (1.0 + Si.cwiseAbs().maxCoeff()) ||
+          (Si.diagonal().array() < 0.0).any()) {
+        throw std::invalid_argument("point_covariance row " + std::to_string(i) +
+                                    " is not a symmetric covariance with a non-negative diagonal");
+      }
+      const Eigen::VectorXd gi = g.row(i).transpose();
+      o.input_noise(i) = std::max(0.0, gi.dot(Si * gi));
+    }
+  }
+
+  const Index n_old = num_observations();
+  Observations all = concatenate(obs_, o);
+  if (n_old == 0) {
+    refit(std::move(all), jitter_);
+  } else if (!try_incremental(all, n_old)) {
+    refit(std::move(all), jitter_ == 0.0 ? kJitterStart : jitter_ * 10.0);
+  }
+}
+
+double Gpis::log_marginal_likelihood() const {
+  if (n_u_ == 0) return 0.0;
+  const double log_det_half = chol_.diagonal().head(n_u_).array().log().sum();
+  return -0.5 * w_.head(n_u_).squaredNorm() - log_det_half -
+         0.5 * static_cast<double>(n_u_) * std::log(2.0 * M_PI);
+}
+
+Eigen::Vector4d Gpis::log_marginal_likelihood_gradient() const {
+  Eigen::Vector4d grad = Eigen::Vector4d::Zero();
+  if (n_u_ == 0) return grad;
+  // R&W (2006) eq. 5.9: dL/dtheta = 1/2 tr((alpha alpha^T - K^-1) dK/dtheta).
+  Eigen::MatrixXd W = chol_.topLeftCorner(n_u_, n_u_);
+  if (linalg::inverse_from_cholesky(linalg::block_of(W, int(n_u_), int(n_u_))) != 0) {
+    throw std::runtime_error("log_marginal_likelihood_gradient: inverting the Gram matrix failed");
+  }
+  const Eigen::VectorXd a = alpha_.head(n_u_);
+  const Index n = num_observations();
+  const int d = dim_;
+  double g_len = 0.0, g_var = 0.0, g_vn = 0.0, g_gn = 0.0;
+#pragma omp parallel for schedule(dynamic, 8) reduction(+ : g_len, g_var, g_vn, g_gn)
+  for (Index i = 0; i < n; ++i) {
+    double dv[3];
+    double Kb[16], Hb[16];  // (1+d) x (1+d) blocks, column-major with ld 4
+    const Index oi = offset_[i], ni = offset_[i + 1] - oi;
+    for (Index j = 0; j <= i; ++j) {
+      const Index oj = offset_[j], nj = offset_[j + 1] - oj;
+      double r2 = 0.0;
+      for (int c = 0; c < d; ++c) {
+        dv[c] = obs_.points(i, c) - obs_.points(j, c);
+        r2 += dv[c] * dv[c];
+      }
+      covariance_block(kernel_.radial(r2), dv, d, ni > 1, nj > 1, Kb, 4);
+      covariance_block(kernel_.radial_dlog_length_scale(r2), dv, d, ni > 1, nj > 1, Hb, 4);
+      for (Index c = 0; c < nj; ++c) {
+        for (Index r = 0; r < ni; ++r) {
+          const Index u = oi + r, v = oj + c;
+          if (u < v) continue;
+          const double weight = u == v ? 1.0 : 2.0;
+          const double Wuv = a(u) * a(v) - W(u, v);  // lower triangle of K^-1
+          g_len += weight * Wuv * Hb[r + 4 * c];
+          g_var += weight * Wuv * Kb[r + 4 * c];
+        }
+      }
+    }
+    g_vn += (a(oi) * a(oi) - W(oi, oi)) * value_noise_scale_ * obs_.value_noise(i);
+    for (Index r = 1; r < ni; ++r) {
+      g_gn += (a(oi + r) * a(oi + r) - W(oi + r, oi + r)) * gradient_noise_scale_ *
+              obs_.gradient_noise(i, r - 1);
+    }
+  }
+  grad << 0.5 * g_len, 0.5 * g_var, 0.5 * g_vn, 0.5 * g_gn;
+  return grad;
+}
+
+void Gpis::set_hyperparameters(const Hyperparameters& h) {
+  if (!(h.value_noise_scale > 0.0) || !std::isfinite(h.value_noise_scale)) {
+    throw std::invalid_argument("value_noise_scale must be positive and finite");
+  }
+  if (!(h.gradient_noise_scale > 0.0) || !std::isfinite(h.gradient_noise_scale)) {
+    throw std::invalid_argument("gradient_noise_scale must be positive and finite");
+  }
+  const Kernel new_kernel = kernel_.with_parameters(h.length_scale, h.variance);
+  const Kernel old_kernel = kernel_;
+  const double old_vs = value_noise_scale_, old_gs = gradient_noise_scale_;
+  kernel_ = new_kernel;
+  value_noise_scale_ = h.value_noise_scale;
+  gradient_noise_scale_ = h.gradient_noise_scale;
+  if (num_observations() == 0) return;
+  try {
+    refit(obs_, 0.0);
+  } catch (...) {
+    kernel_ = old_kernel;
+    value_noise_scale_ = old_vs;
+    gradient_noise_scale_ = old_gs;
+    throw;
+  }
+}
+
+Hyperparameters Gpis::hyperparameters() const {
+  return {kernel_.length_scale(), kernel_.variance(), value_noise_scale_, gradient_noise_scale_};
+}
+
+Eigen::MatrixXd Gpis::cholesky_factor() const {
+  Eigen::MatrixXd L = chol_.topLeftCorner(n_u_, n_u_).triangularView<Eigen::Lower>();
+  return L;
+}
+
+std::vector<std::string> Gpis::take_warnings() const {
+  std::vector<std::string> out;
+  out.swap(warnings_);
+  return out;
+}
+
+}  // namespace gpis_grasp::gpis

@@ -1,0 +1,63 @@
+#include "gpis/linalg.hpp"
+
+#include <cstddef>
+
+// Fortran BLAS/LAPACK symbols, with the hidden character-length arguments of the gfortran ABI
+// (harmless for BLAS implementations written in C).
+extern "C" {
+void dpotrf_(const char* uplo, const int* n, double* a, const int* lda, int* info, std::size_t);
+void dpotri_(const char* uplo, const int* n, double* a, const int* lda, int* info, std::size_t);
+void dtrsm_(const char* side, const char* uplo, const char* transa, const char* diag, const int* m,
+            const int* n, const double* alpha, const double* a, const int* lda, double* b,
+            const int* ldb, std::size_t, std::size_t, std::size_t, std::size_t);
+void dsyrk_(const char* uplo, const char* trans, const int* n, const int* k, const double* alpha,
+            const double* a, const int* lda, const double* beta, double* c, const int* ldc,
+            std::size_t, std::size_t);
+void dgemm_(const char* transa, const char* transb, const int* m, const int* n, const int* k,
+            const double* alpha, const double* a, const int* lda, const double* b, const int* ldb,
+            const double* beta, double* c, const int* ldc, std::size_t, std::size_t);
+}
+
+namespace gpis_grasp::gpis::linalg {
+
+int cholesky_lower(Block A) {
+  int info = 0;
+  if (A.rows == 0) return 0;
+  dpotrf_("L", &A.rows, A.data, &A.ld, &info, 1);
+  return info;
+}
+
+void solve_lower(const Block& L, Block B, bool transpose) {
+  if (B.rows == 0 || B.cols == 0) return;
+  const double one = 1.0;
+  dtrsm_("L", "L", transpose ? "T" : "N", "N", &B.rows, &B.cols, &one, L.data, &L.ld, B.data,
+         &B.ld, 1, 1, 1, 1);
+}
+
+void solve_lower_right_transpose(const Block& L, Block B) {
+  if (B.rows == 0 || B.cols == 0) return;
+  const double one = 1.0;
+  dtrsm_("R", "L", "T", "N", &B.rows, &B.cols, &one, L.data, &L.ld, B.data, &B.ld, 1, 1, 1, 1);
+}
+
+void subtract_aat_lower(const Block& A, Block C) {
+  if (C.rows == 0 || A.cols == 0) return;
+  const double minus_one = -1.0, one = 1.0;
+  dsyrk_("L", "N", &C.rows, &A.cols, &minus_one, A.data, &A.ld, &one, C.data, &C.ld, 1, 1);
+}
+
+void subtract_ab(const Block& A, const Block& B, Block C) {
+  if (C.rows == 0 || C.cols == 0 || A.cols == 0) return;
+  const double minus_one = -1.0, one = 1.0;
+  dgemm_("N", "N", &C.rows, &C.cols, &A.cols, &minus_one, A.data, &A.ld, B.data, &B.ld, &one,
+         C.data, &C.ld, 1, 1);
+}
+
+int inverse_from_cholesky(Block L) {
+  int info = 0;
+  if (L.rows == 0) return 0;
+  dpotri_("L", &L.rows, L.data, &L.ld, &info, 1);
+  return info;
+}
+
+}  // namespace gpis_grasp::gpis::linalg

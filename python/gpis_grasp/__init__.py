@@ -1,0 +1,46 @@
+"""gpis-grasp: Gaussian-process implicit surfaces for shape estimation and grasping.
+
+Dragiev, Toussaint, Gienger (ICRA 2011). The C++ core lives in ``gpis_grasp._core``; this package
+re-exports it with a numpy-flavoured layer on top.
+"""
+
+from __future__ import annotations
+
+import os as _os
+
+# Developer builds (plain CMake, see CONTRIBUTING.md) put the extension outside the package folder.
+_core_dir = _os.environ.get("GPIS_GRASP_CORE_DIR")
+if _core_dir:
+    __path__.append(_core_dir)  # noqa: F821 - the package's own __path__
+
+from gpis_grasp._core import (  # noqa: E402
+    ConstantPotential,
+    Hyperparameters,
+    Kernel,
+    Matern52,
+    Potential,
+    SquaredExponential,
+    ThinPlate,
+)
+from gpis_grasp.gpis import GPIS, sample_prior_shape  # noqa: E402
+from gpis_grasp.levelset import evaluate_grid, grid_points, zero_level_set  # noqa: E402
+from gpis_grasp.metrics import shape_similarity, volume_iou  # noqa: E402
+
+__all__ = [
+    "GPIS",
+    "ConstantPotential",
+    "Hyperparameters",
+    "Kernel",
+    "Matern52",
+    "Potential",
+    "SquaredExponential",
+    "ThinPlate",
+    "evaluate_grid",
+    "grid_points",
+    "sample_prior_shape",
+    "shape_similarity",
+    "volume_iou",
+    "zero_level_set",
+]
+
+__version__ = "0.1.0"

@@ -1,0 +1,237 @@
+"""The GPIS as users hold it: argument broadcasting, warnings, hyperparameter fitting, prior samples."""
+
+from __future__ import annotations
+
+import warnings
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from gpis_grasp import _core
+
+__all__ = ["GPIS", "GPISWarning", "sample_prior_shape"]
+
+
+class GPISWarning(UserWarning):
+    """Numerical trouble the GP handled itself, e.g. jitter added to a near-singular Gram matrix."""
+
+
+def _as_2d(name: str, x: ArrayLike, dim: int | None) -> np.ndarray:
+    a = np.asarray(x, dtype=np.float64)
+    if a.ndim == 1 and dim in (None, 0, 1):
+        a = a.reshape(-1, 1)
+    if a.ndim != 2:
+        raise ValueError(f"{name} has shape {a.shape}: expected (N, d) with one point per row")
+    return np.ascontiguousarray(a)
+
+
+def _per_point(name: str, x: ArrayLike, n: int) -> np.ndarray:
+    a = np.asarray(x, dtype=np.float64)
+    if a.ndim == 0:
+        return np.full(n, float(a))
+    if a.shape != (n,):
+        raise ValueError(f"{name} has shape {a.shape}: expected a scalar or ({n},)")
+    return a.copy()
+
+
+def _per_axis(name: str, x: ArrayLike, n: int, d: int) -> np.ndarray:
+    a = np.asarray(x, dtype=np.float64)
+    if a.ndim == 0:
+        return np.full((n, d), float(a))
+    if a.shape == (n,):
+        return np.repeat(a[:, None], d, axis=1)
+    if a.shape == (n, d):
+        return np.ascontiguousarray(a)
+    raise ValueError(f"{name} has shape {a.shape}: expected a scalar, ({n},) or ({n}, {d})")
+
+
+class GPIS(_core.GPIS):
+    """A Gaussian-process implicit surface (paper section II).
+
+    ``GPIS(kernel, prior_mean=1.0)``: the prior mean is the paper's constant bias (1 by default, so
+    that empty space is the prior belief) or any :class:`Potential`, e.g. a fitted primitive that the
+    GP then refines. Observations come in with :meth:`add`; each call conditions incrementally.
+    """
+
+    def __init__(self, kernel: _core.Kernel, prior_mean: float | _core.Potential = 1.0) -> None:
+        if isinstance(prior_mean, _core.Potential):
+            super().__init__(kernel, prior_mean)
+        else:
+            super().__init__(kernel, float(prior_mean))
+
+    def add(
+        self,
+        points: ArrayLike,
+        normals: ArrayLike | None = None,
+        values: ArrayLike | None = None,
+        value_noise: ArrayLike = 1e-4,
+        gradient_noise: ArrayLike = 1e-2,
+        point_covariance: ArrayLike | None = None,
+    ) -> GPIS:
+        """Condition on N more observations and return self.
+
+        points (N, d), d in {1, 2, 3} ((N,) is read as N points in 1D); normals (N, d) or None for
+        value-only observations, normalised here (a normal observation says grad f = n);
+        values (N,) or None for surface points (f = 0); other values give off-surface observations.
+        value_noise: scalar or (N,) variances; gradient_noise: scalar, (N,) or (N, d) per-axis
+        variances. point_covariance (N, d) (diagonal) or (N, d, d): uncertainty of the point
+        positions, entering to first order as extra value noise g^T Sigma g, with g the normal or,
+        without one, the current posterior mean gradient (McHutchon & Rasmussen 2011).
+        Raises ValueError naming the argument on bad input and keeps the earlier state.
+        """
+        dim = self.dim or None
+        pts = _as_2d("points", points, dim)
+        n, d = pts.shape
+        nrm = None if normals is None else _as_2d("normals", normals, d)
+        vals = None if values is None else _per_point("values", values, n)
+        vn = _per_point("value_noise", value_noise, n)
+        gn = _per_axis("gradient_noise", gradient_noise, n, d)
+        cov = None
+        if point_covariance is not None:
+            c = np.asarray(point_covariance, dtype=np.float64)
+            if c.shape == (n, d):
+                cov = np.ascontiguousarray(c)
+            elif c.shape == (n, d, d):
+                cov = np.ascontiguousarray(c.reshape(n, d * d))
+            else:
+                raise ValueError(
+                    f"point_covariance has shape {c.shape}: expected ({n}, {d}) or ({n}, {d}, {d})"
+                )
+        try:
+            self._add(pts, nrm, vals, vn, gn, cov)
+        finally:
+            self._emit_warnings()
+        return self
+
+    def predict(  # type: ignore[override]
+        self,
+        queries: ArrayLike,
+        gradient: bool = True,
+        hessian: bool = False,
+        variance: bool = True,
+    ) -> Any:
+        """Posterior at queries (M, d): ``.mean`` (M,), ``.gradient`` (M, d), ``.hessian``
+        (M, d, d), ``.variance`` (M,); what was not asked for is None."""
+        q = queries
+        if not (isinstance(q, np.ndarray) and q.ndim == 2):
+            q = _as_2d("queries", q, self.dim)
+        return super().predict(q, gradient, hessian, variance)
+
+    def _emit_warnings(self) -> None:
+        for message in self._take_warnings():
+            warnings.warn(message, GPISWarning, stacklevel=3)
+
+    def copy(self) -> GPIS:
+        """An independent copy (the factorisation is copied, not recomputed)."""
+        new = type(self).__new__(type(self))
+        _core.GPIS.__init__(new, self)
+        return new
+
+    def __copy__(self) -> GPIS:
+        return self.copy()
+
+    def __deepcopy__(self, memo: dict) -> GPIS:
+        return self.copy()
+
+    def fit_hyperparameters(
+        self,
+        fit_noise: bool = True,
+        length_scale_bounds: tuple[float, float] | None = None,
+        variance_bounds: tuple[float, float] = (1e-3, 1e3),
+        noise_scale_bounds: tuple[float, float] = (1e-3, 1e3),
+        maxiter: int = 100,
+    ) -> Any:
+        """Maximise the log marginal likelihood over the kernel's length scale and variance (and,
+        with fit_noise, multipliers on the value and gradient noise), by L-BFGS-B in log space with
+        the analytic gradient. Starts from the current hyperparameters, keeps the best point found
+        and returns scipy's OptimizeResult. length_scale_bounds default to [extent / 100,
+        10 extent] of the observed points' bounding box."""
+        from scipy.optimize import minimize
+
+        if self.num_observations == 0:
+            raise ValueError("fit_hyperparameters needs observations: call add() first")
+        h0 = self.hyperparameters
+        if length_scale_bounds is None:
+            pts = self.observations["points"]
+            extent = float(np.max(np.ptp(pts, axis=0))) if len(pts) > 1 else h0.length_scale
+            extent = max(extent, 1e-6)
+            length_scale_bounds = (extent / 100.0, extent * 10.0)
+        names = ["length_scale", "variance"] + (
+            ["value_noise_scale", "gradient_noise_scale"] if fit_noise else []
+        )
+        bounds = [length_scale_bounds, variance_bounds] + [noise_scale_bounds] * (len(names) - 2)
+        x0 = np.log([np.clip(getattr(h0, k), *b) for k, b in zip(names, bounds)])
+        log_bounds = [(np.log(lo), np.log(hi)) for lo, hi in bounds]
+        best = {"f": np.inf, "x": x0}
+
+        def hyper(x: np.ndarray) -> _core.Hyperparameters:
+            v = dict(zip(names, np.exp(x)))
+            return _core.Hyperparameters(
+                v["length_scale"],
+                v["variance"],
+                v.get("value_noise_scale", h0.value_noise_scale),
+                v.get("gradient_noise_scale", h0.gradient_noise_scale),
+            )
+
+        def objective(x: np.ndarray) -> tuple[float, np.ndarray]:
+            try:
+                self.set_hyperparameters(hyper(x))
+            except RuntimeError:
+                return 1e300, np.zeros_like(x)
+            finally:
+                self._take_warnings()  # trial points may need jitter; only the result matters
+            f = -self.log_marginal_likelihood()
+            g = -np.asarray(self.log_marginal_likelihood_gradient())[: len(x)]
+            if f < best["f"]:
+                best.update(f=f, x=x.copy())
+            return f, g
+
+        result = minimize(
+            objective,
+            x0,
+            jac=True,
+            method="L-BFGS-B",
+            bounds=log_bounds,
+            options={"maxiter": maxiter},
+        )
+        self.set_hyperparameters(hyper(best["x"]))
+        self._emit_warnings()
+        result.hyperparameters = self.hyperparameters
+        return result
+
+
+def sample_prior_shape(
+    kernel: _core.Kernel,
+    bounds: ArrayLike,
+    n_points: int = 20,
+    rng: np.random.Generator | int | None = None,
+    prior_mean: float = 1.0,
+    noise: float = 1e-6,
+) -> GPIS:
+    """A random object from the GP shape prior (paper Fig. 4 and section IV-A).
+
+    Draws n_points uniformly in the box bounds = [[lo_1 .. lo_d], [hi_1 .. hi_d]], and conditions
+    sequentially on values drawn from the current posterior at each (with tiny noise), so the result
+    is one exact sample of the prior at those points; the returned GPIS's mean is the random
+    potential, its zero level set the random shape (possibly empty or touching the box).
+    """
+    b = np.asarray(bounds, dtype=np.float64)
+    if b.ndim != 2 or b.shape[0] != 2 or b.shape[1] not in (1, 2, 3):
+        raise ValueError(f"bounds has shape {b.shape}: expected (2, d) with d in {{1, 2, 3}}")
+    if not np.all(b[1] > b[0]):
+        raise ValueError("bounds must have hi > lo on every axis")
+    if n_points < 1:
+        raise ValueError(f"n_points must be at least 1, got {n_points}")
+    gen = np.random.default_rng(rng)
+    gp = GPIS(kernel, prior_mean)
+    pts = gen.uniform(b[0], b[1], size=(n_points, b.shape[1]))
+    for x in pts:
+        if gp.num_observations == 0:
+            mean, var = prior_mean, kernel.variance
+        else:
+            p = gp.predict(x[None, :], gradient=False)
+            mean, var = float(p.mean[0]), float(p.variance[0])
+        y = gen.normal(mean, np.sqrt(max(var, 0.0) + noise))
+        gp.add(x[None, :], values=[y], value_noise=noise)
+    return gp

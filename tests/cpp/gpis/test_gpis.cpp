@@ -1,0 +1,331 @@
+// The GPIS posterior against a dense reference solve, finite differences, and known shapes.
+#include "gpis/gpis.hpp"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Dense>
+#include <cmath>
+
+#include "test_helpers.hpp"
+
+using namespace gpis_grasp::gpis;
+using gpis_grasp::testing::matrices_near;
+using gpis_grasp::testing::uniform;
+
+namespace {
+
+struct Data {
+  RowMatrixXd points, normals, gnoise;
+  Eigen::VectorXd values, vnoise;
+};
+
+// Random points on a sphere of radius 0.3 with outward normals; the first `with_normals` carry one.
+Data sphere_data(int n, int dim = 3, double radius = 0.3) {
+  Data d;
+  RowMatrixXd p = uniform(n, dim, -1, 1);
+  for (int i = 0; i < n; ++i) p.row(i).normalize();
+  d.normals = p;
+  d.points = radius * p;
+  d.values = Eigen::VectorXd::Zero(n);
+  d.vnoise = Eigen::VectorXd::Constant(n, 1e-4);
+  d.gnoise = RowMatrixXd::Constant(n, dim, 1e-2);
+  return d;
+}
+
+// Dense reference: build the joint covariance of all unknowns with covariance_block, add noise,
+// and solve with LDLT; mean and variance at queries.
+struct Dense {
+  Eigen::MatrixXd K;
+  Eigen::VectorXd y;
+  std::vector<int> off;
+  const Data& data;
+  Kernel kernel;
+  std::vector<bool> has;
+
+  Dense(const Data& dd, const Kernel& k, const std::vector<bool>& has_normal, double bias)
+      : data(dd), kernel(k), has(has_normal) {
+    const int n = static_cast<int>(dd.points.rows()), dim = static_cast<int>(dd.points.cols());
+    off.push_back(0);
+    for (int i = 0; i < n; ++i) off.push_back(off.back() + 1 + (has[i] ? dim : 0));
+    K.setZero(off.back(), off.back());
+    y.setZero(off.back());
+    for (int i = 0; i < n; ++i) {
+      for (int j = 0; j < n; ++j) {
+        Eigen::VectorXd d = (dd.points.row(i) - dd.points.row(j)).transpose();
+        Eigen::Matrix4d B;
+        covariance_block(k.radial(d.squaredNorm()), d.data(), dim, has[i], has[j], B.data(), 4);
+        const int ni = off[i + 1] - off[i], nj = off[j + 1] - off[j];
+        K.block(off[i], off[j], ni, nj) = B.topLeftCorner(ni, nj);
+      }
+      K(off[i], off[i]) += dd.vnoise(i);
+      y(off[i]) = dd.values(i) - bias;
+      if (has[i]) {
+        for (int b = 0; b < dim; ++b) {
+          K(off[i] + 1 + b, off[i] + 1 + b) += dd.gnoise(i, b);
+          y(off[i] + 1 + b) = dd.normals(i, b);
+        }
+      }
+    }
+  }
+
+  Eigen::VectorXd kstar(const Eigen::VectorXd& q) const {
+    const int n = static_cast<int>(data.points.rows()), dim = static_cast<int>(q.size());
+    Eigen::VectorXd ks(off.back());
+    for (int j = 0; j < n; ++j) {
+      Eigen::VectorXd d = q - data.points.row(j).transpose();
+      const Radial g = kernel.radial(d.squaredNorm());
+      ks(off[j]) = g.g0;
+      if (has[j])
+        for (int b = 0; b < dim; ++b) ks(off[j] + 1 + b) = -g.g1 * d(b);
+    }
+    return ks;
+  }
+  double mean(const Eigen::VectorXd& q, double bias) const {
+    return bias + kstar(q).dot(K.ldlt().solve(y));
+  }
+  double variance(const Eigen::VectorXd& q) const {
+    const Eigen::VectorXd ks = kstar(q);
+    return kernel.variance() - ks.dot(K.ldlt().solve(ks));
+  }
+};
+
+Gpis fitted(const Data& d, const Kernel& k, bool normals = true, double bias = 1.0) {
+  Gpis gp(k, bias);
+  gp.add(d.points, normals ? std::optional<RowMatrixXd>(d.normals) : std::nullopt, d.values,
+         d.vnoise, d.gnoise, std::nullopt);
+  return gp;
+}
+
+std::vector<Kernel> kernels() {
+  return {SquaredExponential(0.25, 1.0), ThinPlate(1.5, 1.0), Matern52(0.3, 1.0)};
+}
+
+}  // namespace
+
+TEST(Gpis, PredictionEqualsDenseReferenceSolve) {
+  for (const Kernel& k : kernels()) {
+    Data d = sphere_data(15);
+    Gpis gp = fitted(d, k);
+    Dense ref(d, k, std::vector<bool>(15, true), 1.0);
+    const RowMatrixXd q = uniform(7, 3, -0.5, 0.5);
+    const Prediction p = gp.predict(q, true, false, true);
+    for (int i = 0; i < 7; ++i) {
+      const Eigen::VectorXd qi = q.row(i).transpose();
+      EXPECT_NEAR(p.mean(i), ref.mean(qi, 1.0), 1e-9) << k.name();
+      EXPECT_NEAR(p.variance(i), std::max(0.0, ref.variance(qi)), 1e-9) << k.name();
+    }
+  }
+}
+
+TEST(Gpis, MixedValueAndGradientObservationsMatchDenseReference) {
+  const Kernel k = SquaredExponential(0.25);
+  Data d = sphere_data(10);
+  Gpis gp(k, 1.0);
+  gp.add(d.points.topRows(6), RowMatrixXd(d.normals.topRows(6)), Eigen::VectorXd(d.values.head(6)),
+         Eigen::VectorXd(d.vnoise.head(6)), RowMatrixXd(d.gnoise.topRows(6)), std::nullopt);
+  gp.add(d.points.bottomRows(4), std::nullopt, Eigen::VectorXd(d.values.tail(4)),
+         Eigen::VectorXd(d.vnoise.tail(4)), RowMatrixXd(d.gnoise.bottomRows(4)), std::nullopt);
+  std::vector<bool> has(10, true);
+  for (int i = 6; i < 10; ++i) has[i] = false;
+  Dense ref(d, k, has, 1.0);
+  const RowMatrixXd q = uniform(5, 3, -0.5, 0.5);
+  const Prediction p = gp.predict(q, false, false, true);
+  for (int i = 0; i < 5; ++i) {
+    EXPECT_NEAR(p.mean(i), ref.mean(q.row(i).transpose(), 1.0), 1e-9);
+    EXPECT_NEAR(p.variance(i), std::max(0.0, ref.variance(q.row(i).transpose())), 1e-9);
+  }
+}
+
+TEST(Gpis, GradientAndHessianMatchCentralDifferences) {
+  // h = 1e-5 on a mean of size O(1) with curvature up to ~1/l^2 = 16: error ~1e-8.
+  const double h = 1e-5;
+  for (const Kernel& k : kernels()) {
+    Data d = sphere_data(20);
+    Gpis gp = fitted(d, k);
+    const RowMatrixXd q = uniform(6, 3, -0.5, 0.5);
+    const Prediction p = gp.predict(q, true, true, false);
+    for (int i = 0; i < 6; ++i) {
+      RowMatrixXd qp(6, 3), qm(6, 3);
+      for (int a = 0; a < 3; ++a) {
+        qp.row(a) = q.row(i);
+        qm.row(a) = q.row(i);
+        qp(a, a) += h;
+        qm(a, a) -= h;
+      }
+      const Prediction pp = gp.predict(qp.topRows(3), true, false, false);
+      const Prediction pm = gp.predict(qm.topRows(3), true, false, false);
+      Eigen::Vector3d fd_grad;
+      Eigen::Matrix3d fd_hess;
+      for (int a = 0; a < 3; ++a) {
+        fd_grad(a) = (pp.mean(a) - pm.mean(a)) / (2 * h);
+        fd_hess.row(a) = (pp.gradient.row(a) - pm.gradient.row(a)) / (2 * h);
+      }
+      EXPECT_TRUE(matrices_near(p.gradient.row(i).transpose(), fd_grad, 1e-7)) << k.name();
+      Eigen::Matrix3d H = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(
+          p.hessian.row(i).data());
+      EXPECT_TRUE(matrices_near(H, fd_hess, 1e-6)) << k.name();
+    }
+  }
+}
+
+TEST(Gpis, IncrementalAddEqualsRefit) {
+  for (const Kernel& k : kernels()) {
+    Data d = sphere_data(60);
+    Gpis once = fitted(d, k);
+    Gpis inc(k, 1.0);
+    int start = 0;
+    for (int len : {20, 1, 7, 30, 2}) {
+      inc.add(d.points.middleRows(start, len), RowMatrixXd(d.normals.middleRows(start, len)),
+              Eigen::VectorXd(d.values.segment(start, len)),
+              Eigen::VectorXd(d.vnoise.segment(start, len)),
+              RowMatrixXd(d.gnoise.middleRows(start, len)), std::nullopt);
+      start += len;
+    }
+    ASSERT_EQ(inc.num_observations(), 60);
+    EXPECT_TRUE(matrices_near(inc.alpha(), once.alpha(), 1e-9, 1e-9)) << k.name();
+    EXPECT_TRUE(matrices_near(inc.cholesky_factor(), once.cholesky_factor(), 1e-9, 1e-9));
+    EXPECT_NEAR(inc.log_marginal_likelihood(), once.log_marginal_likelihood(),
+                1e-9 * std::abs(once.log_marginal_likelihood()));
+  }
+}
+
+TEST(Gpis, PapersOneDimensionalSegment) {
+  // Paper Fig. 2: object [2, 3], bias 1; both ends observed with normals -1 and +1.
+  Gpis gp(SquaredExponential(0.5), 1.0);
+  RowMatrixXd pts(2, 1), nrm(2, 1);
+  pts << 2.0, 3.0;
+  nrm << -1.0, 1.0;
+  gp.add(pts, nrm, Eigen::VectorXd::Zero(2), Eigen::VectorXd::Constant(2, 1e-8),
+         RowMatrixXd::Constant(2, 1, 1e-8), std::nullopt);
+  RowMatrixXd q(5, 1);
+  q << 2.0, 3.0, 2.5, 1.0, 4.0;
+  const Prediction p = gp.predict(q, true, false, true);
+  EXPECT_NEAR(p.mean(0), 0.0, 1e-6);
+  EXPECT_NEAR(p.mean(1), 0.0, 1e-6);
+  EXPECT_LT(p.mean(2), 0.0);
+  EXPECT_GT(p.mean(3), 0.0);
+  EXPECT_GT(p.mean(4), 0.0);
+  EXPECT_NEAR(p.gradient(0, 0), -1.0, 1e-6);
+  EXPECT_NEAR(p.gradient(1, 0), 1.0, 1e-6);
+  EXPECT_LT(p.variance(0), 1e-6);
+  EXPECT_GT(p.variance(3), p.variance(0));
+}
+
+TEST(Gpis, SphereReconstructionHasZeroMeanAndNormalGradientOnTheSurface) {
+  Data d = sphere_data(200);
+  Gpis gp = fitted(d, SquaredExponential(0.3));
+  Data test = sphere_data(50);
+  const Prediction p = gp.predict(test.points, true, false, false);
+  for (int i = 0; i < 50; ++i) {
+    EXPECT_NEAR(p.mean(i), 0.0, 0.02);
+    const Eigen::Vector3d g = p.gradient.row(i).transpose();
+    EXPECT_GT(g.normalized().dot(test.normals.row(i).transpose()), 0.98);
+  }
+  RowMatrixXd inside(1, 3), outside(1, 3);
+  inside << 0.0, 0.05, 0.0;
+  outside << 0.0, 0.6, 0.0;
+  EXPECT_LT(gp.predict(inside, false, false, false).mean(0), 0.0);
+  EXPECT_GT(gp.predict(outside, false, false, false).mean(0), 0.0);
+}
+
+TEST(Gpis, QueryAtATrainingPointAndVeryCloseToIt) {
+  for (const Kernel& k : kernels()) {
+    Data d = sphere_data(10);
+    Gpis gp = fitted(d, k);
+    RowMatrixXd q(2, 3);
+    q.row(0) = d.points.row(3);
+    q.row(1) = d.points.row(3) + Eigen::RowVector3d(1e-8, 0, 0);
+    const Prediction p = gp.predict(q, true, true, true);
+    EXPECT_TRUE(p.mean.allFinite() && p.gradient.allFinite() && p.hessian.allFinite());
+    EXPECT_NEAR(p.mean(0), p.mean(1), 1e-6) << k.name();
+    EXPECT_TRUE(matrices_near(p.gradient.row(0), p.gradient.row(1), 1e-5)) << k.name();
+  }
+}
+
+TEST(Gpis, DuplicatePointsWithZeroNoiseGetJitterNotNaN) {
+  Gpis gp(SquaredExponential(0.2), 1.0);
+  RowMatrixXd pts(3, 2);
+  pts << 0.1, 0.0, 0.1, 0.0, -0.1, 0.0;
+  gp.add(pts, std::nullopt, Eigen::Vector3d(0.0, 0.5, 0.0), Eigen::VectorXd::Zero(3),
+         RowMatrixXd::Zero(3, 2), std::nullopt);
+  EXPECT_GT(gp.jitter(), 0.0);
+  EXPECT_LE(gp.jitter(), 1e-4);
+  EXPECT_EQ(gp.take_warnings().size(), 1u);
+  const Prediction p = gp.predict(pts, true, true, true);
+  EXPECT_TRUE(p.mean.allFinite() && p.gradient.allFinite() && p.variance.allFinite());
+}
+
+TEST(Gpis, RejectedAddKeepsTheEarlierState) {
+  Data d = sphere_data(10);
+  Gpis gp = fitted(d, SquaredExponential(0.3));
+  const Eigen::VectorXd alpha = gp.alpha();
+  RowMatrixXd bad = d.points.topRows(2);
+  bad(1, 2) = std::nan("");
+  EXPECT_THROW(gp.add(bad, std::nullopt, std::nullopt, Eigen::VectorXd::Zero(2),
+                      RowMatrixXd::Zero(2, 3), std::nullopt),
+               std::invalid_argument);
+  RowMatrixXd zero_normal = RowMatrixXd::Zero(2, 3);
+  EXPECT_THROW(gp.add(d.points.topRows(2), zero_normal, std::nullopt, Eigen::VectorXd::Zero(2),
+                      RowMatrixXd::Zero(2, 3), std::nullopt),
+               std::invalid_argument);
+  EXPECT_THROW(gp.add(RowMatrixXd::Zero(2, 2), std::nullopt, std::nullopt,
+                      Eigen::VectorXd::Zero(2), RowMatrixXd::Zero(2, 2), std::nullopt),
+               std::invalid_argument);
+  EXPECT_THROW(gp.add(d.points.topRows(2), std::nullopt, std::nullopt,
+                      Eigen::VectorXd::Constant(2, -1.0), RowMatrixXd::Zero(2, 3), std::nullopt),
+               std::invalid_argument);
+  EXPECT_EQ(gp.num_observations(), 10);
+  EXPECT_TRUE(matrices_near(gp.alpha(), alpha, 0.0));
+}
+
+TEST(Gpis, LogMarginalLikelihoodGradientMatchesCentralDifferences) {
+  for (const Kernel& k : kernels()) {
+    Data d = sphere_data(12);
+    Gpis gp = fitted(d, k);
+    const Eigen::Vector4d g = gp.log_marginal_likelihood_gradient();
+    const Hyperparameters h0 = gp.hyperparameters();
+    const double h = 1e-5;
+    Eigen::Vector4d fd;
+    for (int p = 0; p < 4; ++p) {
+      auto at = [&](double s) {
+        Hyperparameters hh = h0;
+        double* field[4] = {&hh.length_scale, &hh.variance, &hh.value_noise_scale,
+                            &hh.gradient_noise_scale};
+        *field[p] *= std::exp(s);
+        Gpis copy = gp;
+        copy.set_hyperparameters(hh);
+        return copy.log_marginal_likelihood();
+      };
+      fd(p) = (at(h) - at(-h)) / (2 * h);
+    }
+    // LML is O(100) here; central differences with h = 1e-5 are good to ~1e-5 relative.
+    EXPECT_TRUE(matrices_near(g, fd, 1e-4, 1e-5)) << k.name();
+  }
+}
+
+TEST(Gpis, ParallelAndSerialPredictionAgree) {
+  Data d = sphere_data(300);
+  Gpis gp = fitted(d, SquaredExponential(0.3));
+  const RowMatrixXd q = uniform(400, 3, -0.5, 0.5);  // 400 x 300 pairs: the parallel path
+  const Prediction big = gp.predict(q, true, true, true);
+  for (int i = 0; i < 400; i += 37) {
+    const Prediction one = gp.predict(q.row(i), true, true, true);  // the serial path
+    EXPECT_NEAR(one.mean(0), big.mean(i), 1e-12);
+    EXPECT_TRUE(matrices_near(one.gradient.row(0), big.gradient.row(i), 1e-12));
+    EXPECT_TRUE(matrices_near(one.hessian.row(0), big.hessian.row(i), 1e-11));
+    EXPECT_NEAR(one.variance(0), big.variance(i), 1e-12);
+  }
+}
+
+TEST(Gpis, InputNoiseAddsFirstOrderValueNoise) {
+  // A point with position covariance Sigma and normal n gets value noise n^T Sigma n.
+  Gpis gp(SquaredExponential(0.3), 1.0);
+  RowMatrixXd p(1, 3), n(1, 3), cov(1, 3);
+  p << 0.3, 0, 0;
+  n << 2.0, 0, 0;  // normalised to (1, 0, 0)
+  cov << 4e-4, 9.0, 9.0;  // imprecise across the normal: no effect to first order
+  gp.add(p, n, std::nullopt, Eigen::VectorXd::Constant(1, 1e-6), RowMatrixXd::Constant(1, 3, 1e-4),
+         cov);
+  EXPECT_NEAR(gp.observations().input_noise(0), 4e-4, 1e-15);
+  EXPECT_NEAR(gp.observations().normals(0, 0), 1.0, 1e-15);
+}
