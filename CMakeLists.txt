@@ -47,8 +47,6 @@ add_library(controller STATIC
 target_include_directories(controller PUBLIC cpp ${orocos_kdl_INCLUDE_DIRS})
 # The robot model needs no GP; link gpis here when the controller starts using gpis/potential.hpp.
 target_link_libraries(controller PUBLIC Eigen3::Eigen ${orocos_kdl_LIBRARIES} urdfdom::urdfdom_model)
-# No -march=native here: robot_model.hpp passes Eigen fixed-size types (Isometry3d) by value, and
-# _core and the tests are built without it; differing Eigen alignment across TUs breaks the ABI.
 target_compile_options(controller PRIVATE ${GPIS_GRASP_WARNINGS})
 
 # ---- sim: Bullet world (double precision) ----

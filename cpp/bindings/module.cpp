@@ -4,8 +4,10 @@
 namespace py = pybind11;
 
 void bind_gpis(py::module_& m);
+void bind_controller(py::module_& m);
 
 PYBIND11_MODULE(_core, m) {
   m.doc() = "gpis-grasp C++ core: Gaussian-process implicit surfaces, robot kinematics, control, simulation";
   bind_gpis(m);
+  bind_controller(m);
 }
