@@ -20,7 +20,7 @@
     <child link="pedestal_link"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
   </joint>
-  <!-- The arm's kinematic block hangs down at q = 0; the mount turns it upside down (rpy pi 0 0). -->
+  <!-- The arm's kinematic block hangs down at q = 0; the mount (rpy pi 0 0) stands it up. -->
   <link name="arm_base_link"/>
   <joint name="arm_mount" type="fixed">
     <parent link="pedestal_link"/>

@@ -25,6 +25,7 @@ from gpis_grasp._core import (  # noqa: E402
 from gpis_grasp.gpis import GPIS, sample_prior_shape  # noqa: E402
 from gpis_grasp.levelset import evaluate_grid, grid_points, zero_level_set  # noqa: E402
 from gpis_grasp.metrics import shape_similarity, volume_iou  # noqa: E402
+from gpis_grasp.robot import Robot, load_default_robot  # noqa: E402
 
 __all__ = [
     "GPIS",
@@ -33,10 +34,12 @@ __all__ = [
     "Kernel",
     "Matern52",
     "Potential",
+    "Robot",
     "SquaredExponential",
     "ThinPlate",
     "evaluate_grid",
     "grid_points",
+    "load_default_robot",
     "sample_prior_shape",
     "shape_similarity",
     "volume_iou",
