@@ -9,6 +9,7 @@
 #include "bindings/numpy_views.hpp"
 #include "gpis/gpis.hpp"
 #include "gpis/kernel.hpp"
+#include "gpis/linalg.hpp"
 #include "gpis/potential.hpp"
 
 namespace py = pybind11;
@@ -18,9 +19,9 @@ using namespace gpis_grasp::gpis;
 
 namespace {
 
-/// Lets Python classes implement Potential: they define dim() and
+/// Lets Python classes implement Potential (kept alive by the C++ holders that share it): they define dim() and
 /// evaluate_batch(points (n, d), gradient: bool, hessian: bool) -> (value, gradient|None, hessian|None).
-class PyPotential : public Potential {
+class PyPotential : public Potential, public py::trampoline_self_life_support {
  public:
   int dim() const override { PYBIND11_OVERRIDE_PURE(int, Potential, dim, ); }
 
@@ -101,14 +102,11 @@ void bind_gpis(py::module_& m) {
              return k.name() + "(length_scale=" + std::to_string(k.length_scale()) +
                     ", variance=" + std::to_string(k.variance()) + ")";
            })
-      .def(py::pickle(
-          [](const Kernel& k) {
-            return py::make_tuple(static_cast<int>(k.type()), k.length_scale(), k.variance());
-          },
-          [](const py::tuple& t) {
-            return Kernel(static_cast<Kernel::Type>(t[0].cast<int>()), t[1].cast<double>(),
-                          t[2].cast<double>());
-          }));
+      // Pickles as the concrete class and its two hyperparameters (for Dask workers, multiprocessing).
+      .def("__reduce__", [](py::object self) {
+        return py::make_tuple(self.attr("__class__"),
+                              py::make_tuple(self.attr("length_scale"), self.attr("variance")));
+      });
 
   py::class_<SquaredExponential, Kernel>(m, "SquaredExponential",
                                          "The paper's kernel variance * exp(-r^2 / (2 l^2)).")
@@ -136,7 +134,7 @@ void bind_gpis(py::module_& m) {
         return hessian_view(RowMatrixXd(p.hessian), d);
       });
 
-  py::class_<Potential, PyPotential, std::shared_ptr<Potential>>(
+  py::class_<Potential, PyPotential, py::smart_holder>(
       m, "Potential",
       "A scalar potential on R^d: f = 0 on the surface, < 0 inside, > 0 outside. Subclass it in "
       "Python by defining dim() and evaluate_batch(points, gradient, hessian).")
@@ -146,7 +144,7 @@ void bind_gpis(py::module_& m) {
            py::call_guard<py::gil_scoped_release>(),
            "Value (N,), gradient (N, d) and Hessian (N, d, d) at points (N, d).");
 
-  py::class_<ConstantPotential, Potential, std::shared_ptr<ConstantPotential>>(
+  py::class_<ConstantPotential, Potential, py::smart_holder>(
       m, "ConstantPotential", "f(x) = value everywhere.")
       .def(py::init<int, double>(), "dim"_a, "value"_a)
       .def_property_readonly("value", &ConstantPotential::constant);
@@ -165,7 +163,7 @@ void bind_gpis(py::module_& m) {
                ", gradient_noise_scale=" + std::to_string(h.gradient_noise_scale) + ")";
       });
 
-  py::class_<Gpis, Potential, std::shared_ptr<Gpis>>(
+  py::class_<Gpis, Potential, py::smart_holder>(
       m, "GPIS",
       "Gaussian-process implicit surface (C++ core). Use gpis_grasp.GPIS, which adds argument "
       "broadcasting, warnings and hyperparameter fitting.")
@@ -232,4 +230,20 @@ void bind_gpis(py::module_& m) {
                                return d;
                              })
       .def("_take_warnings", &Gpis::take_warnings);
+
+  m.def(
+      "_cholesky_lower_inplace",
+      [](Eigen::Ref<Eigen::MatrixXd> a) {
+        if (a.rows() != a.cols()) throw std::invalid_argument("a must be square");
+        int info;
+        {
+          py::gil_scoped_release release;
+          info = linalg::cholesky_lower(
+              {a.data(), int(a.rows()), int(a.cols()), int(a.outerStride())});
+        }
+        return info;
+      },
+      "a"_a.noconvert(),
+      "The GP's own Cholesky (LAPACK dpotrf, lower) in place on a Fortran-ordered float64 array; "
+      "returns LAPACK's info. For benchmarks.");
 }

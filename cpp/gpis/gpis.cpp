@@ -186,7 +186,7 @@ Prediction Gpis::predict(const PointsRef& queries, bool gradient, bool hessian,
     if (n > 0) {
       // R&W (2006) eq. 2.26: V = k(x, x) - v^T v, v = L^-1 k_*, in blocks of B queries so that
       // memory stays O(n_u B).
-      const Index B = std::max<Index>(16, std::min<Index>(512, (Index(1) << 22) / (n_u_ + 1)));
+      const Index B = std::max<Index>(16, std::min<Index>(2048, (Index(1) << 24) / (n_u_ + 1)));
       Eigen::MatrixXd Ks;
       for (Index q0 = 0; q0 < m; q0 += B) {
         const Index nb = std::min(B, m - q0);

@@ -1,6 +1,7 @@
 #include "gpis/linalg.hpp"
 
 #include <cstddef>
+#include <vector>
 
 // Fortran BLAS/LAPACK symbols, with the hidden character-length arguments of the gfortran ABI
 // (harmless for BLAS implementations written in C).
@@ -10,6 +11,8 @@ void dpotri_(const char* uplo, const int* n, double* a, const int* lda, int* inf
 void dtrsm_(const char* side, const char* uplo, const char* transa, const char* diag, const int* m,
             const int* n, const double* alpha, const double* a, const int* lda, double* b,
             const int* ldb, std::size_t, std::size_t, std::size_t, std::size_t);
+void dtrsv_(const char* uplo, const char* trans, const char* diag, const int* n, const double* a,
+            const int* lda, double* x, const int* incx, std::size_t, std::size_t, std::size_t);
 void dsyrk_(const char* uplo, const char* trans, const int* n, const int* k, const double* alpha,
             const double* a, const int* lda, const double* beta, double* c, const int* ldc,
             std::size_t, std::size_t);
@@ -29,6 +32,12 @@ int cholesky_lower(Block A) {
 
 void solve_lower(const Block& L, Block B, bool transpose) {
   if (B.rows == 0 || B.cols == 0) return;
+  if (B.cols == 1) {
+    // One right-hand side: dtrsv streams L once, where dtrsm's blocking costs about twice that.
+    const int inc = 1;
+    dtrsv_("L", transpose ? "T" : "N", "N", &B.rows, L.data, &L.ld, B.data, &inc, 1, 1, 1);
+    return;
+  }
   const double one = 1.0;
   dtrsm_("L", "L", transpose ? "T" : "N", "N", &B.rows, &B.cols, &one, L.data, &L.ld, B.data,
          &B.ld, 1, 1, 1, 1);
@@ -36,8 +45,14 @@ void solve_lower(const Block& L, Block B, bool transpose) {
 
 void solve_lower_right_transpose(const Block& L, Block B) {
   if (B.rows == 0 || B.cols == 0) return;
-  const double one = 1.0;
-  dtrsm_("R", "L", "T", "N", &B.rows, &B.cols, &one, L.data, &L.ld, B.data, &B.ld, 1, 1, 1, 1);
+  // B L^-T = (L^-1 B^T)^T. For the few rows of an incremental update OpenBLAS's right-side dtrsm
+  // is about three times slower than its left-side one on the transposed copy.
+  std::vector<double> Bt(static_cast<std::size_t>(B.rows) * B.cols);
+  for (int r = 0; r < B.rows; ++r)
+    for (int c = 0; c < B.cols; ++c) Bt[c + static_cast<std::size_t>(r) * B.cols] = B.data[r + static_cast<std::size_t>(c) * B.ld];
+  solve_lower(L, {Bt.data(), B.cols, B.rows, B.cols}, false);
+  for (int r = 0; r < B.rows; ++r)
+    for (int c = 0; c < B.cols; ++c) B.data[r + static_cast<std::size_t>(c) * B.ld] = Bt[c + static_cast<std::size_t>(r) * B.cols];
 }
 
 void subtract_aat_lower(const Block& A, Block C) {

@@ -1,0 +1,336 @@
+"""The GPIS from Python: closed forms, dense references, incremental updates, bad input."""
+
+from __future__ import annotations
+
+import copy
+import pickle
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import gpis_grasp as gg
+from gpis_grasp.gpis import GPISWarning
+
+# The thin plate is a covariance only for points closer than its radius: 4 covers every test box.
+KERNELS = [gg.SquaredExponential(0.25), gg.ThinPlate(4.0), gg.Matern52(0.3)]
+
+
+def sphere(n: int, rng: np.random.Generator, radius: float = 0.3, dim: int = 3):
+    p = rng.normal(size=(n, dim))
+    p /= np.linalg.norm(p, axis=1, keepdims=True)
+    return radius * p, p
+
+
+def dense_reference(kernel, points, normals, queries, value_noise, gradient_noise, bias=1.0):
+    """Mean and variance by a dense solve over the joint covariance (all points with normals)."""
+    n, d = points.shape
+    K = kernel.joint_covariance(points, True)
+    noise = np.tile(np.r_[value_noise, np.full(d, gradient_noise)], n)
+    y = np.concatenate([np.r_[-bias, nrm] for nrm in normals])
+    both = np.vstack([points, queries])
+    Kall = kernel.joint_covariance(both, True)
+    per = 1 + d
+    obs_idx = np.arange(n * per)
+    q_idx = n * per + np.arange(len(queries)) * per  # value entries of the queries
+    Kq = Kall[np.ix_(q_idx, obs_idx)]
+    A = K + np.diag(noise)
+    mean = bias + Kq @ np.linalg.solve(A, y)
+    var = kernel.variance - np.einsum("ij,ji->i", Kq, np.linalg.solve(A, Kq.T))
+    return mean, var
+
+
+@pytest.mark.parametrize("kernel", KERNELS, ids=lambda k: k.name)
+def test_predict_equals_dense_solve(kernel):
+    rng = np.random.default_rng(1058390)
+    pts, nrm = sphere(12, rng)
+    q = rng.uniform(-0.5, 0.5, size=(9, 3))
+    gp = gg.GPIS(kernel).add(pts, normals=nrm, value_noise=1e-4, gradient_noise=1e-2)
+    p = gp.predict(q)
+    mean, var = dense_reference(kernel, pts, nrm, q, 1e-4, 1e-2)
+    np.testing.assert_allclose(p.mean, mean, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(p.variance, np.maximum(var, 0), rtol=0, atol=1e-9)
+    assert p.hessian is None
+
+
+@pytest.mark.parametrize("kernel", KERNELS, ids=lambda k: k.name)
+def test_gradient_and_hessian_match_central_differences(kernel):
+    rng = np.random.default_rng(1058390)
+    pts, nrm = sphere(25, rng)
+    gp = gg.GPIS(kernel).add(pts, normals=nrm)
+    q = rng.uniform(-0.4, 0.4, size=(5, 3))
+    p = gp.predict(q, hessian=True)
+    h = 1e-5  # central differences: truncation h^2 |f'''| ~ 1e-8, rounding eps / h ~ 1e-11
+    for a in range(3):
+        e = np.zeros(3)
+        e[a] = h
+        plus, minus = gp.predict(q + e), gp.predict(q - e)
+        np.testing.assert_allclose(p.gradient[:, a], (plus.mean - minus.mean) / (2 * h), atol=1e-7)
+        np.testing.assert_allclose(
+            p.hessian[:, :, a], (plus.gradient - minus.gradient) / (2 * h), atol=1e-6
+        )
+    np.testing.assert_allclose(p.hessian, np.swapaxes(p.hessian, 1, 2), atol=1e-12)
+
+
+def test_noise_free_gp_reproduces_its_data():
+    rng = np.random.default_rng(1058390)
+    x = rng.uniform(-1, 1, size=(15, 2))
+    y = rng.normal(size=15)
+    gp = gg.GPIS(gg.SquaredExponential(0.5), prior_mean=0.0).add(x, values=y, value_noise=1e-12)
+    p = gp.predict(x)
+    np.testing.assert_allclose(p.mean, y, atol=1e-5)
+    assert np.all(p.variance < 1e-6)
+
+
+def test_incremental_add_equals_refit():
+    rng = np.random.default_rng(1058390)
+    pts, nrm = sphere(80, rng)
+    once = gg.GPIS(gg.SquaredExponential(0.3)).add(pts, normals=nrm)
+    inc = gg.GPIS(gg.SquaredExponential(0.3))
+    for chunk in np.array_split(np.arange(80), [30, 31, 50, 79]):
+        inc.add(pts[chunk], normals=nrm[chunk])
+    np.testing.assert_allclose(inc.alpha, once.alpha, rtol=1e-9, atol=1e-9)
+    q = rng.uniform(-0.5, 0.5, size=(50, 3))
+    np.testing.assert_allclose(inc.predict(q).mean, once.predict(q).mean, rtol=1e-9, atol=1e-12)
+
+
+def test_papers_one_dimensional_example():
+    # Paper Fig. 2: the object is the segment [2, 3]; bias 1; both ends observed with normals.
+    gp = gg.GPIS(gg.SquaredExponential(0.5), prior_mean=1.0)
+    gp.add([2.0, 3.0], normals=[-1.0, 1.0], value_noise=1e-8, gradient_noise=1e-8)
+    p = gp.predict(np.array([[2.0], [3.0], [2.5], [1.0], [4.0]]))
+    np.testing.assert_allclose(p.mean[:2], 0.0, atol=1e-6)
+    assert p.mean[2] < 0 and p.mean[3] > 0 and p.mean[4] > 0
+    np.testing.assert_allclose(p.gradient[:2, 0], [-1.0, 1.0], atol=1e-6)
+    # After one observation (the paper's left panel) the far end is still believed empty.
+    one = gg.GPIS(gg.SquaredExponential(0.5)).add([2.0], normals=[-1.0], value_noise=1e-8)
+    assert one.predict([[3.0]]).mean[0] > 0
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_circle_and_sphere_reconstruction(dim):
+    rng = np.random.default_rng(1058390)
+    pts, nrm = sphere(150 if dim == 3 else 40, rng, dim=dim)
+    gp = gg.GPIS(gg.SquaredExponential(0.3)).add(pts, normals=nrm)
+    test_pts, test_nrm = sphere(60, rng, dim=dim)
+    p = gp.predict(test_pts)
+    np.testing.assert_allclose(p.mean, 0.0, atol=0.02)
+    g = p.gradient / np.linalg.norm(p.gradient, axis=1, keepdims=True)
+    assert np.min(np.sum(g * test_nrm, axis=1)) > 0.98
+    inside = gp.predict(0.2 * test_pts).mean
+    outside = gp.predict(2.0 * test_pts).mean
+    assert np.all(inside < 0) and np.all(outside > 0)
+
+
+def test_value_only_observations_and_off_surface_values():
+    rng = np.random.default_rng(1058390)
+    pts, _ = sphere(100, rng, dim=2)
+    gp = gg.GPIS(gg.SquaredExponential(0.3)).add(pts)
+    gp.add([[0.0, 0.0]], values=[-0.5])  # a known inside point
+    assert gp.num_observations == 101 and gp.num_unknowns == 101
+    assert gp.predict([[0.0, 0.0]]).mean[0] == pytest.approx(-0.5, abs=1e-2)
+    assert gp.predict([[0.0, 0.9]]).mean[0] > 0
+
+
+def test_per_axis_gradient_noise_and_point_covariance_shapes():
+    rng = np.random.default_rng(1058390)
+    pts, nrm = sphere(20, rng)
+    gp = gg.GPIS(gg.SquaredExponential(0.3))
+    gp.add(pts, normals=nrm, value_noise=np.full(20, 1e-4), gradient_noise=np.full((20, 3), 1e-2))
+    cov = np.tile(np.diag([1e-4, 1e-6, 1e-6]), (5, 1, 1))
+    x = 0.31 * nrm[:5] / 0.3
+    g = gp.predict(x).gradient  # without a normal, g is the posterior gradient before the add
+    gp.add(x, point_covariance=cov)
+    expected = np.einsum("ni,nij,nj->n", g, cov, g)
+    np.testing.assert_allclose(gp.observations["input_noise"][20:], expected, rtol=1e-12)
+    # the diagonal form means the same
+    c2 = gg.GPIS(gg.SquaredExponential(0.3)).add(pts, normals=nrm)
+    c2.add(x, point_covariance=np.tile([1e-4, 1e-6, 1e-6], (5, 1)))
+    np.testing.assert_allclose(c2.observations["input_noise"][20:], expected, rtol=1e-12)
+
+
+def test_duplicate_points_without_noise_warn_and_stay_finite():
+    gp = gg.GPIS(gg.SquaredExponential(0.2))
+    with pytest.warns(GPISWarning, match="jitter"):
+        gp.add([[0.1, 0.0], [0.1, 0.0]], values=[0.0, 0.3], value_noise=0.0)
+    assert 0 < gp.jitter <= 1e-4
+    p = gp.predict([[0.1, 0.0], [0.5, 0.5]], hessian=True)
+    assert np.all(np.isfinite(p.mean)) and np.all(np.isfinite(p.hessian))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"points": np.zeros((3, 4))}, "points"),
+        ({"points": [[0.0, np.nan, 0.0]]}, "points row 0"),
+        ({"points": [[0.0, 0.0, np.inf]]}, "points row 0"),
+        ({"points": np.zeros((2, 3)), "normals": np.zeros((3, 3))}, "normals"),
+        ({"points": np.zeros((1, 3)), "normals": np.zeros((1, 3))}, "zero length"),
+        ({"points": np.zeros((2, 3)), "values": [0.0]}, "values"),
+        ({"points": np.zeros((2, 3)), "value_noise": -1.0}, "value_noise"),
+        ({"points": np.zeros((2, 3)), "gradient_noise": np.ones((2, 2))}, "gradient_noise"),
+        ({"points": np.zeros((2, 3)), "point_covariance": np.ones((2, 4))}, "point_covariance"),
+        ({"points": np.zeros((2, 2))}, "dimension 2"),
+    ],
+)
+def test_bad_input_raises_and_keeps_state(kwargs, match):
+    rng = np.random.default_rng(1058390)
+    pts, nrm = sphere(10, rng)
+    gp = gg.GPIS(gg.SquaredExponential(0.3)).add(pts, normals=nrm)
+    alpha = gp.alpha.copy()
+    with pytest.raises(ValueError, match=match):
+        gp.add(**kwargs)
+    assert gp.num_observations == 10
+    np.testing.assert_array_equal(gp.alpha, alpha)
+
+
+def test_bad_queries_and_empty_gp():
+    with pytest.raises(ValueError, match="dimension is unknown"):
+        gg.GPIS(gg.SquaredExponential(0.3)).predict([[0.0, 0.0]])
+    gp = gg.GPIS(gg.SquaredExponential(0.3)).add([[0.0, 0.0]])
+    with pytest.raises(ValueError, match="queries"):
+        gp.predict(np.zeros((4, 3)))
+    with pytest.raises(ValueError, match="queries row 1"):
+        gp.predict([[0.0, 0.0], [np.nan, 0.0]])
+
+
+def test_prior_mean_potential_is_refined_by_data():
+    prior = gg.ConstantPotential(3, 0.5)
+    gp = gg.GPIS(gg.SquaredExponential(0.3), prior_mean=prior)
+    assert gp.dim == 3
+    np.testing.assert_allclose(gp.predict([[1.0, 2.0, 3.0]]).mean, 0.5)
+    gp.add([[0.0, 0.0, 0.0]], value_noise=1e-10)
+    assert abs(gp.predict([[0.0, 0.0, 0.0]]).mean[0]) < 1e-6
+    # A GPIS is itself a potential: one GP can be the prior mean of another.
+    second = gg.GPIS(gg.SquaredExponential(0.3), prior_mean=gp)
+    np.testing.assert_allclose(second.predict([[0.1, 0.0, 0.0]]).mean, gp.predict([[0.1, 0, 0]]).mean)
+
+
+def test_python_potential_as_prior_mean():
+    class Plane(gg.Potential):
+        def dim(self) -> int:
+            return 2
+
+        def evaluate_batch(self, points, gradient, hessian):
+            g = np.tile([0.0, 1.0], (len(points), 1))
+            return points[:, 1], g if gradient else None, np.zeros((len(points), 2, 2))
+
+    gp = gg.GPIS(gg.SquaredExponential(0.3), prior_mean=Plane())
+    p = gp.predict([[0.3, 0.7]])
+    np.testing.assert_allclose(p.mean, [0.7])
+    np.testing.assert_allclose(p.gradient, [[0.0, 1.0]])
+
+
+def test_log_marginal_likelihood_gradient_matches_finite_differences():
+    rng = np.random.default_rng(1058390)
+    pts, nrm = sphere(15, rng)
+    gp = gg.GPIS(gg.Matern52(0.3)).add(pts, normals=nrm, value_noise=1e-3, gradient_noise=1e-2)
+    g = np.asarray(gp.log_marginal_likelihood_gradient())
+    h0 = gp.hyperparameters
+    fields = ["length_scale", "variance", "value_noise_scale", "gradient_noise_scale"]
+    eps = 1e-5
+    for k, name in enumerate(fields):
+        vals = []
+        for s in (eps, -eps):
+            c = gp.copy()
+            hh = gg.Hyperparameters(h0.length_scale, h0.variance, 1.0, 1.0)
+            setattr(hh, name, getattr(hh, name) * np.exp(s))
+            c.set_hyperparameters(hh)
+            vals.append(c.log_marginal_likelihood())
+        # LML ~ 1e2; central differences good to ~1e-6 relative here.
+        assert g[k] == pytest.approx((vals[0] - vals[1]) / (2 * eps), rel=1e-5, abs=1e-4)
+
+
+def test_fit_hyperparameters_improves_likelihood_and_shape():
+    rng = np.random.default_rng(1058390)
+    # A 10 cm x 6 cm ellipse-like 2D object in metres, 60 noisy points with normals.
+    t = rng.uniform(0, 2 * np.pi, 60)
+    pts = np.c_[0.05 * np.cos(t), 0.03 * np.sin(t)]
+    nrm = np.c_[np.cos(t) / 0.05, np.sin(t) / 0.03]
+    pts += rng.normal(scale=5e-4, size=pts.shape)
+    gp = gg.GPIS(gg.SquaredExponential(1.0)).add(pts, normals=nrm, value_noise=1e-6)
+    before = gp.log_marginal_likelihood()
+    res = gp.fit_hyperparameters()
+    assert gp.log_marginal_likelihood() >= before
+    assert res.hyperparameters.length_scale == gp.hyperparameters.length_scale
+
+    def truth(x):
+        return np.sqrt((x[:, 0] / 0.05) ** 2 + (x[:, 1] / 0.03) ** 2) - 1.0
+
+    sim = gg.shape_similarity(truth, gp, [[-0.08, -0.06], [0.08, 0.06]], 120)
+    assert sim > 0.9
+
+
+def test_copy_is_independent():
+    gp = gg.GPIS(gg.SquaredExponential(0.3)).add([[0.0, 0.0]])
+    c = copy.deepcopy(gp)
+    c.add([[0.5, 0.5]])
+    assert gp.num_observations == 1 and c.num_observations == 2
+    assert isinstance(c, gg.GPIS)
+
+
+def test_kernels_pickle():
+    for k in KERNELS:
+        k2 = pickle.loads(pickle.dumps(k))
+        assert (k2.name, k2.length_scale, k2.variance) == (k.name, k.length_scale, k.variance)
+
+
+def test_sample_prior_shape_is_deterministic_for_a_seed():
+    a = gg.sample_prior_shape(gg.SquaredExponential(0.3), [[-1, -1], [1, 1]], 15, rng=7)
+    b = gg.sample_prior_shape(gg.SquaredExponential(0.3), [[-1, -1], [1, 1]], 15, rng=7)
+    q = np.random.default_rng(1).uniform(-1, 1, size=(20, 2))
+    np.testing.assert_array_equal(a.predict(q).mean, b.predict(q).mean)
+    assert a.num_observations == 15
+
+
+def test_sample_prior_shape_has_the_prior_spread():
+    # The sequentially drawn values are an exact prior sample: their spread matches the kernel.
+    vals = np.concatenate(
+        [
+            gg.sample_prior_shape(gg.SquaredExponential(0.2), [[0, 0], [1, 1]], 5, rng=s)
+            .observations["values"]
+            for s in range(200)
+        ]
+    )
+    assert np.mean(vals) == pytest.approx(1.0, abs=0.1)
+    assert np.std(vals) == pytest.approx(1.0, abs=0.1)
+
+
+coords = st.floats(-1.0, 1.0, allow_nan=False)
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    pts=st.lists(st.tuples(coords, coords, coords), min_size=1, max_size=6),
+    kind=st.sampled_from(range(3)),
+)
+def test_joint_covariance_is_symmetric_psd(pts, kind):
+    k = KERNELS[kind]
+    K = k.joint_covariance(np.array(pts), True)
+    np.testing.assert_allclose(K, K.T, atol=1e-12)
+    assert np.linalg.eigvalsh(K).min() >= -1e-8 * max(1.0, np.abs(K).max())
+
+
+@settings(max_examples=25, deadline=None)
+@given(shift=st.tuples(coords, coords, coords), seed=st.integers(0, 2**32 - 1))
+def test_predictions_are_translation_invariant(shift, seed):
+    rng = np.random.default_rng(seed)
+    pts, nrm = sphere(8, rng)
+    q = rng.uniform(-0.5, 0.5, size=(4, 3))
+    s = np.array(shift)
+    a = gg.GPIS(gg.SquaredExponential(0.3)).add(pts, normals=nrm).predict(q)
+    b = gg.GPIS(gg.SquaredExponential(0.3)).add(pts + s, normals=nrm).predict(q + s)
+    np.testing.assert_allclose(a.mean, b.mean, atol=1e-8)
+    np.testing.assert_allclose(a.gradient, b.gradient, atol=1e-7)
+    np.testing.assert_allclose(a.variance, b.variance, atol=1e-8)
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), kind=st.sampled_from(range(3)))
+def test_variance_lies_between_zero_and_prior(seed, kind):
+    rng = np.random.default_rng(seed)
+    k = KERNELS[kind]
+    pts, nrm = sphere(10, rng)
+    v = gg.GPIS(k).add(pts, normals=nrm).predict(rng.uniform(-1, 1, size=(30, 3))).variance
+    assert np.all(v >= 0) and np.all(v <= k.variance)
