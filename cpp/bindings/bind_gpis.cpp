@@ -103,9 +103,10 @@ void bind_gpis(py::module_& m) {
                     ", variance=" + std::to_string(k.variance()) + ")";
            })
       // Pickles as the concrete class and its two hyperparameters (for Dask workers, multiprocessing).
-      .def("__reduce__", [](py::object self) {
-        return py::make_tuple(self.attr("__class__"),
-                              py::make_tuple(self.attr("length_scale"), self.attr("variance")));
+      .def("__reduce__", [](const py::object& self) -> py::tuple {
+        const py::object cls = self.attr("__class__");
+        const Kernel& k = self.cast<const Kernel&>();
+        return py::make_tuple(cls, py::make_tuple(k.length_scale(), k.variance()));
       });
 
   py::class_<SquaredExponential, Kernel>(m, "SquaredExponential",
