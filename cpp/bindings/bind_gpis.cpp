@@ -151,17 +151,19 @@ void bind_gpis(py::module_& m) {
       .def_property_readonly("value", &ConstantPotential::constant);
 
   py::class_<Hyperparameters>(m, "Hyperparameters")
-      .def(py::init<double, double, double, double>(), "length_scale"_a, "variance"_a,
-           "value_noise_scale"_a = 1.0, "gradient_noise_scale"_a = 1.0)
+      .def(py::init<double, double, double, double, double>(), "length_scale"_a, "variance"_a,
+           "value_noise_scale"_a = 1.0, "gradient_noise_scale"_a = 1.0, "normal_scale"_a = 1.0)
       .def_readwrite("length_scale", &Hyperparameters::length_scale)
       .def_readwrite("variance", &Hyperparameters::variance)
       .def_readwrite("value_noise_scale", &Hyperparameters::value_noise_scale)
       .def_readwrite("gradient_noise_scale", &Hyperparameters::gradient_noise_scale)
+      .def_readwrite("normal_scale", &Hyperparameters::normal_scale)
       .def("__repr__", [](const Hyperparameters& h) {
         return "Hyperparameters(length_scale=" + std::to_string(h.length_scale) +
                ", variance=" + std::to_string(h.variance) +
                ", value_noise_scale=" + std::to_string(h.value_noise_scale) +
-               ", gradient_noise_scale=" + std::to_string(h.gradient_noise_scale) + ")";
+               ", gradient_noise_scale=" + std::to_string(h.gradient_noise_scale) +
+               ", normal_scale=" + std::to_string(h.normal_scale) + ")";
       });
 
   py::class_<Gpis, Potential, py::smart_holder>(
@@ -201,7 +203,7 @@ void bind_gpis(py::module_& m) {
       .def("log_marginal_likelihood_gradient", &Gpis::log_marginal_likelihood_gradient,
            py::call_guard<py::gil_scoped_release>(),
            "d log p / d(log length_scale, log variance, log value_noise_scale, "
-           "log gradient_noise_scale), R&W eq. 5.9.")
+           "log gradient_noise_scale, log normal_scale), R&W eq. 5.9.")
       .def("set_hyperparameters", &Gpis::set_hyperparameters, "hyperparameters"_a,
            py::call_guard<py::gil_scoped_release>(), "Refit with other hyperparameters.")
       .def_property_readonly("hyperparameters", &Gpis::hyperparameters)

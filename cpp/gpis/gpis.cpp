@@ -320,7 +320,9 @@ Eigen::VectorXd Gpis::residuals(const Observations& obs, const std::vector<Index
     const Index o = off[i] - off[obs_begin];
     r(o) = obs.values(i) - m_value(i - obs_begin);
     if (obs.has_normal(i)) {
-      for (int b = 0; b < d; ++b) r(o + 1 + b) = obs.normals(i, b) - m_grad(i - obs_begin, b);
+      for (int b = 0; b < d; ++b) {
+        r(o + 1 + b) = normal_scale_ * obs.normals(i, b) - m_grad(i - obs_begin, b);
+      }
     }
   }
   return r;
@@ -551,8 +553,8 @@ double Gpis::log_marginal_likelihood() const {
          0.5 * static_cast<double>(n_u_) * std::log(2.0 * M_PI);
 }
 
-Eigen::Vector4d Gpis::log_marginal_likelihood_gradient() const {
-  Eigen::Vector4d grad = Eigen::Vector4d::Zero();
+Eigen::Matrix<double, 5, 1> Gpis::log_marginal_likelihood_gradient() const {
+  Eigen::Matrix<double, 5, 1> grad = Eigen::Matrix<double, 5, 1>::Zero();
   if (n_u_ == 0) return grad;
   // R&W (2006) eq. 5.9: dL/dtheta = 1/2 tr((alpha alpha^T - K^-1) dK/dtheta).
   Eigen::MatrixXd W = chol_.topLeftCorner(n_u_, n_u_);
@@ -562,8 +564,8 @@ Eigen::Vector4d Gpis::log_marginal_likelihood_gradient() const {
   const Eigen::VectorXd a = alpha_.head(n_u_);
   const Index n = num_observations();
   const int d = dim_;
-  double g_len = 0.0, g_var = 0.0, g_vn = 0.0, g_gn = 0.0;
-#pragma omp parallel for schedule(dynamic, 8) reduction(+ : g_len, g_var, g_vn, g_gn)
+  double g_len = 0.0, g_var = 0.0, g_vn = 0.0, g_gn = 0.0, g_ns = 0.0;
+#pragma omp parallel for schedule(dynamic, 8) reduction(+ : g_len, g_var, g_vn, g_gn, g_ns)
   for (Index i = 0; i < n; ++i) {
     double dv[3];
     double Kb[16], Hb[16];  // (1+d) x (1+d) blocks, column-major with ld 4
@@ -592,9 +594,11 @@ Eigen::Vector4d Gpis::log_marginal_likelihood_gradient() const {
     for (Index r = 1; r < ni; ++r) {
       g_gn += (a(oi + r) * a(oi + r) - W(oi + r, oi + r)) * gradient_noise_scale_ *
               obs_.gradient_noise(i, r - 1);
+      // The targets depend on the normal scale: dL/dlog s = -alpha^T dy/dlog s, dy = s n.
+      g_ns -= a(oi + r) * normal_scale_ * obs_.normals(i, r - 1);
     }
   }
-  grad << 0.5 * g_len, 0.5 * g_var, 0.5 * g_vn, 0.5 * g_gn;
+  grad << 0.5 * g_len, 0.5 * g_var, 0.5 * g_vn, 0.5 * g_gn, g_ns;
   return grad;
 }
 
@@ -605,25 +609,30 @@ void Gpis::set_hyperparameters(const Hyperparameters& h) {
   if (!(h.gradient_noise_scale > 0.0) || !std::isfinite(h.gradient_noise_scale)) {
     throw std::invalid_argument("gradient_noise_scale must be positive and finite");
   }
+  if (!(h.normal_scale > 0.0) || !std::isfinite(h.normal_scale)) {
+    throw std::invalid_argument("normal_scale must be positive and finite");
+  }
   const Kernel new_kernel = kernel_.with_parameters(h.length_scale, h.variance);
-  const Kernel old_kernel = kernel_;
-  const double old_vs = value_noise_scale_, old_gs = gradient_noise_scale_;
+  const Hyperparameters old = hyperparameters();
   kernel_ = new_kernel;
   value_noise_scale_ = h.value_noise_scale;
   gradient_noise_scale_ = h.gradient_noise_scale;
+  normal_scale_ = h.normal_scale;
   if (num_observations() == 0) return;
   try {
     refit(obs_, 0.0);
   } catch (...) {
-    kernel_ = old_kernel;
-    value_noise_scale_ = old_vs;
-    gradient_noise_scale_ = old_gs;
+    kernel_ = kernel_.with_parameters(old.length_scale, old.variance);
+    value_noise_scale_ = old.value_noise_scale;
+    gradient_noise_scale_ = old.gradient_noise_scale;
+    normal_scale_ = old.normal_scale;
     throw;
   }
 }
 
 Hyperparameters Gpis::hyperparameters() const {
-  return {kernel_.length_scale(), kernel_.variance(), value_noise_scale_, gradient_noise_scale_};
+  return {kernel_.length_scale(), kernel_.variance(), value_noise_scale_, gradient_noise_scale_,
+          normal_scale_};
 }
 
 Eigen::MatrixXd Gpis::cholesky_factor() const {

@@ -34,13 +34,17 @@ struct Observations {
   Eigen::VectorXd input_noise;     ///< (n,) first-order input-noise variance g^T Sigma_x g
 };
 
-/// Hyperparameters that fit_hyperparameters() tunes: the kernel's two, and multipliers on the
-/// per-observation value and gradient noise.
+/// Hyperparameters that fit_hyperparameters() tunes: the kernel's two, multipliers on the
+/// per-observation value and gradient noise, and the normal scale: observed normals are unit
+/// vectors, and a gradient observation asserts grad f = normal_scale * n. With 1 (the paper's
+/// choice) f reads as a signed distance near the surface; a kernel whose length scale is much
+/// shorter than the distance over which f returns to its bias wants about bias / length_scale.
 struct Hyperparameters {
   double length_scale;
   double variance;
   double value_noise_scale = 1.0;
   double gradient_noise_scale = 1.0;
+  double normal_scale = 1.0;
 };
 
 /// A GP implicit surface. Mutable only through add() and set_hyperparameters(); both are atomic:
@@ -74,8 +78,9 @@ class Gpis : public Potential {
   /// log p(y | X, theta), R&W (2006) eq. 2.30, for the current hyperparameters.
   double log_marginal_likelihood() const;
   /// Its gradient with respect to (log length_scale, log variance, log value_noise_scale,
-  /// log gradient_noise_scale), R&W (2006) eq. 5.9. O(n^3).
-  Eigen::Vector4d log_marginal_likelihood_gradient() const;
+  /// log gradient_noise_scale, log normal_scale), R&W (2006) eq. 5.9 (the last through the
+  /// targets: -alpha^T dy/dlog s). O(n^3).
+  Eigen::Matrix<double, 5, 1> log_marginal_likelihood_gradient() const;
 
   /// Refits with other hyperparameters (the jitter is re-chosen).
   void set_hyperparameters(const Hyperparameters& h);
@@ -117,6 +122,7 @@ class Gpis : public Potential {
   int dim_ = 0;
   double value_noise_scale_ = 1.0;
   double gradient_noise_scale_ = 1.0;
+  double normal_scale_ = 1.0;
   double jitter_ = 0.0;
 
   Observations obs_;

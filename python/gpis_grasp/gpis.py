@@ -12,6 +12,15 @@ from gpis_grasp import _core
 
 __all__ = ["GPIS", "GPISWarning", "sample_prior_shape"]
 
+#: The order of log_marginal_likelihood_gradient()'s entries (derivatives in the logs of these).
+ALL_HYPERPARAMETERS = (
+    "length_scale",
+    "variance",
+    "value_noise_scale",
+    "gradient_noise_scale",
+    "normal_scale",
+)
+
 
 class GPISWarning(UserWarning):
     """Numerical trouble the GP handled itself, e.g. jitter added to a near-singular Gram matrix."""
@@ -49,16 +58,29 @@ def _per_axis(name: str, x: ArrayLike, n: int, d: int) -> np.ndarray:
 class GPIS(_core.GPIS):
     """A Gaussian-process implicit surface (paper section II).
 
-    ``GPIS(kernel, prior_mean=1.0)``: the prior mean is the paper's constant bias (1 by default, so
-    that empty space is the prior belief) or any :class:`Potential`, e.g. a fitted primitive that the
-    GP then refines. Observations come in with :meth:`add`; each call conditions incrementally.
+    ``GPIS(kernel, prior_mean=1.0, normal_scale=1.0)``: the prior mean is the paper's constant bias
+    (1 by default, so that empty space is the prior belief) or any :class:`Potential`, e.g. a fitted
+    primitive that the GP then refines. A normal observation asserts grad f = normal_scale * n
+    (n normalised): 1 reads f as a signed distance near the surface, as the paper does; for a
+    length scale much shorter than the distance over which f should return to its bias, about
+    bias / length_scale is consistent with the prior, and fit_hyperparameters() fits it.
+    Observations come in with :meth:`add`; each call conditions incrementally.
     """
 
-    def __init__(self, kernel: _core.Kernel, prior_mean: float | _core.Potential = 1.0) -> None:
+    def __init__(
+        self,
+        kernel: _core.Kernel,
+        prior_mean: float | _core.Potential = 1.0,
+        normal_scale: float = 1.0,
+    ) -> None:
         if isinstance(prior_mean, _core.Potential):
             super().__init__(kernel, prior_mean)
         else:
             super().__init__(kernel, float(prior_mean))
+        if normal_scale != 1.0:
+            self.set_hyperparameters(
+                _core.Hyperparameters(kernel.length_scale, kernel.variance, 1.0, 1.0, normal_scale)
+            )
 
     def add(
         self,
@@ -136,17 +158,29 @@ class GPIS(_core.GPIS):
 
     def fit_hyperparameters(
         self,
-        fit_noise: bool = True,
+        fit_noise: bool = False,
+        fit_variance: bool = False,
+        fit_normal_scale: bool = False,
         length_scale_bounds: tuple[float, float] | None = None,
         variance_bounds: tuple[float, float] = (1e-3, 1e3),
         noise_scale_bounds: tuple[float, float] = (1e-3, 1e3),
+        normal_scale_bounds: tuple[float, float] = (1e-2, 1e3),
         maxiter: int = 100,
     ) -> Any:
-        """Maximise the log marginal likelihood over the kernel's length scale and variance (and,
-        with fit_noise, multipliers on the value and gradient noise), by L-BFGS-B in log space with
-        the analytic gradient. Starts from the current hyperparameters, keeps the best point found
-        and returns scipy's OptimizeResult. length_scale_bounds default to [extent / 100,
-        10 extent] of the observed points' bounding box."""
+        """Maximise the log marginal likelihood over the kernel's length scale and, when asked,
+        its variance, multipliers on the value and gradient noise, and the normal scale, by
+        L-BFGS-B in log space with the analytic gradient. Starts from the current
+        hyperparameters, keeps the best point found and returns scipy's OptimizeResult
+        (``.hyperparameters`` holds the result). length_scale_bounds default to
+        [extent / 100, 10 extent] of the observed points' bounding box.
+
+        By default only the length scale is fitted. Surface data say nothing about f far from the
+        object, and the likelihood, free to trade the variance, the noise and the normal scale
+        against the length scale, tends to settle where the mean dips below zero a few length
+        scales away from the data (phantom volume) or flattens out (a tiny normal scale). With the
+        others fixed at the sensor's noise and the paper's scale (bias 1, unit normals), the
+        fitted length scale gives good shapes on objects of 5-25 cm in metres from any start
+        (tests/python/test_gpis.py checks it)."""
         from scipy.optimize import minimize
 
         if self.num_observations == 0:
@@ -157,10 +191,14 @@ class GPIS(_core.GPIS):
             extent = float(np.max(np.ptp(pts, axis=0))) if len(pts) > 1 else h0.length_scale
             extent = max(extent, 1e-6)
             length_scale_bounds = (extent / 100.0, extent * 10.0)
-        names = ["length_scale", "variance"] + (
-            ["value_noise_scale", "gradient_noise_scale"] if fit_noise else []
-        )
-        bounds = [length_scale_bounds, variance_bounds] + [noise_scale_bounds] * (len(names) - 2)
+        names = ["length_scale"] + (["variance"] if fit_variance else [])
+        bounds = [length_scale_bounds] + ([variance_bounds] if fit_variance else [])
+        if fit_noise:
+            names += ["value_noise_scale", "gradient_noise_scale"]
+            bounds += [noise_scale_bounds] * 2
+        if fit_normal_scale and np.any(self.observations["has_normal"]):
+            names.append("normal_scale")
+            bounds.append(normal_scale_bounds)
         x0 = np.log([np.clip(getattr(h0, k), *b) for k, b in zip(names, bounds)])
         log_bounds = [(np.log(lo), np.log(hi)) for lo, hi in bounds]
         best = {"f": np.inf, "x": x0}
@@ -169,9 +207,10 @@ class GPIS(_core.GPIS):
             v = dict(zip(names, np.exp(x)))
             return _core.Hyperparameters(
                 v["length_scale"],
-                v["variance"],
+                v.get("variance", h0.variance),
                 v.get("value_noise_scale", h0.value_noise_scale),
                 v.get("gradient_noise_scale", h0.gradient_noise_scale),
+                v.get("normal_scale", h0.normal_scale),
             )
 
         def objective(x: np.ndarray) -> tuple[float, np.ndarray]:
@@ -182,7 +221,8 @@ class GPIS(_core.GPIS):
             finally:
                 self._take_warnings()  # trial points may need jitter; only the result matters
             f = -self.log_marginal_likelihood()
-            g = -np.asarray(self.log_marginal_likelihood_gradient())[: len(x)]
+            full = np.asarray(self.log_marginal_likelihood_gradient())
+            g = -full[[ALL_HYPERPARAMETERS.index(k) for k in names]]
             if f < best["f"]:
                 best.update(f=f, x=x.copy())
             return f, g

@@ -226,15 +226,17 @@ def test_log_marginal_likelihood_gradient_matches_finite_differences():
     rng = np.random.default_rng(1058390)
     pts, nrm = sphere(15, rng)
     gp = gg.GPIS(gg.Matern52(0.3)).add(pts, normals=nrm, value_noise=1e-3, gradient_noise=1e-2)
+    # normal_scale away from 1, so that a missing factor in its derivative would show
+    gp.set_hyperparameters(gg.Hyperparameters(0.3, 1.0, 1.0, 1.0, 2.5))
     g = np.asarray(gp.log_marginal_likelihood_gradient())
     h0 = gp.hyperparameters
-    fields = ["length_scale", "variance", "value_noise_scale", "gradient_noise_scale"]
+    fields = ["length_scale", "variance", "value_noise_scale", "gradient_noise_scale", "normal_scale"]
     eps = 1e-5
     for k, name in enumerate(fields):
         vals = []
         for s in (eps, -eps):
             c = gp.copy()
-            hh = gg.Hyperparameters(h0.length_scale, h0.variance, 1.0, 1.0)
+            hh = gg.Hyperparameters(h0.length_scale, h0.variance, 1.0, 1.0, 2.5)
             setattr(hh, name, getattr(hh, name) * np.exp(s))
             c.set_hyperparameters(hh)
             vals.append(c.log_marginal_likelihood())
@@ -242,24 +244,39 @@ def test_log_marginal_likelihood_gradient_matches_finite_differences():
         assert g[k] == pytest.approx((vals[0] - vals[1]) / (2 * eps), rel=1e-5, abs=1e-4)
 
 
-def test_fit_hyperparameters_improves_likelihood_and_shape():
+def rounded_box(n, rng, half):
+    """n points with normals on the superellipsoid |x/a|^4 + |y/b|^4 + |z/c|^4 = 1, and its
+    potential (a scaled distance, negative inside)."""
+    half = np.asarray(half)
+    p = rng.normal(size=(n, 3))
+    p /= np.linalg.norm(p, axis=1, keepdims=True)
+    x = p * (np.sum(np.abs(p / half) ** 4, axis=1) ** -0.25)[:, None]
+    nrm = np.sign(x) * np.abs(x / half) ** 3 / half
+    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+
+    def truth(q):
+        return np.sum(np.abs(q / half) ** 4, axis=1) ** 0.25 - 1.0
+
+    return x, nrm, truth
+
+
+@pytest.mark.parametrize("size", [0.05, 0.12, 0.25])
+@pytest.mark.parametrize("start", [0.01, 1.0])
+def test_fit_hyperparameters_gives_good_shapes_in_metres(size, start):
+    # A rounded box of size x 0.7 size x 0.5 size metres, 200 points with normals, 1 mm noise.
     rng = np.random.default_rng(1058390)
-    # A 10 cm x 6 cm ellipse-like 2D object in metres, 60 noisy points with normals.
-    t = rng.uniform(0, 2 * np.pi, 60)
-    pts = np.c_[0.05 * np.cos(t), 0.03 * np.sin(t)]
-    nrm = np.c_[np.cos(t) / 0.05, np.sin(t) / 0.03]
-    pts += rng.normal(scale=5e-4, size=pts.shape)
-    gp = gg.GPIS(gg.SquaredExponential(1.0)).add(pts, normals=nrm, value_noise=1e-6)
+    half = 0.5 * size * np.array([1.0, 0.7, 0.5])
+    x, nrm, truth = rounded_box(200, rng, half)
+    x += rng.normal(scale=1e-3, size=x.shape)
+    gp = gg.GPIS(gg.SquaredExponential(start)).add(
+        x, normals=nrm, value_noise=1e-6, gradient_noise=1e-2
+    )
     before = gp.log_marginal_likelihood()
     res = gp.fit_hyperparameters()
     assert gp.log_marginal_likelihood() >= before
     assert res.hyperparameters.length_scale == gp.hyperparameters.length_scale
-
-    def truth(x):
-        return np.sqrt((x[:, 0] / 0.05) ** 2 + (x[:, 1] / 0.03) ** 2) - 1.0
-
-    sim = gg.shape_similarity(truth, gp, [[-0.08, -0.06], [0.08, 0.06]], 120)
-    assert sim > 0.9
+    box = [-1.5 * half, 1.5 * half]
+    assert gg.shape_similarity(truth, gp, box, 40) > 0.9
 
 
 def test_copy_is_independent():

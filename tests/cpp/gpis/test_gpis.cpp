@@ -282,15 +282,19 @@ TEST(Gpis, LogMarginalLikelihoodGradientMatchesCentralDifferences) {
   for (const Kernel& k : kernels()) {
     Data d = sphere_data(12);
     Gpis gp = fitted(d, k);
-    const Eigen::Vector4d g = gp.log_marginal_likelihood_gradient();
-    const Hyperparameters h0 = gp.hyperparameters();
+    const Eigen::Matrix<double, 5, 1> g = gp.log_marginal_likelihood_gradient();
+    Hyperparameters h0 = gp.hyperparameters();
+    h0.normal_scale = 1.7;  // away from 1, so a missing factor s would show
+    gp.set_hyperparameters(h0);
+    const Eigen::Matrix<double, 5, 1> g1 = gp.log_marginal_likelihood_gradient();
+    EXPECT_NE(g(4), g1(4));
     const double h = 1e-5;
-    Eigen::Vector4d fd;
-    for (int p = 0; p < 4; ++p) {
+    Eigen::Matrix<double, 5, 1> fd;
+    for (int p = 0; p < 5; ++p) {
       auto at = [&](double s) {
         Hyperparameters hh = h0;
-        double* field[4] = {&hh.length_scale, &hh.variance, &hh.value_noise_scale,
-                            &hh.gradient_noise_scale};
+        double* field[5] = {&hh.length_scale, &hh.variance, &hh.value_noise_scale,
+                            &hh.gradient_noise_scale, &hh.normal_scale};
         *field[p] *= std::exp(s);
         Gpis copy = gp;
         copy.set_hyperparameters(hh);
@@ -299,7 +303,7 @@ TEST(Gpis, LogMarginalLikelihoodGradientMatchesCentralDifferences) {
       fd(p) = (at(h) - at(-h)) / (2 * h);
     }
     // LML is O(100) here; central differences with h = 1e-5 are good to ~1e-5 relative.
-    EXPECT_TRUE(matrices_near(g, fd, 1e-4, 1e-5)) << k.name();
+    EXPECT_TRUE(matrices_near(g1, fd, 1e-4, 1e-5)) << k.name();
   }
 }
 
