@@ -50,7 +50,14 @@ target_link_libraries(controller PUBLIC Eigen3::Eigen ${orocos_kdl_LIBRARIES} ur
 target_compile_options(controller PRIVATE ${GPIS_GRASP_WARNINGS})
 
 # ---- sim: Bullet world (double precision) ----
-# (added by the simulation work)
+# bullet-float64 carries -DBT_USE_DOUBLE_PRECISION to everything that links it (ABI must match).
+pkg_check_modules(BULLET REQUIRED IMPORTED_TARGET bullet-float64)
+add_library(sim STATIC
+  cpp/sim/world.cpp
+)
+target_include_directories(sim PUBLIC cpp)
+target_link_libraries(sim PUBLIC Eigen3::Eigen PkgConfig::BULLET PRIVATE urdfdom::urdfdom_model)
+target_compile_options(sim PRIVATE ${GPIS_GRASP_WARNINGS})
 
 # ---- Python extension ----
 if(GPIS_GRASP_BUILD_PYTHON)
@@ -60,8 +67,9 @@ if(GPIS_GRASP_BUILD_PYTHON)
     cpp/bindings/module.cpp
     cpp/bindings/bind_gpis.cpp
     cpp/bindings/bind_controller.cpp
+    cpp/bindings/bind_sim.cpp
   )
-  target_link_libraries(_core PRIVATE gpis controller)
+  target_link_libraries(_core PRIVATE gpis controller sim)
   target_compile_options(_core PRIVATE ${GPIS_GRASP_WARNINGS})
   if(SKBUILD)
     install(TARGETS _core LIBRARY DESTINATION gpis_grasp)
@@ -96,6 +104,13 @@ if(GPIS_GRASP_BUILD_TESTS)
   )
   target_link_libraries(test_controller PRIVATE controller GTest::gtest_main)
   target_compile_definitions(test_controller PRIVATE GPIS_GRASP_URDF_DIR="${PROJECT_SOURCE_DIR}/urdf")
+
+  # Simulation sanity checks; the controller's RobotModel is only the FK reference here.
+  gpis_grasp_test(test_sim
+    tests/cpp/sim/test_world.cpp
+  )
+  target_link_libraries(test_sim PRIVATE sim controller GTest::gtest_main)
+  target_compile_definitions(test_sim PRIVATE GPIS_GRASP_URDF_DIR="${PROJECT_SOURCE_DIR}/urdf")
 
   # Benchmarks print microseconds per call beside a baseline measured in the same run.
   add_executable(bench_kinematics bench/bench_kinematics.cpp)
