@@ -14,6 +14,14 @@ from collections.abc import Sequence
 COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("gpis_grasp.shape_demo", "the main job: run the default scene and write its figures"),
     "shape-demo": ("gpis_grasp.shape_demo", "estimate a random 2D shape from touches; write a figure"),
+    "shape-experiment": (
+        "gpis_grasp.experiments.shape",
+        "accuracy vs number of observations on random objects (paper Fig. 6), on Dask",
+    ),
+    "figures": (
+        "gpis_grasp.experiments.figures",
+        "belief figures (paper Fig. 2, 4, 5), sensor fusion and real-mesh studies",
+    ),
 }
 
 

@@ -1,0 +1,262 @@
+"""Shape estimation of real object meshes from sampled surface points with normals (3D).
+
+Meshes: the Stanford bunny, the duck and the torus that ship as data in the ``pybullet`` wheel
+(``pybullet_data``; used when pybullet is installed), and the paper's three objects (box, can,
+ball) that the project builds with trimesh and writes as STL, PLY and OBJ, so that every format
+goes through the loader. Each mesh is centred and scaled to a largest extent of 1; for growing
+numbers of points (area-uniform, with the interpolated vertex normals) a 3D GPIS is fitted and
+compared with the mesh on a grid: volume IoU, the paper's similarity (inside of the mesh by the
+generalised winding number, so no ray library is needed) and the symmetric Chamfer distance
+(mean of both directions' nearest-neighbour distances between surface samples, in the unit of
+the largest extent). The estimated surfaces are exported as PLY and OBJ.
+
+Each mesh is one runner task (seeded, resumable, on Dask like the other experiments).
+"""
+
+from __future__ import annotations
+
+import csv
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import gpis_grasp as gg
+from gpis_grasp.experiments.runner import Task, rng_for, run_tasks
+
+__all__ = [
+    "builtin_meshes",
+    "chamfer_distance",
+    "load_mesh",
+    "mesh_sources",
+    "mesh_task",
+    "run_mesh_study",
+    "sample_surface",
+    "winding_number",
+]
+
+PACKAGE_MESHES = {"bunny": "bunny.obj", "duck": "duck.obj", "torus": "torus/torus_textured.obj"}
+HALF_BOX = 0.7  #: the grid box is [-0.7, 0.7]^3 around the unit-extent mesh
+LENGTH_SCALE = 0.3
+COUNTS = (10, 25, 50, 100, 200)
+
+
+def builtin_meshes(directory: Path) -> dict[str, Path]:
+    """The paper's objects as mesh files written by the project: box.stl, can.ply, ball.obj."""
+    import trimesh
+
+    directory.mkdir(parents=True, exist_ok=True)
+    meshes = {
+        "box": (trimesh.creation.box(extents=(0.16, 0.10, 0.07)), "stl"),
+        "can": (trimesh.creation.cylinder(radius=0.035, height=0.12, sections=48), "ply"),
+        "ball": (trimesh.creation.icosphere(subdivisions=3, radius=0.045), "obj"),
+    }
+    out = {}
+    for name, (mesh, ext) in meshes.items():
+        path = directory / f"{name}.{ext}"
+        mesh.export(path)
+        out[name] = path
+    return out
+
+
+def mesh_sources(directory: Path) -> dict[str, Path]:
+    """name -> mesh file: the project's own meshes, and pybullet_data's if pybullet is there."""
+    sources = builtin_meshes(directory)
+    try:
+        import pybullet_data
+    except ImportError:
+        return sources
+    root = Path(pybullet_data.getDataPath())
+    for name, rel in PACKAGE_MESHES.items():
+        if (root / rel).exists():
+            sources[name] = root / rel
+    return sources
+
+
+def load_mesh(path: str | Path) -> Any:
+    """A trimesh.Trimesh from OBJ/STL/PLY, vertices merged across texture seams, centred on its
+    bounding box and scaled to a largest extent of 1."""
+    import trimesh
+
+    mesh = trimesh.load(str(path), force="mesh", process=True)
+    mesh.merge_vertices(merge_tex=True, merge_norm=True)
+    trimesh.repair.fix_normals(mesh)
+    mesh.apply_translation(-mesh.bounds.mean(axis=0))
+    mesh.apply_scale(1.0 / float(np.max(mesh.extents)))
+    return mesh
+
+
+def sample_surface(
+    mesh: Any, n: int, rng: np.random.Generator, smooth_normals: bool = True
+) -> tuple[np.ndarray, np.ndarray]:
+    """n area-uniform points on the mesh with unit outward normals (barycentric interpolation of
+    the vertex normals, or the face normals)."""
+    tri = mesh.triangles
+    area = mesh.area_faces
+    face = rng.choice(len(tri), size=n, p=area / area.sum())
+    u, v = rng.uniform(size=(2, n))
+    flip = u + v > 1.0
+    u[flip], v[flip] = 1.0 - u[flip], 1.0 - v[flip]
+    w = np.stack([1.0 - u - v, u, v], axis=1)
+    pts = np.einsum("nk,nkd->nd", w, tri[face])
+    if smooth_normals:
+        vn = mesh.vertex_normals[mesh.faces[face]]
+        nrm = np.einsum("nk,nkd->nd", w, vn)
+    else:
+        nrm = mesh.face_normals[face]
+    return pts, nrm / np.linalg.norm(nrm, axis=1, keepdims=True)
+
+
+def winding_number(mesh: Any, points: np.ndarray, chunk: int = 4096) -> np.ndarray:
+    """Generalised winding number of a triangle mesh at points (N, 3) (van Oosterom-Strackee
+    solid angles, batched in chunks): about 1 inside a closed outward-oriented mesh, 0 outside."""
+    tri = np.asarray(mesh.triangles)
+    out = np.empty(len(points))
+    for s in range(0, len(points), chunk):
+        p = points[s : s + chunk]
+        a, b, c = (tri[None, :, k, :] - p[:, None, :] for k in range(3))
+        la, lb, lc = (np.linalg.norm(x, axis=2) for x in (a, b, c))
+        det = np.einsum("nfd,nfd->nf", a, np.cross(b, c))
+        den = (la * lb * lc + np.einsum("nfd,nfd->nf", a, b) * lc
+               + np.einsum("nfd,nfd->nf", b, c) * la + np.einsum("nfd,nfd->nf", c, a) * lb)
+        out[s : s + chunk] = np.sum(np.arctan2(det, den), axis=1) / (2.0 * np.pi)
+    return out
+
+
+def chamfer_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """Symmetric Chamfer distance: mean nearest distance a -> b plus b -> a, halved."""
+    from scipy.spatial import cKDTree
+
+    if len(a) == 0 or len(b) == 0:
+        return float("inf")
+    da, _ = cKDTree(b).query(a)
+    db, _ = cKDTree(a).query(b)
+    return 0.5 * (float(np.mean(da)) + float(np.mean(db)))
+
+
+def _marching_cubes(f: np.ndarray, bounds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The zero level set of grid values f (r, r, r) over bounds: (vertices, faces)."""
+    from skimage import measure
+
+    if f.min() > 0.0 or f.max() < 0.0:
+        return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64)
+    step = (bounds[1] - bounds[0]) / (np.array(f.shape) - 1)
+    verts, faces, _, _ = measure.marching_cubes(f, 0.0, spacing=tuple(step))
+    return verts + bounds[0], faces.astype(np.int64)
+
+
+def _surface_samples(verts: np.ndarray, faces: np.ndarray, n: int,
+                     rng: np.random.Generator) -> np.ndarray:
+    import trimesh
+
+    if len(faces) == 0:
+        return np.zeros((0, 3))
+    m = trimesh.Trimesh(verts, faces, process=False)
+    return sample_surface(m, n, rng, smooth_normals=False)[0]
+
+
+def mesh_task(key: str, params: dict, base_seed: int) -> list[dict]:
+    """One mesh: metrics for each count of observed points; exports the estimated surfaces."""
+    import trimesh
+
+    name = key.removeprefix("mesh-")
+    mesh = load_mesh(params["path"])
+    res = int(params["resolution"])
+    bounds = np.array([[-HALF_BOX] * 3, [HALF_BOX] * 3])
+    _, grid = gg.grid_points(bounds, res)
+    true_inside = winding_number(mesh, grid) > 0.5
+    ref = sample_surface(mesh, 4000, rng_for(base_seed, "mesh-reference", name))[0]
+    counts = sorted(int(c) for c in params["counts"])
+    pts, nrm = sample_surface(mesh, counts[-1], rng_for(base_seed, "mesh-points", name))
+    export = Path(params["export_dir"]) if params.get("export_dir") else None
+    gp = gg.GPIS(gg.SquaredExponential(float(params["length_scale"])))
+    rows, have = [], 0
+    for c in counts:
+        gp.add(pts[have:c], normals=nrm[have:c], value_noise=1e-4, gradient_noise=1e-2)
+        have = c
+        f = gp.predict(grid, gradient=False, variance=False).mean.reshape((res,) * 3)
+        est_inside = f.ravel() < 0.0
+        t, e = true_inside, est_inside
+        vt = np.count_nonzero(t)
+        sim = (np.count_nonzero(t & e) - np.count_nonzero(e & ~t)) / vt
+        iou = np.count_nonzero(t & e) / max(np.count_nonzero(t | e), 1)
+        verts, faces = _marching_cubes(f, bounds)
+        est = _surface_samples(verts, faces, 4000, rng_for(base_seed, "mesh-est", name, c))
+        row = dict(mesh=name, source=Path(params["path"]).name, faces=len(mesh.faces),
+                   watertight=int(mesh.is_watertight), count=c, similarity=float(sim),
+                   iou=float(iou), chamfer=chamfer_distance(est, ref))
+        if export is not None and len(faces):
+            export.mkdir(parents=True, exist_ok=True)
+            surf = trimesh.Trimesh(verts, faces, process=False)
+            for ext in ("ply", "obj"):
+                surf.export(export / f"{name}_{c:03d}.{ext}")
+            row["exported"] = f"{name}_{c:03d}.ply"
+        rows.append(row)
+    return rows
+
+
+def run_mesh_study(
+    out: Path,
+    seed: int = 5,
+    resolution: int = 32,
+    counts: Sequence[int] = COUNTS,
+    names: Sequence[str] | None = None,
+    workers: int = 2,
+    scheduler: str | None = None,
+    resume: bool = False,
+    progress: bool = True,
+    processes: bool = True,
+    export: bool = True,
+) -> dict[str, Any]:
+    """Every mesh as one task; writes out/meshes.csv and the exported surfaces in out/estimates."""
+    out.mkdir(parents=True, exist_ok=True)
+    sources = mesh_sources(out / "source")
+    if names is not None:
+        sources = {k: v for k, v in sources.items() if k in names}
+    params = {"resolution": resolution, "counts": list(counts), "length_scale": LENGTH_SCALE,
+              "export_dir": str(out / "estimates") if export else ""}
+    tasks = [Task(f"mesh-{n}", {**params, "path": str(p)}) for n, p in sources.items()]
+    records = run_tasks(mesh_task, tasks, out / "results.jsonl", seed,
+                        meta={"experiment": "meshes", **params, "meshes": sorted(sources)},
+                        workers=workers, scheduler=scheduler, resume=resume, progress=progress,
+                        processes=processes, desc="meshes")
+    rows = [r for rec in records for r in rec["rows"]]
+    fields = ["mesh", "source", "faces", "watertight", "count", "similarity", "iou", "chamfer",
+              "exported"]
+    with open(out / "meshes.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=fields)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{r[k]:.6g}" if isinstance(r.get(k), float) else r.get(k, ""))
+                        for k in fields})
+    paths = [str(out / "meshes.csv")] + _plot(rows, out / "meshes")
+    return {"paths": paths, "rows": rows, "package_meshes": "pybullet_data" if any(
+        n in sources for n in PACKAGE_MESHES) else "none (pybullet not installed)"}
+
+
+def _plot(rows: Sequence[dict], stem: Path) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
+    for name in dict.fromkeys(r["mesh"] for r in rows):
+        sel = [r for r in rows if r["mesh"] == name]
+        c = [r["count"] for r in sel]
+        for ax, k in zip(axes, ("iou", "similarity", "chamfer")):
+            ax.plot(c, [r[k] for r in sel], "o-", ms=3, label=name)
+    for ax, k in zip(axes, ("volume IoU", "paper similarity", "Chamfer distance (extent = 1)")):
+        ax.set_xscale("log")
+        ax.set_xlabel("observed points (with normals)")
+        ax.set_title(k, fontsize=10)
+        ax.grid(alpha=0.3)
+    axes[2].set_yscale("log")
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    paths = [stem.with_suffix(".png"), stem.with_suffix(".svg")]
+    fig.savefig(paths[0], dpi=120)
+    fig.savefig(paths[1])
+    plt.close(fig)
+    return [str(p) for p in paths]

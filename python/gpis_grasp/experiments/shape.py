@@ -1,0 +1,447 @@
+"""Accuracy of the shape estimate against the number of observations (paper section IV-A, Fig. 6).
+
+Each task is one random object from the GP shape prior (2D by default, 3D as an option) with
+random surface points and their true normals, the synthetic tactile data of the paper. For each
+variant (kernel, with or without normals) a GPIS is conditioned incrementally on the first
+1, 2, ..., K points and compared with the true object on a grid: the paper's similarity
+(V(E and T) - V(E and not T)) / V(T) and the volume IoU. All variants of an object see the same
+object and the same points, so the curves compare like with like.
+
+Object sizes vary as in the paper: each object has its own length scale, drawn log-uniformly from
+``length_scale_range``; the estimating GP uses the object's length scale (the thin plate uses the
+domain's diameter as its radius, its only scale).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import time
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import gpis_grasp as gg
+from gpis_grasp.experiments.runner import Task, rng_for, run_tasks
+
+__all__ = [
+    "ShapeConfig",
+    "VARIANTS",
+    "accuracy_curve",
+    "make_kernel",
+    "metrics_from_masks",
+    "plot_accuracy",
+    "random_object",
+    "run_shape_experiment",
+    "shape_task",
+    "summary_table",
+    "surface_points",
+]
+
+#: variant -> (kernel name, observe normals)
+VARIANTS: dict[str, tuple[str, bool]] = {
+    "se-normals": ("se", True),
+    "se-values": ("se", False),
+    "thinplate-normals": ("thinplate", True),
+    "matern52-normals": ("matern52", True),
+}
+LABELS = {
+    "se-normals": "squared exp., points + normals",
+    "se-values": "squared exp., points only",
+    "thinplate-normals": "thin plate, points + normals",
+    "matern52-normals": "Matern 5/2, points + normals",
+}
+VALUE_NOISE = 1e-5  #: variance of f at an observed surface point (noise-free synthetic data)
+GRADIENT_NOISE = 1e-3  #: per-axis variance of the observed unit normal
+CSV_FIELDS = [
+    "object",
+    "variant",
+    "kernel",
+    "normals",
+    "dim",
+    "length_scale",
+    "volume_fraction",
+    "count",
+    "similarity",
+    "iou",
+]
+
+
+@dataclass(frozen=True)
+class ShapeConfig:
+    """One run of the experiment; its fields (JSON) are the stored run's identity."""
+
+    n_objects: int = 60
+    max_obs: int = 20
+    dim: int = 2
+    resolution: int = 80
+    variants: tuple[str, ...] = tuple(VARIANTS)
+    length_scale_range: tuple[float, float] = (0.2, 0.5)
+    seed: int = 20110509
+
+    def bounds(self) -> np.ndarray:
+        return np.array([[-1.0] * self.dim, [1.0] * self.dim])
+
+    def meta(self) -> dict:
+        d = asdict(self)
+        d["variants"] = list(self.variants)
+        d["length_scale_range"] = list(self.length_scale_range)
+        d["experiment"] = "shape-accuracy"
+        return d
+
+
+def make_kernel(name: str, length_scale: float, bounds: np.ndarray) -> gg.Kernel:
+    """The estimating kernel: SE or Matern 5/2 with the object's scale, or a thin plate whose
+    radius is the domain's diameter (so that it is a valid covariance on the whole box)."""
+    if name == "se":
+        return gg.SquaredExponential(length_scale)
+    if name == "matern52":
+        return gg.Matern52(length_scale)
+    if name == "thinplate":
+        return gg.ThinPlate(float(np.linalg.norm(bounds[1] - bounds[0])) * 1.01)
+    raise ValueError(f"unknown kernel {name!r}: expected se, matern52 or thinplate")
+
+
+def random_object(
+    rng: np.random.Generator,
+    length_scale: float,
+    bounds: np.ndarray,
+    resolution: int,
+    volume_range: tuple[float, float] = (0.03, 0.45),
+    max_tries: int = 200,
+) -> tuple[gg.GPIS, np.ndarray]:
+    """A random object from the GP prior (SE, prior mean 1) that lies inside the box and fills a
+    fraction within volume_range of it; returns (true potential, inside mask on the grid).
+
+    The prior is sampled at points in the inner 60% of the box, enough of them to cover it at
+    this length scale, so the potential returns to its positive bias towards the box's border
+    and the object is closed inside the box.
+    """
+    d = bounds.shape[1]
+    centre, half = bounds.mean(axis=0), 0.5 * (bounds[1] - bounds[0])
+    inner = np.stack([centre - 0.6 * half, centre + 0.6 * half])
+    cover = float(np.prod(inner[1] - inner[0])) / length_scale**d
+    n_points = int(np.clip(round(0.6 * cover), 8, 60 if d == 2 else 150))
+    kernel = gg.SquaredExponential(length_scale)
+    _, grid = gg.grid_points(bounds, resolution)
+    border = _border_mask(resolution, d)
+    for _ in range(max_tries):
+        true = gg.sample_prior_shape(kernel, inner, n_points, rng)
+        f = true.predict(grid, gradient=False, variance=False).mean
+        inside = f < 0.0
+        frac = float(np.mean(inside))
+        if volume_range[0] <= frac <= volume_range[1] and not np.any(inside[border]):
+            return true, inside
+    raise RuntimeError(f"no object with volume fraction in {volume_range} in {max_tries} tries")
+
+
+def _border_mask(resolution: int, d: int) -> np.ndarray:
+    idx = np.indices((resolution,) * d).reshape(d, -1)
+    return np.any((idx == 0) | (idx == resolution - 1), axis=0)
+
+
+def project_to_surface(potential: Any, points: np.ndarray, iterations: int = 4) -> np.ndarray:
+    """Newton steps x <- x - f grad f / |grad f|^2 onto f = 0, batched over the points."""
+    x = np.array(points, dtype=np.float64)
+    for _ in range(iterations):
+        p = potential.predict(x, gradient=True, variance=False)
+        g = np.asarray(p.gradient)
+        x = x - (np.asarray(p.mean) / np.maximum(np.sum(g * g, axis=1), 1e-12))[:, None] * g
+    return x
+
+
+def surface_points(
+    true: gg.GPIS,
+    n: int,
+    rng: np.random.Generator,
+    bounds: np.ndarray,
+    resolution: int = 200,
+) -> tuple[np.ndarray, np.ndarray]:
+    """n points uniformly distributed over the true surface (by length in 2D, area in 3D), on it
+    to Newton precision, with the true outward unit normals grad f / |grad f|."""
+    d = bounds.shape[1]
+    if d == 2:
+        lines = gg.zero_level_set(true, bounds, resolution)
+        a = np.concatenate([line[:-1] for line in lines])
+        b = np.concatenate([line[1:] for line in lines])
+        w = np.linalg.norm(b - a, axis=1)
+        seg = rng.choice(len(a), size=n, p=w / w.sum())
+        t = rng.uniform(size=(n, 1))
+        pts = a[seg] + t * (b[seg] - a[seg])
+    elif d == 3:
+        verts, faces, _ = gg.zero_level_set(true, bounds, resolution)
+        tri = verts[faces]
+        area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+        face = rng.choice(len(faces), size=n, p=area / area.sum())
+        u, v = rng.uniform(size=(2, n))
+        flip = u + v > 1.0
+        u[flip], v[flip] = 1.0 - u[flip], 1.0 - v[flip]
+        t = tri[face]
+        pts = t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0])
+    else:
+        raise ValueError(f"surface_points needs dimension 2 or 3, got {d}")
+    pts = project_to_surface(true, pts)
+    g = np.asarray(true.predict(pts, gradient=True, variance=False).gradient)
+    return pts, g / np.linalg.norm(g, axis=1, keepdims=True)
+
+
+def metrics_from_masks(true_inside: np.ndarray, est_inside: np.ndarray) -> tuple[float, float]:
+    """(paper similarity, volume IoU) from boolean inside masks on the same grid."""
+    t, e = np.asarray(true_inside, bool), np.asarray(est_inside, bool)
+    vt = np.count_nonzero(t)
+    if vt == 0:
+        raise ValueError("the true shape has no volume on the grid")
+    shared = np.count_nonzero(t & e)
+    union = np.count_nonzero(t | e)
+    return (shared - np.count_nonzero(e & ~t)) / vt, shared / union
+
+
+def accuracy_curve(
+    kernel: gg.Kernel,
+    points: np.ndarray,
+    normals: np.ndarray | None,
+    grid: np.ndarray,
+    true_inside: np.ndarray,
+    counts: Sequence[int],
+) -> list[tuple[int, float, float]]:
+    """(count, similarity, IoU) of the GPIS estimate from the first `count` points, conditioning
+    one incremental update per new point and one batched grid prediction per count."""
+    gp = gg.GPIS(kernel)
+    out = []
+    have = 0
+    for c in sorted(counts):
+        sl = slice(have, c)
+        gp.add(
+            points[sl],
+            normals=None if normals is None else normals[sl],
+            value_noise=VALUE_NOISE,
+            gradient_noise=GRADIENT_NOISE,
+        )
+        have = c
+        est = gp.predict(grid, gradient=False, variance=False).mean < 0.0
+        s, iou = metrics_from_masks(true_inside, est)
+        out.append((c, float(s), float(iou)))
+    return out
+
+
+def shape_task(key: str, params: dict, base_seed: int) -> list[dict]:
+    """One object: every variant's accuracy after 1..max_obs observations (runner task)."""
+    cfg = ShapeConfig(**{**params, "variants": tuple(params["variants"]),
+                         "length_scale_range": tuple(params["length_scale_range"])})
+    obj = int(key.removeprefix("object-"))
+    bounds = cfg.bounds()
+    rng = rng_for(base_seed, "object", cfg.dim, obj)
+    lo, hi = cfg.length_scale_range
+    length_scale = float(np.exp(rng.uniform(np.log(lo), np.log(hi))))
+    true, inside = random_object(rng, length_scale, bounds, cfg.resolution)
+    touch_rng = rng_for(base_seed, "touches", cfg.dim, obj)
+    pts, nrm = surface_points(true, cfg.max_obs, touch_rng, bounds, 200 if cfg.dim == 2 else 48)
+    _, grid = gg.grid_points(bounds, cfg.resolution)
+    counts = list(range(1, cfg.max_obs + 1))
+    rows = []
+    for variant in cfg.variants:
+        kname, use_normals = VARIANTS[variant]
+        kernel = make_kernel(kname, length_scale, bounds)
+        curve = accuracy_curve(kernel, pts, nrm if use_normals else None, grid, inside, counts)
+        for c, s, iou in curve:
+            rows.append(
+                dict(object=obj, variant=variant, kernel=kname, normals=int(use_normals),
+                     dim=cfg.dim, length_scale=length_scale,
+                     volume_fraction=float(np.mean(inside)), count=c, similarity=s, iou=iou)
+            )
+    return rows
+
+
+def run_shape_experiment(
+    cfg: ShapeConfig,
+    out: Path,
+    workers: int = 2,
+    scheduler: str | None = None,
+    resume: bool = False,
+    progress: bool = True,
+    processes: bool = True,
+    client: Any = None,
+) -> list[dict]:
+    """Run (or resume) the experiment, store per-task results in out/results.jsonl, write
+    out/accuracy.csv (every row, in object order) and return the rows."""
+    out.mkdir(parents=True, exist_ok=True)
+    params = cfg.meta()
+    params.pop("experiment")
+    params.pop("seed")
+    tasks = [Task(f"object-{i:04d}", params) for i in range(cfg.n_objects)]
+    records = run_tasks(
+        shape_task, tasks, out / "results.jsonl", cfg.seed, meta=cfg.meta(), workers=workers,
+        scheduler=scheduler, resume=resume, progress=progress, processes=processes,
+        desc="objects", client=client,
+    )
+    rows = [row for rec in records for row in rec["rows"]]
+    write_csv(rows, out / "accuracy.csv")
+    return rows
+
+
+def write_csv(rows: Sequence[dict], path: Path) -> None:
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=CSV_FIELDS)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{r[k]:.6g}" if isinstance(r[k], float) else r[k]) for k in CSV_FIELDS})
+
+
+def read_csv(path: Path) -> list[dict]:
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    ints = {"object", "normals", "dim", "count"}
+    floats = {"length_scale", "volume_fraction", "similarity", "iou"}
+    for r in rows:
+        for k in ints:
+            r[k] = int(r[k])
+        for k in floats:
+            r[k] = float(r[k])
+    return rows
+
+
+def quantile_curves(rows: Sequence[dict], metric: str) -> dict[str, dict[str, np.ndarray]]:
+    """variant -> {"count", "median", "q05", "q95"} over objects."""
+    out: dict[str, dict[str, np.ndarray]] = {}
+    for variant in dict.fromkeys(r["variant"] for r in rows):
+        sel = [r for r in rows if r["variant"] == variant]
+        counts = np.array(sorted({r["count"] for r in sel}))
+        by = {c: [] for c in counts}
+        for r in sel:
+            by[r["count"]].append(r[metric])
+        vals = [np.asarray(by[c]) for c in counts]
+        out[variant] = {
+            "count": counts,
+            "median": np.array([np.median(v) for v in vals]),
+            "q05": np.array([np.quantile(v, 0.05) for v in vals]),
+            "q95": np.array([np.quantile(v, 0.95) for v in vals]),
+            "n": np.array([len(v) for v in vals]),
+        }
+    return out
+
+
+def summary_table(
+    rows: Sequence[dict], counts: Sequence[int] = (1, 5, 10, 20), metric: str = "similarity"
+) -> str:
+    """A markdown table: median [5%, 95%] of the metric per variant at the given counts."""
+    curves = quantile_curves(rows, metric)
+    head = "| variant | " + " | ".join(f"{c} obs." for c in counts) + " |"
+    lines = [head, "|---|" + "---|" * len(counts)]
+    for variant, q in curves.items():
+        cells = []
+        for c in counts:
+            i = np.nonzero(q["count"] == c)[0]
+            cells.append(
+                "-" if len(i) == 0
+                else f"{q['median'][i[0]]:.3f} [{q['q05'][i[0]]:.3f}, {q['q95'][i[0]]:.3f}]"
+            )
+        lines.append(f"| {LABELS.get(variant, variant)} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def plot_accuracy(rows: Sequence[dict], path_stem: Path, title: str = "") -> list[Path]:
+    """Fig. 6: median and 5%/95% quantiles of similarity and IoU against the number of
+    observations, one line per variant; writes <stem>.png and <stem>.svg."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    colors = {"se-normals": "tab:blue", "se-values": "tab:red",
+              "thinplate-normals": "tab:green", "matern52-normals": "tab:purple"}
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), sharex=True)
+    for ax, metric, name in zip(axes, ("similarity", "iou"), ("paper similarity", "volume IoU")):
+        for variant, q in quantile_curves(rows, metric).items():
+            c = colors.get(variant, None)
+            ax.plot(q["count"], q["median"], "-", color=c, lw=1.8, label=LABELS.get(variant, variant))
+            ax.fill_between(q["count"], q["q05"], q["q95"], color=c, alpha=0.12, lw=0)
+            ax.plot(q["count"], q["q05"], ":", color=c, lw=0.9)
+            ax.plot(q["count"], q["q95"], ":", color=c, lw=0.9)
+        ax.set_xlabel("number of observations")
+        ax.set_ylabel(name)
+        ax.set_ylim(-1.05 if metric == "similarity" else -0.02, 1.02)
+        ax.axhline(1.0, color="0.6", lw=0.6)
+        ax.grid(alpha=0.3)
+    n_obj = len({r["object"] for r in rows})
+    axes[0].legend(loc="lower right", fontsize=8)
+    fig.suptitle(title or f"shape accuracy, {n_obj} random objects: median and 5%/95% quantiles")
+    fig.tight_layout()
+    paths = [path_stem.with_suffix(".png"), path_stem.with_suffix(".svg")]
+    fig.savefig(paths[0], dpi=120)
+    fig.savefig(paths[1])
+    plt.close(fig)
+    return paths
+
+
+# ---------------------------------------------------------------- command line
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", type=Path, default=Path("out/shape-experiment"),
+                   help="output directory (results.jsonl, accuracy.csv, summary.md, PNG, SVG)")
+    p.add_argument("--objects", type=int, default=None,
+                   help="number of random objects (default 60; 300 with --full)")
+    p.add_argument("--max-obs", type=int, default=None,
+                   help="largest number of observations K (default 20; 30 with --full)")
+    p.add_argument("--dim", type=int, choices=(2, 3), default=2, help="2D (paper) or 3D objects")
+    p.add_argument("--resolution", type=int, default=None,
+                   help="metric grid points per axis (default 2D: 80, 100 with --full; 3D: 32)")
+    p.add_argument("--variants", default=",".join(VARIANTS),
+                   help=f"comma-separated subset of {','.join(VARIANTS)}")
+    p.add_argument("--full", action="store_true",
+                   help="the paper-sized run: 300 objects, K = 30, 100 x 100 grid")
+    p.add_argument("--seed", type=int, default=ShapeConfig.seed, help="base seed")
+    p.add_argument("--workers", type=int, default=2,
+                   help="LocalCluster worker processes, one BLAS/OpenMP thread each on 2 cores "
+                        "(0: run in this process without Dask)")
+    p.add_argument("--scheduler", default=None,
+                   help="address of a running Dask scheduler, e.g. tcp://HOST:8786")
+    p.add_argument("--resume", action="store_true",
+                   help="keep the finished tasks in OUT/results.jsonl and run only the rest")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def config_from_args(args: argparse.Namespace) -> ShapeConfig:
+    variants = tuple(v for v in args.variants.split(",") if v)
+    bad = [v for v in variants if v not in VARIANTS]
+    if bad:
+        raise SystemExit(f"unknown variants {bad}: choose from {list(VARIANTS)}")
+    default_res = (100 if args.full else 80) if args.dim == 2 else 32
+    return ShapeConfig(
+        n_objects=args.objects if args.objects is not None else (300 if args.full else 60),
+        max_obs=args.max_obs if args.max_obs is not None else (30 if args.full else 20),
+        dim=args.dim,
+        resolution=args.resolution or default_res,
+        variants=variants,
+        seed=args.seed,
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    cfg = config_from_args(args)
+    t0 = time.perf_counter()
+    rows = run_shape_experiment(cfg, args.out, workers=args.workers, scheduler=args.scheduler,
+                                resume=args.resume, progress=not args.no_progress)
+    seconds = time.perf_counter() - t0
+    paths = plot_accuracy(rows, args.out / "accuracy")
+    counts = [c for c in (1, 5, 10, 20, 30) if c <= cfg.max_obs]
+    text = (
+        f"# Shape accuracy ({cfg.n_objects} objects, {cfg.dim}D, grid {cfg.resolution}, "
+        f"seed {cfg.seed})\n\nPaper similarity, median [5%, 95%]:\n\n"
+        + summary_table(rows, counts, "similarity")
+        + "\n\nVolume IoU, median [5%, 95%]:\n\n"
+        + summary_table(rows, counts, "iou")
+        + "\n"
+    )
+    (args.out / "summary.md").write_text(text)
+    (args.out / "run.json").write_text(json.dumps(
+        {"config": cfg.meta(), "seconds": seconds, "workers": args.workers,
+         "scheduler": args.scheduler}, indent=2))
+    print(text)
+    print(f"{len(rows)} rows in {seconds:.1f} s; wrote {args.out / 'accuracy.csv'}, "
+          + ", ".join(str(p) for p in paths) + f", {args.out / 'summary.md'}")
+    return 0
