@@ -33,6 +33,7 @@ add_library(gpis STATIC
   cpp/gpis/linalg.cpp
   cpp/gpis/gpis.cpp
   cpp/gpis/potential.cpp
+  cpp/gpis/shapes.cpp
 )
 target_include_directories(gpis PUBLIC cpp)
 target_link_libraries(gpis PUBLIC Eigen3::Eigen PRIVATE PkgConfig::OPENBLAS OpenMP::OpenMP_CXX)
@@ -43,10 +44,13 @@ find_package(orocos_kdl REQUIRED)  # gives orocos_kdl_INCLUDE_DIRS / orocos_kdl_
 find_package(urdfdom REQUIRED)
 add_library(controller STATIC
   cpp/controller/robot_model.cpp
+  cpp/controller/tasks.cpp
+  cpp/controller/solver.cpp
+  cpp/controller/reach_grasp.cpp
 )
 target_include_directories(controller PUBLIC cpp ${orocos_kdl_INCLUDE_DIRS})
-# The robot model needs no GP; link gpis here when the controller starts using gpis/potential.hpp.
-target_link_libraries(controller PUBLIC Eigen3::Eigen ${orocos_kdl_LIBRARIES} urdfdom::urdfdom_model)
+# The controller sees shapes only through gpis/potential.hpp.
+target_link_libraries(controller PUBLIC gpis Eigen3::Eigen ${orocos_kdl_LIBRARIES} urdfdom::urdfdom_model)
 target_compile_options(controller PRIVATE ${GPIS_GRASP_WARNINGS})
 
 # ---- sim: Bullet world (double precision) ----
@@ -96,6 +100,7 @@ if(GPIS_GRASP_BUILD_TESTS)
   gpis_grasp_test(test_gpis
     tests/cpp/gpis/test_kernel.cpp
     tests/cpp/gpis/test_gpis.cpp
+    tests/cpp/gpis/test_shapes.cpp
   )
   target_link_libraries(test_gpis PRIVATE gpis GTest::gtest_main)
 
@@ -104,6 +109,14 @@ if(GPIS_GRASP_BUILD_TESTS)
   )
   target_link_libraries(test_controller PRIVATE controller GTest::gtest_main)
   target_compile_definitions(test_controller PRIVATE GPIS_GRASP_URDF_DIR="${PROJECT_SOURCE_DIR}/urdf")
+
+  # Task variables, the per-step solver and Algorithm 1 (own binary: it counts allocations).
+  gpis_grasp_test(test_grasp_control
+    tests/cpp/controller/test_tasks.cpp
+    tests/cpp/controller/test_solver.cpp
+  )
+  target_link_libraries(test_grasp_control PRIVATE controller gpis GTest::gtest_main)
+  target_compile_definitions(test_grasp_control PRIVATE GPIS_GRASP_URDF_DIR="${PROJECT_SOURCE_DIR}/urdf")
 
   # Simulation sanity checks; the controller's RobotModel is only the FK reference here.
   gpis_grasp_test(test_sim
@@ -117,4 +130,9 @@ if(GPIS_GRASP_BUILD_TESTS)
   target_link_libraries(bench_kinematics PRIVATE controller)
   target_compile_options(bench_kinematics PRIVATE ${GPIS_GRASP_WARNINGS})
   target_compile_definitions(bench_kinematics PRIVATE GPIS_GRASP_URDF_DIR="${PROJECT_SOURCE_DIR}/urdf")
+
+  add_executable(bench_control bench/bench_control.cpp)
+  target_link_libraries(bench_control PRIVATE controller gpis)
+  target_compile_options(bench_control PRIVATE ${GPIS_GRASP_WARNINGS})
+  target_compile_definitions(bench_control PRIVATE GPIS_GRASP_URDF_DIR="${PROJECT_SOURCE_DIR}/urdf")
 endif()

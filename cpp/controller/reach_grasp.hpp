@@ -1,0 +1,104 @@
+#pragma once
+/// @file The reach-and-grasp controller of the paper's Algorithm 1.
+///
+/// Each step evaluates every task variable at q, sets the f-dependent targets and the precisions
+/// blended by the potential (Algorithm 1 with the original's gains, reference/robot.md), solves the
+/// step in closed form and returns the next joint targets. No state machine: approach, orientation,
+/// opening and closing emerge from f at the palm and the tips.
+///
+///   palm position   y* = y - palm_step n(palm)       rho = palm_position max(f_palm, 0)
+///   hand axis       y* = -1                          rho = hand_axis max(f_palm, 0)
+///   opposition      y* = 0                           rho = opposition max(f_palm, 0)
+///   tip on surface  y*_k = 0                         rho_k = tip_surface max(1 - f_tip_k, 0)
+///   tip alignment   y*_k = -1                        rho_k = tip_alignment max(1 - f_tip_k, 0)
+///   proximal pads   y*_k = -1                        rho_k = max(proximal_alignment sin(pi f_pad_k), 0)
+///   joint limits, table, object, finger collision: y* = 0, constant rho
+///   posture         y* = hand home posture           constant rho
+///   tactile         y*_k = tactile_target            rho_k = tactile clip(1 - f_pad_k / tactile_near, 0, 1)
+///                                                    (only when pressure is given)
+
+#include <memory>
+
+#include "controller/solver.hpp"
+#include "controller/tasks.hpp"
+#include "gpis/potential.hpp"
+
+namespace gpis_grasp::controller {
+
+/// Precisions and step parameters. Defaults: the original's (robot.md), except where noted.
+struct ReachGraspGains {
+  double dt = 0.01;  ///< control period, s
+  double palm_position = 1e3;
+  double palm_step = 0.05;  ///< m along -n(palm) per step in the palm target
+  double hand_axis = 1e2;   ///< not in the original's table; Algorithm 1 makes it prop. to f(palm)
+  double tip_surface = 4e2;
+  double opposition = 1e1;
+  double tip_alignment = 1e3;
+  double proximal_alignment = 1e3;
+  double joint_limits = 1e3;
+  double table_collision = 1e3;   ///< original 0.1 (hinge in other units); here per metre
+  double object_collision = 1e3;  ///< per unit of f
+  double finger_collision = 1e3;  ///< per metre
+  double posture = 0.1;
+  double tactile = 1e3;
+  double tactile_target = 0.02;
+  double tactile_near = 0.1;  ///< f at a pad below which its tactile precision ramps up
+  double max_step = 0.01;     ///< rad per step, uniform scaling of the joint step
+  bool dynamic = false;       ///< the dynamic form: penalise a = delta - delta_prev with H
+  double acceleration_weight = 1e-2;  ///< H = acceleration_weight * W
+  /// Step penalty W (n,); empty = the original's diag(0.1 0.1 0.2 0.2 0.2 1 1 | 0.1 x 7) for 14 joints.
+  Eigen::VectorXd W;
+};
+
+class ReachGraspController {
+ public:
+  /// model is copied; potential must be a potential on R^3; table_z the table-top height (m).
+  /// Throws std::invalid_argument for bad gains or a null potential.
+  ReachGraspController(const RobotModel& model, std::shared_ptr<const gpis::Potential> potential,
+                       double table_z, ReachGraspGains gains = {}, GraspFrames frames = {},
+                       TaskParameters params = {});
+
+  /// One control step: q (n,), dq (n,) rad/s or empty, pressure (6,) or empty -> q_next (n,).
+  /// Allocation-free. Throws std::invalid_argument for bad sizes or non-finite input.
+  void step_into(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& dq,
+                 const Eigen::Ref<const Eigen::VectorXd>& pressure, Eigen::Ref<Eigen::VectorXd> q_next);
+  /// Allocating convenience form.
+  Eigen::VectorXd step(const Eigen::Ref<const Eigen::VectorXd>& q,
+                       const Eigen::Ref<const Eigen::VectorXd>& dq = Eigen::VectorXd(),
+                       const Eigen::Ref<const Eigen::VectorXd>& pressure = Eigen::VectorXd());
+
+  /// Swaps the potential (e.g. a GPIS refit); throws for null or dim != 3.
+  void set_potential(std::shared_ptr<const gpis::Potential> potential);
+  const std::shared_ptr<const gpis::Potential>& potential() const { return potential_; }
+  /// Sets targets and precisions from the already-evaluated tasks (Algorithm 1); step_into calls it.
+  void blend(bool have_pressure);
+
+  const std::vector<TaskVariable>& tasks() const { return tasks_.tasks(); }
+  const GraspTasks& grasp_tasks() const { return tasks_; }
+  const ReachGraspGains& gains() const { return gains_; }
+  double table_z() const { return table_z_; }
+  double dt() const { return gains_.dt; }
+  /// f at the palm centre, at the three tips, and |sum of tip normals| after the last step.
+  double palm_f() const { return tasks_.state().f[GraspTasks::kPalm]; }
+  Eigen::Vector3d tip_f() const { return tasks_.state().f.segment<3>(GraspTasks::kTip0); }
+  double opposition() const { return tasks_.opposition(); }
+  /// The joint step of the last call after clamping, (n,), and the clamp scale applied.
+  const Eigen::VectorXd& last_delta() const { return delta_; }
+  double last_clamp_scale() const { return clamp_scale_; }
+  /// The hand home posture used when TaskParameters gives none (the SDH's, for its 7 hand joints).
+  static Eigen::VectorXd default_hand_posture();
+
+ private:
+  GraspTasks tasks_;
+  std::shared_ptr<const gpis::Potential> potential_;
+  double table_z_;
+  ReachGraspGains gains_;
+  StepSolver solver_;
+  Eigen::VectorXd H_;
+  Eigen::VectorXd delta_;
+  Eigen::VectorXd delta_prev_;
+  Eigen::VectorXd empty_;
+  double clamp_scale_ = 1.0;
+};
+
+}  // namespace gpis_grasp::controller

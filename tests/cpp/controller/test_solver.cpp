@@ -1,0 +1,218 @@
+// The per-step solve against the stacked weighted least-squares solution and the original's
+// closed form; the clamps; Algorithm 1's blending of precisions by f.
+#include <gtest/gtest.h>
+
+#include <Eigen/QR>
+#include <algorithm>
+#include <cmath>
+#include <memory>
+#include <string>
+
+#include "controller/reach_grasp.hpp"
+#include "controller/solver.hpp"
+#include "gpis/shapes.hpp"
+#include "test_helpers.hpp"
+
+namespace gpis_grasp::controller {
+namespace {
+
+using gpis_grasp::testing::matrices_near;
+using gpis_grasp::testing::uniform;
+
+const std::string kUrdf = std::string(GPIS_GRASP_URDF_DIR) + "/lwa3_sdh.urdf";
+
+std::vector<TaskVariable> random_tasks(int n) {
+  std::vector<TaskVariable> tasks;
+  for (int dim : {3, 1, 6, 2}) {
+    TaskVariable t;
+    t.name = "task" + std::to_string(tasks.size());
+    t.y = uniform(dim, 1, -1, 1);
+    t.y_target = uniform(dim, 1, -1, 1);
+    t.rho = uniform(dim, 1, 0, 100);
+    t.J = uniform(dim, n, -1, 1);
+    tasks.push_back(t);
+  }
+  tasks[2].rho[1] = 0.0;  // a switched-off row
+  return tasks;
+}
+
+/// argmin |A delta - b|^2 with rows sqrt(rho) J | sqrt(rho) (y* - y), sqrt(W) I | 0,
+/// sqrt(H) I | sqrt(H) delta_prev, solved by QR (no normal equations).
+Eigen::VectorXd stacked_solution(const std::vector<TaskVariable>& tasks, const Eigen::VectorXd& W,
+                                 const Eigen::VectorXd& H, const Eigen::VectorXd& delta_prev) {
+  const int n = static_cast<int>(W.size());
+  int rows = 0;
+  for (const auto& t : tasks) rows += t.dim();
+  rows += n + static_cast<int>(H.size());
+  Eigen::MatrixXd A = Eigen::MatrixXd::Zero(rows, n);
+  Eigen::VectorXd b = Eigen::VectorXd::Zero(rows);
+  int r = 0;
+  for (const auto& t : tasks) {
+    for (int i = 0; i < t.dim(); ++i, ++r) {
+      A.row(r) = std::sqrt(t.rho[i]) * t.J.row(i);
+      b[r] = std::sqrt(t.rho[i]) * (t.y_target[i] - t.y[i]);
+    }
+  }
+  for (int j = 0; j < n; ++j, ++r) A(r, j) = std::sqrt(W[j]);
+  for (int j = 0; j < H.size(); ++j, ++r) {
+    A(r, j) = std::sqrt(H[j]);
+    b[r] = std::sqrt(H[j]) * delta_prev[j];
+  }
+  return A.colPivHouseholderQr().solve(b);
+}
+
+}  // namespace
+
+TEST(StepSolver, KinematicStepEqualsStackedWeightedLeastSquares) {
+  const int n = 14;
+  const auto tasks = random_tasks(n);
+  const Eigen::VectorXd W = uniform(n, 1, 0.05, 1.0);
+  StepSolver solver(n);
+  Eigen::VectorXd delta(n);
+  solver.solve(tasks, W, Eigen::VectorXd(), Eigen::VectorXd(), delta);
+  // Both are backward stable; the system's condition number is ~1e4 here, so 1e-10 is ample.
+  EXPECT_TRUE(matrices_near(delta, stacked_solution(tasks, W, Eigen::VectorXd(), Eigen::VectorXd()), 1e-10));
+}
+
+TEST(StepSolver, DynamicStepEqualsStackedWeightedLeastSquares) {
+  const int n = 14;
+  const auto tasks = random_tasks(n);
+  const Eigen::VectorXd W = uniform(n, 1, 0.05, 1.0);
+  const Eigen::VectorXd H = uniform(n, 1, 0.0, 5.0);
+  const Eigen::VectorXd prev = uniform(n, 1, -0.01, 0.01);
+  StepSolver solver(n);
+  Eigen::VectorXd delta(n);
+  solver.solve(tasks, W, H, prev, delta);
+  EXPECT_TRUE(matrices_near(delta, stacked_solution(tasks, W, H, prev), 1e-10));
+}
+
+TEST(StepSolver, KinematicStepEqualsTheOriginalsClosedForm) {
+  const int n = 14;
+  const auto tasks = random_tasks(n);
+  const Eigen::VectorXd W = uniform(n, 1, 0.05, 1.0);
+  const Eigen::VectorXd q = uniform(n, 1, -1, 1);
+  // q_next = (W + sum rho J^T J)^-1 (W q + sum rho J^T (y* - y + J q)), written out densely.
+  Eigen::MatrixXd A = W.asDiagonal();
+  Eigen::VectorXd b = W.asDiagonal() * q;
+  for (const auto& t : tasks) {
+    const Eigen::MatrixXd J = t.J;
+    A += J.transpose() * t.rho.asDiagonal() * J;
+    b += J.transpose() * t.rho.asDiagonal() * (t.y_target - t.y + J * q);
+  }
+  const Eigen::VectorXd q_next = A.ldlt().solve(b);
+  StepSolver solver(n);
+  Eigen::VectorXd delta(n);
+  solver.solve(tasks, W, Eigen::VectorXd(), Eigen::VectorXd(), delta);
+  EXPECT_TRUE(matrices_near(q + delta, q_next, 1e-10));
+}
+
+TEST(StepSolver, ClampKeepsTheDirectionAndTheBounds) {
+  Eigen::VectorXd d(4);
+  d << 0.02, -0.005, 0.001, 0.0;
+  const Eigen::VectorXd before = d;
+  EXPECT_DOUBLE_EQ(StepSolver::clamp_step(d, 0.01), 0.5);
+  EXPECT_TRUE(matrices_near(d, 0.5 * before, 1e-15));
+  EXPECT_DOUBLE_EQ(StepSolver::clamp_step(d, 0.01), 1.0);  // already within
+  Eigen::VectorXd q(3), lo(3), hi(3);
+  q << -2.0, 0.5, 3.0;
+  lo << -1.0, -1.0, -1.0;
+  hi << 1.0, 1.0, 1.0;
+  StepSolver::clamp_to_limits(q, lo, hi);
+  EXPECT_TRUE(matrices_near(q, Eigen::Vector3d(-1.0, 0.5, 1.0), 0.0));
+}
+
+TEST(StepSolver, WrongSizesThrow) {
+  StepSolver solver(14);
+  Eigen::VectorXd delta(14);
+  auto tasks = random_tasks(13);
+  EXPECT_THROW(solver.solve(tasks, Eigen::VectorXd::Ones(14), Eigen::VectorXd(), Eigen::VectorXd(), delta),
+               std::invalid_argument);
+  EXPECT_THROW(solver.solve({}, Eigen::VectorXd::Ones(13), Eigen::VectorXd(), Eigen::VectorXd(), delta),
+               std::invalid_argument);
+  EXPECT_THROW(StepSolver(0), std::invalid_argument);
+}
+
+class ControllerTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    model_ = std::make_unique<RobotModel>(RobotModel::from_urdf_file(kUrdf));
+    const double pi = 3.14159265358979323846;
+    q_.resize(14);
+    q_ << 0.0, -0.4, 0.0, -1.3, 0.0, -1.4, 0.0, pi / 3, -pi / 6, pi / 6, -pi / 6, pi / 6, -pi / 6, pi / 6;
+  }
+  std::unique_ptr<RobotModel> model_;
+  Eigen::VectorXd q_;
+};
+
+TEST_F(ControllerTest, PrecisionsAreBlendedByTheAlgorithmOnesRules) {
+  auto ball = std::make_shared<gpis::SpherePotential>(Eigen::Vector3d(0.5, 0.0, 0.745), 0.045);
+  ReachGraspGains gains;
+  ReachGraspController ctrl(*model_, ball, 0.7, gains);
+  ctrl.step(q_);
+  const auto& t = ctrl.tasks();
+  const double f_palm = ctrl.palm_f();
+  ASSERT_GT(f_palm, 0.2);
+  ASSERT_LT(f_palm, 1.0);
+  EXPECT_NEAR(t[kPalmPosition].rho[0], 1e3 * f_palm, 1e-9);
+  EXPECT_NEAR(t[kHandAxis].rho[0], 1e2 * f_palm, 1e-9);
+  EXPECT_NEAR(t[kOpposition].rho[0], 1e1 * f_palm, 1e-9);
+  for (int k = 0; k < 3; ++k) {
+    EXPECT_NEAR(t[kTipSurface].rho[k], 4e2 * (1.0 - ctrl.tip_f()[k]), 1e-9);
+    EXPECT_NEAR(t[kTipAlignment].rho[k], 1e3 * (1.0 - ctrl.tip_f()[k]), 1e-9);
+  }
+  // The palm target is 5 cm along -grad f.
+  const Eigen::Vector3d step = t[kPalmPosition].y_target - t[kPalmPosition].y;
+  EXPECT_NEAR(step.norm(), 0.05, 1e-12);
+  EXPECT_GT(step.dot(Eigen::Vector3d(0.5, 0.0, 0.745) - t[kPalmPosition].y), 0.0);
+  EXPECT_TRUE(t[kTactile].rho.isZero());  // no pressure given
+  ctrl.step(q_, Eigen::VectorXd(), Eigen::VectorXd::Zero(6));
+  const auto& f = ctrl.grasp_tasks().state().f;
+  for (int k = 0; k < 6; ++k) {
+    const int i = k < 3 ? GraspTasks::kTipPad0 + k : GraspTasks::kProximal0 + k - 3;
+    EXPECT_NEAR(t[kTactile].rho[k], 1e3 * std::clamp(1.0 - f[i] / 0.1, 0.0, 1.0), 1e-9);
+  }
+}
+
+TEST_F(ControllerTest, StepIsClampedAndWithinJointLimits) {
+  auto ball = std::make_shared<gpis::SpherePotential>(Eigen::Vector3d(0.5, 0.1, 0.745), 0.045);
+  for (bool dynamic : {false, true}) {
+    ReachGraspGains gains;
+    gains.dynamic = dynamic;
+    ReachGraspController ctrl(*model_, ball, 0.7, gains);
+    Eigen::VectorXd q = q_;
+    for (int i = 0; i < 50; ++i) {
+      const Eigen::VectorXd next = ctrl.step(q);
+      EXPECT_LE((next - q).cwiseAbs().maxCoeff(), 0.01 + 1e-15);
+      EXPECT_TRUE((next.array() >= model_->lower_limits().array()).all());
+      EXPECT_TRUE((next.array() <= model_->upper_limits().array()).all());
+      q = next;
+    }
+  }
+}
+
+TEST_F(ControllerTest, ClosedLoopBringsTheTipsTowardsTheSurface) {
+  auto ball = std::make_shared<gpis::SpherePotential>(Eigen::Vector3d(0.5, 0.0, 0.745), 0.045);
+  ReachGraspController ctrl(*model_, ball, 0.7);
+  Eigen::VectorXd q = q_;
+  q = ctrl.step(q);
+  const double start = ctrl.tip_f().cwiseAbs().maxCoeff();
+  for (int i = 0; i < 300; ++i) q = ctrl.step(q);
+  EXPECT_LT(ctrl.tip_f().cwiseAbs().maxCoeff(), 0.5 * start);
+}
+
+TEST_F(ControllerTest, BadArgumentsThrow) {
+  auto ball = std::make_shared<gpis::SpherePotential>(Eigen::Vector3d(0.5, 0.0, 0.745), 0.045);
+  EXPECT_THROW(ReachGraspController(*model_, nullptr, 0.7), std::invalid_argument);
+  ReachGraspGains bad;
+  bad.palm_position = -1.0;
+  EXPECT_THROW(ReachGraspController(*model_, ball, 0.7, bad), std::invalid_argument);
+  bad = ReachGraspGains();
+  bad.W = Eigen::VectorXd::Ones(3);
+  EXPECT_THROW(ReachGraspController(*model_, ball, 0.7, bad), std::invalid_argument);
+  ReachGraspController ctrl(*model_, ball, 0.7);
+  EXPECT_THROW(ctrl.step(q_, Eigen::VectorXd::Zero(3)), std::invalid_argument);
+  EXPECT_THROW(ctrl.set_potential(std::make_shared<gpis::ConstantPotential>(2, 1.0)),
+               std::invalid_argument);
+}
+
+}  // namespace gpis_grasp::controller
