@@ -8,7 +8,9 @@ cd "$here"
 ./scripts/install-deps.sh
 
 python=${PYTHON:-python3}
-if [ ! -x .venv/bin/python ]; then
+# A half-made environment (an interrupted run) is made again.
+if ! .venv/bin/python -m pip --version >/dev/null 2>&1; then
+  rm -rf .venv
   "$python" -m venv .venv
 fi
 .venv/bin/python -m pip install -q --upgrade pip
