@@ -80,10 +80,12 @@ def test_interrupted_run_resumes_without_rerunning_finished_tasks(tmp_path: Path
     resumed_tasks = [Task(t.key, {}) for t in tasks]
     with pytest.raises(ValueError, match="other settings"):
         run_tasks(_counting_task, resumed_tasks, path, 12, workers=0, progress=False, resume=True)
-    resumed = run_tasks(_counting_task, resumed_tasks, path, 11, workers=0, progress=False,
-                        resume=True)
-    fresh = run_tasks(_counting_task, resumed_tasks, tmp_path / "fresh.jsonl", 11, workers=0,
-                      progress=False)
+    resumed = run_tasks(
+        _counting_task, resumed_tasks, path, 11, workers=0, progress=False, resume=True
+    )
+    fresh = run_tasks(
+        _counting_task, resumed_tasks, tmp_path / "fresh.jsonl", 11, workers=0, progress=False
+    )
     assert [r["rows"] for r in resumed] == [r["rows"] for r in fresh]
     # the three stored tasks were not run again: their records are the stored ones
     assert {r["key"]: r["seconds"] for r in resumed[:3]} == first_seconds
@@ -100,8 +102,9 @@ def test_failed_tasks_are_reported_after_the_others_are_stored(tmp_path: Path) -
 
 def test_dask_two_workers_give_the_serial_numbers(tmp_path: Path) -> None:
     serial = shape.run_shape_experiment(SMALL, tmp_path / "serial", workers=0, progress=False)
-    dask2 = shape.run_shape_experiment(SMALL, tmp_path / "dask", workers=2, processes=False,
-                                       progress=False)
+    dask2 = shape.run_shape_experiment(
+        SMALL, tmp_path / "dask", workers=2, processes=False, progress=False
+    )
     assert dask2 == serial
     assert (tmp_path / "dask" / "accuracy.csv").read_text() == (
         tmp_path / "serial" / "accuracy.csv"
@@ -112,13 +115,22 @@ def test_running_scheduler_address_and_resume_of_a_partial_run(tmp_path: Path) -
     from distributed import LocalCluster
 
     out = tmp_path / "run"
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
-                      dashboard_address=None) as cluster:
-        part = run_tasks(shape.shape_task, _tasks(SMALL, 2), out / "results.jsonl", SMALL.seed,
-                         meta=SMALL.meta(), scheduler=cluster.scheduler_address, progress=False)
+    with LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
+    ) as cluster:
+        part = run_tasks(
+            shape.shape_task,
+            _tasks(SMALL, 2),
+            out / "results.jsonl",
+            SMALL.seed,
+            meta=SMALL.meta(),
+            scheduler=cluster.scheduler_address,
+            progress=False,
+        )
         assert len(part) == 2
-        rows = shape.run_shape_experiment(SMALL, out, scheduler=cluster.scheduler_address,
-                                          resume=True, progress=False)
+        rows = shape.run_shape_experiment(
+            SMALL, out, scheduler=cluster.scheduler_address, resume=True, progress=False
+        )
     fresh = shape.run_shape_experiment(SMALL, tmp_path / "fresh", workers=0, progress=False)
     assert rows == fresh
 
@@ -131,8 +143,9 @@ def test_metrics_are_one_for_a_perfect_estimate_and_match_the_library() -> None:
     true, inside = shape.random_object(rng_for(1, "o"), 0.35, bounds, 40)
     np.testing.assert_allclose(shape.metrics_from_masks(inside, inside), (1.0, 1.0), atol=0)
     assert gg.shape_similarity(true, true, bounds, 40) == 1.0
-    est = gg.GPIS(gg.SquaredExponential(0.35)).add(*shape.surface_points(true, 5, rng_for(1, "p"),
-                                                                         bounds))
+    est = gg.GPIS(gg.SquaredExponential(0.35)).add(
+        *shape.surface_points(true, 5, rng_for(1, "p"), bounds)
+    )
     _, grid = gg.grid_points(bounds, 40)
     e = est.predict(grid, gradient=False).mean < 0
     s, iou = shape.metrics_from_masks(inside, e)
@@ -158,8 +171,9 @@ def test_random_objects_are_closed_and_touches_lie_on_them(dim: int) -> None:
 
 
 def test_accuracy_rises_with_observations_on_average(tmp_path: Path) -> None:
-    cfg = shape.ShapeConfig(n_objects=10, max_obs=12, resolution=40,
-                            variants=("se-normals", "se-values"), seed=3)
+    cfg = shape.ShapeConfig(
+        n_objects=10, max_obs=12, resolution=40, variants=("se-normals", "se-values"), seed=3
+    )
     rows = shape.run_shape_experiment(cfg, tmp_path, workers=0, progress=False)
     assert len(rows) == 10 * 2 * 12
     q = shape.quantile_curves(rows, "similarity")
@@ -167,8 +181,10 @@ def test_accuracy_rises_with_observations_on_average(tmp_path: Path) -> None:
     assert med[11] > med[4] > med[0]
     assert med[11] > 0.8
     assert np.all(q["se-normals"]["q05"] <= med) and np.all(med <= q["se-normals"]["q95"])
-    mean = {c: np.mean([r["iou"] for r in rows if r["variant"] == "se-normals" and r["count"] == c])
-            for c in (1, 6, 12)}
+    mean = {
+        c: np.mean([r["iou"] for r in rows if r["variant"] == "se-normals" and r["count"] == c])
+        for c in (1, 6, 12)
+    }
     assert mean[12] > mean[6] > mean[1]
     # the value of normals: after one touch a point alone encloses nothing
     one = [r for r in rows if r["variant"] == "se-values" and r["count"] == 1]
@@ -176,8 +192,9 @@ def test_accuracy_rises_with_observations_on_average(tmp_path: Path) -> None:
 
 
 def test_3d_objects_run() -> None:
-    cfg = shape.ShapeConfig(n_objects=1, max_obs=6, dim=3, resolution=16,
-                            variants=("se-normals",), seed=4)
+    cfg = shape.ShapeConfig(
+        n_objects=1, max_obs=6, dim=3, resolution=16, variants=("se-normals",), seed=4
+    )
     rows = shape.shape_task("object-0000", _params(cfg), cfg.seed)
     assert [r["count"] for r in rows] == list(range(1, 7))
     assert all(r["dim"] == 3 and -50 < r["similarity"] <= 1.0 and 0 <= r["iou"] <= 1 for r in rows)
@@ -186,8 +203,22 @@ def test_3d_objects_run() -> None:
 
 def test_shape_experiment_command_writes_csv_png_svg(tmp_path: Path) -> None:
     out = tmp_path / "exp"
-    argv = ["shape-experiment", "--objects", "3", "--max-obs", "3", "--resolution", "24",
-            "--workers", "0", "--out", str(out), "--no-progress", "--seed", "9"]
+    argv = [
+        "shape-experiment",
+        "--objects",
+        "3",
+        "--max-obs",
+        "3",
+        "--resolution",
+        "24",
+        "--workers",
+        "0",
+        "--out",
+        str(out),
+        "--no-progress",
+        "--seed",
+        "9",
+    ]
     assert main(argv) == 0
     for name in ("accuracy.csv", "accuracy.png", "accuracy.svg", "summary.md", "results.jsonl"):
         assert (out / name).stat().st_size > 0
@@ -252,7 +283,9 @@ def test_sensor_fusion() -> None:
     assert np.max(np.abs(true(touch.points))) < 0.05  # 0.5 mm on a ~5 cm object
     res = fusion.fusion_experiment(5, resolution=60)
     c = res["cases"]
-    assert c["fused"]["mean_sd_on_surface"] < min(c[s]["mean_sd_on_surface"] for s in fusion.SENSORS)
+    assert c["fused"]["mean_sd_on_surface"] < min(
+        c[s]["mean_sd_on_surface"] for s in fusion.SENSORS
+    )
     assert c["fused"]["n_points"] == sum(c[s]["n_points"] for s in fusion.SENSORS)
     assert c["fused"]["iou"] > max(c["stereo"]["iou"], c["laser"]["iou"])
 
@@ -274,8 +307,11 @@ def test_noisy_points_on_an_empty_gp_are_linearised_about_a_pilot() -> None:
     before = gp.predict(sensors["stereo"].points / fusion.UNIT).gradient
     fusion.add_noisy_points(gp, kernel, sensors["stereo"])
     c = sensors["stereo"].covariance / fusion.UNIT**2
-    np.testing.assert_allclose(np.asarray(gp.observations["input_noise"])[-60:],
-                               np.einsum("ni,nij,nj->n", before, c, before), rtol=1e-8)
+    np.testing.assert_allclose(
+        np.asarray(gp.observations["input_noise"])[-60:],
+        np.einsum("ni,nij,nj->n", before, c, before),
+        rtol=1e-8,
+    )
 
 
 def test_fusion_figure_files(tmp_path: Path) -> None:
@@ -299,8 +335,9 @@ def test_winding_number_and_chamfer() -> None:
 
 
 def test_mesh_study_loads_formats_and_exports_estimates(tmp_path: Path) -> None:
-    res = meshes.run_mesh_study(tmp_path, resolution=16, counts=(10, 60), names=("ball", "box"),
-                                workers=0, progress=False)
+    res = meshes.run_mesh_study(
+        tmp_path, resolution=16, counts=(10, 60), names=("ball", "box"), workers=0, progress=False
+    )
     rows = {(r["mesh"], r["count"]): r for r in res["rows"]}
     assert set(rows) == {("ball", 10), ("ball", 60), ("box", 10), ("box", 60)}
     assert rows[("ball", 60)]["iou"] > rows[("ball", 10)]["iou"]

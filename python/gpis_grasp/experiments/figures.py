@@ -44,9 +44,7 @@ def _save(fig: Any, stem: Path) -> list[Path]:
 # ---------------------------------------------------------------- Fig. 2
 
 
-def belief_1d(
-    length_scale: float = 1.0, x: np.ndarray | None = None
-) -> dict[str, np.ndarray]:
+def belief_1d(length_scale: float = 1.0, x: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """The paper's 1D example: the object is [2, 3]; a surface point with its normal at x = 2
     (normal -1), then at x = 3 (normal +1). Returns x and mean/sd after one and two."""
     x = np.linspace(0.0, 5.0, 501) if x is None else np.asarray(x, dtype=np.float64)
@@ -66,8 +64,9 @@ def fig2_belief_1d(out: Path, length_scale: float = 1.0) -> dict[str, Any]:
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.2), sharey=True)
     for k, ax in enumerate(axes, start=1):
         m, s = b[f"mean{k}"], b[f"sd{k}"]
-        ax.fill_between(b["x"], m - 2 * s, m + 2 * s, color="tab:blue", alpha=0.2, lw=0,
-                        label="mean +- 2 sd")
+        ax.fill_between(
+            b["x"], m - 2 * s, m + 2 * s, color="tab:blue", alpha=0.2, lw=0, label="mean +- 2 sd"
+        )
         ax.plot(b["x"], m, "tab:blue", lw=1.8, label="posterior mean")
         ax.axhline(1.0, color="0.5", ls=":", lw=0.8, label="prior mean")
         ax.axhline(0.0, color="k", lw=0.6)
@@ -81,8 +80,10 @@ def fig2_belief_1d(out: Path, length_scale: float = 1.0) -> dict[str, Any]:
     fig.tight_layout()
     paths = _save(fig, out / "fig2_belief_1d")
     inside = b["x"][b["mean2"] < 0.0]
-    return {"paths": [str(p) for p in paths],
-            "estimated_segment": [float(inside.min()), float(inside.max())] if len(inside) else None}
+    return {
+        "paths": [str(p) for p in paths],
+        "estimated_segment": [float(inside.min()), float(inside.max())] if len(inside) else None,
+    }
 
 
 # ---------------------------------------------------------------- Fig. 4
@@ -115,13 +116,21 @@ def fig4_prior_samples(out: Path, seed: int = 4) -> dict[str, Any]:
     for s in range(series):
         for j, ls in enumerate(ps["length_scales"]):
             ax = axes[s, j]
-            ax.imshow((ps["f"][s, j] < 0).T, origin="lower", extent=[-1, 1, -1, 1],
-                      cmap="Greys", vmin=0, vmax=1.4)
+            ax.imshow(
+                (ps["f"][s, j] < 0).T,
+                origin="lower",
+                extent=[-1, 1, -1, 1],
+                cmap="Greys",
+                vmin=0,
+                vmax=1.4,
+            )
             ax.set_xticks([])
             ax.set_yticks([])
             if s == 0:
                 ax.set_title(f"sigma_w = {ls:g}")
-    fig.suptitle("Samples of the GP shape prior (dark: f < 0, inside); length scale rises to the right")
+    fig.suptitle(
+        "Samples of the GP shape prior (dark: f < 0, inside); length scale rises to the right"
+    )
     fig.tight_layout()
     paths = _save(fig, out / "fig4_prior_samples")
     frac = (ps["f"] < 0).mean(axis=(2, 3))
@@ -163,16 +172,29 @@ def fig5_snapshots(
         sd = np.sqrt(np.maximum(p.variance, 0.0)).reshape(resolution, resolution)
         ax = axes[0, j]
         ax.imshow((f < 0).T, origin="lower", extent=ext, cmap="Greys", vmin=0, vmax=1.4)
-        ax.contour(np.linspace(-1, 1, resolution), np.linspace(-1, 1, resolution), ftrue.T, [0.0],
-                   colors="tab:red", linewidths=0.8, linestyles="--")
+        ax.contour(
+            np.linspace(-1, 1, resolution),
+            np.linspace(-1, 1, resolution),
+            ftrue.T,
+            [0.0],
+            colors="tab:red",
+            linewidths=0.8,
+            linestyles="--",
+        )
         ax.plot(pts[:c, 0], pts[:c, 1], "k.", ms=5)
         sim = gg.shape_similarity(true, gp, bounds, resolution)
         result["similarity"].append(float(sim))
         ax.set_title(f"{c} obs.: similarity {sim:.2f}", fontsize=9)
         ax2 = axes[1, j]
         im = ax2.imshow(sd.T, origin="lower", extent=ext, cmap="viridis", vmin=0.0, vmax=1.0)
-        ax2.contour(np.linspace(-1, 1, resolution), np.linspace(-1, 1, resolution), f.T, [0.0],
-                    colors="w", linewidths=0.8)
+        ax2.contour(
+            np.linspace(-1, 1, resolution),
+            np.linspace(-1, 1, resolution),
+            f.T,
+            [0.0],
+            colors="w",
+            linewidths=0.8,
+        )
         ax2.plot(pts[:c, 0], pts[:c, 1], "k.", ms=4)
         ax2.set_title("posterior sd", fontsize=9)
         result["mean_sd"].append(float(np.mean(sd)))
@@ -189,15 +211,24 @@ def fig5_snapshots(
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--which", default=",".join(FIGURES),
-                   help=f"comma-separated subset of {','.join(FIGURES)}")
+    p.add_argument(
+        "--which", default=",".join(FIGURES), help=f"comma-separated subset of {','.join(FIGURES)}"
+    )
     p.add_argument("--out", type=Path, default=Path("out/figures"), help="output directory")
     p.add_argument("--seed", type=int, default=5, help="seed of the random objects and points")
-    p.add_argument("--workers", type=int, default=2,
-                   help="Dask LocalCluster workers for the mesh study (0: in this process)")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=2,
+        help="Dask LocalCluster workers for the mesh study (0: in this process)",
+    )
     p.add_argument("--scheduler", default=None, help="a running Dask scheduler for the mesh study")
-    p.add_argument("--mesh-resolution", type=int, default=32,
-                   help="grid points per axis of the mesh study's metric and surface grid")
+    p.add_argument(
+        "--mesh-resolution",
+        type=int,
+        default=32,
+        help="grid points per axis of the mesh study's metric and surface grid",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -223,9 +254,14 @@ def run(args: argparse.Namespace) -> int:
         elif w == "meshes":
             from gpis_grasp.experiments.meshes import run_mesh_study
 
-            summary[w] = run_mesh_study(args.out / "meshes", seed=args.seed,
-                                        resolution=args.mesh_resolution, workers=args.workers,
-                                        scheduler=args.scheduler, progress=not args.no_progress)
+            summary[w] = run_mesh_study(
+                args.out / "meshes",
+                seed=args.seed,
+                resolution=args.mesh_resolution,
+                workers=args.workers,
+                scheduler=args.scheduler,
+                progress=not args.no_progress,
+            )
         summary[w]["seconds"] = time.perf_counter() - t0
         print(f"{w}: done in {summary[w]['seconds']:.1f} s")
     (args.out / "figures.json").write_text(json.dumps(summary, indent=2, default=float))

@@ -52,8 +52,14 @@ SENSORS = ("stereo", "laser", "touch")
 class SuperEllipse:
     """f(x) = (|u/a|^p + |v/b|^p)^(1/p) - 1 in the box's frame (u, v): < 0 inside, metres."""
 
-    def __init__(self, a: float = 0.08, b: float = 0.05, p: float = 4.0, angle: float = 20.0,
-                 centre: tuple[float, float] = (0.0, 0.0)) -> None:
+    def __init__(
+        self,
+        a: float = 0.08,
+        b: float = 0.05,
+        p: float = 4.0,
+        angle: float = 20.0,
+        centre: tuple[float, float] = (0.0, 0.0),
+    ) -> None:
         self.a, self.b, self.p = a, b, p
         t = np.deg2rad(angle)
         self.R = np.array([[np.cos(t), -np.sin(t)], [np.sin(t), np.cos(t)]])  # world_R_box
@@ -70,8 +76,12 @@ class SuperEllipse:
         uv = self._uv(x)
         s = np.abs(uv) / [self.a, self.b]
         r = np.maximum(np.sum(s**self.p, axis=1), 1e-300)
-        g_uv = r[:, None] ** (1.0 / self.p - 1.0) * s ** (self.p - 1.0) * np.sign(uv) / [
-            self.a, self.b]
+        g_uv = (
+            r[:, None] ** (1.0 / self.p - 1.0)
+            * s ** (self.p - 1.0)
+            * np.sign(uv)
+            / [self.a, self.b]
+        )
         return g_uv @ self.R.T
 
 
@@ -109,8 +119,14 @@ class SensorData:
     origin: np.ndarray | None
 
 
-def _ray_sensor(true: SuperEllipse, origin: np.ndarray, n: int, sd_along: float,
-                sd_across: float, rng: np.random.Generator) -> SensorData:
+def _ray_sensor(
+    true: SuperEllipse,
+    origin: np.ndarray,
+    n: int,
+    sd_along: float,
+    sd_across: float,
+    rng: np.random.Generator,
+) -> SensorData:
     to_c = true.c - origin
     base = np.arctan2(to_c[1], to_c[0])
     half = np.arcsin(min(0.99, 0.1 / np.linalg.norm(to_c)))
@@ -119,10 +135,14 @@ def _ray_sensor(true: SuperEllipse, origin: np.ndarray, n: int, sd_along: float,
     x = x[:n]
     r = (x - origin) / np.linalg.norm(x - origin, axis=1, keepdims=True)
     perp = np.stack([-r[:, 1], r[:, 0]], axis=1)
-    cov = (sd_along**2 * r[:, :, None] * r[:, None, :]
-           + sd_across**2 * perp[:, :, None] * perp[:, None, :])
-    noise = (rng.normal(size=(len(x), 1)) * sd_along * r
-             + rng.normal(size=(len(x), 1)) * sd_across * perp)
+    cov = (
+        sd_along**2 * r[:, :, None] * r[:, None, :]
+        + sd_across**2 * perp[:, :, None] * perp[:, None, :]
+    )
+    noise = (
+        rng.normal(size=(len(x), 1)) * sd_along * r
+        + rng.normal(size=(len(x), 1)) * sd_across * perp
+    )
     return SensorData(x + noise, None, cov, 0.0, origin)
 
 
@@ -131,10 +151,12 @@ def simulate_sensors(
 ) -> tuple[SuperEllipse, dict[str, SensorData]]:
     """The object and each sensor's noisy observations (metres), all from (seed, sensor name)."""
     true = SuperEllipse()
-    stereo = _ray_sensor(true, np.array([-0.05, -0.45]), n_stereo, 5e-3, 1e-3,
-                         rng_for(seed, "fusion", "stereo"))
-    laser = _ray_sensor(true, np.array([0.40, 0.25]), n_laser, 1e-3, 1e-3,
-                        rng_for(seed, "fusion", "laser"))
+    stereo = _ray_sensor(
+        true, np.array([-0.05, -0.45]), n_stereo, 5e-3, 1e-3, rng_for(seed, "fusion", "stereo")
+    )
+    laser = _ray_sensor(
+        true, np.array([0.40, 0.25]), n_laser, 1e-3, 1e-3, rng_for(seed, "fusion", "laser")
+    )
     rng = rng_for(seed, "fusion", "touch")
     ang = rng.uniform(0, 2 * np.pi, size=n_touch)
     # touches: from outside towards the centre, so any side of the object can be touched
@@ -161,8 +183,13 @@ def add_noisy_points(gp: gg.GPIS, kernel: gg.Kernel, data: SensorData) -> gg.GPI
     cov = data.covariance / UNIT**2
     floor = 1e-6
     if data.normals is not None or gp.num_observations > 0:
-        return gp.add(pts, normals=data.normals, value_noise=floor,
-                      gradient_noise=max(data.gradient_noise, 1e-6), point_covariance=cov)
+        return gp.add(
+            pts,
+            normals=data.normals,
+            value_noise=floor,
+            gradient_noise=max(data.gradient_noise, 1e-6),
+            point_covariance=cov,
+        )
     iso = np.trace(cov, axis1=1, axis2=2) / 2.0
     pilot = gg.GPIS(kernel).add(pts, value_noise=floor + iso)
     g = np.asarray(pilot.predict(pts, gradient=True, variance=False).gradient)
@@ -188,24 +215,29 @@ class _InMetres:
         self.gp = gp
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
-        return np.asarray(self.gp.predict(np.asarray(x) / UNIT, gradient=False,
-                                          variance=False).mean)
+        return np.asarray(
+            self.gp.predict(np.asarray(x) / UNIT, gradient=False, variance=False).mean
+        )
 
 
 def fusion_experiment(seed: int = 5, resolution: int = 120) -> dict[str, Any]:
     """Each sensor alone and all fused: similarity, IoU, mean sd on the true surface, and the
     grids for the figure."""
     true, sensors = simulate_sensors(seed)
-    cases = {"stereo": ("stereo",), "laser": ("laser",), "touch": ("touch",),
-             "fused": SENSORS}
+    cases = {"stereo": ("stereo",), "laser": ("laser",), "touch": ("touch",), "fused": SENSORS}
     axes, grid = gg.grid_points(BOUNDS_M, resolution)
     ftrue = true(grid)
     # points on the true surface, for the posterior sd there
     ang = np.linspace(0, 2 * np.pi, 90, endpoint=False)
     starts = 0.3 * np.stack([np.cos(ang), np.sin(ang)], axis=1)
     surf = np.array([cast_rays(true, s, (-s)[None, :])[0][0] for s in starts])
-    out: dict[str, Any] = {"cases": {}, "grid_axes": axes, "true": ftrue, "sensors": sensors,
-                           "object": true}
+    out: dict[str, Any] = {
+        "cases": {},
+        "grid_axes": axes,
+        "true": ftrue,
+        "sensors": sensors,
+        "object": true,
+    }
     for case, names in cases.items():
         gp = fuse(sensors, names)
         p = gp.predict(grid / UNIT, gradient=False)
@@ -244,11 +276,19 @@ def fusion_figure(
     a0 = axes[0, 0]
     a0.contour(ax_x, ax_y, ftrue.T, [0.0], colors="k", linewidths=1.0)
     for name, d in res["sensors"].items():
-        a0.plot(d.points[:, 0] * 100, d.points[:, 1] * 100, ".", color=colors[name], ms=3,
-                label=name)
+        a0.plot(
+            d.points[:, 0] * 100, d.points[:, 1] * 100, ".", color=colors[name], ms=3, label=name
+        )
         if d.normals is not None:
-            a0.quiver(d.points[:, 0] * 100, d.points[:, 1] * 100, d.normals[:, 0], d.normals[:, 1],
-                      color=colors[name], scale=12, width=0.008)
+            a0.quiver(
+                d.points[:, 0] * 100,
+                d.points[:, 1] * 100,
+                d.normals[:, 0],
+                d.normals[:, 1],
+                color=colors[name],
+                scale=12,
+                width=0.008,
+            )
     a0.set_title("object and observations", fontsize=9)
     a0.legend(fontsize=7, loc="upper left")
     a0.set_aspect("equal")
@@ -260,22 +300,25 @@ def fusion_figure(
         f = c["mean"].reshape(r, r)
         ax = axes[0, j]
         ax.imshow((f < 0).T, origin="lower", extent=ext, cmap="Greys", vmin=0, vmax=1.4)
-        ax.contour(ax_x, ax_y, ftrue.T, [0.0], colors="tab:blue", linewidths=0.8,
-                   linestyles="--")
+        ax.contour(ax_x, ax_y, ftrue.T, [0.0], colors="tab:blue", linewidths=0.8, linestyles="--")
         for name in c["sensors"]:
             d = res["sensors"][name]
             ax.plot(d.points[:, 0] * 100, d.points[:, 1] * 100, ".", color=colors[name], ms=3)
         ax.set_title(f"{case}: sim. {c['similarity']:.2f}, IoU {c['iou']:.2f}", fontsize=9)
         ax2 = axes[1, j]
-        im = ax2.imshow(c["sd"].reshape(r, r).T, origin="lower", extent=ext, cmap="viridis",
-                        vmin=0, vmax=1)
+        im = ax2.imshow(
+            c["sd"].reshape(r, r).T, origin="lower", extent=ext, cmap="viridis", vmin=0, vmax=1
+        )
         ax2.contour(ax_x, ax_y, ftrue.T, [0.0], colors="w", linewidths=0.6, linestyles="--")
         ax2.set_title(f"sd (mean on surface {c['mean_sd_on_surface']:.3f})", fontsize=9)
     for ax in axes.ravel():
         ax.tick_params(labelsize=7)
     fig.colorbar(im, ax=axes[1, 1:].tolist(), shrink=0.8, label="posterior sd of f")
-    fig.suptitle("Stereo (5 mm along ray), laser (1 mm), touch (0.5 mm, normals): alone and fused "
-                 "(axes in cm; dashed: true surface)", fontsize=10)
+    fig.suptitle(
+        "Stereo (5 mm along ray), laser (1 mm), touch (0.5 mm, normals): alone and fused "
+        "(axes in cm; dashed: true surface)",
+        fontsize=10,
+    )
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = [out_dir / "fusion.png", out_dir / "fusion.svg"]
     fig.savefig(paths[0], dpi=120)
@@ -284,19 +327,28 @@ def fusion_figure(
     with open(out_dir / "fusion.csv", "w") as fh:
         fh.write("case,sensors,n_points,similarity,iou,mean_sd_on_surface\n")
         for case, c in res["cases"].items():
-            fh.write(f"{case},{'+'.join(c['sensors'])},{c['n_points']},{c['similarity']:.6g},"
-                     f"{c['iou']:.6g},{c['mean_sd_on_surface']:.6g}\n")
-    metrics = {case: {k: v for k, v in c.items() if k not in ("mean", "sd")}
-               for case, c in res["cases"].items()}
+            fh.write(
+                f"{case},{'+'.join(c['sensors'])},{c['n_points']},{c['similarity']:.6g},"
+                f"{c['iou']:.6g},{c['mean_sd_on_surface']:.6g}\n"
+            )
+    metrics = {
+        case: {k: v for k, v in c.items() if k not in ("mean", "sd")}
+        for case, c in res["cases"].items()
+    }
     stats = fusion_statistics(range(seed, seed + n_seeds), resolution=80)
     with open(out_dir / "fusion_seeds.csv", "w") as fh:
         fh.write("seed,case,similarity,iou,mean_sd_on_surface\n")
         for row in stats["rows"]:
-            fh.write(f"{row['seed']},{row['case']},{row['similarity']:.6g},{row['iou']:.6g},"
-                     f"{row['mean_sd_on_surface']:.6g}\n")
-    return {"paths": [str(p) for p in paths] + [str(out_dir / "fusion.csv"),
-                                                str(out_dir / "fusion_seeds.csv")],
-            "cases": metrics, "median_over_seeds": stats["median"]}
+            fh.write(
+                f"{row['seed']},{row['case']},{row['similarity']:.6g},{row['iou']:.6g},"
+                f"{row['mean_sd_on_surface']:.6g}\n"
+            )
+    return {
+        "paths": [str(p) for p in paths]
+        + [str(out_dir / "fusion.csv"), str(out_dir / "fusion_seeds.csv")],
+        "cases": metrics,
+        "median_over_seeds": stats["median"],
+    }
 
 
 def fusion_statistics(seeds: Any, resolution: int = 80) -> dict[str, Any]:
@@ -306,11 +358,20 @@ def fusion_statistics(seeds: Any, resolution: int = 80) -> dict[str, Any]:
     for s in seeds:
         res = fusion_experiment(int(s), resolution)
         for case, c in res["cases"].items():
-            rows.append({"seed": int(s), "case": case, "similarity": c["similarity"],
-                         "iou": c["iou"], "mean_sd_on_surface": c["mean_sd_on_surface"]})
+            rows.append(
+                {
+                    "seed": int(s),
+                    "case": case,
+                    "similarity": c["similarity"],
+                    "iou": c["iou"],
+                    "mean_sd_on_surface": c["mean_sd_on_surface"],
+                }
+            )
     median = {}
     for case in dict.fromkeys(r["case"] for r in rows):
         sel = [r for r in rows if r["case"] == case]
-        median[case] = {k: float(np.median([r[k] for r in sel]))
-                        for k in ("similarity", "iou", "mean_sd_on_surface")}
+        median[case] = {
+            k: float(np.median([r[k] for r in sel]))
+            for k in ("similarity", "iou", "mean_sd_on_surface")
+        }
     return {"rows": rows, "median": median}

@@ -118,8 +118,12 @@ def winding_number(mesh: Any, points: np.ndarray, chunk: int = 4096) -> np.ndarr
         a, b, c = (tri[None, :, k, :] - p[:, None, :] for k in range(3))
         la, lb, lc = (np.linalg.norm(x, axis=2) for x in (a, b, c))
         det = np.einsum("nfd,nfd->nf", a, np.cross(b, c))
-        den = (la * lb * lc + np.einsum("nfd,nfd->nf", a, b) * lc
-               + np.einsum("nfd,nfd->nf", b, c) * la + np.einsum("nfd,nfd->nf", c, a) * lb)
+        den = (
+            la * lb * lc
+            + np.einsum("nfd,nfd->nf", a, b) * lc
+            + np.einsum("nfd,nfd->nf", b, c) * la
+            + np.einsum("nfd,nfd->nf", c, a) * lb
+        )
         out[s : s + chunk] = np.sum(np.arctan2(det, den), axis=1) / (2.0 * np.pi)
     return out
 
@@ -146,8 +150,9 @@ def _marching_cubes(f: np.ndarray, bounds: np.ndarray) -> tuple[np.ndarray, np.n
     return verts + bounds[0], faces.astype(np.int64)
 
 
-def _surface_samples(verts: np.ndarray, faces: np.ndarray, n: int,
-                     rng: np.random.Generator) -> np.ndarray:
+def _surface_samples(
+    verts: np.ndarray, faces: np.ndarray, n: int, rng: np.random.Generator
+) -> np.ndarray:
     import trimesh
 
     if len(faces) == 0:
@@ -183,9 +188,16 @@ def mesh_task(key: str, params: dict, base_seed: int) -> list[dict]:
         iou = np.count_nonzero(t & e) / max(np.count_nonzero(t | e), 1)
         verts, faces = _marching_cubes(f, bounds)
         est = _surface_samples(verts, faces, 4000, rng_for(base_seed, "mesh-est", name, c))
-        row = dict(mesh=name, source=Path(params["path"]).name, faces=len(mesh.faces),
-                   watertight=int(mesh.is_watertight), count=c, similarity=float(sim),
-                   iou=float(iou), chamfer=chamfer_distance(est, ref))
+        row = dict(
+            mesh=name,
+            source=Path(params["path"]).name,
+            faces=len(mesh.faces),
+            watertight=int(mesh.is_watertight),
+            count=c,
+            similarity=float(sim),
+            iou=float(iou),
+            chamfer=chamfer_distance(est, ref),
+        )
         if export is not None and len(faces):
             export.mkdir(parents=True, exist_ok=True)
             surf = trimesh.Trimesh(verts, faces, process=False)
@@ -214,25 +226,56 @@ def run_mesh_study(
     sources = mesh_sources(out / "source")
     if names is not None:
         sources = {k: v for k, v in sources.items() if k in names}
-    params = {"resolution": resolution, "counts": list(counts), "length_scale": LENGTH_SCALE,
-              "export_dir": str(out / "estimates") if export else ""}
+    params = {
+        "resolution": resolution,
+        "counts": list(counts),
+        "length_scale": LENGTH_SCALE,
+        "export_dir": str(out / "estimates") if export else "",
+    }
     tasks = [Task(f"mesh-{n}", {**params, "path": str(p)}) for n, p in sources.items()]
-    records = run_tasks(mesh_task, tasks, out / "results.jsonl", seed,
-                        meta={"experiment": "meshes", **params, "meshes": sorted(sources)},
-                        workers=workers, scheduler=scheduler, resume=resume, progress=progress,
-                        processes=processes, desc="meshes")
+    records = run_tasks(
+        mesh_task,
+        tasks,
+        out / "results.jsonl",
+        seed,
+        meta={"experiment": "meshes", **params, "meshes": sorted(sources)},
+        workers=workers,
+        scheduler=scheduler,
+        resume=resume,
+        progress=progress,
+        processes=processes,
+        desc="meshes",
+    )
     rows = [r for rec in records for r in rec["rows"]]
-    fields = ["mesh", "source", "faces", "watertight", "count", "similarity", "iou", "chamfer",
-              "exported"]
+    fields = [
+        "mesh",
+        "source",
+        "faces",
+        "watertight",
+        "count",
+        "similarity",
+        "iou",
+        "chamfer",
+        "exported",
+    ]
     with open(out / "meshes.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=fields)
         w.writeheader()
         for r in rows:
-            w.writerow({k: (f"{r[k]:.6g}" if isinstance(r.get(k), float) else r.get(k, ""))
-                        for k in fields})
+            w.writerow(
+                {
+                    k: (f"{r[k]:.6g}" if isinstance(r.get(k), float) else r.get(k, ""))
+                    for k in fields
+                }
+            )
     paths = [str(out / "meshes.csv")] + _plot(rows, out / "meshes")
-    return {"paths": paths, "rows": rows, "package_meshes": "pybullet_data" if any(
-        n in sources for n in PACKAGE_MESHES) else "none (pybullet not installed)"}
+    return {
+        "paths": paths,
+        "rows": rows,
+        "package_meshes": "pybullet_data"
+        if any(n in sources for n in PACKAGE_MESHES)
+        else "none (pybullet not installed)",
+    }
 
 
 def _plot(rows: Sequence[dict], stem: Path) -> list[str]:

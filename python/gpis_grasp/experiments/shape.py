@@ -230,8 +230,13 @@ def accuracy_curve(
 
 def shape_task(key: str, params: dict, base_seed: int) -> list[dict]:
     """One object: every variant's accuracy after 1..max_obs observations (runner task)."""
-    cfg = ShapeConfig(**{**params, "variants": tuple(params["variants"]),
-                         "length_scale_range": tuple(params["length_scale_range"])})
+    cfg = ShapeConfig(
+        **{
+            **params,
+            "variants": tuple(params["variants"]),
+            "length_scale_range": tuple(params["length_scale_range"]),
+        }
+    )
     obj = int(key.removeprefix("object-"))
     bounds = cfg.bounds()
     rng = rng_for(base_seed, "object", cfg.dim, obj)
@@ -249,9 +254,18 @@ def shape_task(key: str, params: dict, base_seed: int) -> list[dict]:
         curve = accuracy_curve(kernel, pts, nrm if use_normals else None, grid, inside, counts)
         for c, s, iou in curve:
             rows.append(
-                dict(object=obj, variant=variant, kernel=kname, normals=int(use_normals),
-                     dim=cfg.dim, length_scale=length_scale,
-                     volume_fraction=float(np.mean(inside)), count=c, similarity=s, iou=iou)
+                dict(
+                    object=obj,
+                    variant=variant,
+                    kernel=kname,
+                    normals=int(use_normals),
+                    dim=cfg.dim,
+                    length_scale=length_scale,
+                    volume_fraction=float(np.mean(inside)),
+                    count=c,
+                    similarity=s,
+                    iou=iou,
+                )
             )
     return rows
 
@@ -274,9 +288,18 @@ def run_shape_experiment(
     params.pop("seed")
     tasks = [Task(f"object-{i:04d}", params) for i in range(cfg.n_objects)]
     records = run_tasks(
-        shape_task, tasks, out / "results.jsonl", cfg.seed, meta=cfg.meta(), workers=workers,
-        scheduler=scheduler, resume=resume, progress=progress, processes=processes,
-        desc="objects", client=client,
+        shape_task,
+        tasks,
+        out / "results.jsonl",
+        cfg.seed,
+        meta=cfg.meta(),
+        workers=workers,
+        scheduler=scheduler,
+        resume=resume,
+        progress=progress,
+        processes=processes,
+        desc="objects",
+        client=client,
     )
     rows = [row for rec in records for row in rec["rows"]]
     write_csv(rows, out / "accuracy.csv")
@@ -288,7 +311,9 @@ def write_csv(rows: Sequence[dict], path: Path) -> None:
         w = csv.DictWriter(f, fieldnames=CSV_FIELDS)
         w.writeheader()
         for r in rows:
-            w.writerow({k: (f"{r[k]:.6g}" if isinstance(r[k], float) else r[k]) for k in CSV_FIELDS})
+            w.writerow(
+                {k: (f"{r[k]:.6g}" if isinstance(r[k], float) else r[k]) for k in CSV_FIELDS}
+            )
 
 
 def read_csv(path: Path) -> list[dict]:
@@ -336,7 +361,8 @@ def summary_table(
         for c in counts:
             i = np.nonzero(q["count"] == c)[0]
             cells.append(
-                "-" if len(i) == 0
+                "-"
+                if len(i) == 0
                 else f"{q['median'][i[0]]:.3f} [{q['q05'][i[0]]:.3f}, {q['q95'][i[0]]:.3f}]"
             )
         lines.append(f"| {LABELS.get(variant, variant)} | " + " | ".join(cells) + " |")
@@ -351,13 +377,19 @@ def plot_accuracy(rows: Sequence[dict], path_stem: Path, title: str = "") -> lis
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    colors = {"se-normals": "tab:blue", "se-values": "tab:red",
-              "thinplate-normals": "tab:green", "matern52-normals": "tab:purple"}
+    colors = {
+        "se-normals": "tab:blue",
+        "se-values": "tab:red",
+        "thinplate-normals": "tab:green",
+        "matern52-normals": "tab:purple",
+    }
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), sharex=True)
     for ax, metric, name in zip(axes, ("similarity", "iou"), ("paper similarity", "volume IoU")):
         for variant, q in quantile_curves(rows, metric).items():
             c = colors.get(variant, None)
-            ax.plot(q["count"], q["median"], "-", color=c, lw=1.8, label=LABELS.get(variant, variant))
+            ax.plot(
+                q["count"], q["median"], "-", color=c, lw=1.8, label=LABELS.get(variant, variant)
+            )
             ax.fill_between(q["count"], q["q05"], q["q95"], color=c, alpha=0.12, lw=0)
             ax.plot(q["count"], q["q05"], ":", color=c, lw=0.9)
             ax.plot(q["count"], q["q95"], ":", color=c, lw=0.9)
@@ -381,27 +413,59 @@ def plot_accuracy(rows: Sequence[dict], path_stem: Path, title: str = "") -> lis
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--out", type=Path, default=Path("out/shape-experiment"),
-                   help="output directory (results.jsonl, accuracy.csv, summary.md, PNG, SVG)")
-    p.add_argument("--objects", type=int, default=None,
-                   help="number of random objects (default 60; 300 with --full)")
-    p.add_argument("--max-obs", type=int, default=None,
-                   help="largest number of observations K (default 20; 30 with --full)")
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("out/shape-experiment"),
+        help="output directory (results.jsonl, accuracy.csv, summary.md, PNG, SVG)",
+    )
+    p.add_argument(
+        "--objects",
+        type=int,
+        default=None,
+        help="number of random objects (default 60; 300 with --full)",
+    )
+    p.add_argument(
+        "--max-obs",
+        type=int,
+        default=None,
+        help="largest number of observations K (default 20; 30 with --full)",
+    )
     p.add_argument("--dim", type=int, choices=(2, 3), default=2, help="2D (paper) or 3D objects")
-    p.add_argument("--resolution", type=int, default=None,
-                   help="metric grid points per axis (default 2D: 80, 100 with --full; 3D: 32)")
-    p.add_argument("--variants", default=",".join(VARIANTS),
-                   help=f"comma-separated subset of {','.join(VARIANTS)}")
-    p.add_argument("--full", action="store_true",
-                   help="the paper-sized run: 300 objects, K = 30, 100 x 100 grid")
+    p.add_argument(
+        "--resolution",
+        type=int,
+        default=None,
+        help="metric grid points per axis (default 2D: 80, 100 with --full; 3D: 32)",
+    )
+    p.add_argument(
+        "--variants",
+        default=",".join(VARIANTS),
+        help=f"comma-separated subset of {','.join(VARIANTS)}",
+    )
+    p.add_argument(
+        "--full",
+        action="store_true",
+        help="the paper-sized run: 300 objects, K = 30, 100 x 100 grid",
+    )
     p.add_argument("--seed", type=int, default=ShapeConfig.seed, help="base seed")
-    p.add_argument("--workers", type=int, default=2,
-                   help="LocalCluster worker processes, one BLAS/OpenMP thread each on 2 cores "
-                        "(0: run in this process without Dask)")
-    p.add_argument("--scheduler", default=None,
-                   help="address of a running Dask scheduler, e.g. tcp://HOST:8786")
-    p.add_argument("--resume", action="store_true",
-                   help="keep the finished tasks in OUT/results.jsonl and run only the rest")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=2,
+        help="LocalCluster worker processes, one BLAS/OpenMP thread each on 2 cores "
+        "(0: run in this process without Dask)",
+    )
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        help="address of a running Dask scheduler, e.g. tcp://HOST:8786",
+    )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="keep the finished tasks in OUT/results.jsonl and run only the rest",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -424,8 +488,14 @@ def config_from_args(args: argparse.Namespace) -> ShapeConfig:
 def run(args: argparse.Namespace) -> int:
     cfg = config_from_args(args)
     t0 = time.perf_counter()
-    rows = run_shape_experiment(cfg, args.out, workers=args.workers, scheduler=args.scheduler,
-                                resume=args.resume, progress=not args.no_progress)
+    rows = run_shape_experiment(
+        cfg,
+        args.out,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        resume=args.resume,
+        progress=not args.no_progress,
+    )
     seconds = time.perf_counter() - t0
     paths = plot_accuracy(rows, args.out / "accuracy")
     counts = [c for c in (1, 5, 10, 20, 30) if c <= cfg.max_obs]
@@ -438,10 +508,21 @@ def run(args: argparse.Namespace) -> int:
         + "\n"
     )
     (args.out / "summary.md").write_text(text)
-    (args.out / "run.json").write_text(json.dumps(
-        {"config": cfg.meta(), "seconds": seconds, "workers": args.workers,
-         "scheduler": args.scheduler}, indent=2))
+    (args.out / "run.json").write_text(
+        json.dumps(
+            {
+                "config": cfg.meta(),
+                "seconds": seconds,
+                "workers": args.workers,
+                "scheduler": args.scheduler,
+            },
+            indent=2,
+        )
+    )
     print(text)
-    print(f"{len(rows)} rows in {seconds:.1f} s; wrote {args.out / 'accuracy.csv'}, "
-          + ", ".join(str(p) for p in paths) + f", {args.out / 'summary.md'}")
+    print(
+        f"{len(rows)} rows in {seconds:.1f} s; wrote {args.out / 'accuracy.csv'}, "
+        + ", ".join(str(p) for p in paths)
+        + f", {args.out / 'summary.md'}"
+    )
     return 0
