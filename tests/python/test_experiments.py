@@ -116,7 +116,7 @@ def test_running_scheduler_address_and_resume_of_a_partial_run(tmp_path: Path) -
 
     out = tmp_path / "run"
     with LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
+        n_workers=2, threads_per_worker=1, processes=False, dashboard_address=":0"
     ) as cluster:
         part = run_tasks(
             shape.shape_task,

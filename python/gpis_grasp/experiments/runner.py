@@ -180,7 +180,7 @@ def _make_client(
         n_workers=workers,
         threads_per_worker=1,
         processes=processes,
-        dashboard_address=None,
+        dashboard_address=":0",
     )
     if processes:
         kwargs["env"] = env
