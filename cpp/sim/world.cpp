@@ -171,7 +171,8 @@ struct World::Impl {
   std::vector<std::unique_ptr<btCollisionShape>> robot_shapes;
   std::vector<std::unique_ptr<btMultiBodyLinkCollider>> colliders;
   std::vector<std::unique_ptr<btMultiBodyJointMotor>> motors;  // one per multibody link
-  std::vector<std::unique_ptr<btMultiBodyJointLimitConstraint>> limits;
+  std::vector<std::unique_ptr<btMultiBodyJointLimitConstraint>> limits;  // per link, may be null
+  std::vector<char> limit_active;  // limit constraint currently in the world
   std::vector<ObjectBody> objects;
 
   // ---- commands ----
@@ -221,6 +222,23 @@ struct World::Impl {
   }
 
   void sense_tactile(double dt, bool keep_touches);
+
+  /// Joint limits are constraints, but a limit constraint costs solver rows every step whether it
+  /// is active or not; so each one is in the world only while its joint is within reach of a
+  /// limit (kLimitBand, far more than one step can move at the velocity limits and beyond).
+  void update_limits() {
+    constexpr double kLimitBand = 0.05;  // rad (or m); a joint moves <= 0.002 per 1 ms step
+    for (int i = 0; i < mb->getNumLinks(); ++i) {
+      if (!limits[static_cast<std::size_t>(i)]) continue;
+      const BodyInfo& b = bodies[static_cast<std::size_t>(i) + 1];
+      const double q = mb->getJointPos(i);
+      const bool near = q < b.lower + kLimitBand || q > b.upper - kLimitBand;
+      char& active = limit_active[static_cast<std::size_t>(i)];
+      if (near && !active) world->addMultiBodyConstraint(limits[static_cast<std::size_t>(i)].get());
+      if (!near && active) world->removeMultiBodyConstraint(limits[static_cast<std::size_t>(i)].get());
+      active = near;
+    }
+  }
 
   double kp = 0.2, kd = 1.0;
 };
@@ -499,10 +517,11 @@ World::World(const std::string& urdf_xml, const WorldOptions& options)
     m.world->addMultiBodyConstraint(motor.get());
     m.motors.push_back(std::move(motor));
     if (std::isfinite(b.lower) && std::isfinite(b.upper)) {
-      auto lim = std::make_unique<btMultiBodyJointLimitConstraint>(m.mb.get(), i, b.lower, b.upper);
-      m.world->addMultiBodyConstraint(lim.get());
-      m.limits.push_back(std::move(lim));
+      m.limits.push_back(std::make_unique<btMultiBodyJointLimitConstraint>(m.mb.get(), i, b.lower, b.upper));
+    } else {
+      m.limits.push_back(nullptr);
     }
+    m.limit_active.push_back(0);
   }
   m.target = Eigen::VectorXd::Zero(n).cwiseMax(m.lower).cwiseMin(m.upper);
   set_joint_positions(m.target);
@@ -521,7 +540,8 @@ World::~World() {
   if (!m.world) return;
   for (auto& o : m.objects) m.world->removeRigidBody(o.body.get());
   for (auto& c : m.motors) m.world->removeMultiBodyConstraint(c.get());
-  for (auto& c : m.limits) m.world->removeMultiBodyConstraint(c.get());
+  for (std::size_t i = 0; i < m.limits.size(); ++i)
+    if (m.limit_active[i]) m.world->removeMultiBodyConstraint(m.limits[i].get());
   for (auto& c : m.colliders) m.world->removeCollisionObject(c.get());
   m.world->removeMultiBody(m.mb.get());
 }
@@ -818,6 +838,7 @@ void World::step(int n) {
       m.setpoint[j] += step;
     }
     m.apply_setpoints();
+    m.update_limits();
     m.world->stepSimulation(dt, 0, dt);
     time_ += dt;
     ++steps_;
