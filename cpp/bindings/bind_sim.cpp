@@ -121,8 +121,10 @@ void bind_sim(py::module_& m) {
 
   py::class_<WorldOptions>(m, "WorldOptions", "Construction options of a simulation World.")
       .def(py::init([](double time_step, double gravity, int solver_iterations,
-                       double motor_position_gain, double motor_velocity_gain, double link_friction) {
+                       double motor_position_gain, double motor_velocity_gain, double link_friction,
+                       double setpoint_acceleration) {
              WorldOptions o;
+             o.setpoint_acceleration = setpoint_acceleration;
              o.time_step = time_step;
              o.gravity = gravity;
              o.solver_iterations = solver_iterations;
@@ -132,13 +134,16 @@ void bind_sim(py::module_& m) {
              return o;
            }),
            "time_step"_a = 1e-3, "gravity"_a = 9.81, "solver_iterations"_a = 50,
-           "motor_position_gain"_a = 0.2, "motor_velocity_gain"_a = 1.0, "link_friction"_a = 1.0)
+           "motor_position_gain"_a = 0.2, "motor_velocity_gain"_a = 1.0, "link_friction"_a = 1.0,
+           "setpoint_acceleration"_a = 10.0)
       .def_readwrite("time_step", &WorldOptions::time_step, "fixed physics step (s), in (0, 1e-3]")
       .def_readwrite("gravity", &WorldOptions::gravity, "along -z (m/s^2)")
       .def_readwrite("solver_iterations", &WorldOptions::solver_iterations)
       .def_readwrite("motor_position_gain", &WorldOptions::motor_position_gain)
       .def_readwrite("motor_velocity_gain", &WorldOptions::motor_velocity_gain)
-      .def_readwrite("link_friction", &WorldOptions::link_friction);
+      .def_readwrite("link_friction", &WorldOptions::link_friction)
+      .def_readwrite("setpoint_acceleration", &WorldOptions::setpoint_acceleration,
+                     "rad/s^2 bound of the motors' set-point profile");
 
   py::class_<TactilePadSpec>(m, "TactilePadSpec", "One tactile pad: texels fixed in a URDF link frame.")
       .def(py::init([](std::string name, std::string link, const PointsRef& positions,

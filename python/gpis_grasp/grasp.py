@@ -1,0 +1,462 @@
+"""The end-to-end grasp of paper section IV-B in simulation, with online touch fusion.
+
+Pipeline (:func:`run_grasp`):
+
+1. perceive the object with the stereo camera (segmented by body, as the paper's hue threshold
+   does, thinned to a few hundred points);
+2. build the potential: ``mode="gpis"`` a GPIS conditioned on the stereo points (prior mean 1;
+   each point also carries the weak normal "faces the camera", paper section II-C.2);
+   ``mode="primitive"`` the paper's real-robot mode, a primitive (sphere, upright cylinder or box)
+   fitted to the points by least squares; ``mode="gpis+primitive"`` a GPIS whose prior mean is
+   that primitive;
+3. run the reach-and-grasp controller (Algorithm 1) in closed loop with the physics: control at
+   100 Hz on the measured joint positions, physics at 1 kHz, the pads' pressure fed back; every
+   new touch (a contact on a pad farther than ``touch_spacing`` from the touches already used) is
+   added to the GPIS as it happens (incremental update; the controller sees the mutated GPIS);
+4. when the pads' pressure passes the threshold with the thumb and a finger in contact: hold
+   (squeeze the fingers), lift the palm 0.15 m along world z by differential IK on the arm, hold
+   2 s; success when the object moved with the hand (<= 2 cm drift relative to the palm) and
+   stands at least 0.10 m above the table.
+
+Everything is logged per control step: q, commanded q, every task's y, y* and rho, the pads'
+pressure, contacts, the GPIS size, the palm speed, and at a few moments the shape metric of the
+current estimate against the true shape and a snapshot for figures and the replay.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+import gpis_grasp as gg
+from gpis_grasp import _core
+from gpis_grasp.robot import load_default_robot
+from gpis_grasp.scene import DEFAULT_OBJECT, DEFAULT_PLACEMENT, OBJECTS, TABLE_TOP_Z, ObjectSpec, Placement
+from gpis_grasp.sim import (
+    PAD_ORDER,
+    MeshObject,
+    Observation,
+    Scene,
+    build_scene,
+    start_posture,
+    touch_observations,
+)
+
+__all__ = [
+    "GraspConfig",
+    "GraspResult",
+    "fit_primitive",
+    "make_potential",
+    "run_grasp",
+    "shape_metric",
+]
+
+#: Links drawn in figures and the replay (a polyline per chain).
+DRAW_CHAINS: tuple[tuple[str, ...], ...] = (
+    ("pedestal_link", "arm_base_link", "arm_1_link", "arm_2_link", "arm_3_link", "arm_4_link",
+     "arm_5_link", "arm_6_link", "arm_7_link", "palm_link"),
+    ("palm_link", "finger_11_link", "finger_12_link", "finger_13_link", "finger_1_end"),
+    ("palm_link", "finger_21_link", "finger_22_link", "finger_23_link", "finger_2_end"),
+    ("palm_link", "thumb_1_link", "thumb_2_link", "thumb_3_link", "thumb_end"),
+)
+_HAND_FLEXION = ("finger_12", "finger_13", "finger_22", "finger_23", "thumb_2", "thumb_3")
+_THUMB_PADS = (PAD_ORDER.index("thumb_3_pad"), PAD_ORDER.index("thumb_2_pad"))
+_FINGER_PADS = tuple(PAD_ORDER.index(p) for p in
+                     ("finger_13_pad", "finger_23_pad", "finger_12_pad", "finger_22_pad"))
+
+
+@dataclass
+class GraspConfig:
+    """Parameters of one grasp run (defaults: the issue's)."""
+
+    obj: str | ObjectSpec | MeshObject = DEFAULT_OBJECT
+    placement: Placement = DEFAULT_PLACEMENT
+    mode: str = "gpis"  #: "gpis", "primitive" or "gpis+primitive"
+    seed: int = 0
+    perception_noise: bool = True
+    stereo_points: int = 250
+    length_scale: float = 0.05  #: GPIS kernel length scale (m)
+    normal_scale: float = 10.0  #: grad f = normal_scale * n: f rises ~1 over 10 cm, as the bias
+    stereo_normal_sigma: float = 0.8  #: rad-like std of the "faces the camera" normals
+    touch_sigma: float = 5e-4  #: m
+    touch_normal_sigma: float = 0.05
+    touch_spacing: float = 0.008  #: a touch is new when this far from every touch used (m)
+    reach_timeout: float = 15.0  #: s of controller time before giving up
+    pressure_threshold: float = 0.04  #: total of the six pads' readings that triggers the lift
+    squeeze: float = 0.25  #: rad added to the flexion joints' targets while holding and lifting
+    squeeze_time: float = 0.4
+    lift_height: float = 0.15
+    lift_time: float = 1.5
+    hold_time: float = 2.0
+    max_drift: float = 0.02
+    min_height: float = 0.10
+    control_dt: float = 0.01
+    physics_dt: float = 1e-3
+    solver_iterations: int = 25
+    setpoint_acceleration: float = 40.0
+    metric_every: float = 1.0  #: s between shape-metric evaluations (also at every touch batch)
+    metric_resolution: int = 24
+    snapshot_every: float = 0.25  #: s between replay frames
+    controller_gains: dict = field(default_factory=dict)
+
+    def describe(self) -> dict:
+        d = asdict(self)
+        d["obj"] = self.obj if isinstance(self.obj, str) else getattr(self.obj, "name", str(self.obj))
+        d["placement"] = {"x": self.placement.x, "y": self.placement.y, "yaw": self.placement.yaw}
+        return d
+
+
+@dataclass
+class GraspResult:
+    """Outcome, log (arrays over control steps), snapshots and metrics of a grasp run."""
+
+    summary: dict
+    log: dict
+    snapshots: list
+    events: list
+    observations: dict
+    potential: Any = None
+    scene: Scene | None = None
+
+
+# ---- potentials ----
+def fit_primitive(kind: str, points: np.ndarray, table_z: float = TABLE_TOP_Z) -> tuple[ObjectSpec, Placement]:
+    """The paper's real-robot mode: a primitive of the given kind standing on the table, fitted to
+    segmented surface points (N, 3) by least squares on the exact signed distance."""
+    from scipy.optimize import least_squares
+
+    from gpis_grasp.sim import true_potential
+
+    if len(points) < 5:
+        raise ValueError(f"points has {len(points)} rows: too few to fit a {kind}")
+    c = points.mean(axis=0)
+    top = float(points[:, 2].max())
+    h0 = max(top - table_z, 0.02)
+    if kind == "ball":
+        x0 = [c[0], c[1], 0.5 * h0]
+
+        def unpack(x):
+            return ObjectSpec("ball", (abs(x[2]),), 0.1), Placement(x[0], x[1])
+    elif kind == "can":
+        x0 = [c[0], c[1], 0.03, h0]
+
+        def unpack(x):
+            return ObjectSpec("can", (abs(x[2]), abs(x[3])), 0.1), Placement(x[0], x[1])
+    elif kind == "box":
+        xy = points[:, :2] - c[:2]
+        w, v = np.linalg.eigh(xy.T @ xy)
+        yaw0 = math.atan2(v[1, -1], v[0, -1])
+        x0 = [c[0], c[1], 0.05, 0.05, h0, yaw0]
+
+        def unpack(x):
+            return ObjectSpec("box", (abs(x[2]), abs(x[3]), abs(x[4])), 0.1), Placement(x[0], x[1], x[5])
+    else:
+        raise ValueError(f"kind is {kind!r}, expected 'ball', 'can' or 'box'")
+
+    def residual(x):
+        spec, pl = unpack(x)
+        return true_potential(spec, pl)(points)
+
+    sol = least_squares(residual, np.array(x0, dtype=float), loss="soft_l1", f_scale=0.005)
+    return unpack(sol.x)
+
+
+def _kind_of(obj: Any) -> str:
+    if isinstance(obj, ObjectSpec):
+        return obj.kind
+    if isinstance(obj, MeshObject):
+        return "can"  # a mesh is approximated by the closest primitive the paper had: upright cylinder
+    return OBJECTS[obj].kind
+
+
+def stereo_normals(obs: Observation, eye: np.ndarray) -> np.ndarray:
+    """Weak normal observations for stereo points: the surface seen faces the camera."""
+    d = np.asarray(eye)[None, :] - obs.points
+    return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def make_potential(cfg: GraspConfig, stereo: Observation, eye: np.ndarray) -> tuple[Any, dict]:
+    """The potential for the controller from the stereo observation, per cfg.mode."""
+    info: dict = {}
+    kind = _kind_of(cfg.obj)
+    if cfg.mode in ("primitive", "gpis+primitive"):
+        spec, pl = fit_primitive(kind, stereo.points)
+        info["primitive"] = {"kind": spec.kind, "dims": list(spec.dims), "x": pl.x, "y": pl.y, "yaw": pl.yaw}
+        from gpis_grasp.shapes import potential_for
+
+        prim = potential_for(spec, pl)
+        if cfg.mode == "primitive":
+            return prim, info
+        gp = gg.GPIS(gg.SquaredExponential(cfg.length_scale, 1.0), prior_mean=prim, normal_scale=cfg.normal_scale)
+    elif cfg.mode == "gpis":
+        gp = gg.GPIS(gg.SquaredExponential(cfg.length_scale, 1.0), prior_mean=1.0, normal_scale=cfg.normal_scale)
+    else:
+        raise ValueError(f"mode is {cfg.mode!r}, expected 'gpis', 'primitive' or 'gpis+primitive'")
+    if len(stereo):
+        s = cfg.normal_scale
+        gp.add(
+            stereo.points,
+            normals=stereo_normals(stereo, eye),
+            value_noise=1e-6,
+            gradient_noise=(s * cfg.stereo_normal_sigma) ** 2,
+            point_covariance=stereo.covariance,
+        )
+    return gp, info
+
+
+def shape_metric(potential: Any, scene: Scene, resolution: int = 24) -> dict:
+    """The paper's similarity and the volume IoU of the estimate against the true shape at its
+    placement (grid over the object's box with a margin)."""
+    b = scene.bounds()
+    true = scene.true_shape
+    return {
+        "similarity": float(gg.shape_similarity(true, potential, b, resolution)),
+        "iou": float(gg.volume_iou(true, potential, b, resolution)),
+    }
+
+
+# ---- the run ----
+def _orientation_error(R: np.ndarray, R0: np.ndarray) -> np.ndarray:
+    """Rotation vector (3,) taking R to R0 (world frame), small-angle accurate."""
+    E = R0 @ R.T
+    return 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
+
+
+class _Lifter:
+    """Differential IK on the arm joints: palm centre up along world z, orientation kept."""
+
+    def __init__(self, robot: Any, q: np.ndarray) -> None:
+        self.robot = robot
+        T = robot.frame_poses(q, "palm_centre")
+        self.p0, self.R0 = T[:3, 3].copy(), T[:3, :3].copy()
+        self.arm = np.arange(7)
+
+    def target(self, q_ref: np.ndarray, dz: float) -> np.ndarray:
+        r = self.robot
+        q = q_ref.copy()
+        for _ in range(3):  # a few Gauss-Newton passes per control step
+            T = r.frame_poses(q, "palm_centre")
+            e = np.concatenate([self.p0 + np.array([0, 0, dz]) - T[:3, 3], _orientation_error(T[:3, :3], self.R0)])
+            Jp = r.point_jacobians(q, "palm_centre")[:, self.arm]
+            # Angular Jacobian from the axis Jacobians: omega x a_k = dA_k / dq, for the x, y, z axes.
+            Ja = r.axis_jacobians(q, ["palm_centre"] * 3, np.eye(3))[:, :, self.arm]
+            A = T[:3, :3].T  # rows: the frame's axes in world
+            Jw = 0.5 * sum(np.cross(A[k], Ja[k].T).T for k in range(3))
+            J = np.vstack([Jp, Jw])
+            dq = J.T @ np.linalg.solve(J @ J.T + 1e-6 * np.eye(6), e)
+            q[self.arm] += dq
+        return q
+
+
+def run_grasp(cfg: GraspConfig | None = None, keep_scene: bool = False) -> GraspResult:
+    """One grasp: perceive, fit, reach and grasp with touch fusion, lift, hold, evaluate."""
+    from gpis_grasp.controller import ReachGraspController
+
+    cfg = cfg or GraspConfig()
+    wall0 = time.perf_counter()
+    rng = np.random.default_rng(cfg.seed)
+    robot = load_default_robot()
+    q0 = start_posture(robot)
+    scene = build_scene(
+        cfg.obj, cfg.placement, q0=q0, settle_steps=200, time_step=cfg.physics_dt,
+        solver_iterations=cfg.solver_iterations, setpoint_acceleration=cfg.setpoint_acceleration,
+    )
+    sim = scene.sim
+    n_sub = int(round(cfg.control_dt / cfg.physics_dt))
+    obj_start = scene.object_pose()
+
+    # 1-2: perceive and fit
+    eye = scene.camera.world_T_camera[:3, 3]
+    stereo = scene.camera.observe(sim, rng if cfg.perception_noise else None, body=scene.body)
+    stereo = stereo.thinned(cfg.stereo_points, rng)
+    potential, info = make_potential(cfg, stereo, eye)
+    is_gp = isinstance(potential, _core.GPIS)
+    gains = dict(cfg.controller_gains)
+    ctrl = ReachGraspController(robot, potential, TABLE_TOP_Z, dt=cfg.control_dt, **gains)
+
+    log: dict[str, list] = {k: [] for k in (
+        "t", "phase", "q", "q_cmd", "dq", "pressure", "pad_force", "palm_position", "object_position",
+        "contacts", "gpis_size", "touches_used", "tasks")}
+    snapshots: list[dict] = []
+    events: list[dict] = [{"t": 0.0, "event": "perceived", "stereo_points": len(stereo)}]
+    used_touches = np.zeros((0, 3))
+    metrics: list[dict] = []
+
+    def snapshot(tag: str) -> None:
+        poses = sim.link_poses()
+        snap = {
+            "t": sim.time - t_start,
+            "tag": tag,
+            "links": {n: poses[n][:3, 3].tolist() for chain in DRAW_CHAINS for n in chain},
+            "object": scene.object_pose().tolist(),
+            "touches": used_touches.tolist(),
+        }
+        snapshots.append(snap)
+
+    def metric(tag: str) -> None:
+        m = shape_metric(potential, scene, cfg.metric_resolution)
+        m.update(t=sim.time - t_start, tag=tag, gpis_size=int(potential.num_observations) if is_gp else 0)
+        metrics.append(m)
+
+    def record(phase: str, q_cmd: np.ndarray, st: Any, task_entry: dict | None) -> None:
+        log["t"].append(sim.time - t_start)
+        log["phase"].append(phase)
+        log["q"].append(sim.q())
+        log["q_cmd"].append(np.asarray(q_cmd, dtype=float))
+        log["dq"].append(sim.dq())
+        log["pressure"].append(st.totals)
+        log["pad_force"].append(st.force)
+        log["palm_position"].append(sim.link_pose("palm_centre")[:3, 3])
+        log["object_position"].append(scene.object_pose()[:3, 3])
+        log["contacts"].append(int(len(st.touch_pads)))
+        log["gpis_size"].append(int(potential.num_observations) if is_gp else 0)
+        log["touches_used"].append(len(used_touches))
+        log["tasks"].append(task_entry)
+
+    t_start = sim.time
+    snapshot("start")
+    metric("perceived")
+    # 3: reach and grasp in closed loop
+    triggered = False
+    next_metric, next_snap = cfg.metric_every, cfg.snapshot_every
+    st = sim.tactile()
+    first_touch = None
+    while sim.time - t_start < cfg.reach_timeout:
+        q = sim.q()
+        q_cmd = ctrl.step(q, sim.dq(), st.totals)
+        entry = {k: np.asarray(v).tolist() for k, v in ctrl.log_entry().items()}
+        sim.set_targets(q_cmd)
+        sim.step(n_sub)
+        st = sim.tactile()
+        added = 0
+        if is_gp and len(st.touch_pads):
+            obs = touch_observations(st, rng if cfg.perception_noise else None, body=scene.body,
+                                     sigma_point=cfg.touch_sigma, sigma_normal=cfg.touch_normal_sigma)
+            new = []
+            for i in np.argsort(-state_forces(st, scene.body)):
+                if i >= len(obs):
+                    continue
+                p = obs.points[i]
+                pool = np.vstack([used_touches] + [obs.points[j][None] for j in new])
+                if len(pool) == 0 or np.min(np.linalg.norm(pool - p, axis=1)) > cfg.touch_spacing:
+                    new.append(i)
+            if new:
+                sub = obs.subset(np.array(new))
+                s = cfg.normal_scale
+                potential.add(sub.points, normals=sub.normals, value_noise=1e-6,
+                              gradient_noise=(s * cfg.touch_normal_sigma) ** 2,
+                              point_covariance=sub.covariance)
+                used_touches = np.vstack([used_touches, sub.points])
+                added = len(new)
+        if len(st.touch_pads) and first_touch is None:
+            first_touch = sim.time - t_start
+            events.append({"t": first_touch, "event": "first touch"})
+            snapshot("first touch")
+        record("reach", q_cmd, st, entry)
+        if added:
+            events.append({"t": sim.time - t_start, "event": "touches added", "count": added,
+                           "gpis_size": int(potential.num_observations)})
+        if sim.time - t_start >= next_metric or added:
+            metric("reach")
+            next_metric = sim.time - t_start + cfg.metric_every
+        if sim.time - t_start >= next_snap:
+            snapshot("reach")
+            next_snap += cfg.snapshot_every
+        if _grasp_ready(st.totals, cfg.pressure_threshold):
+            triggered = True
+            break
+    t_grasp = sim.time - t_start if triggered else float("nan")
+    events.append({"t": sim.time - t_start, "event": "grasp" if triggered else "timeout"})
+    snapshot("grasp" if triggered else "timeout")
+    metric("grasp")
+
+    lifted = {"drift": float("nan"), "height": float("nan")}
+    if triggered:
+        # 4: hold (squeeze), lift, hold
+        q_hold = sim.q()
+        idx = [robot.joint_index(j) for j in _HAND_FLEXION]
+        q_sq = q_hold.copy()
+        q_sq[idx] += cfg.squeeze
+        sim.set_targets(q_sq)
+        for _ in range(int(round(cfg.squeeze_time / cfg.control_dt))):
+            sim.step(n_sub)
+            record("squeeze", q_sq, sim.tactile(), None)
+        palm0 = sim.link_pose("palm_centre")
+        palm_T_obj0 = np.linalg.inv(palm0) @ scene.object_pose()
+        lifter = _Lifter(robot, q_hold)
+        q_ref = q_sq.copy()
+        steps_lift = int(round(cfg.lift_time / cfg.control_dt))
+        for k in range(steps_lift):
+            s = (k + 1) / steps_lift
+            dz = cfg.lift_height * (3 * s**2 - 2 * s**3)  # smooth start and stop
+            q_ref = lifter.target(q_ref, dz)
+            q_ref[idx] = q_sq[idx]
+            sim.set_targets(q_ref)
+            sim.step(n_sub)
+            record("lift", q_ref, sim.tactile(), None)
+            if sim.time - t_start >= next_snap:
+                snapshot("lift")
+                next_snap += cfg.snapshot_every
+        events.append({"t": sim.time - t_start, "event": "lifted"})
+        snapshot("lifted")
+        for _ in range(int(round(cfg.hold_time / cfg.control_dt))):
+            sim.step(n_sub)
+            record("hold", q_ref, sim.tactile(), None)
+            if sim.time - t_start >= next_snap:
+                snapshot("hold")
+                next_snap += cfg.snapshot_every
+        events.append({"t": sim.time - t_start, "event": "held"})
+        snapshot("held")
+        palm1 = sim.link_pose("palm_centre")
+        palm_T_obj1 = np.linalg.inv(palm1) @ scene.object_pose()
+        lifted["drift"] = float(np.linalg.norm(palm_T_obj1[:3, 3] - palm_T_obj0[:3, 3]))
+        lifted["height"] = float(scene.object_pose()[2, 3] - obj_start[2, 3])
+    success = bool(
+        triggered and lifted["drift"] <= cfg.max_drift and lifted["height"] >= cfg.min_height
+    )
+    final = metrics[-1]
+    summary = {
+        "success": success,
+        "grasp_triggered": triggered,
+        "time_to_grasp": t_grasp,
+        "time_to_first_touch": first_touch if first_touch is not None else float("nan"),
+        "touches_used": int(len(used_touches)),
+        "gpis_size": int(potential.num_observations) if is_gp else 0,
+        "stereo_points": len(stereo),
+        "drift": lifted["drift"],
+        "lift_height": lifted["height"],
+        "similarity_perceived": metrics[0]["similarity"],
+        "similarity_final": final["similarity"],
+        "iou_final": final["iou"],
+        "simulated_time": sim.time - t_start,
+        "wall_time": time.perf_counter() - wall0,
+        "config": cfg.describe(),
+        **info,
+    }
+    arrays = {k: (np.array(v) if k not in ("tasks", "phase") else v) for k, v in log.items()}
+    arrays["metrics"] = metrics
+    return GraspResult(
+        summary, arrays, snapshots, events,
+        {"stereo": stereo.points, "touches": used_touches},
+        potential, scene if keep_scene else None,
+    )
+
+
+def _grasp_ready(totals: np.ndarray, threshold: float) -> bool:
+    """The lift trigger: total pressure past the threshold, with the thumb and at least one finger
+    each reading at least a quarter of it (one finger alone would push the object away)."""
+    thumb = totals[list(_THUMB_PADS)].sum()
+    f1 = totals[[PAD_ORDER.index("finger_13_pad"), PAD_ORDER.index("finger_12_pad")]].sum()
+    f2 = totals[[PAD_ORDER.index("finger_23_pad"), PAD_ORDER.index("finger_22_pad")]].sum()
+    q = 0.25 * threshold
+    return bool(totals.sum() >= threshold and thumb >= q and max(f1, f2) >= q)
+
+
+def state_forces(st: Any, body: int) -> np.ndarray:
+    """Forces of the touches on `body` above the touch threshold, in touch_observations' order."""
+    keep = (st.touch_forces >= 0.05) & (st.touch_bodies == body)
+    return st.touch_forces[keep]
