@@ -6,7 +6,13 @@
 #include <string>
 #include <vector>
 
+#include <memory>
+#include <optional>
+
+#include "controller/reach_grasp.hpp"
 #include "controller/robot_model.hpp"
+#include "controller/tasks.hpp"
+#include "gpis/potential.hpp"
 
 namespace py = pybind11;
 using namespace py::literals;
@@ -14,6 +20,10 @@ using gpis_grasp::controller::FileNotFound;
 using gpis_grasp::controller::Points;
 using gpis_grasp::controller::RobotModel;
 using gpis_grasp::controller::RowMatrixXd;
+using gpis_grasp::controller::ReachGraspController;
+using gpis_grasp::controller::ReachGraspGains;
+using gpis_grasp::controller::TaskParameters;
+using gpis_grasp::controller::TaskVariable;
 
 namespace {
 
@@ -105,4 +115,90 @@ void bind_controller(py::module_& m) {
           },
           "q"_a.noconvert(), "frames"_a, "axes"_a.noconvert(),
           "(world directions (B * F, 3), J_d_q (B * F * 3, n)) of axes (F, 3) fixed in frames.");
+
+  // ---- the reach-and-grasp controller (cpp/controller/reach_grasp.hpp) ----
+  py::class_<TaskVariable>(m, "TaskVariable", "One task variable at the current q (copies).")
+      .def_readonly("name", &TaskVariable::name)
+      .def_property_readonly("y", [](const TaskVariable& t) { return Eigen::VectorXd(t.y); })
+      .def_property_readonly("y_target", [](const TaskVariable& t) { return Eigen::VectorXd(t.y_target); })
+      .def_property_readonly("rho", [](const TaskVariable& t) { return Eigen::VectorXd(t.rho); })
+      .def_property_readonly("J", [](const TaskVariable& t) { return RowMatrixXd(t.J); }, "(d, n)");
+
+  py::class_<ReachGraspGains> gains(m, "ReachGraspGains",
+                                    "Precisions and step parameters of the reach-grasp controller.");
+  gains.def(py::init<>())
+      .def_readwrite("dt", &ReachGraspGains::dt)
+      .def_readwrite("palm_position", &ReachGraspGains::palm_position)
+      .def_readwrite("palm_step", &ReachGraspGains::palm_step)
+      .def_readwrite("hand_axis", &ReachGraspGains::hand_axis)
+      .def_readwrite("tip_surface", &ReachGraspGains::tip_surface)
+      .def_readwrite("opposition", &ReachGraspGains::opposition)
+      .def_readwrite("opposition_floor", &ReachGraspGains::opposition_floor)
+      .def_readwrite("tip_alignment", &ReachGraspGains::tip_alignment)
+      .def_readwrite("proximal_alignment", &ReachGraspGains::proximal_alignment)
+      .def_readwrite("joint_limits", &ReachGraspGains::joint_limits)
+      .def_readwrite("table_collision", &ReachGraspGains::table_collision)
+      .def_readwrite("object_collision", &ReachGraspGains::object_collision)
+      .def_readwrite("finger_collision", &ReachGraspGains::finger_collision)
+      .def_readwrite("posture", &ReachGraspGains::posture)
+      .def_readwrite("tactile", &ReachGraspGains::tactile)
+      .def_readwrite("tactile_target", &ReachGraspGains::tactile_target)
+      .def_readwrite("tactile_near", &ReachGraspGains::tactile_near)
+      .def_readwrite("max_step", &ReachGraspGains::max_step)
+      .def_readwrite("dynamic", &ReachGraspGains::dynamic)
+      .def_readwrite("acceleration_weight", &ReachGraspGains::acceleration_weight)
+      .def_readwrite("W", &ReachGraspGains::W, "(n,) step penalty; empty = the original's.");
+
+  py::class_<TaskParameters>(m, "TaskParameters", "Geometric parameters of the task variables.")
+      .def(py::init<>())
+      .def_readwrite("joint_limit_margin", &TaskParameters::joint_limit_margin)
+      .def_readwrite("table_margin", &TaskParameters::table_margin)
+      .def_readwrite("object_margin", &TaskParameters::object_margin)
+      .def_readwrite("finger_distance", &TaskParameters::finger_distance)
+      .def_readwrite("tactile_stiffness", &TaskParameters::tactile_stiffness)
+      .def_readwrite("posture_target", &TaskParameters::posture_target);
+
+  py::class_<ReachGraspController>(m, "ReachGraspController",
+                                   "Algorithm 1 (C++). Use gpis_grasp.ReachGraspController.")
+      .def(py::init([](const RobotModel& model, std::shared_ptr<gpis_grasp::gpis::Potential> potential,
+                       double table_z, const ReachGraspGains& gains, const TaskParameters& params) {
+             return std::make_unique<ReachGraspController>(
+                 model, std::shared_ptr<const gpis_grasp::gpis::Potential>(std::move(potential)),
+                 table_z, gains, gpis_grasp::controller::GraspFrames{}, params);
+           }),
+           "model"_a, "potential"_a, "table_z"_a, "gains"_a, "parameters"_a)
+      .def(
+          "step",
+          [](ReachGraspController& c, const Eigen::VectorXd& q, const std::optional<Eigen::VectorXd>& dq,
+             const std::optional<Eigen::VectorXd>& pressure) {
+            const Eigen::VectorXd none;
+            return c.step(q, dq ? *dq : none, pressure ? *pressure : none);
+          },
+          "q"_a, "dq"_a = py::none(), "pressure"_a = py::none(),
+          py::call_guard<py::gil_scoped_release>(),
+          "q (n,), dq (n,) or None, pressure (6,) or None -> joint targets q_next (n,).")
+      .def(
+          "set_potential",
+          [](ReachGraspController& c, std::shared_ptr<gpis_grasp::gpis::Potential> p) {
+            c.set_potential(std::shared_ptr<const gpis_grasp::gpis::Potential>(std::move(p)));
+          },
+          "potential"_a)
+      .def_property_readonly("tasks", &ReachGraspController::tasks)
+      .def_property_readonly("palm_f", &ReachGraspController::palm_f)
+      .def_property_readonly("tip_f", &ReachGraspController::tip_f)
+      .def_property_readonly("opposition", &ReachGraspController::opposition)
+      .def_property_readonly("dt", &ReachGraspController::dt)
+      .def_property_readonly("table_z", &ReachGraspController::table_z)
+      .def_property_readonly("gains", &ReachGraspController::gains)
+      .def_property_readonly("last_delta", &ReachGraspController::last_delta)
+      .def_property_readonly("last_clamp_scale", &ReachGraspController::last_clamp_scale)
+      .def_property_readonly(
+          "points",
+          [](const ReachGraspController& c) { return Points(c.grasp_tasks().state().world_p); },
+          "(P, 3) world positions of the task points: palm, tips, proximal pads, tip pads, object "
+          "points, finger ends, table points.")
+      .def_property_readonly("point_f", [](const ReachGraspController& c) {
+        return Eigen::VectorXd(c.grasp_tasks().state().f);
+      }, "f at the first num_potential_points task points.")
+      .def_static("default_hand_posture", &ReachGraspController::default_hand_posture);
 }

@@ -11,6 +11,7 @@
 #include "gpis/kernel.hpp"
 #include "gpis/linalg.hpp"
 #include "gpis/potential.hpp"
+#include "gpis/shapes.hpp"
 
 namespace py = pybind11;
 using namespace py::literals;
@@ -249,4 +250,43 @@ void bind_gpis(py::module_& m) {
       "a"_a.noconvert(),
       "The GP's own Cholesky (LAPACK dpotrf, lower) in place on a Fortran-ordered float64 array; "
       "returns LAPACK's info. For benchmarks.");
+
+  // ---- analytic shape potentials (cpp/gpis/shapes.hpp): the paper's parametric ISP ----
+  m.def(
+      "potential_profile",
+      [](double u) {
+        const ProfileValues p = potential_profile(u);
+        return py::make_tuple(p.value, p.first, p.second);
+      },
+      "u"_a, "(phi, dphi/du, d2phi/du2) of phi(u) = 1 - exp(0.5 - 0.5 (u + 1)^2).");
+  py::class_<ShapePotential, Potential, py::smart_holder>(
+      m, "ShapePotential",
+      "An analytic shape: phi(d(x) / scale) on a smooth signed distance-like d (m), 0 on the "
+      "surface, < 0 inside, -> 1 far away.")
+      .def_property_readonly("scale", &ShapePotential::scale)
+      .def_property_readonly("smoothing", &ShapePotential::smoothing)
+      .def("distances", &ShapePotential::distances, "points"_a,
+           py::call_guard<py::gil_scoped_release>(), "The smooth distance d (N,) at points (N, 3).");
+  py::class_<SpherePotential, ShapePotential, py::smart_holder>(m, "SpherePotential",
+                                                                "A ball of radius at centre.")
+      .def(py::init<const Eigen::Vector3d&, double, double, double>(), "centre"_a, "radius"_a,
+           "scale"_a = 0.1, "smoothing"_a = 0.01)
+      .def_property_readonly("centre", &SpherePotential::centre)
+      .def_property_readonly("radius", &SpherePotential::radius);
+  py::class_<CylinderPotential, ShapePotential, py::smart_holder>(
+      m, "CylinderPotential", "An upright (axis world z) cylinder, centre at half height.")
+      .def(py::init<const Eigen::Vector3d&, double, double, double, double>(), "centre"_a,
+           "radius"_a, "height"_a, "scale"_a = 0.1, "smoothing"_a = 0.005)
+      .def_property_readonly("centre", &CylinderPotential::centre)
+      .def_property_readonly("radius", &CylinderPotential::radius)
+      .def_property_readonly("height", &CylinderPotential::height);
+  py::class_<BoxPotential, ShapePotential, py::smart_holder>(
+      m, "BoxPotential", "A box of edge lengths size, axes the columns of world_R_box.")
+      .def(py::init<const Eigen::Vector3d&, const Eigen::Vector3d&, const Eigen::Matrix3d&, double,
+                    double>(),
+           "centre"_a, "size"_a, "world_R_box"_a = Eigen::Matrix3d::Identity(), "scale"_a = 0.1,
+           "smoothing"_a = 0.005)
+      .def_property_readonly("centre", &BoxPotential::centre)
+      .def_property_readonly("size", &BoxPotential::size)
+      .def_property_readonly("rotation", &BoxPotential::rotation);
 }

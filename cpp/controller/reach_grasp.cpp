@@ -46,6 +46,7 @@ ReachGraspController::ReachGraspController(const RobotModel& model,
   check_gain(gains_.hand_axis, "hand_axis");
   check_gain(gains_.tip_surface, "tip_surface");
   check_gain(gains_.opposition, "opposition");
+  check_gain(gains_.opposition_floor, "opposition_floor");
   check_gain(gains_.tip_alignment, "tip_alignment");
   check_gain(gains_.proximal_alignment, "proximal_alignment");
   check_gain(gains_.joint_limits, "joint_limits");
@@ -94,7 +95,7 @@ void ReachGraspController::blend(bool have_pressure) {
   if (gn > 1e-12) palm.y_target -= (g.palm_step / gn) * grad;
   palm.rho.setConstant(g.palm_position * far);
   t[kHandAxis].rho.setConstant(g.hand_axis * far);
-  t[kOpposition].rho.setConstant(g.opposition * far);
+  t[kOpposition].rho.setConstant(g.opposition * far + g.opposition_floor);
 
   const double pi = 3.14159265358979323846;
   for (int k = 0; k < 3; ++k) {

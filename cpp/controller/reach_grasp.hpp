@@ -8,7 +8,7 @@
 ///
 ///   palm position   y* = y - palm_step n(palm)       rho = palm_position max(f_palm, 0)
 ///   hand axis       y* = -1                          rho = hand_axis max(f_palm, 0)
-///   opposition      y* = 0                           rho = opposition max(f_palm, 0)
+///   opposition      y* = 0                           rho = opposition max(f_palm, 0) + opposition_floor
 ///   tip on surface  y*_k = 0                         rho_k = tip_surface max(1 - f_tip_k, 0)
 ///   tip alignment   y*_k = -1                        rho_k = tip_alignment max(1 - f_tip_k, 0)
 ///   proximal pads   y*_k = -1                        rho_k = max(proximal_alignment sin(pi f_pad_k), 0)
@@ -33,10 +33,13 @@ struct ReachGraspGains {
   double hand_axis = 1e2;   ///< not in the original's table; Algorithm 1 makes it prop. to f(palm)
   double tip_surface = 4e2;
   double opposition = 1e1;
+  /// Precision of the opposition that does not fade with f(palm) (the original's table has a
+  /// constant 1e1; Algorithm 1 prop. to f(palm)): rho = opposition max(f_palm, 0) + opposition_floor.
+  double opposition_floor = 300.0;  ///< tuned: 0 leaves the tips above a ball's equator
   double tip_alignment = 1e3;
-  double proximal_alignment = 1e3;
+  double proximal_alignment = 10.0;  ///< tuned; the original's 1e3 pulls into a power grasp
   double joint_limits = 1e3;
-  double table_collision = 1e3;   ///< original 0.1 (hinge in other units); here per metre
+  double table_collision = 1e5;   ///< per metre^2 of hinge; the original's 0.1 let fingers under the table
   double object_collision = 1e3;  ///< per unit of f
   double finger_collision = 1e3;  ///< per metre
   double posture = 0.1;

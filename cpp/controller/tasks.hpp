@@ -85,7 +85,7 @@ struct GraspFrames {
 /// Geometric parameters of the task variables (not their precisions).
 struct TaskParameters {
   double joint_limit_margin = 0.1;  ///< fraction of each joint's range kept as a margin
-  double table_margin = 0.03;       ///< m above the table top
+  double table_margin = 0.015;      ///< m above the table top (original 0.03: fingers then cannot reach a ball's equator)
   double object_margin = 0.05;      ///< f value below which object-collision points are pushed out
   double finger_distance = 0.03;    ///< m, minimum distance between tips / ends of different fingers
   double tactile_stiffness = 200.0; ///< pressure per metre of pad motion along its normal (1 / 5 mm)

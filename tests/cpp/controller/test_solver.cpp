@@ -155,7 +155,11 @@ TEST_F(ControllerTest, PrecisionsAreBlendedByTheAlgorithmOnesRules) {
   ASSERT_LT(f_palm, 1.0);
   EXPECT_NEAR(t[kPalmPosition].rho[0], 1e3 * f_palm, 1e-9);
   EXPECT_NEAR(t[kHandAxis].rho[0], 1e2 * f_palm, 1e-9);
-  EXPECT_NEAR(t[kOpposition].rho[0], 1e1 * f_palm, 1e-9);
+  EXPECT_NEAR(t[kOpposition].rho[0], 1e1 * f_palm + 300.0, 1e-9);
+  for (int k = 0; k < 3; ++k) {
+    const double f_pad = ctrl.grasp_tasks().state().f[GraspTasks::kProximal0 + k];
+    EXPECT_NEAR(t[kProximalAlignment].rho[k], std::max(10.0 * std::sin(3.14159265358979 * f_pad), 0.0), 1e-9);
+  }
   for (int k = 0; k < 3; ++k) {
     EXPECT_NEAR(t[kTipSurface].rho[k], 4e2 * (1.0 - ctrl.tip_f()[k]), 1e-9);
     EXPECT_NEAR(t[kTipAlignment].rho[k], 1e3 * (1.0 - ctrl.tip_f()[k]), 1e-9);

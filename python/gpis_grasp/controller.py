@@ -1,0 +1,339 @@
+"""The reach-and-grasp controller of the paper's Algorithm 1 (C++ core in ``cpp/controller``).
+
+``ReachGraspController(robot, potential, table_z=TABLE_TOP_Z, **gains)``: each ``step(q, dq,
+pressure)`` evaluates every task variable, blends the precisions by the potential f at the palm and
+the tips, solves the per-step operational-space problem in closed form and returns the joint targets
+for the next control period (``ctrl.dt``, 0.01 s). The C++ side holds a shared reference to the
+potential: a GPIS that is refined in place with ``add()`` takes effect at the next step.
+
+``rollout(robot, potential, ...)`` runs the closed loop kinematically (q <- q_next) and logs it;
+``grasp_criteria(robot, log)`` checks the issue's success criteria on such a log.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, Union
+
+import numpy as np
+
+from gpis_grasp import _core
+from gpis_grasp.robot import FINGERTIP_PADS, PROXIMAL_PADS, Robot
+from gpis_grasp.scene import TABLE_TOP_Z
+
+__all__ = [
+    "GAIN_NAMES",
+    "PRESSURE_PADS",
+    "PARAMETER_NAMES",
+    "ReachGraspController",
+    "TaskState",
+    "grasp_criteria",
+    "rollout",
+]
+
+#: Order of the tactile task's rows and of a (6,) pressure array.
+PRESSURE_PADS: tuple[str, ...] = tuple(FINGERTIP_PADS) + tuple(PROXIMAL_PADS)
+
+#: Keyword gains of ReachGraspController that set precisions and step parameters.
+GAIN_NAMES: tuple[str, ...] = (
+    "dt",
+    "palm_position",
+    "palm_step",
+    "hand_axis",
+    "tip_surface",
+    "opposition",
+    "opposition_floor",
+    "tip_alignment",
+    "proximal_alignment",
+    "joint_limits",
+    "table_collision",
+    "object_collision",
+    "finger_collision",
+    "posture",
+    "tactile",
+    "tactile_target",
+    "tactile_near",
+    "max_step",
+    "dynamic",
+    "acceleration_weight",
+    "W",
+)
+#: Keyword gains that set the geometry of the task variables.
+PARAMETER_NAMES: tuple[str, ...] = (
+    "joint_limit_margin",
+    "table_margin",
+    "object_margin",
+    "finger_distance",
+    "tactile_stiffness",
+    "posture_target",
+)
+
+Pressure = Union[Mapping[str, float], Sequence[float], np.ndarray, None]
+
+
+@dataclass(frozen=True)
+class TaskState:
+    """One task variable's current value y (d,), target y_target (d,) and precision rho (d,)."""
+
+    y: np.ndarray
+    y_target: np.ndarray
+    rho: np.ndarray
+
+
+class ReachGraspController:
+    """Algorithm 1 for ``robot`` on ``potential`` (any ``gpis_grasp.Potential`` on R^3).
+
+    Keyword gains: any of ``GAIN_NAMES`` (precisions, ``dt``, ``max_step``, ``dynamic``, ``W``) and
+    ``PARAMETER_NAMES`` (margins, tactile stiffness, ``posture_target`` for the 7 hand joints; the
+    default is the hand part of ``robot.home_posture()``). Unknown names raise ValueError.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        potential: _core.Potential,
+        table_z: float = TABLE_TOP_Z,
+        **gains: Any,
+    ) -> None:
+        if not isinstance(potential, _core.Potential):
+            raise ValueError(f"potential must be a gpis_grasp.Potential, got {type(potential).__name__}")
+        unknown = sorted(set(gains) - set(GAIN_NAMES) - set(PARAMETER_NAMES))
+        if unknown:
+            raise ValueError(
+                f"unknown gains {unknown}; known: {sorted(GAIN_NAMES + PARAMETER_NAMES)}"
+            )
+        g = _core.ReachGraspGains()
+        p = _core.TaskParameters()
+        home = robot.home_posture()
+        p.posture_target = np.array(
+            [home[robot.joint_index(j)] for j in _HAND_JOINTS], dtype=float
+        )
+        for name, value in gains.items():
+            target = g if name in GAIN_NAMES else p
+            if name in ("W", "posture_target"):
+                value = np.asarray(value, dtype=float)
+            elif name == "dynamic":
+                value = bool(value)
+            else:
+                value = float(value)
+            setattr(target, name, value)
+        self._robot = robot
+        self._potential = potential
+        self._core = _core.ReachGraspController(robot.model, potential, float(table_z), g, p)
+        self._names = [t.name for t in self._core.tasks]
+
+    # ---- the control step ----
+    def step(
+        self, q: np.ndarray, dq: np.ndarray | None = None, pressure: Pressure = None
+    ) -> np.ndarray:
+        """Joint targets (n,) for the next control period from q (n,), optionally dq (n,) rad/s and
+        pressure: a dict pad name -> total pressure, or (6,) in the order ``PRESSURE_PADS``."""
+        q = self._vector(q, "q")
+        dq = None if dq is None else self._vector(dq, "dq")
+        return np.asarray(self._core.step(q, dq, self._pressure(pressure)))
+
+    def set_potential(self, potential: _core.Potential) -> None:
+        """Swap the potential (the next step uses it)."""
+        if not isinstance(potential, _core.Potential):
+            raise ValueError(f"potential must be a gpis_grasp.Potential, got {type(potential).__name__}")
+        self._core.set_potential(potential)
+        self._potential = potential
+
+    # ---- state after the last step ----
+    @property
+    def potential(self) -> _core.Potential:
+        return self._potential
+
+    @property
+    def robot(self) -> Robot:
+        return self._robot
+
+    @property
+    def dt(self) -> float:
+        """Control period, s."""
+        return float(self._core.dt)
+
+    @property
+    def table_z(self) -> float:
+        return float(self._core.table_z)
+
+    @property
+    def task_names(self) -> list[str]:
+        return list(self._names)
+
+    @property
+    def tasks(self) -> dict[str, TaskState]:
+        """name -> TaskState(y, y_target, rho) after the last step."""
+        return {
+            t.name: TaskState(np.asarray(t.y), np.asarray(t.y_target), np.asarray(t.rho))
+            for t in self._core.tasks
+        }
+
+    def jacobians(self) -> dict[str, np.ndarray]:
+        """name -> J_y_q (d, n) after the last step."""
+        return {t.name: np.asarray(t.J) for t in self._core.tasks}
+
+    @property
+    def palm_f(self) -> float:
+        """f at the palm centre."""
+        return float(self._core.palm_f)
+
+    @property
+    def tip_f(self) -> np.ndarray:
+        """f at the three fingertip contact frames (fingers 1, 2, thumb), (3,)."""
+        return np.asarray(self._core.tip_f)
+
+    @property
+    def opposition(self) -> float:
+        """|sum of the tip normals| (the paper's y_o; 0 when the fingers oppose)."""
+        return float(self._core.opposition)
+
+    @property
+    def points(self) -> np.ndarray:
+        """(P, 3) world positions of every task point after the last step."""
+        return np.asarray(self._core.points)
+
+    def log_entry(self) -> dict[str, np.ndarray]:
+        """Flat record of the last step: '<task>/y', '<task>/y_target', '<task>/rho' per task, and
+        'palm_f', 'tip_f', 'opposition', 'palm_position'."""
+        out: dict[str, np.ndarray] = {}
+        for t in self._core.tasks:
+            out[f"{t.name}/y"] = np.asarray(t.y)
+            out[f"{t.name}/y_target"] = np.asarray(t.y_target)
+            out[f"{t.name}/rho"] = np.asarray(t.rho)
+        out["palm_f"] = np.asarray(self.palm_f)
+        out["tip_f"] = self.tip_f
+        out["opposition"] = np.asarray(self.opposition)
+        out["palm_position"] = out["palm_position/y"]
+        return out
+
+    # ---- argument handling ----
+    def _vector(self, v: np.ndarray, name: str) -> np.ndarray:
+        a = np.asarray(v, dtype=float)
+        n = self._robot.num_joints
+        if a.shape != (n,):
+            raise ValueError(f"{name} has shape {a.shape}, expected ({n},)")
+        if not np.isfinite(a).all():
+            raise ValueError(f"{name} holds NaN or inf")
+        return a
+
+    @staticmethod
+    def _pressure(pressure: Pressure) -> np.ndarray | None:
+        if pressure is None:
+            return None
+        if isinstance(pressure, Mapping):
+            unknown = sorted(set(pressure) - set(PRESSURE_PADS))
+            if unknown:
+                raise ValueError(f"pressure names unknown pads {unknown}; pads: {PRESSURE_PADS}")
+            a = np.array([float(pressure.get(name, 0.0)) for name in PRESSURE_PADS])
+        else:
+            a = np.asarray(pressure, dtype=float)
+            if a.shape != (6,):
+                raise ValueError(f"pressure has shape {a.shape}, expected (6,) in the order {PRESSURE_PADS}")
+        if not np.isfinite(a).all():
+            raise ValueError("pressure holds NaN or inf")
+        return a
+
+
+_HAND_JOINTS = ("knuckle", "finger_12", "finger_13", "finger_22", "finger_23", "thumb_2", "thumb_3")
+
+#: Frames checked against the table top in grasp_criteria: every moving link from the elbow on.
+_TABLE_CHECK_SKIP = ("world", "pedestal_link", "arm_base_link", "arm_1_link", "arm_2_link")
+
+
+def rollout(
+    robot: Robot,
+    potential: _core.Potential,
+    q0: np.ndarray | None = None,
+    steps: int = 600,
+    table_z: float = TABLE_TOP_Z,
+    **gains: Any,
+) -> dict[str, np.ndarray]:
+    """Closed-loop kinematic rollout q <- q_next from q0 (default: the home posture).
+
+    Returns arrays over the T = steps control steps: 't' (T,) s, 'q' (T + 1, n), 'palm_f' (T,),
+    'tip_f' (T, 3), 'opposition' (T,), 'palm_position' (T, 3), 'palm_speed' (T,) m/s, 'points'
+    (T, P, 3) task points, and per task '<name>/y', '<name>/y_target', '<name>/rho' (T, d).
+    Stops early (shorter arrays) if q becomes non-finite; 'finite' tells whether it stayed finite.
+    """
+    if steps < 1:
+        raise ValueError(f"steps must be >= 1, got {steps}")
+    ctrl = ReachGraspController(robot, potential, table_z, **gains)
+    q = robot.home_posture() if q0 is None else np.asarray(q0, dtype=float).copy()
+    qs = [q]
+    entries: list[dict[str, np.ndarray]] = []
+    points = []
+    finite = True
+    for _ in range(steps):
+        q_next = ctrl.step(q)
+        entries.append(ctrl.log_entry())
+        points.append(ctrl.points)
+        if not np.isfinite(q_next).all():
+            finite = False
+            break
+        q = q_next
+        qs.append(q)
+    log: dict[str, np.ndarray] = {k: np.array([e[k] for e in entries]) for k in entries[0]}
+    T = len(entries)
+    log["t"] = ctrl.dt * np.arange(1, T + 1)
+    log["q"] = np.array(qs)
+    log["points"] = np.array(points)
+    speed = np.linalg.norm(np.diff(log["palm_position"], axis=0), axis=1) / ctrl.dt
+    log["palm_speed"] = np.concatenate([[0.0], speed]) if T > 0 else np.zeros(0)
+    log["finite"] = np.asarray(finite)
+    log["dt"] = np.asarray(ctrl.dt)
+    log["table_z"] = np.asarray(table_z)
+    return log
+
+
+def grasp_criteria(
+    robot: Robot,
+    log: Mapping[str, np.ndarray],
+    tip_tolerance: float = 0.02,
+    opposition_tolerance: float = 0.3,
+    horizon: float = 6.0,
+) -> dict[str, Any]:
+    """The issue's kinematic success criteria on a rollout log.
+
+    At the last step within ``horizon`` seconds every fingertip has |f| < tip_tolerance and the
+    opposition |sum of tip normals| < opposition_tolerance; over the whole run no joint leaves its
+    limits, nothing is NaN, and no link frame from the elbow on and no task point (palm face, finger
+    joints, tips, ends) is below the table top. Returns the flags, 'success' (all of them), the
+    final values and 'time_to_grasp' (s, first step from which both grasp criteria hold to the end;
+    NaN if never).
+    """
+    t = np.asarray(log["t"])
+    within = t <= horizon + 1e-9
+    tip_f = np.asarray(log["tip_f"])[within]
+    opp = np.asarray(log["opposition"])[within]
+    q = np.asarray(log["q"])
+    table_z = float(log["table_z"])
+    finite = bool(log["finite"]) and bool(np.isfinite(q).all()) and bool(np.isfinite(tip_f).all())
+    lo, hi = robot.lower_limits, robot.upper_limits
+    in_limits = bool(((q >= lo - 1e-12) & (q <= hi + 1e-12)).all())
+    frames = [f for f in robot.frame_names if f not in _TABLE_CHECK_SKIP]
+    link_z = robot.frame_positions(q, frames)[..., 2]
+    point_z = np.asarray(log["points"])[..., 2]
+    lowest = float(min(link_z.min(), point_z.min()))
+    above_table = lowest >= table_z
+    ok = (np.abs(tip_f) < tip_tolerance).all(axis=1) & (opp < opposition_tolerance)
+    grasped = bool(ok[-1]) if ok.size else False
+    if grasped:
+        bad = np.flatnonzero(~ok)
+        first = 0 if bad.size == 0 else int(bad[-1]) + 1
+        time_to_grasp = float(t[within][first])
+    else:
+        time_to_grasp = float("nan")
+    return {
+        "success": grasped and finite and in_limits and above_table,
+        "tips_on_surface": bool((np.abs(tip_f[-1]) < tip_tolerance).all()) if tip_f.size else False,
+        "opposed": bool(opp[-1] < opposition_tolerance) if opp.size else False,
+        "finite": finite,
+        "in_limits": in_limits,
+        "above_table": above_table,
+        "final_tip_f": tip_f[-1] if tip_f.size else np.full(3, np.nan),
+        "final_opposition": float(opp[-1]) if opp.size else float("nan"),
+        "lowest_z": lowest,
+        "time_to_grasp": time_to_grasp,
+    }
