@@ -12,7 +12,7 @@ from collections.abc import Sequence
 
 #: subcommand -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
-    "demo": ("gpis_grasp.shape_demo", "the main job: run the default scene and write its figures"),
+    "demo": ("gpis_grasp.demo", "the main job: grasp the can in simulation; write summary, figures, replay"),
     "shape-demo": ("gpis_grasp.shape_demo", "estimate a random 2D shape from touches; write a figure"),
     "shape-experiment": (
         "gpis_grasp.experiments.shape",

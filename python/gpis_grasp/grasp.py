@@ -81,7 +81,8 @@ class GraspConfig:
     stereo_points: int = 250
     length_scale: float = 0.05  #: GPIS kernel length scale (m)
     normal_scale: float = 10.0  #: grad f = normal_scale * n: f rises ~1 over 10 cm, as the bias
-    stereo_normal_sigma: float = 0.8  #: rad-like std of the "faces the camera" normals
+    #: std of weak "faces the camera" normals for the stereo points, or None for value-only points
+    stereo_normal_sigma: float | None = None
     touch_sigma: float = 5e-4  #: m
     touch_normal_sigma: float = 0.05
     touch_spacing: float = 0.008  #: a touch is new when this far from every touch used (m)
@@ -101,6 +102,7 @@ class GraspConfig:
     metric_every: float = 1.0  #: s between shape-metric evaluations (also at every touch batch)
     metric_resolution: int = 24
     snapshot_every: float = 0.25  #: s between replay frames
+    capture_estimates: bool = False  #: keep the estimate's zero level set at each metric moment
     controller_gains: dict = field(default_factory=dict)
 
     def describe(self) -> dict:
@@ -119,8 +121,10 @@ class GraspResult:
     snapshots: list
     events: list
     observations: dict
+    estimates: list = field(default_factory=list)
     potential: Any = None
     scene: Scene | None = None
+    obj: Any = None  #: the ObjectSpec or MeshObject grasped
 
 
 # ---- potentials ----
@@ -198,13 +202,18 @@ def make_potential(cfg: GraspConfig, stereo: Observation, eye: np.ndarray) -> tu
         raise ValueError(f"mode is {cfg.mode!r}, expected 'gpis', 'primitive' or 'gpis+primitive'")
     if len(stereo):
         s = cfg.normal_scale
-        gp.add(
-            stereo.points,
-            normals=stereo_normals(stereo, eye),
-            value_noise=1e-6,
-            gradient_noise=(s * cfg.stereo_normal_sigma) ** 2,
-            point_covariance=stereo.covariance,
-        )
+        sigma = np.sqrt(np.linalg.eigvalsh(stereo.covariance)[:, -1])
+        if cfg.stereo_normal_sigma is not None:
+            gp.add(
+                stereo.points,
+                normals=stereo_normals(stereo, eye),
+                value_noise=(s * sigma) ** 2,
+                gradient_noise=(s * cfg.stereo_normal_sigma) ** 2,
+            )
+        else:
+            # Value-only (stereo gives no reliable normals): the depth noise enters as value noise
+            # through the slope of f at the surface, about normal_scale.
+            gp.add(stereo.points, value_noise=(s * sigma) ** 2 + 1e-6)
     return gp, info
 
 
@@ -285,6 +294,7 @@ def run_grasp(cfg: GraspConfig | None = None, keep_scene: bool = False) -> Grasp
     events: list[dict] = [{"t": 0.0, "event": "perceived", "stereo_points": len(stereo)}]
     used_touches = np.zeros((0, 3))
     metrics: list[dict] = []
+    estimates: list[dict] = []
 
     def snapshot(tag: str) -> None:
         poses = sim.link_poses()
@@ -301,6 +311,10 @@ def run_grasp(cfg: GraspConfig | None = None, keep_scene: bool = False) -> Grasp
         m = shape_metric(potential, scene, cfg.metric_resolution)
         m.update(t=sim.time - t_start, tag=tag, gpis_size=int(potential.num_observations) if is_gp else 0)
         metrics.append(m)
+        if cfg.capture_estimates:
+            v, f, _ = gg.zero_level_set(potential, scene.bounds(0.06), 28)
+            estimates.append({"t": m["t"], "label": f"{tag}, {m['gpis_size']} obs, similarity "
+                              f"{m['similarity']:.2f}", "verts": v, "faces": f})
 
     def record(phase: str, q_cmd: np.ndarray, st: Any, task_entry: dict | None) -> None:
         log["t"].append(sim.time - t_start)
@@ -433,6 +447,7 @@ def run_grasp(cfg: GraspConfig | None = None, keep_scene: bool = False) -> Grasp
         "similarity_final": final["similarity"],
         "iou_final": final["iou"],
         "simulated_time": sim.time - t_start,
+        "object_start": obj_start[:3, 3].tolist(),
         "wall_time": time.perf_counter() - wall0,
         "config": cfg.describe(),
         **info,
@@ -442,7 +457,8 @@ def run_grasp(cfg: GraspConfig | None = None, keep_scene: bool = False) -> Grasp
     return GraspResult(
         summary, arrays, snapshots, events,
         {"stereo": stereo.points, "touches": used_touches},
-        potential, scene if keep_scene else None,
+        estimates,
+        potential, scene if keep_scene else None, scene.obj,
     )
 
 

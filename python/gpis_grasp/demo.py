@@ -1,0 +1,229 @@
+"""``gpis-grasp demo``, the main job: one simulated grasp of the default scene (the can at the
+default table position), written out as a summary, figures and an HTML replay.
+
+Outputs in ``--out`` (default ``out/demo``): ``summary.json`` (success, times, touches, shape
+metric), ``scene.png`` (the scene at key moments: robot, object, current GPIS estimate),
+``potential.png`` (f at the palm and the fingertips over time), ``precisions.png`` (task
+precisions over time), ``palm_speed.png``, ``pressure.png`` and ``replay.html`` (self-contained:
+open it in a browser).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gpis_grasp.scene import DEFAULT_OBJECT, DEFAULT_PLACEMENT, OBJECTS, TABLE_CENTRE_XY, TABLE_SIZE, TABLE_TOP_Z, Placement
+
+__all__ = ["add_arguments", "run", "write_outputs"]
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", type=Path, default=Path("out/demo"), help="output directory")
+    p.add_argument("--object", default=DEFAULT_OBJECT, choices=sorted(OBJECTS), help="object to grasp")
+    p.add_argument("--x", type=float, default=DEFAULT_PLACEMENT.x, help="object x on the table (m)")
+    p.add_argument("--y", type=float, default=DEFAULT_PLACEMENT.y, help="object y on the table (m)")
+    p.add_argument("--yaw", type=float, default=DEFAULT_PLACEMENT.yaw, help="object yaw (rad)")
+    p.add_argument("--mode", default="gpis", choices=["gpis", "primitive", "gpis+primitive"],
+                   help="potential: GPIS from the points, fitted primitive (the paper's robot "
+                   "mode), or GPIS on the primitive as prior mean")
+    p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
+    p.add_argument("--no-noise", action="store_true", help="perfect perception")
+
+
+def _table_mesh() -> tuple[np.ndarray, np.ndarray]:
+    sx, sy, th = TABLE_SIZE
+    cx, cy = TABLE_CENTRE_XY
+    z = TABLE_TOP_Z
+    v = np.array([[cx - sx / 2, cy - sy / 2, z], [cx + sx / 2, cy - sy / 2, z],
+                  [cx + sx / 2, cy + sy / 2, z], [cx - sx / 2, cy + sy / 2, z]])
+    return v, np.array([[0, 1, 2], [0, 2, 3]])
+
+
+def _scene_figure(result: Any, path: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    from gpis_grasp.grasp import DRAW_CHAINS
+    from gpis_grasp.replay import object_mesh
+
+    wanted = ["start", "first touch", "grasp", "timeout", "lifted", "held"]
+    snaps = [s for w in wanted for s in result.snapshots if s["tag"] == w][:4]
+    ov, of = object_mesh(result.obj)
+    fig = plt.figure(figsize=(4.2 * len(snaps), 4.4))
+    for k, s in enumerate(snaps):
+        ax = fig.add_subplot(1, len(snaps), k + 1, projection="3d")
+        T = np.asarray(s["object"])
+        w = ov @ T[:3, :3].T + T[:3, 3]
+        ax.plot_trisurf(w[:, 0], w[:, 1], w[:, 2], triangles=of, color="tab:blue", alpha=0.8, linewidth=0)
+        est = [e for e in result.estimates if e["t"] <= s["t"] + 1e-9]
+        if est and len(est[-1]["faces"]):
+            e = est[-1]
+            ax.plot_trisurf(e["verts"][:, 0], e["verts"][:, 1], e["verts"][:, 2], triangles=e["faces"],
+                            color="tab:green", alpha=0.3, linewidth=0)
+        for ci, chain in enumerate(DRAW_CHAINS):
+            p = np.array([s["links"][n] for n in chain])
+            ax.plot(p[:, 0], p[:, 1], p[:, 2], color="0.4" if ci == 0 else "tab:orange", lw=3 if ci == 0 else 2)
+        t = np.reshape(s["touches"], (-1, 3))
+        if len(t):
+            ax.scatter(t[:, 0], t[:, 1], t[:, 2], color="red", s=12)
+        c = np.asarray(result.summary["object_start"])
+        ax.set_xlim(c[0] - 0.2, c[0] + 0.2)
+        ax.set_ylim(c[1] - 0.2, c[1] + 0.2)
+        ax.set_zlim(TABLE_TOP_Z - 0.02, TABLE_TOP_Z + 0.38)
+        xx, yy = np.meshgrid([c[0] - 0.2, c[0] + 0.2], [c[1] - 0.2, c[1] + 0.2])
+        ax.plot_surface(xx, yy, np.full_like(xx, TABLE_TOP_Z), color="tan", alpha=0.4)
+        ax.set_title(f"{s['tag']} (t = {s['t']:.2f} s)")
+        ax.view_init(elev=22, azim=-60)
+    fig.suptitle("blue: object, green: current GPIS estimate, orange: fingers, red: touches used")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def _series_figures(result: Any, out: Path) -> list[Path]:
+    import matplotlib.pyplot as plt
+
+    log = result.log
+    t = np.asarray(log["t"])
+    reach = [i for i, ph in enumerate(log["phase"]) if ph == "reach"]
+    tr = t[reach]
+    entries = [log["tasks"][i] for i in reach]
+    paths = []
+    events = [(e["t"], e["event"]) for e in result.events if e["event"] in ("first touch", "grasp", "lifted")]
+
+    def marks(ax: Any) -> None:
+        for te, name in events:
+            ax.axvline(te, color="0.6", ls=":", lw=1)
+            ax.text(te, ax.get_ylim()[1], name, fontsize=7, rotation=90, va="top")
+
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    if entries:
+        ax.plot(tr, [e["palm_f"] for e in entries], label="palm centre", lw=2)
+        tips = np.array([e["tip_f"] for e in entries])
+        for k, name in enumerate(("finger 1 tip", "finger 2 tip", "thumb tip")):
+            ax.plot(tr, tips[:, k], label=name)
+    ax.axhline(0, color="k", lw=0.5)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("f")
+    ax.set_title("potential f at the palm and the fingertips")
+    ax.legend(fontsize=8)
+    marks(ax)
+    fig.tight_layout()
+    paths.append(out / "potential.png")
+    fig.savefig(paths[-1], dpi=100)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    if entries:
+        names = sorted(k[:-4] for k in entries[0] if k.endswith("/rho"))
+        for name in names:
+            rho = np.array([np.atleast_1d(e[name + "/rho"]).mean() for e in entries])
+            if np.any(rho > 0):
+                ax.semilogy(tr, np.maximum(rho, 1e-3), label=name)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("precision rho (mean over rows)")
+    ax.set_title("task precisions")
+    ax.legend(fontsize=6, ncol=2)
+    marks(ax)
+    fig.tight_layout()
+    paths.append(out / "precisions.png")
+    fig.savefig(paths[-1], dpi=100)
+    plt.close(fig)
+
+    palm = np.asarray(log["palm_position"])
+    speed = np.r_[0.0, np.linalg.norm(np.diff(palm, axis=0), axis=1) / np.maximum(np.diff(t), 1e-9)]
+    fig, ax = plt.subplots(figsize=(7, 3.0))
+    ax.plot(t, speed)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("m/s")
+    ax.set_title("palm-centre speed")
+    marks(ax)
+    fig.tight_layout()
+    paths.append(out / "palm_speed.png")
+    fig.savefig(paths[-1], dpi=100)
+    plt.close(fig)
+
+    from gpis_grasp.sim import PAD_ORDER
+
+    fig, ax = plt.subplots(figsize=(7, 3.0))
+    pr = np.asarray(log["pressure"])
+    for k, name in enumerate(PAD_ORDER):
+        ax.plot(t, pr[:, k], label=name)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("pad total (fraction of full scale)")
+    ax.set_title("tactile pads")
+    ax.legend(fontsize=7, ncol=2)
+    marks(ax)
+    fig.tight_layout()
+    paths.append(out / "pressure.png")
+    fig.savefig(paths[-1], dpi=100)
+    plt.close(fig)
+    return paths
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, (np.floating, float)):
+        return None if not math.isfinite(float(x)) else float(x)
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    return x
+
+
+def write_outputs(result: Any, out: Path, title: str) -> dict[str, Path]:
+    """summary.json, the PNG figures and replay.html of a grasp result into out."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from gpis_grasp.grasp import DRAW_CHAINS
+    from gpis_grasp.replay import write_replay
+
+    out.mkdir(parents=True, exist_ok=True)
+    files: dict[str, Path] = {}
+    summary = dict(result.summary)
+    summary["events"] = result.events
+    summary["metrics"] = result.log["metrics"]
+    files["summary"] = out / "summary.json"
+    files["summary"].write_text(json.dumps(_jsonable(summary), indent=2))
+    files["scene"] = out / "scene.png"
+    _scene_figure(result, files["scene"])
+    for p in _series_figures(result, out):
+        files[p.stem] = p
+    files["replay"] = write_replay(
+        out / "replay.html", result.snapshots, result.obj, result.estimates, title,
+        DRAW_CHAINS, _table_mesh(), np.asarray(result.summary["object_start"]) + [0.0, 0.0, 0.1],
+    )
+    return files
+
+
+def run(args: argparse.Namespace) -> int:
+    from gpis_grasp.grasp import GraspConfig, run_grasp
+
+    cfg = GraspConfig(
+        obj=args.object, placement=Placement(args.x, args.y, args.yaw), mode=args.mode,
+        seed=args.seed, perception_noise=not args.no_noise, capture_estimates=True,
+    )
+    result = run_grasp(cfg)
+    title = (f"gpis-grasp demo: {args.object} at ({args.x:.2f}, {args.y:.2f}), mode {args.mode}: "
+             + ("SUCCESS" if result.summary["success"] else "FAILED"))
+    files = write_outputs(result, args.out, title)
+    s = result.summary
+    print(title)
+    print(f"  time to grasp {s['time_to_grasp']:.2f} s, touches used {s['touches_used']}, "
+          f"lift {s['lift_height']:.3f} m, drift {s['drift']:.4f} m, "
+          f"shape similarity {s['similarity_perceived']:.2f} -> {s['similarity_final']:.2f}")
+    print(f"  simulated {s['simulated_time']:.1f} s in {s['wall_time']:.1f} s wall")
+    for name, path in files.items():
+        print(f"  {name:11s} {path}")
+    print(f"open {files['replay'].resolve()} in a browser to watch the replay")
+    return 0 if s["success"] else 1
