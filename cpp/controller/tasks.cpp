@@ -41,16 +41,16 @@ GraspTasks::GraspTasks(const RobotModel& model, GraspFrames frames, TaskParamete
         "finger_distance must be >= 0, tactile_stiffness > 0, table_margin and object_margin finite");
   }
   std::vector<FramePoint> pts;
-  pts.push_back({frames_.palm, {}});
-  for (const auto& f : frames_.tips) pts.push_back({f, {}});
-  for (const auto& f : frames_.proximal_pads) pts.push_back({f, {}});
-  for (const auto& f : frames_.tip_pads) pts.push_back({f, {}});
+  pts.push_back({frames_.palm, Eigen::Vector3d::Zero()});
+  for (const auto& f : frames_.tips) pts.push_back({f, Eigen::Vector3d::Zero()});
+  for (const auto& f : frames_.proximal_pads) pts.push_back({f, Eigen::Vector3d::Zero()});
+  for (const auto& f : frames_.tip_pads) pts.push_back({f, Eigen::Vector3d::Zero()});
   num_oriented_ = static_cast<int>(pts.size());
   for (const auto& p : frames_.object_points) pts.push_back(p);
   num_object_ = static_cast<int>(frames_.object_points.size());
   num_f_points_ = num_oriented_ + num_object_;
   const int end0 = static_cast<int>(pts.size());
-  for (const auto& f : frames_.finger_ends) pts.push_back({f, {}});
+  for (const auto& f : frames_.finger_ends) pts.push_back({f, Eigen::Vector3d::Zero()});
   const int table0 = static_cast<int>(pts.size());
   for (const auto& p : frames_.table_points) pts.push_back(p);
 

@@ -97,7 +97,9 @@ class ReachGraspController:
         **gains: Any,
     ) -> None:
         if not isinstance(potential, _core.Potential):
-            raise ValueError(f"potential must be a gpis_grasp.Potential, got {type(potential).__name__}")
+            raise ValueError(
+                f"potential must be a gpis_grasp.Potential, got {type(potential).__name__}"
+            )
         unknown = sorted(set(gains) - set(GAIN_NAMES) - set(PARAMETER_NAMES))
         if unknown:
             raise ValueError(
@@ -106,9 +108,7 @@ class ReachGraspController:
         g = _core.ReachGraspGains()
         p = _core.TaskParameters()
         home = robot.home_posture()
-        p.posture_target = np.array(
-            [home[robot.joint_index(j)] for j in _HAND_JOINTS], dtype=float
-        )
+        p.posture_target = np.array([home[robot.joint_index(j)] for j in _HAND_JOINTS], dtype=float)
         for name, value in gains.items():
             target = g if name in GAIN_NAMES else p
             if name in ("W", "posture_target"):
@@ -136,7 +136,9 @@ class ReachGraspController:
     def set_potential(self, potential: _core.Potential) -> None:
         """Swap the potential (the next step uses it)."""
         if not isinstance(potential, _core.Potential):
-            raise ValueError(f"potential must be a gpis_grasp.Potential, got {type(potential).__name__}")
+            raise ValueError(
+                f"potential must be a gpis_grasp.Potential, got {type(potential).__name__}"
+            )
         self._core.set_potential(potential)
         self._potential = potential
 
@@ -230,7 +232,9 @@ class ReachGraspController:
         else:
             a = np.asarray(pressure, dtype=float)
             if a.shape != (6,):
-                raise ValueError(f"pressure has shape {a.shape}, expected (6,) in the order {PRESSURE_PADS}")
+                raise ValueError(
+                    f"pressure has shape {a.shape}, expected (6,) in the order {PRESSURE_PADS}"
+                )
         if not np.isfinite(a).all():
             raise ValueError("pressure holds NaN or inf")
         return a

@@ -41,20 +41,24 @@ def potential_for(
     spec: ObjectSpec, placement: Placement, scale: float = DEFAULT_SCALE
 ) -> ShapePotential:
     """The analytic potential of a scene object standing on the table at a placement."""
+    if spec.kind not in ("ball", "can", "box"):
+        raise ValueError(f"spec.kind is {spec.kind!r}, expected 'ball', 'can' or 'box'")
     centre = placement.centre(spec)
     if spec.kind == "ball":
         return SpherePotential(centre, spec.dims[0], scale)
     if spec.kind == "can":
         return CylinderPotential(centre, spec.dims[0], spec.dims[1], scale)
     if spec.kind == "box":
-        return BoxPotential(centre, np.array(spec.dims, dtype=float), yaw_rotation(placement.yaw), scale)
+        return BoxPotential(
+            centre, np.array(spec.dims, dtype=float), yaw_rotation(placement.yaw), scale
+        )
     raise ValueError(f"spec.kind is {spec.kind!r}, expected 'ball', 'can' or 'box'")
 
 
 def sample_surface(
     spec: ObjectSpec, placement: Placement, count: int, rng: np.random.Generator
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Points (count, 3) uniformly by area on the object's exact surface and their outward normals."""
+    """Points (count, 3) uniformly by area on the exact surface, and their outward normals."""
     if count < 1:
         raise ValueError(f"count must be >= 1, got {count}")
     centre = placement.centre(spec)
@@ -75,7 +79,9 @@ def sample_surface(
         nrm[s] = np.c_[np.cos(phi[s]), np.sin(phi[s]), np.zeros(s.sum())]
         for k, sign in ((1, 1.0), (2, -1.0)):
             s = kind == k
-            pts[s] = np.c_[rad[s] * np.cos(phi[s]), rad[s] * np.sin(phi[s]), np.full(s.sum(), sign * h / 2)]
+            pts[s] = np.c_[
+                rad[s] * np.cos(phi[s]), rad[s] * np.sin(phi[s]), np.full(s.sum(), sign * h / 2)
+            ]
             nrm[s, 2] = sign
         return centre + pts, nrm
     if spec.kind == "box":

@@ -1,0 +1,199 @@
+"""The reach-and-grasp controller: the step's contract, and the issue's proof that it grasps
+(kinematic closed-loop rollouts from the home posture, 6 s at 100 Hz)."""
+
+from __future__ import annotations
+
+import gpis_grasp
+import numpy as np
+import pytest
+from gpis_grasp.controller import PRESSURE_PADS, ReachGraspController, grasp_criteria, rollout
+from gpis_grasp.experiments.kinematic_grasp import run_case
+from gpis_grasp.scene import DEFAULT_PLACEMENT, OBJECTS, Placement, placement_grid
+from gpis_grasp.shapes import fitted_gpis, potential_for
+
+
+@pytest.fixture(scope="module")
+def robot() -> gpis_grasp.Robot:
+    return gpis_grasp.load_default_robot()
+
+
+@pytest.fixture()
+def ball() -> gpis_grasp.SpherePotential:
+    return potential_for(OBJECTS["ball"], DEFAULT_PLACEMENT)
+
+
+# ---- the proof: every analytic case of the 3 x 3 grid, the GPIS on the grid's middle row ----
+
+GRID = placement_grid()
+MIDDLE_ROW = [p for p in GRID if abs(p.y) < 1e-12]
+
+
+@pytest.mark.parametrize("obj", list(OBJECTS))
+@pytest.mark.parametrize("placement", GRID, ids=lambda p: f"x{p.x:.2f}_y{p.y:+.2f}")
+def test_grasps_the_analytic_shape(robot: gpis_grasp.Robot, obj: str, placement: Placement) -> None:
+    crit, _ = run_case(robot, obj, placement, "analytic")
+    assert crit["finite"] and crit["in_limits"] and crit["above_table"], crit
+    assert np.abs(crit["final_tip_f"]).max() < 0.02, crit
+    assert crit["final_opposition"] < 0.3, crit
+    assert crit["success"]
+    # Analytic f is a scaled distance: tips within 2 mm of the true surface.
+    assert np.abs(crit["tip_distance_mm"]).max() < 2.0
+
+
+@pytest.mark.parametrize("obj", list(OBJECTS))
+@pytest.mark.parametrize("placement", MIDDLE_ROW, ids=lambda p: f"x{p.x:.2f}")
+def test_grasps_a_gpis_of_100_noisy_points(
+    robot: gpis_grasp.Robot, obj: str, placement: Placement
+) -> None:
+    crit, _ = run_case(robot, obj, placement, "gpis", points=100)
+    assert crit["success"], crit
+    # The GPIS is flat near its zero set, so |f| < 0.02 allows tips up to ~2 cm off the truth.
+    assert np.abs(crit["tip_distance_mm"]).max() < 25.0
+
+
+def test_palm_slows_down_near_the_object(robot: gpis_grasp.Robot, ball) -> None:
+    log = rollout(robot, ball, steps=600)
+    speed, f = log["palm_speed"], log["palm_f"]
+    far = f > 0.5
+    assert far.any()
+    # Fast while far, nearly still once the fingers close (the last two seconds).
+    assert speed[far].mean() > 5 * speed[-200:].mean()
+    assert speed[-200:].max() < 0.02
+
+
+# ---- the step's contract ----
+
+
+def test_step_returns_joint_targets_within_clamp_and_limits(robot, ball) -> None:
+    ctrl = ReachGraspController(robot, ball)
+    q = robot.home_posture()
+    q_next = ctrl.step(q)
+    assert q_next.shape == (14,)
+    assert np.abs(q_next - q).max() <= 0.01 + 1e-12
+    assert ctrl.dt == pytest.approx(0.01)
+    assert 0.0 < ctrl.palm_f < 1.0
+    assert ctrl.tip_f.shape == (3,)
+    assert ctrl.opposition >= 0.0
+    np.testing.assert_allclose(ctrl.tasks["tip_surface"].y, ctrl.tip_f, rtol=0, atol=0)
+
+
+def test_tasks_and_log_entry_cover_every_task(robot, ball) -> None:
+    ctrl = ReachGraspController(robot, ball)
+    ctrl.step(robot.home_posture())
+    names = {
+        "palm_position",
+        "hand_axis",
+        "tip_surface",
+        "opposition",
+        "tip_alignment",
+        "proximal_alignment",
+        "joint_limits",
+        "table_collision",
+        "object_collision",
+        "finger_collision",
+        "posture",
+        "tactile",
+    }
+    assert set(ctrl.tasks) == names
+    entry = ctrl.log_entry()
+    for n in names:
+        t = ctrl.tasks[n]
+        assert t.y.shape == t.y_target.shape == t.rho.shape
+        np.testing.assert_array_equal(entry[f"{n}/rho"], t.rho)
+    # Algorithm 1: palm precision prop. to f(palm), tip precisions prop. to 1 - f(tip).
+    np.testing.assert_allclose(ctrl.tasks["palm_position"].rho, 1e3 * ctrl.palm_f, rtol=1e-12)
+    np.testing.assert_allclose(ctrl.tasks["tip_surface"].rho, 4e2 * (1 - ctrl.tip_f), rtol=1e-12)
+
+
+def test_pressure_as_dict_or_array_drives_the_tactile_task(robot) -> None:
+    spec = OBJECTS["ball"]
+    pot = potential_for(spec, DEFAULT_PLACEMENT)
+    log = rollout(robot, pot, steps=300)
+    q = log["q"][-1]  # fingers on the surface: tactile precision active
+    ctrl = ReachGraspController(robot, pot)
+    ctrl.step(q)
+    assert not ctrl.tasks["tactile"].rho.any()  # no pressure given
+    a = ctrl.step(q, pressure={"finger_13_pad": 0.0, "thumb_3_pad": 0.5})
+    y = ctrl.tasks["tactile"].y
+    np.testing.assert_array_equal(y, [0.0, 0.0, 0.5, 0.0, 0.0, 0.0])
+    assert ctrl.tasks["tactile"].rho[:3].min() > 0
+    b = ctrl.step(q, pressure=np.array([0.0, 0.0, 0.5, 0.0, 0.0, 0.0]))
+    np.testing.assert_allclose(a, b, rtol=0, atol=0)
+    c = ctrl.step(q, pressure=np.zeros(6))
+    assert not np.allclose(b, c)  # too much pressure on the thumb tip moves it back
+    assert len(PRESSURE_PADS) == 6
+
+
+def test_bad_input_raises_value_error(robot, ball) -> None:
+    ctrl = ReachGraspController(robot, ball)
+    q = robot.home_posture()
+    with pytest.raises(ValueError, match="q"):
+        ctrl.step(q[:5])
+    bad = q.copy()
+    bad[2] = np.nan
+    with pytest.raises(ValueError, match="q"):
+        ctrl.step(bad)
+    with pytest.raises(ValueError, match="pressure"):
+        ctrl.step(q, pressure=np.zeros(5))
+    with pytest.raises(ValueError, match="pads"):
+        ctrl.step(q, pressure={"no_pad": 1.0})
+    with pytest.raises(ValueError, match="unknown gains"):
+        ReachGraspController(robot, ball, palm_gain=3.0)
+    with pytest.raises(ValueError, match="palm_position"):
+        ReachGraspController(robot, ball, palm_position=-1.0)
+    with pytest.raises(ValueError, match="potential"):
+        ReachGraspController(robot, "ball")
+
+
+def test_gpis_mutated_in_place_is_seen_by_the_next_step(robot) -> None:
+    spec, pl = OBJECTS["can"], DEFAULT_PLACEMENT
+    gp = fitted_gpis(spec, pl, count=20)
+    ctrl = ReachGraspController(robot, gp)
+    q = robot.home_posture()
+    ctrl.step(q)
+    before = ctrl.palm_f
+    palm = ctrl.tasks["palm_position"].y
+    more = fitted_gpis(spec, pl, count=80, rng=np.random.default_rng(5)).observations
+    gp.add(more["points"], more["normals"])
+    ctrl.step(q)
+    assert ctrl.palm_f != before
+    np.testing.assert_allclose(
+        ctrl.palm_f, gp.predict(palm[None], variance=False).mean[0], atol=1e-12
+    )
+
+
+def test_set_potential_swaps_the_shape(robot, ball) -> None:
+    ctrl = ReachGraspController(robot, ball)
+    q = robot.home_posture()
+    ctrl.step(q)
+    far = gpis_grasp.SpherePotential(np.array([0.5, 0.3, 0.745]), 0.045)
+    ctrl.set_potential(far)
+    ctrl.step(q)
+    np.testing.assert_allclose(
+        ctrl.palm_f, far.evaluate(ctrl.tasks["palm_position"].y[None]).value[0], atol=1e-12
+    )
+
+
+def test_dynamic_form_also_grasps(robot, ball) -> None:
+    log = rollout(robot, ball, steps=600, dynamic=True)
+    assert grasp_criteria(robot, log)["success"]
+
+
+def test_rollout_log_and_plot(robot, ball, tmp_path) -> None:
+    from gpis_grasp.plots import plot_grasp_rollout
+
+    log = rollout(robot, ball, steps=50)
+    assert log["q"].shape == (51, 14)
+    assert log["tip_f"].shape == (50, 3)
+    assert log["palm_position/rho"].shape == (50, 3)
+    path = tmp_path / "rollout.png"
+    plot_grasp_rollout(log, "ball", path)
+    assert path.stat().st_size > 10_000
+
+
+def test_cli_prints_the_success_table(capsys) -> None:
+    from gpis_grasp.cli import main
+
+    assert main(["kinematic-grasp", "--models", "analytic"]) == 0
+    out = capsys.readouterr().out
+    assert "analytic: 27 / 27 grasped" in out
