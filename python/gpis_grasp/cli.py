@@ -14,9 +14,9 @@ from collections.abc import Sequence
 COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("gpis_grasp.demo", "the main job: grasp the can in simulation; write summary, figures, replay"),
     "shape-demo": ("gpis_grasp.shape_demo", "estimate a random 2D shape from touches; write a figure"),
-    "kinematic-grasp": (
-        "gpis_grasp.experiments.kinematic_grasp",
-        "closed-loop kinematic reach-and-grasp rollouts (Algorithm 1); success table and figures",
+    "grasp-experiment": (
+        "gpis_grasp.experiments.grasp_experiment",
+        "experiment B: simulated grasps of box, can, ball over placements; success with Wilson intervals",
     ),
     "shape-experiment": (
         "gpis_grasp.experiments.shape",

@@ -161,11 +161,21 @@ def fit_primitive(kind: str, points: np.ndarray, table_z: float = TABLE_TOP_Z) -
     else:
         raise ValueError(f"kind is {kind!r}, expected 'ball', 'can' or 'box'")
 
+    n_dims = {"ball": 1, "can": 2, "box": 3}[kind]
+    # A weak pull towards small dimensions: from one viewpoint the far side is unseen, and without
+    # it a box could grow away from the camera at no cost; the seen faces pin the rest.
+    weight = 0.02 * math.sqrt(len(points))
+
     def residual(x):
         spec, pl = unpack(x)
-        return true_potential(spec, pl)(points)
+        return np.concatenate([true_potential(spec, pl)(points), weight * np.abs(x[2:2 + n_dims])])
 
-    sol = least_squares(residual, np.array(x0, dtype=float), loss="soft_l1", f_scale=0.005)
+    lo = np.r_[c[0] - 0.15, c[1] - 0.15, np.full(n_dims, 0.005)]
+    hi = np.r_[c[0] + 0.15, c[1] + 0.15, np.full(n_dims, 0.4)]
+    if kind == "box":
+        lo, hi = np.r_[lo, -10.0], np.r_[hi, 10.0]
+    x0 = np.clip(np.array(x0, dtype=float), lo + 1e-9, hi - 1e-9)
+    sol = least_squares(residual, x0, loss="soft_l1", f_scale=0.005, bounds=(lo, hi))
     return unpack(sol.x)
 
 

@@ -1,0 +1,67 @@
+"""Simulated time over wall time for the grasp scene, in one run and on one core:
+
+1. physics alone (the robot holding its start posture over the can, 1 kHz),
+2. physics + control (Algorithm 1 at 100 Hz on the fitted primitive),
+3. physics + control + GPIS: the full grasp loop with a GPIS potential (250 stereo points) and the
+   touches fused as they happen (gpis_grasp.grasp.run_grasp, reach phase and lift).
+
+Goal: >= 10x real time. Run: ``python bench/bench_sim.py``.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+from gpis_grasp.grasp import GraspConfig, run_grasp  # noqa: E402
+from gpis_grasp.robot import load_default_robot  # noqa: E402
+from gpis_grasp.sim import build_scene  # noqa: E402
+
+
+def physics_alone(seconds: float = 5.0) -> float:
+    sc = build_scene("can", solver_iterations=25, setpoint_acceleration=40.0)
+    t0 = time.perf_counter()
+    sc.sim.step(int(seconds / sc.sim.time_step))
+    return seconds / (time.perf_counter() - t0)
+
+
+def physics_and_control(seconds: float = 5.0) -> float:
+    from gpis_grasp.controller import ReachGraspController
+    from gpis_grasp.scene import DEFAULT_PLACEMENT, OBJECTS
+    from gpis_grasp.shapes import potential_for
+
+    robot = load_default_robot()
+    sc = build_scene("can", solver_iterations=25, setpoint_acceleration=40.0)
+    ctrl = ReachGraspController(robot, potential_for(OBJECTS["can"], DEFAULT_PLACEMENT))
+    t0 = time.perf_counter()
+    for _ in range(int(seconds / 0.01)):
+        st = sc.sim.tactile()
+        sc.sim.set_targets(ctrl.step(sc.sim.q(), sc.sim.dq(), st.totals))
+        sc.sim.step(10)
+    return seconds / (time.perf_counter() - t0)
+
+
+def full_loop() -> tuple[float, dict]:
+    r = run_grasp(GraspConfig(obj="can", mode="gpis", seed=0, metric_every=1e9))
+    s = r.summary
+    return s["simulated_time"] / s["wall_time"], s
+
+
+def main() -> None:
+    a = physics_alone()
+    b = physics_and_control()
+    c, s = full_loop()
+    print("grasp scene (can), 1 kHz physics, 100 Hz control, one core; simulated / wall time:")
+    print(f"  physics alone                     {a:6.1f} x real time")
+    print(f"  physics + control                 {b:6.1f} x real time")
+    print(f"  physics + control + GPIS updates  {c:6.1f} x real time "
+          f"(full grasp: {s['simulated_time']:.1f} s simulated, GPIS {s['gpis_size']} observations, "
+          f"{s['touches_used']} touches fused, success {s['success']})")
+    print(f"  goal >= 10x: {'met' if min(a, b, c) >= 10 else 'NOT met'} (slowest {min(a, b, c):.1f}x)")
+
+
+if __name__ == "__main__":
+    main()

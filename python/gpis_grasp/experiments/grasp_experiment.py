@@ -1,0 +1,163 @@
+"""Experiment B (paper section IV-B): box, can and ball at a grid of table placements and yaws,
+grasped in the simulation with perception noise on; success rate with a Wilson interval, time
+to grasp, touches, the final shape metric. Mesh objects (convex hulls of trimesh-made meshes,
+written as STL and read back) run through the same pipeline.
+
+Each (object, placement) is one runner task (seeded, resumable, on Dask, progress bar), so an
+interrupted run continues where it stopped (``--resume``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gpis_grasp.experiments.runner import Task, run_tasks
+from gpis_grasp.scene import Placement, placement_grid
+
+__all__ = ["add_arguments", "grasp_task", "make_tasks", "run", "summarise", "wilson_interval"]
+
+OBJECT_NAMES = ("box", "can", "ball")
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95 % Wilson score interval of a binomial proportion."""
+    if n == 0:
+        return 0.0, 1.0
+    p = successes / n
+    d = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return max(0.0, c - h), min(1.0, c + h)
+
+
+def mesh_objects(directory: Path) -> dict[str, Any]:
+    """Mesh objects made with trimesh, written as STL/OBJ and loaded back through MeshObject.load."""
+    import trimesh
+
+    from gpis_grasp.sim import MeshObject
+
+    directory.mkdir(parents=True, exist_ok=True)
+    meshes = {
+        "capsule": (trimesh.creation.capsule(height=0.07, radius=0.032, count=[16, 16]), "stl"),
+        "cone": (trimesh.creation.cone(radius=0.04, height=0.11, sections=24), "obj"),
+        "hexprism": (trimesh.creation.cylinder(radius=0.038, height=0.1, sections=6), "stl"),
+    }
+    out = {}
+    for name, (mesh, ext) in meshes.items():
+        path = directory / f"{name}.{ext}"
+        if not path.exists():
+            mesh.export(path)
+        out[name] = MeshObject.load(path, mass=0.12)
+    return out
+
+
+def grasp_task(key: str, params: dict, base_seed: int) -> list[dict]:
+    """One grasp; returns one result row."""
+    from gpis_grasp.experiments.runner import rng_for
+    from gpis_grasp.grasp import GraspConfig, run_grasp
+
+    obj: Any = params["object"]
+    if params.get("mesh_dir"):
+        obj = mesh_objects(Path(params["mesh_dir"]))[obj]
+    seed = int(rng_for(base_seed, key).integers(2**31))
+    cfg = GraspConfig(
+        obj=obj, placement=Placement(params["x"], params["y"], params["yaw"]), mode=params["mode"],
+        seed=seed, perception_noise=params.get("noise", True), metric_every=1e9,
+    )
+    s = run_grasp(cfg).summary
+    keep = ("success", "grasp_triggered", "time_to_grasp", "touches_used", "gpis_size", "drift",
+            "lift_height", "similarity_perceived", "similarity_final", "iou_final", "simulated_time",
+            "wall_time")
+    row = {k: (None if isinstance(s[k], float) and not math.isfinite(s[k]) else s[k]) for k in keep}
+    row.update(object=params["object"], mode=params["mode"], x=params["x"], y=params["y"], yaw=params["yaw"])
+    return [row]
+
+
+def make_tasks(objects: tuple[str, ...], placements: list[Placement], mode: str, noise: bool,
+               mesh_dir: str | None = None) -> list[Task]:
+    tasks = []
+    for name in objects:
+        for k, p in enumerate(placements):
+            params = {"object": name, "x": p.x, "y": p.y, "yaw": p.yaw, "mode": mode, "noise": noise}
+            if mesh_dir:
+                params["mesh_dir"] = mesh_dir
+            tasks.append(Task(f"{mode}/{name}/{k:03d}", params))
+    return tasks
+
+
+def summarise(records: list[dict]) -> list[dict]:
+    rows = [r for rec in records for r in rec["rows"]]
+    table = []
+    for (mode, name) in sorted({(r["mode"], r["object"]) for r in rows}):
+        sel = [r for r in rows if r["object"] == name and r["mode"] == mode]
+        k = sum(bool(r["success"]) for r in sel)
+        lo, hi = wilson_interval(k, len(sel))
+        ok = [r for r in sel if r["success"]]
+
+        def med(key: str, src: list[dict]) -> float:
+            v = [r[key] for r in src if r[key] is not None]
+            return float(np.median(v)) if v else float("nan")
+
+        table.append({
+            "mode": mode, "object": name, "n": len(sel), "successes": k, "rate": k / len(sel),
+            "wilson_lo": lo, "wilson_hi": hi, "time_to_grasp_median": med("time_to_grasp", ok),
+            "touches_median": med("touches_used", sel), "similarity_final_median": med("similarity_final", sel),
+        })
+    return table
+
+
+def format_table(table: list[dict]) -> str:
+    lines = ["| mode | object | n | success | 95% Wilson | time to grasp (median, s) | touches (median) | similarity (median) |",
+             "|---|---|---|---|---|---|---|---|"]
+    for t in table:
+        lines.append(
+            f"| {t['mode']} | {t['object']} | {t['n']} | {t['successes']}/{t['n']} ({100 * t['rate']:.0f}%) | "
+            f"[{100 * t['wilson_lo']:.0f}%, {100 * t['wilson_hi']:.0f}%] | {t['time_to_grasp_median']:.2f} | "
+            f"{t['touches_median']:.0f} | {t['similarity_final_median']:.2f} |")
+    return "\n".join(lines)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", type=Path, default=Path("out/grasp-experiment"))
+    p.add_argument("--mode", default="gpis", choices=["gpis", "primitive", "gpis+primitive"])
+    p.add_argument("--objects", default=",".join(OBJECT_NAMES))
+    p.add_argument("--meshes", action="store_true", help="the mesh objects instead of box/can/ball")
+    p.add_argument("--nx", type=int, default=3)
+    p.add_argument("--ny", type=int, default=3)
+    p.add_argument("--yaws", default="0,0.6,1.2", help="comma-separated yaw angles (rad)")
+    p.add_argument("--no-noise", action="store_true")
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--seed", type=int, default=2011)
+    p.add_argument("--resume", action="store_true")
+
+
+def run(args: argparse.Namespace) -> int:
+    yaws = tuple(float(a) for a in args.yaws.split(","))
+    placements = placement_grid(args.nx, args.ny, yaws=yaws)
+    args.out.mkdir(parents=True, exist_ok=True)
+    if args.meshes:
+        mesh_dir = str((args.out / "meshes").resolve())
+        objects = tuple(mesh_objects(Path(mesh_dir)))
+    else:
+        mesh_dir = None
+        objects = tuple(args.objects.split(","))
+    tasks = make_tasks(objects, placements, args.mode, not args.no_noise, mesh_dir)
+    tag = f"{args.mode}{'-meshes' if args.meshes else ''}"
+    records = run_tasks(
+        grasp_task, tasks, args.out / f"results-{tag}.jsonl", args.seed,
+        meta={"experiment": "grasp-B", "mode": args.mode, "placements": len(placements),
+              "objects": list(objects), "noise": not args.no_noise},
+        workers=args.workers, resume=args.resume, desc=f"grasps ({tag})",
+    )
+    table = summarise(records)
+    (args.out / f"table-{tag}.json").write_text(json.dumps(table, indent=2))
+    md = format_table(table)
+    (args.out / f"table-{tag}.md").write_text(md + "\n")
+    print(md)
+    return 0

@@ -1,0 +1,71 @@
+"""End-to-end grasps in the simulation: short, seeded, deterministic."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gpis_grasp.grasp import GraspConfig, _grasp_ready, fit_primitive, run_grasp
+from gpis_grasp.scene import OBJECTS, Placement
+from gpis_grasp.shapes import sample_surface
+
+
+@pytest.fixture(scope="module")
+def ball_run():
+    # The paper's robot mode on the ball: a fitted sphere as the potential.
+    return run_grasp(GraspConfig(obj="ball", mode="primitive", seed=3, reach_timeout=8.0))
+
+
+def test_ball_is_grasped_lifted_and_held(ball_run) -> None:
+    s = ball_run.summary
+    assert s["grasp_triggered"]
+    assert s["success"], s
+    assert s["lift_height"] >= 0.10  # the issue's criterion
+    assert s["drift"] <= 0.02
+    # The log covers every control step of every phase at 100 Hz.
+    t = ball_run.log["t"]
+    np.testing.assert_allclose(np.diff(t), 0.01, atol=1e-9)
+    assert {"reach", "squeeze", "lift", "hold"} <= set(ball_run.log["phase"])
+    assert ball_run.log["q"].shape == (len(t), 14)
+    assert ball_run.log["pressure"].shape == (len(t), 6)
+    assert len(ball_run.log["tasks"][0]) > 5
+
+
+def test_same_seed_gives_the_same_grasp(ball_run) -> None:
+    again = run_grasp(GraspConfig(obj="ball", mode="primitive", seed=3, reach_timeout=8.0))
+    np.testing.assert_array_equal(again.log["q"], ball_run.log["q"])
+    np.testing.assert_array_equal(again.log["object_position"], ball_run.log["object_position"])
+
+
+def test_gpis_mode_adds_touches_incrementally() -> None:
+    r = run_grasp(GraspConfig(obj="can", mode="gpis", seed=0, reach_timeout=3.0, lift_time=0.5,
+                              hold_time=0.2))
+    size = r.log["gpis_size"]
+    assert size[0] == r.summary["stereo_points"]
+    assert np.all(np.diff(size) >= 0)  # observations only ever come in
+    assert size[-1] > size[0]  # touches were fused during the reach
+    assert r.summary["touches_used"] == size[-1] - size[0]
+
+
+@pytest.mark.parametrize("name", ["ball", "can", "box"])
+def test_primitive_fit_recovers_the_object(name: str) -> None:
+    spec = OBJECTS[name]
+    pl = Placement(0.52, -0.04, 0.3)
+    rng = np.random.default_rng(5)
+    pts, nrm = sample_surface(spec, pl, 600, rng)
+    eye = np.array([1.25, -0.45, 1.30])  # the default camera: keep the faces it sees
+    pts = pts[np.einsum("ij,ij->i", nrm, eye - pts) > 0]
+    fit, fpl = fit_primitive(name, pts + rng.normal(scale=0.002, size=pts.shape))
+    # 2 mm noise on half the surface: centre and dimensions to a few millimetres.
+    np.testing.assert_allclose([fpl.x, fpl.y], [pl.x, pl.y], atol=6e-3)
+    np.testing.assert_allclose(fit.dims, spec.dims, atol=6e-3)
+
+
+def test_lift_trigger_needs_thumb_and_a_finger() -> None:
+    p = np.zeros(6)
+    p[2] = 0.1  # thumb tip alone
+    assert not _grasp_ready(p, 0.04)
+    p[0] = 0.02  # and finger 1's tip
+    assert _grasp_ready(p, 0.04)
+    with pytest.raises(ValueError, match="mode"):
+        run_grasp(GraspConfig(mode="magic"))
