@@ -48,12 +48,17 @@ VARIANTS: dict[str, tuple[str, bool]] = {
     "se-values": ("se", False),
     "thinplate-normals": ("thinplate", True),
     "matern52-normals": ("matern52", True),
+    "se-scaled-normals": ("se", True),
 }
+#: variants whose normals assert |grad f| = 1 / length_scale (the prior's own gradient scale)
+#: instead of the paper's 1; see docs/shape_experiment.md
+SCALED_NORMALS = {"se-scaled-normals"}
 LABELS = {
     "se-normals": "squared exp., points + normals",
     "se-values": "squared exp., points only",
     "thinplate-normals": "thin plate, points + normals",
     "matern52-normals": "Matern 5/2, points + normals",
+    "se-scaled-normals": "squared exp., points + normals x 1/l",
 }
 VALUE_NOISE = 1e-5  #: variance of f at an observed surface point (noise-free synthetic data)
 GRADIENT_NOISE = 1e-3  #: per-axis variance of the observed unit normal
@@ -207,10 +212,11 @@ def accuracy_curve(
     grid: np.ndarray,
     true_inside: np.ndarray,
     counts: Sequence[int],
+    normal_scale: float = 1.0,
 ) -> list[tuple[int, float, float]]:
     """(count, similarity, IoU) of the GPIS estimate from the first `count` points, conditioning
     one incremental update per new point and one batched grid prediction per count."""
-    gp = gg.GPIS(kernel)
+    gp = gg.GPIS(kernel, normal_scale=normal_scale)
     out = []
     have = 0
     for c in sorted(counts):
@@ -251,7 +257,10 @@ def shape_task(key: str, params: dict, base_seed: int) -> list[dict]:
     for variant in cfg.variants:
         kname, use_normals = VARIANTS[variant]
         kernel = make_kernel(kname, length_scale, bounds)
-        curve = accuracy_curve(kernel, pts, nrm if use_normals else None, grid, inside, counts)
+        scale = 1.0 / length_scale if variant in SCALED_NORMALS else 1.0
+        curve = accuracy_curve(
+            kernel, pts, nrm if use_normals else None, grid, inside, counts, normal_scale=scale
+        )
         for c, s, iou in curve:
             rows.append(
                 dict(
@@ -382,6 +391,7 @@ def plot_accuracy(rows: Sequence[dict], path_stem: Path, title: str = "") -> lis
         "se-values": "tab:red",
         "thinplate-normals": "tab:green",
         "matern52-normals": "tab:purple",
+        "se-scaled-normals": "tab:orange",
     }
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), sharex=True)
     for ax, metric, name in zip(axes, ("similarity", "iou"), ("paper similarity", "volume IoU")):
