@@ -18,6 +18,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "gpis_grasp.experiments.grasp_experiment",
         "experiment B: simulated grasps of box, can, ball over placements; success with Wilson intervals",
     ),
+    "kinematic-grasp": (
+        "gpis_grasp.experiments.kinematic_grasp",
+        "closed-loop kinematic reach-and-grasp rollouts (Algorithm 1); success table and figures",
+    ),
     "shape-experiment": (
         "gpis_grasp.experiments.shape",
         "accuracy vs number of observations on random objects (paper Fig. 6), on Dask",
