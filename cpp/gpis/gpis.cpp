@@ -18,7 +18,9 @@ using Eigen::Index;
 constexpr double kPivotTolerance = 1e-12;
 constexpr double kJitterStart = 1e-10;
 constexpr double kJitterMax = 1e-4;
-// Below this many query-observation pairs a batched query runs on the calling thread.
+// Below this many point pairs (query-observation, or observation-observation when assembling) a
+// loop runs on the calling thread: on a shared 2-core machine waking a team costs more than
+// small loops gain, and idle team threads compete with OpenBLAS's own.
 constexpr Index kParallelPairs = 1 << 16;
 
 std::string shape(Index r, Index c) {
@@ -242,7 +244,7 @@ void assemble_lower(const Kernel& kernel, const Observations& o, const std::vect
   const Index n = o.points.rows();
   const int d = static_cast<int>(o.points.cols());
   const Index ld = K.rows();
-  const bool par = (n - obs_begin) * n > 4096;
+  const bool par = (n - obs_begin) * n >= kParallelPairs;
 #pragma omp parallel for schedule(dynamic, 8) if (par)
   for (Index i = obs_begin; i < n; ++i) {
     double dv[3];
@@ -565,7 +567,8 @@ Eigen::Matrix<double, 5, 1> Gpis::log_marginal_likelihood_gradient() const {
   const Index n = num_observations();
   const int d = dim_;
   double g_len = 0.0, g_var = 0.0, g_vn = 0.0, g_gn = 0.0, g_ns = 0.0;
-#pragma omp parallel for schedule(dynamic, 8) reduction(+ : g_len, g_var, g_vn, g_gn, g_ns)
+  const bool par = n * n >= 2 * kParallelPairs;
+#pragma omp parallel for schedule(dynamic, 8) reduction(+ : g_len, g_var, g_vn, g_gn, g_ns) if (par)
   for (Index i = 0; i < n; ++i) {
     double dv[3];
     double Kb[16], Hb[16];  // (1+d) x (1+d) blocks, column-major with ld 4
