@@ -34,6 +34,7 @@ import numpy as np
 
 import gpis_grasp as gg
 from gpis_grasp import _core
+from gpis_grasp.perception import fuse_touches, select_new_touches, stereo_normals  # noqa: F401
 from gpis_grasp.robot import load_default_robot
 from gpis_grasp.scene import DEFAULT_OBJECT, DEFAULT_PLACEMENT, OBJECTS, TABLE_TOP_Z, ObjectSpec, Placement
 from gpis_grasp.sim import (
@@ -86,6 +87,25 @@ class GraspConfig:
     touch_sigma: float = 5e-4  #: m
     touch_normal_sigma: float = 0.05
     touch_spacing: float = 0.008  #: a touch is new when this far from every touch used (m)
+    # -- perception (gpis_grasp.perception): free space, table, touch fusion, length scale --
+    stereo_free_space: bool = False  #: free-space observations along the stereo rays
+    stereo_free_distances: tuple[float, ...] = (0.02, 0.04, 0.08)  #: m before each hit
+    stereo_free_cos: float = 0.7  #: f = normal_scale * d * this (the unknown incidence angle)
+    stereo_free_cap: float = 0.9  #: free-space values stay below the bias 1
+    stereo_free_rel: float = 0.3  #: free-space value std: normal_scale * (depth sigma + rel * d)
+    stereo_free_every: int = 2  #: every n-th stereo ray gets free-space points
+    table_free_space: bool = False  #: a layer of free-space points below the table top
+    table_depth: float = 0.02  #: m below the table top
+    table_margin: float = 0.06  #: m around the stereo points' footprint
+    table_spacing: float = 0.02  #: m grid spacing
+    table_sigma: float = 0.005  #: m, as a distance (value std normal_scale * this)
+    fit_length_scale: bool = False  #: fit the length scale to the stereo data (likelihood)
+    length_scale_bounds: tuple[float, float] = (0.02, 0.15)
+    touch_value_noise: float = 1e-6  #: value variance of a touch besides its position covariance
+    touch_normals: bool = True  #: False: touches as value-zero points only
+    touch_normal_noise_factor: float = 1.0  #: inflates the touch normals' std (model mismatch)
+    touch_free_space: bool = False  #: the pad's volume outside each touch is free space
+    touch_free_distance: float = 0.01  #: m along the normal
     reach_timeout: float = 15.0  #: s of controller time before giving up
     pressure_threshold: float = 0.04  #: total of the six pads' readings that triggers the lift
     squeeze: float = 0.25  #: rad added to the flexion joints' targets while holding and lifting
@@ -179,52 +199,12 @@ def fit_primitive(kind: str, points: np.ndarray, table_z: float = TABLE_TOP_Z) -
     return unpack(sol.x)
 
 
-def _kind_of(obj: Any) -> str:
-    if isinstance(obj, ObjectSpec):
-        return obj.kind
-    if isinstance(obj, MeshObject):
-        return "can"  # a mesh is approximated by the closest primitive the paper had: upright cylinder
-    return OBJECTS[obj].kind
-
-
-def stereo_normals(obs: Observation, eye: np.ndarray) -> np.ndarray:
-    """Weak normal observations for stereo points: the surface seen faces the camera."""
-    d = np.asarray(eye)[None, :] - obs.points
-    return d / np.linalg.norm(d, axis=1, keepdims=True)
-
-
 def make_potential(cfg: GraspConfig, stereo: Observation, eye: np.ndarray) -> tuple[Any, dict]:
-    """The potential for the controller from the stereo observation, per cfg.mode."""
-    info: dict = {}
-    kind = _kind_of(cfg.obj)
-    if cfg.mode in ("primitive", "gpis+primitive"):
-        spec, pl = fit_primitive(kind, stereo.points)
-        info["primitive"] = {"kind": spec.kind, "dims": list(spec.dims), "x": pl.x, "y": pl.y, "yaw": pl.yaw}
-        from gpis_grasp.shapes import potential_for
+    """The potential for the controller from the stereo observation, per cfg.mode
+    (:func:`gpis_grasp.perception.initial_potential`)."""
+    from gpis_grasp.perception import initial_potential
 
-        prim = potential_for(spec, pl)
-        if cfg.mode == "primitive":
-            return prim, info
-        gp = gg.GPIS(gg.SquaredExponential(cfg.length_scale, 1.0), prior_mean=prim, normal_scale=cfg.normal_scale)
-    elif cfg.mode == "gpis":
-        gp = gg.GPIS(gg.SquaredExponential(cfg.length_scale, 1.0), prior_mean=1.0, normal_scale=cfg.normal_scale)
-    else:
-        raise ValueError(f"mode is {cfg.mode!r}, expected 'gpis', 'primitive' or 'gpis+primitive'")
-    if len(stereo):
-        s = cfg.normal_scale
-        sigma = np.sqrt(np.linalg.eigvalsh(stereo.covariance)[:, -1])
-        if cfg.stereo_normal_sigma is not None:
-            gp.add(
-                stereo.points,
-                normals=stereo_normals(stereo, eye),
-                value_noise=(s * sigma) ** 2,
-                gradient_noise=(s * cfg.stereo_normal_sigma) ** 2,
-            )
-        else:
-            # Value-only (stereo gives no reliable normals): the depth noise enters as value noise
-            # through the slope of f at the surface, about normal_scale.
-            gp.add(stereo.points, value_noise=(s * sigma) ** 2 + 1e-6)
-    return gp, info
+    return initial_potential(cfg, stereo, eye)
 
 
 def shape_metric(potential: Any, scene: Scene, resolution: int = 24) -> dict:
@@ -360,22 +340,10 @@ def run_grasp(cfg: GraspConfig | None = None, keep_scene: bool = False) -> Grasp
         if is_gp and len(st.touch_pads):
             obs = touch_observations(st, rng if cfg.perception_noise else None, body=scene.body,
                                      sigma_point=cfg.touch_sigma, sigma_normal=cfg.touch_normal_sigma)
-            new = []
-            for i in np.argsort(-state_forces(st, scene.body)):
-                if i >= len(obs):
-                    continue
-                p = obs.points[i]
-                pool = np.vstack([used_touches] + [obs.points[j][None] for j in new])
-                if len(pool) == 0 or np.min(np.linalg.norm(pool - p, axis=1)) > cfg.touch_spacing:
-                    new.append(i)
-            if new:
-                sub = obs.subset(np.array(new))
-                s = cfg.normal_scale
-                potential.add(sub.points, normals=sub.normals, value_noise=1e-6,
-                              gradient_noise=(s * cfg.touch_normal_sigma) ** 2,
-                              point_covariance=sub.covariance)
+            sub = select_new_touches(obs, state_forces(st, scene.body), used_touches, cfg.touch_spacing)
+            if len(sub):
+                added = fuse_touches(potential, sub, cfg)
                 used_touches = np.vstack([used_touches, sub.points])
-                added = len(new)
         if len(st.touch_pads) and first_touch is None:
             first_touch = sim.time - t_start
             events.append({"t": first_touch, "event": "first touch"})

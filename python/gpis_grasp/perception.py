@@ -1,0 +1,218 @@
+"""Perception for the grasp: the potential built from the stereo camera and refined by touch.
+
+:func:`initial_potential` builds the controller's potential from one stereo observation (the
+segmented, thinned points of the visible side), per ``cfg.mode``:
+
+- ``"gpis"``: a GPIS (prior mean 1) conditioned on
+  - the stereo points as value-zero observations, their depth noise entering as value noise
+    through the slope of f at the surface (``normal_scale``), since the GP has no gradient yet;
+  - **free space along the stereo rays** (``stereo_free_space``): the segment between the camera
+    and each hit is empty, so a few points at known distances d before the hit get
+    f = normal_scale * d * ``stereo_free_cos`` (capped below the bias), with noise that covers
+    the hit's own depth error and the unknown incidence angle (Steinke et al., Williams &
+    Fitzgibbon use off-surface points the same way);
+  - **the table** (``table_free_space``): the object stands on the table, so a layer of points
+    ``table_depth`` below the table top, under and around the segmented points' footprint, gets
+    f = normal_scale * table_depth (the signed distance to a bottom face on the table).
+- ``"primitive"``: the paper's real-robot mode, a primitive fitted to the points;
+- ``"gpis+primitive"``: a GPIS whose prior mean is that primitive, with the same observations.
+
+:func:`select_new_touches` keeps the touches of one tactile reading that are farther than
+``cfg.touch_spacing`` from every touch used, and :func:`fuse_touches` adds them (point + normal,
+about 0.5 mm; plus, when ``touch_free_space`` is set, the pad's own volume just outside the
+contact as free space).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+import gpis_grasp as gg
+from gpis_grasp import _core
+from gpis_grasp.scene import OBJECTS, TABLE_TOP_Z, ObjectSpec
+from gpis_grasp.sim import MeshObject, Observation
+
+__all__ = [
+    "free_space_observations",
+    "fuse_touches",
+    "initial_potential",
+    "kind_of",
+    "select_new_touches",
+    "stereo_normals",
+    "table_observations",
+]
+
+
+def kind_of(obj: Any) -> str:
+    """The primitive kind fitted for an object (meshes: the upright cylinder)."""
+    if isinstance(obj, ObjectSpec):
+        return obj.kind
+    if isinstance(obj, MeshObject):
+        return "can"  # a mesh is approximated by the closest primitive the paper had: upright cylinder
+    return OBJECTS[obj].kind
+
+
+def stereo_normals(obs: Observation, eye: np.ndarray) -> np.ndarray:
+    """Weak normal observations for stereo points: the surface seen faces the camera."""
+    d = np.asarray(eye)[None, :] - obs.points
+    return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def _along_sigma(obs: Observation) -> np.ndarray:
+    """Largest position standard deviation of each point (the stereo's along-ray depth error)."""
+    if len(obs) == 0:
+        return np.zeros(0)
+    return np.sqrt(np.linalg.eigvalsh(obs.covariance)[:, -1])
+
+
+def free_space_observations(
+    stereo: Observation, eye: np.ndarray, cfg: Any
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Off-surface observations on the stereo rays: points (M, 3), values (M,), value noise (M,).
+
+    For each stereo hit p seen from eye and each d in ``cfg.stereo_free_distances``, the point
+    p - d u (u the unit ray direction) lies in free space. Its signed distance to the surface is
+    between d cos(theta) (theta the unknown incidence angle) and d; the value is
+    normal_scale * d * cfg.stereo_free_cos, capped at cfg.stereo_free_cap (below the bias 1), with
+    a standard deviation of normal_scale * (depth sigma of the hit + cfg.stereo_free_rel * d).
+    Only every cfg.stereo_free_every-th ray contributes (rays are dense; a few hundred
+    observations suffice)."""
+    if len(stereo) == 0 or not cfg.stereo_free_distances:
+        z = np.zeros(0)
+        return np.zeros((0, 3)), z, z
+    s = cfg.normal_scale
+    idx = np.arange(0, len(stereo), max(int(cfg.stereo_free_every), 1))
+    p = stereo.points[idx]
+    sig = _along_sigma(stereo)[idx]
+    u = p - np.asarray(eye)[None, :]
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    pts, vals, noise = [], [], []
+    for d in cfg.stereo_free_distances:
+        pts.append(p - d * u)
+        vals.append(np.full(len(p), min(s * d * cfg.stereo_free_cos, cfg.stereo_free_cap)))
+        noise.append((s * (sig + cfg.stereo_free_rel * d)) ** 2)
+    return np.vstack(pts), np.concatenate(vals), np.concatenate(noise)
+
+
+def table_observations(stereo: Observation, cfg: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Free space below the table top: points (M, 3), values (M,), value noise (M,).
+
+    A square grid with spacing cfg.table_spacing at z = TABLE_TOP_Z - cfg.table_depth over the
+    segmented points' footprint (x, y bounding box) grown by cfg.table_margin, each with
+    f = normal_scale * table_depth: the object stands on the table, so its bottom face is (at
+    most) at the table top and everything below is outside. Nothing is said about the space just
+    above the table (next to the base it is inside the object)."""
+    if len(stereo) == 0 or not cfg.table_free_space:
+        z = np.zeros(0)
+        return np.zeros((0, 3)), z, z
+    lo = stereo.points[:, :2].min(axis=0) - cfg.table_margin
+    hi = stereo.points[:, :2].max(axis=0) + cfg.table_margin
+    h = cfg.table_spacing
+    xs = np.arange(lo[0], hi[0] + 0.5 * h, h)
+    ys = np.arange(lo[1], hi[1] + 0.5 * h, h)
+    X, Y = np.meshgrid(xs, ys)
+    pts = np.stack([X.ravel(), Y.ravel(), np.full(X.size, TABLE_TOP_Z - cfg.table_depth)], axis=1)
+    s = cfg.normal_scale
+    vals = np.full(len(pts), min(s * cfg.table_depth, 0.9))
+    noise = np.full(len(pts), (s * cfg.table_sigma) ** 2)
+    return pts, vals, noise
+
+
+def _new_gpis(cfg: Any, prior: Any = 1.0) -> gg.GPIS:
+    return gg.GPIS(gg.SquaredExponential(cfg.length_scale, 1.0), prior_mean=prior, normal_scale=cfg.normal_scale)
+
+
+def initial_potential(cfg: Any, stereo: Observation, eye: np.ndarray) -> tuple[Any, dict]:
+    """The potential for the controller from the stereo observation, per cfg.mode (see module
+    docstring); info holds the fitted primitive (if any) and observation counts."""
+    from gpis_grasp.grasp import fit_primitive
+
+    info: dict = {}
+    if cfg.mode in ("primitive", "gpis+primitive"):
+        spec, pl = fit_primitive(kind_of(cfg.obj), stereo.points)
+        info["primitive"] = {"kind": spec.kind, "dims": list(spec.dims), "x": pl.x, "y": pl.y, "yaw": pl.yaw}
+        from gpis_grasp.shapes import potential_for
+
+        prim = potential_for(spec, pl)
+        if cfg.mode == "primitive":
+            return prim, info
+        gp = _new_gpis(cfg, prim)
+    elif cfg.mode == "gpis":
+        gp = _new_gpis(cfg)
+    else:
+        raise ValueError(f"mode is {cfg.mode!r}, expected 'gpis', 'primitive' or 'gpis+primitive'")
+    if len(stereo) == 0:
+        return gp, info
+    s = cfg.normal_scale
+    sigma = _along_sigma(stereo)
+    if cfg.stereo_normal_sigma is not None:
+        gp.add(
+            stereo.points,
+            normals=stereo_normals(stereo, eye),
+            value_noise=(s * sigma) ** 2,
+            gradient_noise=(s * cfg.stereo_normal_sigma) ** 2,
+        )
+    else:
+        # Value-only (stereo gives no reliable normals): the depth noise enters as value noise
+        # through the slope of f at the surface, about normal_scale (the empty GP has no gradient
+        # for point_covariance to use).
+        gp.add(stereo.points, value_noise=(s * sigma) ** 2 + 1e-6)
+    extra = []
+    if cfg.stereo_free_space:
+        extra.append(("free_space", free_space_observations(stereo, eye, cfg)))
+    if cfg.table_free_space:
+        extra.append(("table", table_observations(stereo, cfg)))
+    for name, (p, v, n) in extra:
+        if len(p):
+            gp.add(p, values=v, value_noise=n)
+        info[f"{name}_points"] = int(len(p))
+    if cfg.fit_length_scale:
+        lo, hi = cfg.length_scale_bounds
+        res = gp.fit_hyperparameters(length_scale_bounds=(lo, hi))
+        info["fitted_length_scale"] = float(res.hyperparameters.length_scale)
+    return gp, info
+
+
+def select_new_touches(
+    touches: Observation, forces: np.ndarray, used: np.ndarray, spacing: float
+) -> Observation:
+    """The touches (strongest first) farther than `spacing` from every used touch (used (K, 3))
+    and from each other; forces (N,) in the touches' order."""
+    new: list[int] = []
+    for i in np.argsort(-np.asarray(forces)):
+        if i >= len(touches):
+            continue
+        p = touches.points[i]
+        pool = np.vstack([np.asarray(used).reshape(-1, 3)] + [touches.points[j][None] for j in new])
+        if len(pool) == 0 or np.min(np.linalg.norm(pool - p, axis=1)) > spacing:
+            new.append(int(i))
+    return touches.subset(np.array(new, dtype=int))
+
+
+def fuse_touches(potential: Any, touches: Observation, cfg: Any) -> int:
+    """Adds touches (points with outward normals) to a GPIS potential in place; returns the
+    number of touches added (0 for a potential that is not a GPIS, or no touches).
+
+    Each touch: f = 0 (value noise cfg.touch_value_noise plus the position covariance through the
+    normal) and grad f = normal_scale * n (per-axis std normal_scale * cfg.touch_normal_sigma *
+    cfg.touch_normal_noise_factor). With cfg.touch_free_space, the point touch_free_distance
+    outside along n (inside the pad) also gets f = normal_scale * touch_free_distance."""
+    if len(touches) == 0 or not isinstance(potential, _core.GPIS):
+        return 0
+    s = cfg.normal_scale
+    if touches.normals is None or not cfg.touch_normals:
+        potential.add(touches.points, value_noise=cfg.touch_value_noise + (s * cfg.touch_sigma) ** 2)
+    else:
+        potential.add(
+            touches.points, normals=touches.normals, value_noise=cfg.touch_value_noise,
+            gradient_noise=(s * cfg.touch_normal_sigma * cfg.touch_normal_noise_factor) ** 2,
+            point_covariance=touches.covariance,
+        )
+    if cfg.touch_free_space and touches.normals is not None:
+        d = cfg.touch_free_distance
+        potential.add(touches.points + d * touches.normals, values=np.full(len(touches), s * d),
+                      value_noise=(s * (cfg.touch_sigma + 0.3 * d)) ** 2)
+    return int(len(touches))
+
