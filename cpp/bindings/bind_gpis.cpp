@@ -104,9 +104,9 @@ void bind_gpis(py::module_& m) {
                     ", variance=" + std::to_string(k.variance()) + ")";
            })
       // Pickles as the concrete class and its two hyperparameters (for Dask workers, multiprocessing).
-      .def("__reduce__", [](const py::object& self) -> py::tuple {
-        const py::object cls = self.attr("__class__");
-        const Kernel& k = self.cast<const Kernel&>();
+      .def("__reduce__", [](const Kernel& k) -> py::tuple {
+        // By kind, not by Python class: a kernel handed out as the base class pickles too.
+        const py::object cls = py::module_::import("gpis_grasp._core").attr(k.name().c_str());
         return py::make_tuple(cls, py::make_tuple(k.length_scale(), k.variance()));
       });
 
@@ -208,7 +208,13 @@ void bind_gpis(py::module_& m) {
       .def("set_hyperparameters", &Gpis::set_hyperparameters, "hyperparameters"_a,
            py::call_guard<py::gil_scoped_release>(), "Refit with other hyperparameters.")
       .def_property_readonly("hyperparameters", &Gpis::hyperparameters)
-      .def_property_readonly("kernel", &Gpis::kernel)
+      .def_property_readonly("kernel",
+                             [](const Gpis& g) -> py::object {
+                               // As its concrete class (SquaredExponential, ...), not the base.
+                               const Kernel& k = g.kernel();
+                               return py::module_::import("gpis_grasp._core")
+                                   .attr(k.name().c_str())(k.length_scale(), k.variance());
+                             })
       .def_property_readonly("prior_mean",
                              [](const Gpis& g) -> py::object {
                                if (g.prior_mean()) return py::cast(g.prior_mean());
@@ -233,6 +239,20 @@ void bind_gpis(py::module_& m) {
                                d["input_noise"] = o.input_noise;
                                return d;
                              })
+      .def(
+          "_add_observations",
+          [](Gpis& g, const RowMatrixXd& points, const RowMatrixXd& normals,
+             const Eigen::VectorXi& has_normal, const Eigen::VectorXd& values,
+             const Eigen::VectorXd& value_noise, const RowMatrixXd& gradient_noise,
+             const Eigen::VectorXd& input_noise) {
+            Observations o{points, normals, has_normal, values, value_noise, gradient_noise,
+                           input_noise};
+            py::gil_scoped_release release;
+            g.add_observations(o);
+          },
+          "points"_a, "normals"_a, "has_normal"_a, "values"_a, "value_noise"_a,
+          "gradient_noise"_a, "input_noise"_a,
+          "Conditions on observations as observations() returns them (for restoring a saved GPIS).")
       .def("_take_warnings", &Gpis::take_warnings);
 
   m.def(

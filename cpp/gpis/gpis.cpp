@@ -539,6 +539,10 @@ void Gpis::add(const PointsRef& points, const std::optional<RowMatrixXd>& normal
     }
   }
 
+  condition(o);
+}
+
+void Gpis::condition(const Observations& o) {
   const Index n_old = num_observations();
   Observations all = concatenate(obs_, o);
   if (n_old == 0) {
@@ -546,6 +550,39 @@ void Gpis::add(const PointsRef& points, const std::optional<RowMatrixXd>& normal
   } else if (!try_incremental(all, n_old)) {
     refit(std::move(all), jitter_ == 0.0 ? kJitterStart : jitter_ * 10.0);
   }
+}
+
+void Gpis::add_observations(const Observations& o) {
+  const Index k = o.points.rows();
+  const Index d = o.points.cols();
+  if (d < 1 || d > 3 || (dim_ != 0 && d != dim_)) {
+    throw std::invalid_argument("observations have points of dimension " + std::to_string(d) +
+                                (dim_ ? ", this GPIS holds dimension " + std::to_string(dim_)
+                                      : std::string(", expected 1, 2 or 3")));
+  }
+  check_points(o.points, static_cast<int>(d), "points");
+  if (o.normals.rows() != k || o.normals.cols() != d || o.has_normal.size() != k ||
+      o.values.size() != k || o.value_noise.size() != k || o.gradient_noise.rows() != k ||
+      o.gradient_noise.cols() != d || o.input_noise.size() != k) {
+    throw std::invalid_argument("observations: every field needs one row per point (" +
+                                std::to_string(k) + ")");
+  }
+  if (!o.normals.allFinite() || !o.values.allFinite()) {
+    throw std::invalid_argument("observations: normals or values hold NaN or inf");
+  }
+  check_finite_nonnegative(o.value_noise.transpose(), "value_noise");
+  check_finite_nonnegative(o.gradient_noise, "gradient_noise");
+  check_finite_nonnegative(o.input_noise.transpose(), "input_noise");
+  for (Index i = 0; i < k; ++i) {
+    const double len = o.normals.row(i).norm();
+    if (o.has_normal(i) ? std::abs(len - 1.0) > 1e-9 : len != 0.0) {
+      throw std::invalid_argument("observations: normals row " + std::to_string(i) +
+                                  (o.has_normal(i) ? " is not a unit vector"
+                                                   : " must be zero without a normal"));
+    }
+  }
+  if (k == 0) return;
+  condition(o);
 }
 
 double Gpis::log_marginal_likelihood() const {

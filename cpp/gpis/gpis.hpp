@@ -65,6 +65,11 @@ class Gpis : public Potential {
            const std::optional<Eigen::VectorXd>& values, const Eigen::VectorXd& value_noise,
            const RowMatrixXd& gradient_noise, const std::optional<RowMatrixXd>& point_covariance);
 
+  /// Conditions on observations as another GPIS holds them (observations()): normals already unit
+  /// (rows of zeros where has_normal is 0), input noise already evaluated. For restoring a saved
+  /// GPIS exactly; checked like add().
+  void add_observations(const Observations& o);
+
   /// Posterior at queries (M, d), streamed per query: memory O(n) per thread for mean, gradient and
   /// Hessian, O(n B) for the variance in blocks of B queries. Without observations it is the prior.
   Prediction predict(const PointsRef& queries, bool gradient = true, bool hessian = false,
@@ -113,6 +118,7 @@ class Gpis : public Potential {
   void refit(Observations obs, double start_jitter);
   bool try_incremental(Observations& obs, Eigen::Index obs_begin);
   void rebuild_prediction_arrays();
+  void condition(const Observations& o);
   double diag_noise(const Observations& o, Eigen::Index i, int component) const;
   double prior_diag(int component) const;
 

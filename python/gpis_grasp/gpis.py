@@ -156,6 +156,16 @@ class GPIS(_core.GPIS):
     def __deepcopy__(self, memo: dict) -> GPIS:
         return self.copy()
 
+    def __reduce__(self) -> tuple:
+        # Pickles as its kernel, prior mean, hyperparameters and observations (exactly as held,
+        # input noise included) and is refitted on loading, so it travels to Dask workers and
+        # to disk. A prior-mean potential must itself be picklable.
+        h = self.hyperparameters
+        hyper = (h.length_scale, h.variance, h.value_noise_scale, h.gradient_noise_scale,
+                 h.normal_scale)
+        obs = {k: np.asarray(v) for k, v in self.observations.items()}
+        return (_restore_gpis, (type(self), self.kernel, self.prior_mean, hyper, obs))
+
     def fit_hyperparameters(
         self,
         fit_noise: bool = False,
@@ -239,6 +249,23 @@ class GPIS(_core.GPIS):
         self._emit_warnings()
         result.hyperparameters = self.hyperparameters
         return result
+
+
+def _restore_gpis(cls: type, kernel: _core.Kernel, prior_mean: Any, hyper: tuple, obs: dict) -> GPIS:
+    gp = cls(kernel, prior_mean)
+    gp.set_hyperparameters(_core.Hyperparameters(*hyper))
+    if len(obs["points"]):
+        gp._add_observations(
+            np.ascontiguousarray(obs["points"]),
+            np.ascontiguousarray(obs["normals"]),
+            np.asarray(obs["has_normal"], dtype=np.int32),
+            obs["values"],
+            obs["value_noise"],
+            np.ascontiguousarray(obs["gradient_noise"]),
+            obs["input_noise"],
+        )
+        gp._emit_warnings()
+    return gp
 
 
 def sample_prior_shape(

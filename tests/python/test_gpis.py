@@ -287,6 +287,24 @@ def test_copy_is_independent():
     assert isinstance(c, gg.GPIS)
 
 
+def test_gpis_pickles_exactly():
+    rng = np.random.default_rng(1058390)
+    pts, nrm = sphere(20, rng)
+    gp = gg.GPIS(gg.Matern52(0.3), prior_mean=0.8, normal_scale=1.5)
+    gp.add(pts[:10], normals=nrm[:10], gradient_noise=np.full((10, 3), 1e-2))
+    gp.add(pts[10:] * 1.1, point_covariance=np.tile([1e-4, 1e-4, 1e-3], (10, 1)))
+    back = pickle.loads(pickle.dumps(gp))
+    assert isinstance(back, gg.GPIS) and back.kernel.name == "Matern52"
+    assert back.prior_mean == 0.8 and back.hyperparameters.normal_scale == 1.5
+    q = rng.uniform(-0.5, 0.5, size=(30, 3))
+    a, b = gp.predict(q, hessian=True), back.predict(q, hessian=True)
+    for name in ("mean", "gradient", "hessian", "variance"):
+        np.testing.assert_allclose(getattr(b, name), getattr(a, name), rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(back.observations["input_noise"], gp.observations["input_noise"])
+    empty = pickle.loads(pickle.dumps(gg.GPIS(gg.SquaredExponential(0.2))))
+    assert empty.num_observations == 0
+
+
 def test_kernels_pickle():
     for k in KERNELS:
         k2 = pickle.loads(pickle.dumps(k))

@@ -333,3 +333,21 @@ TEST(Gpis, InputNoiseAddsFirstOrderValueNoise) {
   EXPECT_NEAR(gp.observations().input_noise(0), 4e-4, 1e-15);
   EXPECT_NEAR(gp.observations().normals(0, 0), 1.0, 1e-15);
 }
+
+TEST(Gpis, AddObservationsRestoresAGpisExactly) {
+  Data d = sphere_data(20);
+  Gpis gp(Matern52(0.3), 1.0);
+  gp.add(d.points.topRows(12), RowMatrixXd(d.normals.topRows(12)), std::nullopt,
+         Eigen::VectorXd(d.vnoise.head(12)), RowMatrixXd(d.gnoise.topRows(12)), std::nullopt);
+  gp.add(d.points.bottomRows(8) * 1.1, std::nullopt, std::nullopt,
+         Eigen::VectorXd(d.vnoise.tail(8)), RowMatrixXd(d.gnoise.bottomRows(8)),
+         RowMatrixXd::Constant(8, 3, 1e-4));
+  Gpis back(Matern52(0.3), 1.0);
+  back.add_observations(gp.observations());
+  EXPECT_TRUE(matrices_near(back.alpha(), gp.alpha(), 1e-10, 1e-10));
+  Observations bad = gp.observations();
+  bad.normals(0, 0) += 0.5;  // no longer a unit vector
+  Gpis other(Matern52(0.3), 1.0);
+  EXPECT_THROW(other.add_observations(bad), std::invalid_argument);
+  EXPECT_EQ(other.num_observations(), 0);
+}
