@@ -88,13 +88,13 @@ class GraspConfig:
     touch_normal_sigma: float = 0.05
     touch_spacing: float = 0.008  #: a touch is new when this far from every touch used (m)
     # -- perception (gpis_grasp.perception): free space, table, touch fusion, length scale --
-    stereo_free_space: bool = False  #: free-space observations along the stereo rays
+    stereo_free_space: bool = True  #: free-space observations along the stereo rays
     stereo_free_distances: tuple[float, ...] = (0.02, 0.04, 0.08)  #: m before each hit
     stereo_free_cos: float = 0.7  #: f = normal_scale * d * this (the unknown incidence angle)
     stereo_free_cap: float = 0.9  #: free-space values stay below the bias 1
     stereo_free_rel: float = 0.3  #: free-space value std: normal_scale * (depth sigma + rel * d)
     stereo_free_every: int = 2  #: every n-th stereo ray gets free-space points
-    table_free_space: bool = False  #: a layer of free-space points below the table top
+    table_free_space: bool = True  #: a layer of free-space points below the table top
     table_depth: float = 0.02  #: m below the table top
     table_margin: float = 0.06  #: m around the stereo points' footprint
     table_spacing: float = 0.02  #: m grid spacing
@@ -103,7 +103,7 @@ class GraspConfig:
     length_scale_bounds: tuple[float, float] = (0.02, 0.15)
     touch_value_noise: float = 1e-6  #: value variance of a touch besides its position covariance
     touch_normals: bool = True  #: False: touches as value-zero points only
-    touch_normal_noise_factor: float = 1.0  #: inflates the touch normals' std (model mismatch)
+    touch_normal_noise_factor: float = 5.0  #: inflates the touch normals' std (model mismatch)
     touch_free_space: bool = False  #: the pad's volume outside each touch is free space
     touch_free_distance: float = 0.01  #: m along the normal
     reach_timeout: float = 15.0  #: s of controller time before giving up
@@ -226,13 +226,24 @@ def _orientation_error(R: np.ndarray, R0: np.ndarray) -> np.ndarray:
 
 
 class _Lifter:
-    """Differential IK on the arm joints: palm centre up along world z, orientation kept."""
+    """Differential IK on the arm joints: palm centre up along world z, orientation kept loosely.
 
-    def __init__(self, robot: Any, q: np.ndarray) -> None:
+    A weighted damped least-squares step per Gauss-Newton pass: position rows weighted 1,
+    orientation rows ``orientation_weight`` (a small tilt of a held object costs nothing, a joint
+    driven into its limit loses the object); the step cost of each arm joint grows as it nears a
+    limit, and the result is clipped to the limits minus a margin, so the commanded palm path is
+    one the arm can follow."""
+
+    def __init__(self, robot: Any, q: np.ndarray, orientation_weight: float = 0.1,
+                 limit_margin: float = 0.05) -> None:
         self.robot = robot
         T = robot.frame_poses(q, "palm_centre")
         self.p0, self.R0 = T[:3, 3].copy(), T[:3, :3].copy()
         self.arm = np.arange(7)
+        self.w = np.r_[np.ones(3), np.full(3, orientation_weight)]
+        lo, hi = robot.lower_limits[self.arm], robot.upper_limits[self.arm]
+        self.lo, self.hi = lo + limit_margin, hi - limit_margin
+        self.max_step = 0.01  #: rad per pass
 
     def target(self, q_ref: np.ndarray, dz: float) -> np.ndarray:
         r = self.robot
@@ -246,8 +257,14 @@ class _Lifter:
             A = T[:3, :3].T  # rows: the frame's axes in world
             Jw = 0.5 * sum(np.cross(A[k], Ja[k].T).T for k in range(3))
             J = np.vstack([Jp, Jw])
-            dq = J.T @ np.linalg.solve(J @ J.T + 1e-6 * np.eye(6), e)
-            q[self.arm] += dq
+            qa = q[self.arm]
+            # Step cost rising smoothly within 0.15 rad of a limit (margin excluded).
+            room = np.minimum(qa - self.lo, self.hi - qa)
+            cost = 1e-3 + 10.0 * np.clip(1.0 - room / 0.15, 0.0, 1.0) ** 2
+            Jw_ = J * self.w[:, None]
+            dq = np.linalg.solve(Jw_.T @ Jw_ + np.diag(cost), Jw_.T @ (self.w * e))
+            dq *= min(1.0, self.max_step / max(float(np.abs(dq).max()), 1e-12))  # no null-space jumps
+            q[self.arm] = np.clip(qa + dq, self.lo, self.hi)
         return q
 
 
