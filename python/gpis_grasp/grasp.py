@@ -68,6 +68,12 @@ _HAND_FLEXION = ("finger_12", "finger_13", "finger_22", "finger_23", "thumb_2", 
 _THUMB_PADS = (PAD_ORDER.index("thumb_3_pad"), PAD_ORDER.index("thumb_2_pad"))
 _FINGER_PADS = tuple(PAD_ORDER.index(p) for p in
                      ("finger_13_pad", "finger_23_pad", "finger_12_pad", "finger_22_pad"))
+#: Per finger (1, 2, thumb): its pads' indices in PAD_ORDER and its flexion joints (proximal, distal).
+_FINGERS = (
+    ((PAD_ORDER.index("finger_13_pad"), PAD_ORDER.index("finger_12_pad")), ("finger_12", "finger_13")),
+    ((PAD_ORDER.index("finger_23_pad"), PAD_ORDER.index("finger_22_pad")), ("finger_22", "finger_23")),
+    ((PAD_ORDER.index("thumb_3_pad"), PAD_ORDER.index("thumb_2_pad")), ("thumb_2", "thumb_3")),
+)
 
 
 @dataclass
@@ -106,7 +112,22 @@ class GraspConfig:
     touch_normal_noise_factor: float = 5.0  #: inflates the touch normals' std (model mismatch)
     touch_free_space: bool = False  #: the pad's volume outside each touch is free space
     touch_free_distance: float = 0.01  #: m along the normal
+    stereo_interior: bool = True  #: completion prior: inside points on the object's guessed axis
+    interior_depth: float = 0.5  #: their value: -normal_scale * this * the silhouette half-width
+    interior_sigma: float = 0.01  #: m, as a distance (value std normal_scale * this)
+    touch_gate: float | None = 2.0  #: drop touches with |f| > this many posterior sd (moved object)
+    touch_gate_floor: float = 0.05  #: ... but always accept |f| below this
+    stereo_surface_offset: float = 0.0  #: m: stereo points get f = normal_scale * this (shrinks the estimate)
     reach_timeout: float = 15.0  #: s of controller time before giving up
+    #: Pressure control on the position-controlled hand (paper: "at the surface, close the fingers
+    #: until the pressure sensors indicate the desired contact"): once every tip is within f <
+    #: close_near of the surface, each finger whose pads read less than close_pressure gets its
+    #: flexion targets moved further closed at close_rate (rad/s), up to close_max; the joint
+    #: motors then press with the offset's torque. 0 disables it.
+    close_rate: float = 0.5
+    close_near: float = 0.06
+    close_pressure: float = 0.02
+    close_max: float = 0.6
     pressure_threshold: float = 0.04  #: total of the six pads' readings that triggers the lift
     squeeze: float = 0.25  #: rad added to the flexion joints' targets while holding and lifting
     squeeze_time: float = 0.4
@@ -346,9 +367,17 @@ def run_grasp(cfg: GraspConfig | None = None, keep_scene: bool = False) -> Grasp
     next_metric, next_snap = cfg.metric_every, cfg.snapshot_every
     st = sim.tactile()
     first_touch = None
+    finger_joints = [np.array([robot.joint_index(j) for j in joints]) for _, joints in _FINGERS]
+    closing = np.zeros(len(_FINGERS))  # rad added to each finger's flexion targets
     while sim.time - t_start < cfg.reach_timeout:
         q = sim.q()
         q_cmd = ctrl.step(q, sim.dq(), st.totals)
+        if cfg.close_rate > 0 and float(np.max(ctrl.tip_f)) < cfg.close_near:
+            for k, (pads, _) in enumerate(_FINGERS):
+                if st.totals[list(pads)].sum() < cfg.close_pressure:
+                    closing[k] = min(closing[k] + cfg.close_rate * cfg.control_dt, cfg.close_max)
+        for k, idx_k in enumerate(finger_joints):
+            q_cmd[idx_k] += closing[k]
         entry = {k: np.asarray(v).tolist() for k, v in ctrl.log_entry().items()}
         sim.set_targets(q_cmd)
         sim.step(n_sub)

@@ -38,9 +38,11 @@ __all__ = [
     "free_space_observations",
     "fuse_touches",
     "initial_potential",
+    "interior_observations",
     "kind_of",
     "select_new_touches",
     "stereo_normals",
+    "touch_consistent",
     "table_observations",
 ]
 
@@ -120,6 +122,38 @@ def table_observations(stereo: Observation, cfg: Any) -> tuple[np.ndarray, np.nd
     return pts, vals, noise
 
 
+def interior_observations(
+    stereo: Observation, eye: np.ndarray, cfg: Any
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A completion prior for the unseen side: points (M, 3), values (M,), value noise (M,).
+
+    The camera sees one side; a GPIS with a constant prior mean puts nothing behind it (a thin
+    shell). For the convex, roughly symmetric objects of section IV-B standing on the table, the
+    object's vertical axis lies about half the silhouette's width r behind the point nearest the
+    camera (in x, y, along the viewing direction). A few points on that axis, over the middle of
+    the seen height, get f = -normal_scale * cfg.interior_depth * r (inside), with a loose value
+    std normal_scale * cfg.interior_sigma: touches override it where they disagree."""
+    if len(stereo) < 5 or not cfg.stereo_interior:
+        z = np.zeros(0)
+        return np.zeros((0, 3)), z, z
+    p = stereo.points
+    v = p[:, :2].mean(axis=0) - np.asarray(eye)[:2]
+    v /= np.linalg.norm(v)
+    w = np.array([-v[1], v[0]])
+    lat = p[:, :2] @ w
+    lo, hi = np.percentile(lat, [2, 98])
+    r = 0.5 * float(hi - lo)
+    depth = float(np.percentile(p[:, :2] @ v, 2))
+    c_xy = 0.5 * (lo + hi) * w + (depth + r) * v
+    top = float(np.percentile(p[:, 2], 98))
+    h = max(top - TABLE_TOP_Z, 0.01)
+    n = max(2, int(round(0.4 * h / 0.02)) + 1)
+    zs = np.linspace(TABLE_TOP_Z + 0.3 * h, top - 0.3 * h, n)
+    pts = np.column_stack([np.full(n, c_xy[0]), np.full(n, c_xy[1]), zs])
+    s = cfg.normal_scale
+    return pts, np.full(n, -s * cfg.interior_depth * r), np.full(n, (s * cfg.interior_sigma) ** 2)
+
+
 def _new_gpis(cfg: Any, prior: Any = 1.0) -> gg.GPIS:
     return gg.GPIS(gg.SquaredExponential(cfg.length_scale, 1.0), prior_mean=prior, normal_scale=cfg.normal_scale)
 
@@ -158,12 +192,15 @@ def initial_potential(cfg: Any, stereo: Observation, eye: np.ndarray) -> tuple[A
         # Value-only (stereo gives no reliable normals): the depth noise enters as value noise
         # through the slope of f at the surface, about normal_scale (the empty GP has no gradient
         # for point_covariance to use).
-        gp.add(stereo.points, value_noise=(s * sigma) ** 2 + 1e-6)
+        gp.add(stereo.points, values=np.full(len(stereo), s * cfg.stereo_surface_offset),
+               value_noise=(s * sigma) ** 2 + 1e-6)
     extra = []
     if cfg.stereo_free_space:
         extra.append(("free_space", free_space_observations(stereo, eye, cfg)))
     if cfg.table_free_space:
         extra.append(("table", table_observations(stereo, cfg)))
+    if cfg.stereo_interior:
+        extra.append(("interior", interior_observations(stereo, eye, cfg)))
     for name, (p, v, n) in extra:
         if len(p):
             gp.add(p, values=v, value_noise=n)
@@ -191,6 +228,17 @@ def select_new_touches(
     return touches.subset(np.array(new, dtype=int))
 
 
+def touch_consistent(potential: Any, touches: Observation, cfg: Any) -> np.ndarray:
+    """Gate (N,) bool: a touch is consistent with the current estimate when its f is within
+    cfg.touch_gate standard deviations of 0 (posterior variance plus the touch's own noise
+    through the slope normal_scale), and beyond cfg.touch_gate_floor in value. Touches on an
+    object that has been pushed away from where the camera saw it fail the gate (the GPIS assumes
+    a static object), as do those far inside the estimate."""
+    pr = potential.predict(touches.points, gradient=False, variance=True)
+    sd = np.sqrt(np.maximum(pr.variance, 0.0) + (cfg.normal_scale * cfg.touch_sigma) ** 2)
+    return np.abs(pr.mean) <= np.maximum(cfg.touch_gate * sd, cfg.touch_gate_floor)
+
+
 def fuse_touches(potential: Any, touches: Observation, cfg: Any) -> int:
     """Adds touches (points with outward normals) to a GPIS potential in place; returns the
     number of touches added (0 for a potential that is not a GPIS, or no touches).
@@ -202,6 +250,10 @@ def fuse_touches(potential: Any, touches: Observation, cfg: Any) -> int:
     if len(touches) == 0 or not isinstance(potential, _core.GPIS):
         return 0
     s = cfg.normal_scale
+    if cfg.touch_gate is not None and potential.num_observations:
+        touches = touches.subset(np.flatnonzero(touch_consistent(potential, touches, cfg)))
+        if len(touches) == 0:
+            return 0
     if touches.normals is None or not cfg.touch_normals:
         potential.add(touches.points, value_noise=cfg.touch_value_noise + (s * cfg.touch_sigma) ** 2)
     else:
