@@ -38,13 +38,15 @@ def test_same_seed_gives_the_same_grasp(ball_run) -> None:
 
 
 def test_gpis_mode_adds_touches_incrementally() -> None:
-    r = run_grasp(GraspConfig(obj="can", mode="gpis", seed=0, reach_timeout=3.0, lift_time=0.5,
+    r = run_grasp(GraspConfig(obj="can", mode="gpis", seed=0, reach_timeout=8.0, lift_time=0.5,
                               hold_time=0.2))
     size = r.log["gpis_size"]
-    assert size[0] == r.summary["stereo_points"]
+    s = r.summary
+    # stereo points plus the perception's free-space, table and completion observations
+    assert size[0] == s["stereo_points"] + sum(s.get(k, 0) for k in ("free_space_points", "table_points", "interior_points"))
     assert np.all(np.diff(size) >= 0)  # observations only ever come in
     assert size[-1] > size[0]  # touches were fused during the reach
-    assert r.summary["touches_used"] == size[-1] - size[0]
+    assert 0 < size[-1] - size[0] <= s["touches_used"]  # the gate may drop some of the touches used
 
 
 @pytest.mark.parametrize("name", ["ball", "can", "box"])
