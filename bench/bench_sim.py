@@ -10,6 +10,7 @@ Goal: >= 10x real time. Run: ``python bench/bench_sim.py``.
 
 from __future__ import annotations
 
+import math
 import os
 import time
 
@@ -44,22 +45,26 @@ def physics_and_control(seconds: float = 5.0) -> float:
     return seconds / (time.perf_counter() - t0)
 
 
-def full_loop() -> tuple[float, dict]:
-    r = run_grasp(GraspConfig(obj="can", mode="gpis", seed=0, metric_every=1e9))
+def full_loop() -> tuple[float, float, dict]:
+    """The full grasp with the shape metric only where the experiment asks for it (perceived and
+    at the grasp): real-time factor of the closed loop alone (physics + control + touch fusion +
+    logging, every step of reach, squeeze, lift and hold) and of the whole run with setup."""
+    r = run_grasp(GraspConfig(obj="can", mode="gpis", seed=0, metric_every=math.inf))
     s = r.summary
-    return s["simulated_time"] / s["wall_time"], s
+    return s["simulated_time"] / s["loop_wall_time"], s["simulated_time"] / s["wall_time"], s
 
 
 def main() -> None:
     a = physics_alone()
     b = physics_and_control()
-    c, s = full_loop()
+    c, c_all, s = full_loop()
     print("grasp scene (can), 1 kHz physics, 100 Hz control, one core; simulated / wall time:")
     print(f"  physics alone                     {a:6.1f} x real time")
     print(f"  physics + control                 {b:6.1f} x real time")
     print(f"  physics + control + GPIS updates  {c:6.1f} x real time "
           f"(full grasp: {s['simulated_time']:.1f} s simulated, GPIS {s['gpis_size']} observations, "
           f"{s['touches_used']} touches fused, success {s['success']})")
+    print(f"  the same run with setup (scene, stereo, GPIS fit, two shape metrics) {c_all:6.1f} x real time")
     print(f"  goal >= 10x: {'met' if min(a, b, c) >= 10 else 'NOT met'} (slowest {min(a, b, c):.1f}x)")
 
 

@@ -140,7 +140,9 @@ class GraspConfig:
     physics_dt: float = 1e-3
     solver_iterations: int = 25
     setpoint_acceleration: float = 40.0
-    metric_every: float = 1.0  #: s between shape-metric evaluations (also at every touch batch)
+    #: s between shape-metric evaluations, and at every touch batch; math.inf: only when perceived
+    #: and at the grasp (the metric is evaluation, not part of the robot's loop)
+    metric_every: float = 1.0
     metric_resolution: int = 24
     snapshot_every: float = 0.25  #: s between replay frames
     capture_estimates: bool = False  #: keep the estimate's zero level set at each metric moment
@@ -246,6 +248,13 @@ def _orientation_error(R: np.ndarray, R0: np.ndarray) -> np.ndarray:
     return 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
 
 
+def _skew(a: np.ndarray) -> np.ndarray:
+    """(K, 3, 3) cross-product matrices of the rows of a (K, 3)."""
+    S = np.zeros((len(a), 3, 3))
+    S[:, 0, 1], S[:, 0, 2], S[:, 1, 2] = -a[:, 2], a[:, 1], -a[:, 0]
+    return S - S.transpose(0, 2, 1)
+
+
 class _Lifter:
     """Differential IK on the arm joints: palm centre up along world z, orientation kept loosely.
 
@@ -265,18 +274,21 @@ class _Lifter:
         lo, hi = robot.lower_limits[self.arm], robot.upper_limits[self.arm]
         self.lo, self.hi = lo + limit_margin, hi - limit_margin
         self.max_step = 0.01  #: rad per pass
+        #: one pass per control step tracks the smooth lift path (<= 1.5 mm per step); the next
+        #: step starts from this one's solution
+        self.passes = 1
 
     def target(self, q_ref: np.ndarray, dz: float) -> np.ndarray:
         r = self.robot
         q = q_ref.copy()
-        for _ in range(3):  # a few Gauss-Newton passes per control step
+        for _ in range(self.passes):  # Gauss-Newton passes per control step
             T = r.frame_poses(q, "palm_centre")
             e = np.concatenate([self.p0 + np.array([0, 0, dz]) - T[:3, 3], _orientation_error(T[:3, :3], self.R0)])
             Jp = r.point_jacobians(q, "palm_centre")[:, self.arm]
             # Angular Jacobian from the axis Jacobians: omega x a_k = dA_k / dq, for the x, y, z axes.
             Ja = r.axis_jacobians(q, ["palm_centre"] * 3, np.eye(3))[:, :, self.arm]
             A = T[:3, :3].T  # rows: the frame's axes in world
-            Jw = 0.5 * sum(np.cross(A[k], Ja[k].T).T for k in range(3))
+            Jw = 0.5 * np.einsum("kij,kjn->in", _skew(A), Ja)  # 0.5 sum_k a_k x dA_k/dq
             J = np.vstack([Jp, Jw])
             qa = q[self.arm]
             # Step cost rising smoothly within 0.15 rad of a limit (margin excluded).
@@ -336,6 +348,8 @@ def run_grasp(cfg: GraspConfig | None = None, keep_scene: bool = False) -> Grasp
         snapshots.append(snap)
 
     def metric(tag: str) -> None:
+        nonlocal metric_wall
+        w0 = time.perf_counter()
         m = shape_metric(potential, scene, cfg.metric_resolution)
         m.update(t=sim.time - t_start, tag=tag, gpis_size=int(potential.num_observations) if is_gp else 0)
         metrics.append(m)
@@ -343,6 +357,7 @@ def run_grasp(cfg: GraspConfig | None = None, keep_scene: bool = False) -> Grasp
             v, f, _ = gg.zero_level_set(potential, scene.bounds(0.06), 28)
             estimates.append({"t": m["t"], "label": f"{tag}, {m['gpis_size']} obs, similarity "
                               f"{m['similarity']:.2f}", "verts": v, "faces": f})
+        metric_wall += time.perf_counter() - w0
 
     def record(phase: str, q_cmd: np.ndarray, st: Any, task_entry: dict | None) -> None:
         log["t"].append(sim.time - t_start)
@@ -359,12 +374,16 @@ def run_grasp(cfg: GraspConfig | None = None, keep_scene: bool = False) -> Grasp
         log["touches_used"].append(len(used_touches))
         log["tasks"].append(task_entry)
 
+    metric_wall = 0.0
     t_start = sim.time
     snapshot("start")
     metric("perceived")
     # 3: reach and grasp in closed loop
     triggered = False
     next_metric, next_snap = cfg.metric_every, cfg.snapshot_every
+    metric_on_touch = math.isfinite(cfg.metric_every) and cfg.metric_every < 1e6
+    loop_wall0 = time.perf_counter()
+    metric_wall = 0.0  # the perception metric above is setup, not loop
     st = sim.tactile()
     first_touch = None
     finger_joints = [np.array([robot.joint_index(j) for j in joints]) for _, joints in _FINGERS]
@@ -398,7 +417,7 @@ def run_grasp(cfg: GraspConfig | None = None, keep_scene: bool = False) -> Grasp
         if added:
             events.append({"t": sim.time - t_start, "event": "touches added", "count": added,
                            "gpis_size": int(potential.num_observations)})
-        if sim.time - t_start >= next_metric or added:
+        if sim.time - t_start >= next_metric or (added and metric_on_touch):
             metric("reach")
             next_metric = sim.time - t_start + cfg.metric_every
         if sim.time - t_start >= next_snap:
@@ -453,6 +472,7 @@ def run_grasp(cfg: GraspConfig | None = None, keep_scene: bool = False) -> Grasp
         palm_T_obj1 = np.linalg.inv(palm1) @ scene.object_pose()
         lifted["drift"] = float(np.linalg.norm(palm_T_obj1[:3, 3] - palm_T_obj0[:3, 3]))
         lifted["height"] = float(scene.object_pose()[2, 3] - obj_start[2, 3])
+    loop_wall = time.perf_counter() - loop_wall0 - metric_wall
     success = bool(
         triggered and lifted["drift"] <= cfg.max_drift and lifted["height"] >= cfg.min_height
     )
@@ -473,6 +493,9 @@ def run_grasp(cfg: GraspConfig | None = None, keep_scene: bool = False) -> Grasp
         "simulated_time": sim.time - t_start,
         "object_start": obj_start[:3, 3].tolist(),
         "wall_time": time.perf_counter() - wall0,
+        #: wall time of the closed loop (reach, squeeze, lift, hold: physics, control, touch fusion,
+        #: logging), without setup, perception and the shape metrics
+        "loop_wall_time": loop_wall,
         "config": cfg.describe(),
         **info,
     }
