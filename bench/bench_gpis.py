@@ -44,7 +44,8 @@ def surface(n: int, rng: np.random.Generator):
 
 
 def row(name: str, ours: float, base: float, unit: str = "s") -> None:
-    print(f"  {name:<34} ours {ours:9.4f} {unit}   numpy {base:9.4f} {unit}   ratio {base / ours:7.1f}x")
+    times = f"ours {ours:9.4f} {unit}   numpy {base:9.4f} {unit}"
+    print(f"  {name:<34} {times}   ratio {base / ours:7.1f}x")
 
 
 def main() -> None:
@@ -64,9 +65,11 @@ def main() -> None:
     t_chol = best_of(lambda: _core._cholesky_lower_inplace(np.asfortranarray(S)), 2)
     t_copy = best_of(lambda: np.asfortranarray(S), 2)
     chol_rate = 4000**3 / 3 / max(t_chol - t_copy, 1e-9) / 1e9
-    print(f"numpy dgemm 4000^2: {gemm_rate:.1f} GFLOP/s; our Cholesky 4000^2: {chol_rate:.1f} "
-          f"GFLOP/s = {100 * chol_rate / gemm_rate:.0f}% of dgemm")
-    del A, B, S
+    print(
+        f"numpy dgemm 4000^2: {gemm_rate:.1f} GFLOP/s; our Cholesky 4000^2: {chol_rate:.1f} "
+        f"GFLOP/s = {100 * chol_rate / gemm_rate:.0f}% of dgemm"
+    )
+    A = B = S = None  # free 384 MB before the GP runs
 
     grid_axes = np.linspace(-0.1, 0.1, args.grid)
     grid = np.stack(np.meshgrid(grid_axes, grid_axes, grid_axes, indexing="ij"), -1).reshape(-1, 3)
@@ -77,8 +80,9 @@ def main() -> None:
         kern = gg.SquaredExponential(LENGTH_SCALE)
 
         def fit_ours():
-            return gg.GPIS(kern).add(x, normals=nrm, value_noise=VALUE_NOISE,
-                                     gradient_noise=GRADIENT_NOISE)
+            return gg.GPIS(kern).add(
+                x, normals=nrm, value_noise=VALUE_NOISE, gradient_noise=GRADIENT_NOISE
+            )
 
         def fit_numpy():
             return NumpyGPIS(LENGTH_SCALE).fit(x, nrm, VALUE_NOISE, GRADIENT_NOISE)
@@ -91,17 +95,23 @@ def main() -> None:
         pq = gp.predict(queries, variance=False)
         mq, gq = ref.mean_gradient(queries)
         err = max(np.abs(pq.mean - mq).max(), np.abs(pq.gradient - gq).max())
-        row(f"mean+gradient, {args.queries} points",
+        row(
+            f"mean+gradient, {args.queries} points",
             best_of(lambda: gp.predict(queries, variance=False)),
-            best_of(lambda: ref.mean_gradient(queries), 1))
-        row(f"mean+gradient, {args.grid}^3 grid",
+            best_of(lambda: ref.mean_gradient(queries), 1),
+        )
+        row(
+            f"mean+gradient, {args.grid}^3 grid",
             best_of(lambda: gp.predict(grid, variance=False), 1),
-            best_of(lambda: ref.mean_gradient(grid), 1))
+            best_of(lambda: ref.mean_gradient(grid), 1),
+        )
         vq = gp.predict(queries, gradient=False).variance
         err_v = np.abs(vq - ref.variance(queries)).max()
-        row(f"variance, {args.queries} points",
+        row(
+            f"variance, {args.queries} points",
             best_of(lambda: gp.predict(queries, gradient=False), 1),
-            best_of(lambda: ref.variance(queries), 1))
+            best_of(lambda: ref.variance(queries), 1),
+        )
         print(f"  agreement: max |mean, gradient diff| {err:.1e}, max |variance diff| {err_v:.1e}")
         if err > 1e-6 or err_v > 1e-6:
             raise SystemExit("ours and numpy disagree")
@@ -113,14 +123,17 @@ def main() -> None:
             def one_touch():
                 g = base.copy()
                 t = time.perf_counter()
-                g.add(touch_x, normals=touch_n, value_noise=VALUE_NOISE,
-                      gradient_noise=GRADIENT_NOISE)
+                g.add(
+                    touch_x, normals=touch_n, value_noise=VALUE_NOISE, gradient_noise=GRADIENT_NOISE
+                )
                 return time.perf_counter() - t
 
             t_inc = min(one_touch() for _ in range(5))
-            print(f"  one-touch incremental add at N={n}: {1e3 * t_inc:.2f} ms, refit "
-                  f"{1e3 * t_ours:.1f} ms: {t_ours / t_inc:.0f}x faster than a refit "
-                  f"({t_np / t_inc:.0f}x faster than the numpy fit)")
+            print(
+                f"  one-touch incremental add at N={n}: {1e3 * t_inc:.2f} ms, refit "
+                f"{1e3 * t_ours:.1f} ms: {t_ours / t_inc:.0f}x faster than a refit "
+                f"({t_np / t_inc:.0f}x faster than the numpy fit)"
+            )
 
 
 if __name__ == "__main__":

@@ -161,8 +161,13 @@ class GPIS(_core.GPIS):
         # input noise included) and is refitted on loading, so it travels to Dask workers and
         # to disk. A prior-mean potential must itself be picklable.
         h = self.hyperparameters
-        hyper = (h.length_scale, h.variance, h.value_noise_scale, h.gradient_noise_scale,
-                 h.normal_scale)
+        hyper = (
+            h.length_scale,
+            h.variance,
+            h.value_noise_scale,
+            h.gradient_noise_scale,
+            h.normal_scale,
+        )
         obs = {k: np.asarray(v) for k, v in self.observations.items()}
         return (_restore_gpis, (type(self), self.kernel, self.prior_mean, hyper, obs))
 
@@ -251,7 +256,9 @@ class GPIS(_core.GPIS):
         return result
 
 
-def _restore_gpis(cls: type, kernel: _core.Kernel, prior_mean: Any, hyper: tuple, obs: dict) -> GPIS:
+def _restore_gpis(
+    cls: type, kernel: _core.Kernel, prior_mean: Any, hyper: tuple, obs: dict
+) -> GPIS:
     gp = cls(kernel, prior_mean)
     gp.set_hyperparameters(_core.Hyperparameters(*hyper))
     if len(obs["points"]):

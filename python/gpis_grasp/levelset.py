@@ -26,7 +26,9 @@ def _resolution(resolution: int | ArrayLike, d: int) -> np.ndarray:
     return r
 
 
-def grid_points(bounds: ArrayLike, resolution: int | ArrayLike) -> tuple[list[np.ndarray], np.ndarray]:
+def grid_points(
+    bounds: ArrayLike, resolution: int | ArrayLike
+) -> tuple[list[np.ndarray], np.ndarray]:
     """Axes of a regular grid over the box and its points (prod(resolution), d) in C order."""
     b = _bounds(bounds)
     d = b.shape[1]

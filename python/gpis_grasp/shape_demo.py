@@ -66,7 +66,9 @@ def run(args: argparse.Namespace) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out / "shape_estimate.png", dpi=110)
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2))
-    print(f"shape demo: similarity after {counts} touches: "
-          + ", ".join(f"{summary['similarity'][k]:.2f}" for k in counts))
+    print(
+        f"shape demo: similarity after {counts} touches: "
+        + ", ".join(f"{summary['similarity'][k]:.2f}" for k in counts)
+    )
     print(f"wrote {args.out / 'shape_estimate.png'} and {args.out / 'summary.json'}")
     return 0

@@ -5,13 +5,12 @@ from __future__ import annotations
 import copy
 import pickle
 
+import gpis_grasp as gg
 import numpy as np
 import pytest
+from gpis_grasp.gpis import GPISWarning
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-import gpis_grasp as gg
-from gpis_grasp.gpis import GPISWarning
 
 # The thin plate is a covariance only for points closer than its radius: 4 covers every test box.
 KERNELS = [gg.SquaredExponential(0.25), gg.ThinPlate(4.0), gg.Matern52(0.3)]
@@ -204,7 +203,9 @@ def test_prior_mean_potential_is_refined_by_data():
     assert abs(gp.predict([[0.0, 0.0, 0.0]]).mean[0]) < 1e-6
     # A GPIS is itself a potential: one GP can be the prior mean of another.
     second = gg.GPIS(gg.SquaredExponential(0.3), prior_mean=gp)
-    np.testing.assert_allclose(second.predict([[0.1, 0.0, 0.0]]).mean, gp.predict([[0.1, 0, 0]]).mean)
+    np.testing.assert_allclose(
+        second.predict([[0.1, 0.0, 0.0]]).mean, gp.predict([[0.1, 0, 0]]).mean
+    )
 
 
 def test_python_potential_as_prior_mean():
@@ -230,7 +231,13 @@ def test_log_marginal_likelihood_gradient_matches_finite_differences():
     gp.set_hyperparameters(gg.Hyperparameters(0.3, 1.0, 1.0, 1.0, 2.5))
     g = np.asarray(gp.log_marginal_likelihood_gradient())
     h0 = gp.hyperparameters
-    fields = ["length_scale", "variance", "value_noise_scale", "gradient_noise_scale", "normal_scale"]
+    fields = [
+        "length_scale",
+        "variance",
+        "value_noise_scale",
+        "gradient_noise_scale",
+        "normal_scale",
+    ]
     eps = 1e-5
     for k, name in enumerate(fields):
         vals = []
@@ -323,8 +330,9 @@ def test_sample_prior_shape_has_the_prior_spread():
     # The sequentially drawn values are an exact prior sample: their spread matches the kernel.
     vals = np.concatenate(
         [
-            gg.sample_prior_shape(gg.SquaredExponential(0.2), [[0, 0], [1, 1]], 5, rng=s)
-            .observations["values"]
+            gg.sample_prior_shape(
+                gg.SquaredExponential(0.2), [[0, 0], [1, 1]], 5, rng=s
+            ).observations["values"]
             for s in range(200)
         ]
     )

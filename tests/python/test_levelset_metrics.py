@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
+import gpis_grasp as gg
 import numpy as np
 import pytest
-
-import gpis_grasp as gg
 
 
 def disc(radius, center=(0.0, 0.0)):

@@ -15,9 +15,17 @@ COMMITTED = REPO / "python" / "gpis_grasp" / "_core.pyi"
 def test_core_stubs_are_current(tmp_path):
     pytest.importorskip("pybind11_stubgen")
     subprocess.run(
-        [sys.executable, "-m", "pybind11_stubgen", "gpis_grasp._core",
-         "--numpy-array-use-type-var", "-o", str(tmp_path)],
-        check=True, capture_output=True,
+        [
+            sys.executable,
+            "-m",
+            "pybind11_stubgen",
+            "gpis_grasp._core",
+            "--numpy-array-use-type-var",
+            "-o",
+            str(tmp_path),
+        ],
+        check=True,
+        capture_output=True,
     )
     fresh = (tmp_path / "gpis_grasp" / "_core.pyi").read_text()
     assert COMMITTED.exists(), "python/gpis_grasp/_core.pyi is missing: run scripts/stubs.sh"
