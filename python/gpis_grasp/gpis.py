@@ -1,4 +1,4 @@
-"""The GPIS as users hold it: argument broadcasting, warnings, hyperparameter fitting, prior samples."""
+"""The GPIS as users hold it: argument broadcasting, warnings, fitting, prior samples."""
 
 from __future__ import annotations
 
