@@ -36,7 +36,7 @@ import gpis_grasp as gg
 from gpis_grasp import _core
 from gpis_grasp.perception import fuse_touches, select_new_touches, stereo_normals  # noqa: F401
 from gpis_grasp.robot import load_default_robot
-from gpis_grasp.scene import DEFAULT_OBJECT, DEFAULT_PLACEMENT, OBJECTS, TABLE_TOP_Z, ObjectSpec, Placement
+from gpis_grasp.scene import DEFAULT_OBJECT, DEFAULT_PLACEMENT, TABLE_TOP_Z, ObjectSpec, Placement
 from gpis_grasp.sim import (
     PAD_ORDER,
     MeshObject,
@@ -93,14 +93,15 @@ class GraspConfig:
     touch_sigma: float = 5e-4  #: m
     touch_normal_sigma: float = 0.05
     touch_spacing: float = 0.008  #: a touch is new when this far from every touch used (m)
-    # -- perception (gpis_grasp.perception): free space, table, touch fusion, length scale --
-    stereo_free_space: bool = True  #: free-space observations along the stereo rays
+    # -- perception (gpis_grasp.perception): defaults = the old construction (the controller is
+    # tuned on it); perception.TRUSTED_PERCEPTION switches on the measured better estimate --
+    stereo_free_space: bool = False  #: free-space observations along the stereo rays
     stereo_free_distances: tuple[float, ...] = (0.02, 0.04, 0.08)  #: m before each hit
     stereo_free_cos: float = 0.7  #: f = normal_scale * d * this (the unknown incidence angle)
     stereo_free_cap: float = 0.9  #: free-space values stay below the bias 1
     stereo_free_rel: float = 0.3  #: free-space value std: normal_scale * (depth sigma + rel * d)
     stereo_free_every: int = 2  #: every n-th stereo ray gets free-space points
-    table_free_space: bool = True  #: a layer of free-space points below the table top
+    table_free_space: bool = False  #: a layer of free-space points below the table top
     table_depth: float = 0.02  #: m below the table top
     table_margin: float = 0.06  #: m around the stereo points' footprint
     table_spacing: float = 0.02  #: m grid spacing
@@ -109,13 +110,13 @@ class GraspConfig:
     length_scale_bounds: tuple[float, float] = (0.02, 0.15)
     touch_value_noise: float = 1e-6  #: value variance of a touch besides its position covariance
     touch_normals: bool = True  #: False: touches as value-zero points only
-    touch_normal_noise_factor: float = 5.0  #: inflates the touch normals' std (model mismatch)
+    touch_normal_noise_factor: float = 1.0  #: inflates the touch normals' std (model mismatch)
     touch_free_space: bool = False  #: the pad's volume outside each touch is free space
     touch_free_distance: float = 0.01  #: m along the normal
-    stereo_interior: bool = True  #: completion prior: inside points on the object's guessed axis
+    stereo_interior: bool = False  #: completion prior: inside points on the object's guessed axis
     interior_depth: float = 0.5  #: their value: -normal_scale * this * the silhouette half-width
     interior_sigma: float = 0.01  #: m, as a distance (value std normal_scale * this)
-    touch_gate: float | None = 2.0  #: drop touches with |f| > this many posterior sd (moved object)
+    touch_gate: float | None = None  #: drop touches with |f| > this many posterior sd (moved object)
     touch_gate_floor: float = 0.05  #: ... but always accept |f| below this
     stereo_surface_offset: float = 0.0  #: m: stereo points get f = normal_scale * this (shrinks the estimate)
     reach_timeout: float = 15.0  #: s of controller time before giving up

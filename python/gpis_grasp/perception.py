@@ -35,6 +35,7 @@ from gpis_grasp.scene import OBJECTS, TABLE_TOP_Z, ObjectSpec
 from gpis_grasp.sim import MeshObject, Observation
 
 __all__ = [
+    "TRUSTED_PERCEPTION",
     "free_space_observations",
     "fuse_touches",
     "initial_potential",
@@ -47,12 +48,29 @@ __all__ = [
 ]
 
 
+#: GraspConfig overrides for the estimate measured best in docs/experiments.md ("Perception in the
+#: grasp loop"): free space on the stereo rays, the table layer, the axis completion prior, touch
+#: normals with 5x their nominal noise, the touch gate. Not the GraspConfig default: in experiment B
+#: on this tree it raised the final similarity (medians -0.42/-1.33/-0.18 -> 0.45/0.39/0.64 for
+#: ball/box/can) but lowered grasp success (36/81 -> 19/81) with the controller as tuned today.
+#: Use ``dataclasses.replace(cfg, **TRUSTED_PERCEPTION)``.
+TRUSTED_PERCEPTION: dict[str, Any] = dict(
+    stereo_free_space=True,
+    table_free_space=True,
+    stereo_interior=True,
+    touch_normal_noise_factor=5.0,
+    touch_gate=2.0,
+)
+
+
 def kind_of(obj: Any) -> str:
     """The primitive kind fitted for an object (meshes: the upright cylinder)."""
     if isinstance(obj, ObjectSpec):
         return obj.kind
     if isinstance(obj, MeshObject):
-        return "can"  # a mesh is approximated by the closest primitive the paper had: upright cylinder
+        return (
+            "can"  # a mesh is approximated by the closest primitive the paper had: upright cylinder
+        )
     return OBJECTS[obj].kind
 
 
@@ -155,7 +173,11 @@ def interior_observations(
 
 
 def _new_gpis(cfg: Any, prior: Any = 1.0) -> gg.GPIS:
-    return gg.GPIS(gg.SquaredExponential(cfg.length_scale, 1.0), prior_mean=prior, normal_scale=cfg.normal_scale)
+    return gg.GPIS(
+        gg.SquaredExponential(cfg.length_scale, 1.0),
+        prior_mean=prior,
+        normal_scale=cfg.normal_scale,
+    )
 
 
 def initial_potential(cfg: Any, stereo: Observation, eye: np.ndarray) -> tuple[Any, dict]:
@@ -166,7 +188,13 @@ def initial_potential(cfg: Any, stereo: Observation, eye: np.ndarray) -> tuple[A
     info: dict = {}
     if cfg.mode in ("primitive", "gpis+primitive"):
         spec, pl = fit_primitive(kind_of(cfg.obj), stereo.points)
-        info["primitive"] = {"kind": spec.kind, "dims": list(spec.dims), "x": pl.x, "y": pl.y, "yaw": pl.yaw}
+        info["primitive"] = {
+            "kind": spec.kind,
+            "dims": list(spec.dims),
+            "x": pl.x,
+            "y": pl.y,
+            "yaw": pl.yaw,
+        }
         from gpis_grasp.shapes import potential_for
 
         prim = potential_for(spec, pl)
@@ -192,8 +220,11 @@ def initial_potential(cfg: Any, stereo: Observation, eye: np.ndarray) -> tuple[A
         # Value-only (stereo gives no reliable normals): the depth noise enters as value noise
         # through the slope of f at the surface, about normal_scale (the empty GP has no gradient
         # for point_covariance to use).
-        gp.add(stereo.points, values=np.full(len(stereo), s * cfg.stereo_surface_offset),
-               value_noise=(s * sigma) ** 2 + 1e-6)
+        gp.add(
+            stereo.points,
+            values=np.full(len(stereo), s * cfg.stereo_surface_offset),
+            value_noise=(s * sigma) ** 2 + 1e-6,
+        )
     extra = []
     if cfg.stereo_free_space:
         extra.append(("free_space", free_space_observations(stereo, eye, cfg)))
@@ -255,16 +286,22 @@ def fuse_touches(potential: Any, touches: Observation, cfg: Any) -> int:
         if len(touches) == 0:
             return 0
     if touches.normals is None or not cfg.touch_normals:
-        potential.add(touches.points, value_noise=cfg.touch_value_noise + (s * cfg.touch_sigma) ** 2)
+        potential.add(
+            touches.points, value_noise=cfg.touch_value_noise + (s * cfg.touch_sigma) ** 2
+        )
     else:
         potential.add(
-            touches.points, normals=touches.normals, value_noise=cfg.touch_value_noise,
+            touches.points,
+            normals=touches.normals,
+            value_noise=cfg.touch_value_noise,
             gradient_noise=(s * cfg.touch_normal_sigma * cfg.touch_normal_noise_factor) ** 2,
             point_covariance=touches.covariance,
         )
     if cfg.touch_free_space and touches.normals is not None:
         d = cfg.touch_free_distance
-        potential.add(touches.points + d * touches.normals, values=np.full(len(touches), s * d),
-                      value_noise=(s * (cfg.touch_sigma + 0.3 * d)) ** 2)
+        potential.add(
+            touches.points + d * touches.normals,
+            values=np.full(len(touches), s * d),
+            value_noise=(s * (cfg.touch_sigma + 0.3 * d)) ** 2,
+        )
     return int(len(touches))
-

@@ -6,9 +6,9 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-
 from gpis_grasp.grasp import GraspConfig, shape_metric
 from gpis_grasp.perception import (
+    TRUSTED_PERCEPTION,
     free_space_observations,
     fuse_touches,
     initial_potential,
@@ -22,6 +22,10 @@ from gpis_grasp.sim import Observation, build_scene
 PL = Placement(0.50, 0.0)
 
 
+def _cfg(**kw: object) -> GraspConfig:
+    return replace(GraspConfig(obj="ball", placement=PL), **{**TRUSTED_PERCEPTION, **kw})
+
+
 @pytest.fixture(scope="module")
 def ball_stereo():
     scene = build_scene("ball", PL, settle_steps=10)
@@ -33,7 +37,7 @@ def ball_stereo():
 
 def test_free_space_keeps_f_positive_on_the_camera_side(ball_stereo):
     scene, stereo, eye = ball_stereo
-    cfg = GraspConfig(obj="ball", placement=PL)
+    cfg = _cfg()
     gp, info = initial_potential(cfg, stereo, eye)
     assert info["free_space_points"] > 0
     u = stereo.points - eye
@@ -41,16 +45,21 @@ def test_free_space_keeps_f_positive_on_the_camera_side(ball_stereo):
     probe = stereo.points[::5] - 0.03 * u[::5]  # 3 cm in front of the hits, towards the camera
     assert np.all(gp.predict(probe, gradient=False).mean > 0.05)
     # without free space (the old construction) the same probes are much less clearly outside
-    old, _ = initial_potential(replace(cfg, stereo_free_space=False, stereo_interior=False,
-                                       table_free_space=False), stereo, eye)
-    assert np.median(gp.predict(probe, gradient=False).mean) > np.median(old.predict(probe, gradient=False).mean)
+    old, _ = initial_potential(
+        replace(cfg, stereo_free_space=False, stereo_interior=False, table_free_space=False),
+        stereo,
+        eye,
+    )
+    assert np.median(gp.predict(probe, gradient=False).mean) > np.median(
+        old.predict(probe, gradient=False).mean
+    )
     p, v, n = free_space_observations(stereo, eye, cfg)
     assert len(p) == len(v) == len(n) and np.all(v > 0) and np.all(v < 1)
 
 
 def test_table_constraint_removes_volume_below_the_table(ball_stereo):
     scene, stereo, eye = ball_stereo
-    cfg = GraspConfig(obj="ball", placement=PL, stereo_interior=False)
+    cfg = _cfg(stereo_interior=False)
     lo, hi = scene.bounds(0.04)
     xs, ys = np.linspace(lo[0], hi[0], 15), np.linspace(lo[1], hi[1], 15)
     X, Y = np.meshgrid(xs, ys)
@@ -72,7 +81,7 @@ def test_touches_improve_the_metric_on_a_ball(ball_stereo):
     from gpis_grasp.experiments.fusion_in_the_loop import finger_touches
 
     scene, stereo, eye = ball_stereo
-    cfg = GraspConfig(obj="ball", placement=PL)
+    cfg = _cfg()
     gp, _ = initial_potential(cfg, stereo, eye)
     m0 = shape_metric(gp, scene, 20)
     touches = finger_touches("ball", PL, 8, np.random.default_rng(3))
@@ -89,26 +98,30 @@ def test_old_construction_gets_worse_with_touches(ball_stereo):
     from gpis_grasp.experiments.fusion_in_the_loop import finger_touches
 
     scene, stereo, eye = ball_stereo
-    cfg = GraspConfig(obj="ball", placement=PL, stereo_free_space=False, table_free_space=False,
-                      stereo_interior=False, touch_normal_noise_factor=1.0, touch_gate=None)
+    cfg = GraspConfig(obj="ball", placement=PL)  # the default: the old construction
     gp, _ = initial_potential(cfg, stereo, eye)
     touches = finger_touches("ball", PL, 8, np.random.default_rng(3))
     fuse_touches(gp, touches, cfg)
-    new_cfg = GraspConfig(obj="ball", placement=PL)
+    new_cfg = _cfg()
     gp_new, _ = initial_potential(new_cfg, stereo, eye)
     fuse_touches(gp_new, touches, new_cfg)
-    assert shape_metric(gp_new, scene, 20)["similarity"] > shape_metric(gp, scene, 20)["similarity"] + 0.3
+    assert (
+        shape_metric(gp_new, scene, 20)["similarity"]
+        > shape_metric(gp, scene, 20)["similarity"] + 0.3
+    )
 
 
 def test_gate_rejects_touches_of_a_moved_object(ball_stereo):
     from gpis_grasp.experiments.fusion_in_the_loop import finger_touches
 
     scene, stereo, eye = ball_stereo
-    cfg = GraspConfig(obj="ball", placement=PL)
+    cfg = _cfg()
     gp, _ = initial_potential(cfg, stereo, eye)
     to_cam = (eye - PL.centre(scene.obj))[:2]
     to_cam /= np.linalg.norm(to_cam)
-    moved = Placement(PL.x + 0.03 * to_cam[0], PL.y + 0.03 * to_cam[1])  # pushed 3 cm towards the camera
+    moved = Placement(
+        PL.x + 0.03 * to_cam[0], PL.y + 0.03 * to_cam[1]
+    )  # pushed 3 cm towards the camera
     t = finger_touches("ball", moved, 40, np.random.default_rng(4))
     seen = t.subset(np.flatnonzero(t.normals[:, :2] @ to_cam > 0.5))  # on the side the camera saw
     assert len(seen) >= 5
@@ -118,22 +131,27 @@ def test_gate_rejects_touches_of_a_moved_object(ball_stereo):
     good = finger_touches("ball", PL, 20, np.random.default_rng(5))
     assert np.mean(touch_consistent(gp, good, cfg)) > 0.9
     n0 = gp.num_observations
-    assert fuse_touches(gp, seen, replace(cfg, touch_gate=None)) == len(seen) and gp.num_observations > n0
+    assert (
+        fuse_touches(gp, seen, replace(cfg, touch_gate=None)) == len(seen)
+        and gp.num_observations > n0
+    )
 
 
 def test_select_new_touches_spacing():
     pts = np.array([[0.0, 0, 0], [0.004, 0, 0], [0.02, 0, 0], [0.5, 0, 0]])
     obs = Observation("touch", pts, np.zeros((4, 3, 3)), np.tile([1.0, 0, 0], (4, 1)), 0.0)
-    sub = select_new_touches(obs, np.array([1.0, 2.0, 0.5, 0.1]), np.array([[0.5, 0.0, 0.001]]), 0.008)
+    sub = select_new_touches(
+        obs, np.array([1.0, 2.0, 0.5, 0.1]), np.array([[0.5, 0.0, 0.001]]), 0.008
+    )
     # strongest first: index 1, then 0 is too close to it, 2 is new, 3 is near a used touch
     assert sub.points.tolist() == [pts[1].tolist(), pts[2].tolist()]
 
 
 def test_primitive_modes_still_build(ball_stereo):
     scene, stereo, eye = ball_stereo
-    prim, info = initial_potential(GraspConfig(obj="ball", placement=PL, mode="primitive"), stereo, eye)
+    prim, info = initial_potential(_cfg(mode="primitive"), stereo, eye)
     assert info["primitive"]["kind"] == "ball"
-    gp, _ = initial_potential(GraspConfig(obj="ball", placement=PL, mode="gpis+primitive"), stereo, eye)
+    gp, _ = initial_potential(_cfg(mode="gpis+primitive"), stereo, eye)
     assert shape_metric(gp, scene, 16)["similarity"] > 0.3
     with pytest.raises(ValueError, match="mode"):
-        initial_potential(GraspConfig(obj="ball", placement=PL, mode="nope"), stereo, eye)
+        initial_potential(_cfg(mode="nope"), stereo, eye)

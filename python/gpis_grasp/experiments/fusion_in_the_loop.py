@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from gpis_grasp.perception import TRUSTED_PERCEPTION
 from gpis_grasp.scene import OBJECTS, TABLE_TOP_Z, Placement
 
 __all__ = ["VARIANTS", "PLACEMENTS", "evaluate", "finger_touches", "main", "summarise"]
@@ -39,15 +40,20 @@ PLACEMENTS: tuple[Placement, ...] = (
 
 #: Named perception settings (GraspConfig overrides) compared by the harness.
 VARIANTS: dict[str, dict[str, Any]] = {
-    "old": dict(stereo_free_space=False, table_free_space=False),
-    "free": dict(stereo_free_space=True, table_free_space=False),
+    "old": {},  # the GraspConfig defaults: value-only stereo, touch normals at nominal noise
+    "free": dict(stereo_free_space=True),
     "free+table": dict(stereo_free_space=True, table_free_space=True),
+    "trusted": TRUSTED_PERCEPTION,
 }
 
 
 def finger_touches(
-    obj: Any, placement: Placement, count: int, rng: np.random.Generator,
-    sigma_point: float = 5e-4, sigma_normal: float = 0.05,
+    obj: Any,
+    placement: Placement,
+    count: int,
+    rng: np.random.Generator,
+    sigma_point: float = 5e-4,
+    sigma_normal: float = 0.05,
 ) -> Any:
     """count noisy touches (an Observation with normals) on the object's sides and top."""
     from gpis_grasp.shapes import sample_surface
@@ -92,7 +98,9 @@ def evaluate(
             cfg = replace(GraspConfig(obj=obj, placement=pl, mode=mode, seed=seed), **overrides)
             scene = build_scene(obj, pl, q0=q0, settle_steps=20)
             eye = scene.camera.world_T_camera[:3, 3]
-            stereo = scene.camera.observe(scene.sim, rng, body=scene.body).thinned(cfg.stereo_points, rng)
+            stereo = scene.camera.observe(scene.sim, rng, body=scene.body).thinned(
+                cfg.stereo_points, rng
+            )
             pot, info = initial_potential(cfg, stereo, eye)
             touches = finger_touches(obj, pl, max(ks), rng, cfg.touch_sigma, cfg.touch_normal_sigma)
             done = 0
@@ -101,8 +109,15 @@ def evaluate(
                     fuse_touches(pot, touches.subset(np.array([j])), cfg)
                 done = k
                 m = shape_metric(pot, scene, resolution)
-                row = {"object": obj, "x": pl.x, "y": pl.y, "yaw": pl.yaw, "k": k, **m,
-                       "length_scale": info.get("fitted_length_scale", cfg.length_scale)}
+                row = {
+                    "object": obj,
+                    "x": pl.x,
+                    "y": pl.y,
+                    "yaw": pl.yaw,
+                    "k": k,
+                    **m,
+                    "length_scale": info.get("fitted_length_scale", cfg.length_scale),
+                }
                 if check_potential:
                     row.update(_potential_checks(pot, scene))
                 rows.append(row)
@@ -133,8 +148,11 @@ def _potential_checks(pot: Any, scene: Any) -> dict:
     xs, ys = np.linspace(lo[0], hi[0], 12), np.linspace(lo[1], hi[1], 12)
     X, Y = np.meshgrid(xs, ys)
     below = np.stack([X.ravel(), Y.ravel(), np.full(X.size, TABLE_TOP_Z - 0.015)], axis=1)
-    return {"f_10cm": float(np.median(f_far)), "f_10cm_min": float(np.min(f_far)),
-            "below_inside": float(np.mean(potential_values(pot, below) < 0))}
+    return {
+        "f_10cm": float(np.median(f_far)),
+        "f_10cm_min": float(np.min(f_far)),
+        "below_inside": float(np.mean(potential_values(pot, below) < 0)),
+    }
 
 
 def summarise(rows: list[dict]) -> list[dict]:
@@ -147,11 +165,15 @@ def summarise(rows: list[dict]) -> list[dict]:
             sel = [r for r in rows if r["k"] == k and (o == "all" or r["object"] == o)]
             if not sel:
                 continue
-            e = {"object": o, "k": k, "n": len(sel),
-                 "similarity": float(np.median([r["similarity"] for r in sel])),
-                 "similarity_mean": float(np.mean([r["similarity"] for r in sel])),
-                 "similarity_min": float(np.min([r["similarity"] for r in sel])),
-                 "iou": float(np.median([r["iou"] for r in sel]))}
+            e = {
+                "object": o,
+                "k": k,
+                "n": len(sel),
+                "similarity": float(np.median([r["similarity"] for r in sel])),
+                "similarity_mean": float(np.mean([r["similarity"] for r in sel])),
+                "similarity_min": float(np.min([r["similarity"] for r in sel])),
+                "iou": float(np.median([r["iou"] for r in sel])),
+            }
             for extra in ("f_10cm", "f_10cm_min", "below_inside"):
                 if extra in sel[0]:
                     e[extra] = float(np.median([r[extra] for r in sel]))
@@ -162,21 +184,32 @@ def summarise(rows: list[dict]) -> list[dict]:
 def _print(name: str, summary: list[dict]) -> None:
     print(f"\n== {name}")
     for e in summary:
-        extra = "".join(f" {k} {e[k]:.2f}" for k in ("f_10cm", "f_10cm_min", "below_inside") if k in e)
-        print(f"{e['object']:5s} k={e['k']:2d} sim {e['similarity']:6.2f} (mean {e['similarity_mean']:6.2f}, "
-              f"min {e['similarity_min']:6.2f}) iou {e['iou']:.2f}{extra}")
+        extra = "".join(
+            f" {k} {e[k]:.2f}" for k in ("f_10cm", "f_10cm_min", "below_inside") if k in e
+        )
+        print(
+            f"{e['object']:5s} k={e['k']:2d} sim {e['similarity']:6.2f} "
+            f"(mean {e['similarity_mean']:6.2f}, min {e['similarity_min']:6.2f}) iou {e['iou']:.2f}{extra}"
+        )
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--variants", default=",".join(VARIANTS))
-    ap.add_argument("--set", action="append", default=[], metavar="NAME=PY",
-                    help="an extra variant: name=dict literal of GraspConfig overrides")
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="NAME=PY",
+        help="an extra variant: name=dict literal of GraspConfig overrides",
+    )
     ap.add_argument("--objects", default="ball,can,box")
     ap.add_argument("--ks", default="0,3,6,12")
     ap.add_argument("--placements", type=int, default=len(PLACEMENTS))
     ap.add_argument("--mode", default="gpis")
-    ap.add_argument("--check", action="store_true", help="also f at 10 cm and volume below the table")
+    ap.add_argument(
+        "--check", action="store_true", help="also f at 10 cm and volume below the table"
+    )
     ap.add_argument("--out", type=Path, default=None)
     a = ap.parse_args(argv)
     variants = {n: VARIANTS[n] for n in a.variants.split(",") if n}
@@ -185,8 +218,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         variants[name] = eval(lit, {"math": math})  # noqa: S307 (developer harness)
     all_rows = []
     for name, ov in variants.items():
-        rows = evaluate(ov, a.objects.split(","), PLACEMENTS[: a.placements],
-                        [int(k) for k in a.ks.split(",")], mode=a.mode, check_potential=a.check)
+        rows = evaluate(
+            ov,
+            a.objects.split(","),
+            PLACEMENTS[: a.placements],
+            [int(k) for k in a.ks.split(",")],
+            mode=a.mode,
+            check_potential=a.check,
+        )
         _print(name, summarise(rows))
         all_rows += [{"variant": name, **r} for r in rows]
     if a.out:
