@@ -20,8 +20,9 @@ using namespace gpis_grasp::gpis;
 
 namespace {
 
-/// Lets Python classes implement Potential (kept alive by the C++ holders that share it): they define dim() and
-/// evaluate_batch(points (n, d), gradient: bool, hessian: bool) -> (value, gradient|None, hessian|None).
+/// Lets Python classes implement Potential (kept alive by the C++ holders that share it): they
+/// define dim() and evaluate_batch(points (n, d), gradient: bool, hessian: bool) -> (value,
+/// gradient|None, hessian|None).
 class PyPotential : public Potential, public py::trampoline_self_life_support {
  public:
   int dim() const override { PYBIND11_OVERRIDE_PURE(int, Potential, dim, ); }
@@ -70,9 +71,10 @@ py::object matrix_view(RowMatrixXd&& g) {
 }  // namespace
 
 void bind_gpis(py::module_& m) {
-  py::class_<Kernel> kernel(m, "Kernel",
-                            "A stationary isotropic covariance k(x, x') = variance * psi(|x - x'| / "
-                            "length_scale), with the derivatives gradient observations need.");
+  py::class_<Kernel> kernel(
+      m, "Kernel",
+      "A stationary isotropic covariance k(x, x') = variance * psi(|x - x'| / "
+      "length_scale), with the derivatives gradient observations need.");
   kernel.def_property_readonly("length_scale", &Kernel::length_scale)
       .def_property_readonly("variance", &Kernel::variance, "k(x, x): the prior variance of f.")
       .def_property_readonly("name", &Kernel::name)
@@ -103,7 +105,8 @@ void bind_gpis(py::module_& m) {
              return k.name() + "(length_scale=" + std::to_string(k.length_scale()) +
                     ", variance=" + std::to_string(k.variance()) + ")";
            })
-      // Pickles as the concrete class and its two hyperparameters (for Dask workers, multiprocessing).
+      // Pickles as the concrete class and its two hyperparameters (for Dask workers,
+      // multiprocessing).
       .def("__reduce__", [](const Kernel& k) -> py::tuple {
         // By kind, not by Python class: a kernel handed out as the base class pickles too.
         const py::object cls = py::module_::import("gpis_grasp._core").attr(k.name().c_str());
@@ -131,8 +134,8 @@ void bind_gpis(py::module_& m) {
                                return matrix_view(RowMatrixXd(p.gradient));
                              })
       .def_property_readonly("hessian", [](const PotentialValues& p) -> py::object {
-        const int d = static_cast<int>(p.gradient.cols() ? p.gradient.cols()
-                                                         : std::lround(std::sqrt(p.hessian.cols())));
+        const int d = static_cast<int>(
+            p.gradient.cols() ? p.gradient.cols() : std::lround(std::sqrt(p.hessian.cols())));
         return hessian_view(RowMatrixXd(p.hessian), d);
       });
 
@@ -146,8 +149,8 @@ void bind_gpis(py::module_& m) {
            py::call_guard<py::gil_scoped_release>(),
            "Value (N,), gradient (N, d) and Hessian (N, d, d) at points (N, d).");
 
-  py::class_<ConstantPotential, Potential, py::smart_holder>(
-      m, "ConstantPotential", "f(x) = value everywhere.")
+  py::class_<ConstantPotential, Potential, py::smart_holder>(m, "ConstantPotential",
+                                                             "f(x) = value everywhere.")
       .def(py::init<int, double>(), "dim"_a, "value"_a)
       .def_property_readonly("value", &ConstantPotential::constant);
 
@@ -245,13 +248,13 @@ void bind_gpis(py::module_& m) {
              const Eigen::VectorXi& has_normal, const Eigen::VectorXd& values,
              const Eigen::VectorXd& value_noise, const RowMatrixXd& gradient_noise,
              const Eigen::VectorXd& input_noise) {
-            Observations o{points, normals, has_normal, values, value_noise, gradient_noise,
-                           input_noise};
+            Observations o{points,      normals,        has_normal, values,
+                           value_noise, gradient_noise, input_noise};
             py::gil_scoped_release release;
             g.add_observations(o);
           },
-          "points"_a, "normals"_a, "has_normal"_a, "values"_a, "value_noise"_a,
-          "gradient_noise"_a, "input_noise"_a,
+          "points"_a, "normals"_a, "has_normal"_a, "values"_a, "value_noise"_a, "gradient_noise"_a,
+          "input_noise"_a,
           "Conditions on observations as observations() returns them (for restoring a saved GPIS).")
       .def("_take_warnings", &Gpis::take_warnings);
 
@@ -286,7 +289,8 @@ void bind_gpis(py::module_& m) {
       .def_property_readonly("scale", &ShapePotential::scale)
       .def_property_readonly("smoothing", &ShapePotential::smoothing)
       .def("distances", &ShapePotential::distances, "points"_a,
-           py::call_guard<py::gil_scoped_release>(), "The smooth distance d (N,) at points (N, 3).");
+           py::call_guard<py::gil_scoped_release>(),
+           "The smooth distance d (N,) at points (N, 3).");
   py::class_<SpherePotential, ShapePotential, py::smart_holder>(m, "SpherePotential",
                                                                 "A ball of radius at centre.")
       .def(py::init<const Eigen::Vector3d&, double, double, double>(), "centre"_a, "radius"_a,

@@ -88,7 +88,8 @@ void Gpis::evaluate_into(const double* x, Index n, double* value, double* gradie
 // at n queries. With D = q - X (per axis), s = alpha_grad . D and the kernel's radial functions:
 //   mean      += sum_j g0 a_v - g1 s
 //   grad_c    += sum_j (g1 a_v - g2 s) D_c - g1 a_g,c
-//   hess_ce   += sum_j delta_ce (g1 a_v - g2 s) + (g2 a_v - g3 s) D_c D_e - g2 (a_g,c D_e + a_g,e D_c)
+//   hess_ce   += sum_j delta_ce (g1 a_v - g2 s) + (g2 a_v - g3 s) D_c D_e - g2 (a_g,c D_e + a_g,e
+//   D_c)
 void Gpis::data_term(const double* x, Index m, double* value, double* gradient,
                      double* hessian) const {
   const Index n = num_observations();
@@ -132,8 +133,8 @@ void Gpis::data_term(const double* x, Index m, double* value, double* gradient,
         const Arr Dc(scratch + c * n, n);
         for (int e = c; e < d; ++e) {
           const Arr De(scratch + e * n, n);
-          double h = (t * Dc * De - g2 * (alpha_grad_.col(c).array() * De +
-                                          alpha_grad_.col(e).array() * Dc))
+          double h = (t * Dc * De -
+                      g2 * (alpha_grad_.col(c).array() * De + alpha_grad_.col(e).array() * Dc))
                          .sum();
           if (c == e) h += usum;
           H[c * d + e] += h;
@@ -212,12 +213,11 @@ Prediction Gpis::predict(const PointsRef& queries, bool gradient, bool hessian,
             }
           }
         }
-        linalg::solve_lower({const_cast<double*>(chol_.data()), int(n_u_), int(n_u_),
-                             int(chol_.rows())},
-                            linalg::block_of(Ks, int(n_u_), int(nb)), false);
+        linalg::solve_lower(
+            {const_cast<double*>(chol_.data()), int(n_u_), int(n_u_), int(chol_.rows())},
+            linalg::block_of(Ks, int(n_u_), int(nb)), false);
         for (Index k = 0; k < nb; ++k) {
-          p.variance(q0 + k) =
-              std::clamp(prior_var - Ks.col(k).squaredNorm(), 0.0, prior_var);
+          p.variance(q0 + k) = std::clamp(prior_var - Ks.col(k).squaredNorm(), 0.0, prior_var);
         }
       }
     }
@@ -236,8 +236,9 @@ std::vector<Index> unknown_offsets(const Observations& o) {
   return off;
 }
 
-/// Fills rows of observations [obs_begin, n) against columns of observations [0, i] (the lower block
-/// triangle) of K at absolute unknown indices, then adds diag_extra(i, component) on the diagonal.
+/// Fills rows of observations [obs_begin, n) against columns of observations [0, i] (the lower
+/// block triangle) of K at absolute unknown indices, then adds diag_extra(i, component) on the
+/// diagonal.
 template <class DiagExtra>
 void assemble_lower(const Kernel& kernel, const Observations& o, const std::vector<Index>& off,
                     Index obs_begin, Eigen::MatrixXd& K, const DiagExtra& diag_extra) {
@@ -354,9 +355,10 @@ void Gpis::refit(Observations obs, double start_jitter) {
     }
   }
   if (jitter > start_jitter) {
-    warnings_.push_back("GPIS: the Gram matrix is near-singular (duplicate or near-duplicate "
-                        "observations with little noise); added diagonal jitter " +
-                        std::to_string(jitter) + " x prior variance");
+    warnings_.push_back(
+        "GPIS: the Gram matrix is near-singular (duplicate or near-duplicate "
+        "observations with little noise); added diagonal jitter " +
+        std::to_string(jitter) + " x prior variance");
   }
   Eigen::VectorXd resid = residuals(obs, off, 0);
   Eigen::VectorXd w = resid;
@@ -411,7 +413,8 @@ bool Gpis::try_incremental(Observations& obs, Index obs_begin) {
   resid << resid_.head(n0), residuals(obs, off, obs_begin);
   w.head(n0) = w_.head(n0);
   w.tail(m) = resid.tail(m);
-  linalg::subtract_ab({L21, int(m), int(n0), ld}, {w.data(), int(n0), 1, int(std::max<Index>(n0, 1))},
+  linalg::subtract_ab({L21, int(m), int(n0), ld},
+                      {w.data(), int(n0), 1, int(std::max<Index>(n0, 1))},
                       {w.data() + n0, int(m), 1, int(m)});
   linalg::solve_lower({L22, int(m), int(m), ld}, {w.data() + n0, int(m), 1, int(m)}, false);
   Eigen::VectorXd alpha = w;
@@ -576,9 +579,9 @@ void Gpis::add_observations(const Observations& o) {
   for (Index i = 0; i < k; ++i) {
     const double len = o.normals.row(i).norm();
     if (o.has_normal(i) ? std::abs(len - 1.0) > 1e-9 : len != 0.0) {
-      throw std::invalid_argument("observations: normals row " + std::to_string(i) +
-                                  (o.has_normal(i) ? " is not a unit vector"
-                                                   : " must be zero without a normal"));
+      throw std::invalid_argument(
+          "observations: normals row " + std::to_string(i) +
+          (o.has_normal(i) ? " is not a unit vector" : " must be zero without a normal"));
     }
   }
   if (k == 0) return;

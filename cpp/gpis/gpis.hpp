@@ -17,21 +17,21 @@ namespace gpis_grasp::gpis {
 
 /// Posterior quantities at M query points of dimension d. Members not asked for are empty.
 struct Prediction {
-  Eigen::VectorXd mean;      ///< E[f(x_i)], shape (M,): the implicit shape potential
-  RowMatrixXd gradient;      ///< grad of the mean, shape (M, d); -gradient is the implicit shape field
-  RowMatrixXd hessian;       ///< Hessian of the mean, row-major d x d per row, shape (M, d*d)
+  Eigen::VectorXd mean;  ///< E[f(x_i)], shape (M,): the implicit shape potential
+  RowMatrixXd gradient;  ///< grad of the mean, shape (M, d); -gradient is the implicit shape field
+  RowMatrixXd hessian;   ///< Hessian of the mean, row-major d x d per row, shape (M, d*d)
   Eigen::VectorXd variance;  ///< Var[f(x_i)], shape (M,), clamped to [0, prior variance]
 };
 
 /// The observations as given (normals normalised), kept so that nothing the user gave is lost.
 struct Observations {
-  RowMatrixXd points;          ///< (n, d)
-  RowMatrixXd normals;         ///< (n, d); rows of observations without a normal are zero
-  Eigen::VectorXi has_normal;  ///< (n,) 1 where a normal (gradient observation) was given
-  Eigen::VectorXd values;      ///< (n,) observed f; 0 for surface points
-  Eigen::VectorXd value_noise;     ///< (n,) value noise variance as given
-  RowMatrixXd gradient_noise;      ///< (n, d) per-axis gradient noise variance as given
-  Eigen::VectorXd input_noise;     ///< (n,) first-order input-noise variance g^T Sigma_x g
+  RowMatrixXd points;           ///< (n, d)
+  RowMatrixXd normals;          ///< (n, d); rows of observations without a normal are zero
+  Eigen::VectorXi has_normal;   ///< (n,) 1 where a normal (gradient observation) was given
+  Eigen::VectorXd values;       ///< (n,) observed f; 0 for surface points
+  Eigen::VectorXd value_noise;  ///< (n,) value noise variance as given
+  RowMatrixXd gradient_noise;   ///< (n, d) per-axis gradient noise variance as given
+  Eigen::VectorXd input_noise;  ///< (n,) first-order input-noise variance g^T Sigma_x g
 };
 
 /// Hyperparameters that fit_hyperparameters() tunes: the kernel's two, multipliers on the
@@ -58,9 +58,9 @@ class Gpis : public Potential {
   /// Conditions on n more observations at points (n, d), d in {1, 2, 3}.
   /// normals (n, d) or none (value-only); values (n,) or none (= 0, on the surface);
   /// value_noise (n,) and gradient_noise (n, d) variances >= 0; point_covariance (n, d) diagonal or
-  /// (n, d*d) full, row-major, input-position covariances whose first-order effect g^T Sigma g (g the
-  /// normal, else the current posterior mean gradient) is added to the value noise
-  /// (McHutchon & Rasmussen 2011, paper ref. [5]). Cost O(n_old^2 k) for k new unknowns.
+  /// (n, d*d) full, row-major, input-position covariances whose first-order effect g^T Sigma g (g
+  /// the normal, else the current posterior mean gradient) is added to the value noise (McHutchon &
+  /// Rasmussen 2011, paper ref. [5]). Cost O(n_old^2 k) for k new unknowns.
   void add(const PointsRef& points, const std::optional<RowMatrixXd>& normals,
            const std::optional<Eigen::VectorXd>& values, const Eigen::VectorXd& value_noise,
            const RowMatrixXd& gradient_noise, const std::optional<RowMatrixXd>& point_covariance);
@@ -134,16 +134,16 @@ class Gpis : public Potential {
   Observations obs_;
   std::vector<Eigen::Index> offset_;  ///< first unknown of each observation, plus n_u at the end
   Eigen::Index n_u_ = 0;
-  Eigen::MatrixXd chol_;  ///< lower factor in the top-left n_u x n_u corner; capacity = rows()
+  Eigen::MatrixXd chol_;   ///< lower factor in the top-left n_u x n_u corner; capacity = rows()
   Eigen::VectorXd resid_;  ///< y - m(X) per unknown
   Eigen::VectorXd w_;      ///< L^-1 resid
   Eigen::VectorXd alpha_;  ///< L^-T w
 
   // Structure-of-arrays copies for the streamed prediction: point coordinates per axis, alpha split
   // into the value weight and the gradient weights (zero without a normal), each of length n.
-  Eigen::MatrixXd pts_soa_;     ///< (n, d)
+  Eigen::MatrixXd pts_soa_;      ///< (n, d)
   Eigen::VectorXd alpha_value_;  ///< (n,)
-  Eigen::MatrixXd alpha_grad_;  ///< (n, d)
+  Eigen::MatrixXd alpha_grad_;   ///< (n, d)
   mutable std::vector<std::string> warnings_;
 };
 

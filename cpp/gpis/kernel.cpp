@@ -29,9 +29,12 @@ Kernel::Kernel(Type type, double length_scale, double variance)
 
 std::string Kernel::name() const {
   switch (type_) {
-    case Type::SquaredExponential: return "SquaredExponential";
-    case Type::ThinPlate: return "ThinPlate";
-    case Type::Matern52: return "Matern52";
+    case Type::SquaredExponential:
+      return "SquaredExponential";
+    case Type::ThinPlate:
+      return "ThinPlate";
+    case Type::Matern52:
+      return "Matern52";
   }
   return "Kernel";
 }
@@ -112,8 +115,7 @@ void Kernel::radial(const double* r2_ptr, Eigen::Index n, double* g0_ptr, double
       g2 = (-a * g1).exp();
       g0 = s2 * (1.0 + a * g1 + (a2 / 3.0) * r2) * g2;
       if (g3_ptr) {
-        Map(g3_ptr, n) =
-            (g1 < kTinyDistance).select(0.0, (-s2 * a2 * a2 * a / 3.0) * g2 / g1);
+        Map(g3_ptr, n) = (g1 < kTinyDistance).select(0.0, (-s2 * a2 * a2 * a / 3.0) * g2 / g1);
       }
       g1 = (-s2 * a2 / 3.0) * (1.0 + a * g1) * g2;
       g2 = (s2 * a2 * a2 / 3.0) * g2;

@@ -3,8 +3,8 @@
 /// observations needs.
 ///
 /// Every kernel here is k(x, x') = phi(r), r = |d|, d = x - x', of the scale-family form
-/// phi(r) = variance * psi(r / length_scale). Its derivatives in d are written with radial functions
-/// g1 = phi'(r) / r, g2 = g1'(r) / r, g3 = g2'(r) / r:
+/// phi(r) = variance * psi(r / length_scale). Its derivatives in d are written with radial
+/// functions g1 = phi'(r) / r, g2 = g1'(r) / r, g3 = g2'(r) / r:
 ///   d_a phi           = g1 d_a
 ///   d_a d_b phi       = g1 delta_ab + g2 d_a d_b
 ///   d_a d_b d_c phi   = g2 (delta_ab d_c + delta_ac d_b + delta_bc d_a) + g3 d_a d_b d_c
@@ -57,7 +57,8 @@ class Kernel {
   /// same form: for a scale family, d/dlog(l) of an m-th derivative F of phi is -m F - d . grad F.
   Radial radial_dlog_length_scale(double r2) const;
 
-  /// Prior covariance between two sets of points, values only: K[i, j] = k(a_i, b_j), shape (Na, Nb).
+  /// Prior covariance between two sets of points, values only: K[i, j] = k(a_i, b_j), shape (Na,
+  /// Nb).
   RowMatrixXd covariance(const PointsRef& a, const PointsRef& b) const;
 
   /// Prior joint covariance of values and (when gradients) gradient components at the points,
@@ -94,8 +95,8 @@ class Matern52 : public Kernel {
 
 /// Covariances between the unknowns of two observation sites at offset d = x_i - x_j (length dim):
 /// fills block (rows: [f_i, grad f_i] when grad_i, cols: [f_j, grad f_j] when grad_j) from radial
-/// functions `g` (kernel radial() or radial_dlog_length_scale()). `out` is column-major with leading
-/// dimension ld.
+/// functions `g` (kernel radial() or radial_dlog_length_scale()). `out` is column-major with
+/// leading dimension ld.
 void covariance_block(const Radial& g, const double* d, int dim, bool grad_i, bool grad_j,
                       double* out, Eigen::Index ld);
 

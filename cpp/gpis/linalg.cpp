@@ -39,8 +39,8 @@ void solve_lower(const Block& L, Block B, bool transpose) {
     return;
   }
   const double one = 1.0;
-  dtrsm_("L", "L", transpose ? "T" : "N", "N", &B.rows, &B.cols, &one, L.data, &L.ld, B.data,
-         &B.ld, 1, 1, 1, 1);
+  dtrsm_("L", "L", transpose ? "T" : "N", "N", &B.rows, &B.cols, &one, L.data, &L.ld, B.data, &B.ld,
+         1, 1, 1, 1);
 }
 
 void solve_lower_right_transpose(const Block& L, Block B) {
@@ -49,10 +49,12 @@ void solve_lower_right_transpose(const Block& L, Block B) {
   // is about three times slower than its left-side one on the transposed copy.
   std::vector<double> Bt(static_cast<std::size_t>(B.rows) * B.cols);
   for (int r = 0; r < B.rows; ++r)
-    for (int c = 0; c < B.cols; ++c) Bt[c + static_cast<std::size_t>(r) * B.cols] = B.data[r + static_cast<std::size_t>(c) * B.ld];
+    for (int c = 0; c < B.cols; ++c)
+      Bt[c + static_cast<std::size_t>(r) * B.cols] = B.data[r + static_cast<std::size_t>(c) * B.ld];
   solve_lower(L, {Bt.data(), B.cols, B.rows, B.cols}, false);
   for (int r = 0; r < B.rows; ++r)
-    for (int c = 0; c < B.cols; ++c) B.data[r + static_cast<std::size_t>(c) * B.ld] = Bt[c + static_cast<std::size_t>(r) * B.cols];
+    for (int c = 0; c < B.cols; ++c)
+      B.data[r + static_cast<std::size_t>(c) * B.ld] = Bt[c + static_cast<std::size_t>(r) * B.cols];
 }
 
 void subtract_aat_lower(const Block& A, Block C) {

@@ -15,7 +15,8 @@ namespace gpis_grasp::gpis {
 struct PotentialValues {
   Eigen::VectorXd value;  ///< f(x_i), shape (N,)
   RowMatrixXd gradient;   ///< grad f(x_i), shape (N, d); empty when not asked for
-  RowMatrixXd hessian;    ///< Hessian of f at x_i, row-major d x d per row, shape (N, d*d); empty when not asked for
+  RowMatrixXd hessian;    ///< Hessian of f at x_i, row-major d x d per row, shape (N, d*d); empty
+                          ///< when not asked for
 };
 
 /// Interface of a scalar potential on R^d.
@@ -26,10 +27,10 @@ class Potential {
   /// Dimension d of the input space.
   virtual int dim() const = 0;
 
-  /// Evaluates at the n points in `x` (row-major, n x d). Outputs are caller-owned, row-major buffers:
-  /// `value` holds n doubles; `gradient` n*d or nullptr; `hessian` n*d*d or nullptr.
-  /// Must not allocate for small n: the control loop calls it every step.
-  /// Precondition: the inputs are finite (checked by the public `evaluate`).
+  /// Evaluates at the n points in `x` (row-major, n x d). Outputs are caller-owned, row-major
+  /// buffers: `value` holds n doubles; `gradient` n*d or nullptr; `hessian` n*d*d or nullptr. Must
+  /// not allocate for small n: the control loop calls it every step. Precondition: the inputs are
+  /// finite (checked by the public `evaluate`).
   virtual void evaluate_into(const double* x, Eigen::Index n, double* value, double* gradient,
                              double* hessian) const = 0;
 

@@ -10,8 +10,9 @@ namespace gpis_grasp::testing {
 
 /// Passes when |a - b| <= atol + rtol |b| elementwise; otherwise prints a, b and a - b.
 template <class A, class B>
-::testing::AssertionResult matrices_near(const Eigen::MatrixBase<A>& a, const Eigen::MatrixBase<B>& b,
-                                         double atol, double rtol = 0.0) {
+::testing::AssertionResult matrices_near(const Eigen::MatrixBase<A>& a,
+                                         const Eigen::MatrixBase<B>& b, double atol,
+                                         double rtol = 0.0) {
   if (a.rows() != b.rows() || a.cols() != b.cols()) {
     return ::testing::AssertionFailure() << "shapes differ: (" << a.rows() << ", " << a.cols()
                                          << ") vs (" << b.rows() << ", " << b.cols() << ")";
@@ -23,7 +24,9 @@ template <class A, class B>
   std::ostringstream os;
   Eigen::IOFormat fmt(8, 0, ", ", "\n", "[", "]");
   os << "max |a - b| = " << err.maxCoeff() << " (atol " << atol << ", rtol " << rtol << ")\n"
-     << "a =\n" << ad.format(fmt) << "\nb =\n" << bd.format(fmt) << "\na - b =\n"
+     << "a =\n"
+     << ad.format(fmt) << "\nb =\n"
+     << bd.format(fmt) << "\na - b =\n"
      << (ad - bd).format(fmt);
   return ::testing::AssertionFailure() << os.str();
 }

@@ -1,11 +1,10 @@
 // The GPIS posterior against a dense reference solve, finite differences, and known shapes.
-#include "gpis/gpis.hpp"
-
 #include <gtest/gtest.h>
 
 #include <Eigen/Dense>
 #include <cmath>
 
+#include "gpis/gpis.hpp"
 #include "test_helpers.hpp"
 
 using namespace gpis_grasp::gpis;
@@ -161,8 +160,8 @@ TEST(Gpis, GradientAndHessianMatchCentralDifferences) {
         fd_hess.row(a) = (pp.gradient.row(a) - pm.gradient.row(a)) / (2 * h);
       }
       EXPECT_TRUE(matrices_near(p.gradient.row(i).transpose(), fd_grad, 1e-7)) << k.name();
-      Eigen::Matrix3d H = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(
-          p.hessian.row(i).data());
+      Eigen::Matrix3d H =
+          Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(p.hessian.row(i).data());
       EXPECT_TRUE(matrices_near(H, fd_hess, 1e-6)) << k.name();
     }
   }
@@ -268,8 +267,8 @@ TEST(Gpis, RejectedAddKeepsTheEarlierState) {
   EXPECT_THROW(gp.add(d.points.topRows(2), zero_normal, std::nullopt, Eigen::VectorXd::Zero(2),
                       RowMatrixXd::Zero(2, 3), std::nullopt),
                std::invalid_argument);
-  EXPECT_THROW(gp.add(RowMatrixXd::Zero(2, 2), std::nullopt, std::nullopt,
-                      Eigen::VectorXd::Zero(2), RowMatrixXd::Zero(2, 2), std::nullopt),
+  EXPECT_THROW(gp.add(RowMatrixXd::Zero(2, 2), std::nullopt, std::nullopt, Eigen::VectorXd::Zero(2),
+                      RowMatrixXd::Zero(2, 2), std::nullopt),
                std::invalid_argument);
   EXPECT_THROW(gp.add(d.points.topRows(2), std::nullopt, std::nullopt,
                       Eigen::VectorXd::Constant(2, -1.0), RowMatrixXd::Zero(2, 3), std::nullopt),
@@ -326,7 +325,7 @@ TEST(Gpis, InputNoiseAddsFirstOrderValueNoise) {
   Gpis gp(SquaredExponential(0.3), 1.0);
   RowMatrixXd p(1, 3), n(1, 3), cov(1, 3);
   p << 0.3, 0, 0;
-  n << 2.0, 0, 0;  // normalised to (1, 0, 0)
+  n << 2.0, 0, 0;         // normalised to (1, 0, 0)
   cov << 4e-4, 9.0, 9.0;  // imprecise across the normal: no effect to first order
   gp.add(p, n, std::nullopt, Eigen::VectorXd::Constant(1, 1e-6), RowMatrixXd::Constant(1, 3, 1e-4),
          cov);

@@ -1,12 +1,11 @@
 // Kernel derivatives against central differences, and the paper's squared-exponential formulas.
-#include "gpis/kernel.hpp"
-
 #include <gtest/gtest.h>
 
 #include <Eigen/Dense>
 #include <cmath>
 #include <vector>
 
+#include "gpis/kernel.hpp"
 #include "test_helpers.hpp"
 
 using namespace gpis_grasp::gpis;
