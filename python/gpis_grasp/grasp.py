@@ -125,7 +125,7 @@ class GraspConfig:
     #: close_near of the surface, each finger whose pads read less than close_pressure gets its
     #: flexion targets moved further closed at close_rate (rad/s), up to close_max; the joint
     #: motors then press with the offset's torque. 0 disables it.
-    close_rate: float = 0.5
+    close_rate: float = 0.0  #: off: +1/27 box in primitive mode, -9/27 can in gpis mode (phantom surface)
     close_near: float = 0.06
     close_pressure: float = 0.02
     close_max: float = 0.6
