@@ -150,6 +150,10 @@ class GPIS(Potential):
         """
     def _add(self, points: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], normals: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"] | None, values: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"] | None, value_noise: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"], gradient_noise: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"], point_covariance: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"] | None) -> None:
         ...
+    def _add_observations(self, points: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"], normals: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"], has_normal: typing.Annotated[numpy.typing.ArrayLike, numpy.int32, "[m, 1]"], values: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"], value_noise: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"], gradient_noise: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"], input_noise: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"]) -> None:
+        """
+        Conditions on observations as observations() returns them (for restoring a saved GPIS).
+        """
     def _take_warnings(self) -> list[str]:
         ...
     def cholesky_factor(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
@@ -183,7 +187,7 @@ class GPIS(Potential):
     def jitter(self) -> float:
         ...
     @property
-    def kernel(self) -> Kernel:
+    def kernel(self) -> typing.Any:
         ...
     @property
     def num_observations(self) -> int:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import difflib
 import subprocess
 import sys
 from pathlib import Path
@@ -29,4 +30,8 @@ def test_core_stubs_are_current(tmp_path):
     )
     fresh = (tmp_path / "gpis_grasp" / "_core.pyi").read_text()
     assert COMMITTED.exists(), "python/gpis_grasp/_core.pyi is missing: run scripts/stubs.sh"
-    assert fresh == COMMITTED.read_text(), "_core.pyi is stale: run scripts/stubs.sh and commit it"
+    committed = COMMITTED.read_text()
+    diff = "".join(
+        list(difflib.unified_diff(committed.splitlines(True), fresh.splitlines(True)))[:60]
+    )
+    assert fresh == committed, f"_core.pyi is stale: run scripts/stubs.sh and commit it\n{diff}"
