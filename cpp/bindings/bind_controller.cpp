@@ -144,6 +144,8 @@ void bind_controller(py::module_& m) {
       .def_readwrite("tactile", &ReachGraspGains::tactile)
       .def_readwrite("tactile_target", &ReachGraspGains::tactile_target)
       .def_readwrite("tactile_near", &ReachGraspGains::tactile_near)
+      .def_readwrite("tip_press", &ReachGraspGains::tip_press)
+      .def_readwrite("tip_press_near", &ReachGraspGains::tip_press_near)
       .def_readwrite("max_step", &ReachGraspGains::max_step)
       .def_readwrite("dynamic", &ReachGraspGains::dynamic)
       .def_readwrite("acceleration_weight", &ReachGraspGains::acceleration_weight)

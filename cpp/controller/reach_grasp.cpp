@@ -58,6 +58,9 @@ ReachGraspController::ReachGraspController(const RobotModel& model,
   check_gain(gains_.acceleration_weight, "acceleration_weight");
   if (!std::isfinite(gains_.tactile_target)) throw std::invalid_argument("tactile_target must be finite");
   if (!(gains_.tactile_near > 0.0)) throw std::invalid_argument("tactile_near must be > 0");
+  if (!(gains_.tip_press >= 0.0) || !std::isfinite(gains_.tip_press) || !(gains_.tip_press_near > 0.0)) {
+    throw std::invalid_argument("tip_press must be finite and >= 0, tip_press_near > 0");
+  }
   if (gains_.W.size() == 0) {
     if (n != 14) throw std::invalid_argument("W must be given for a robot with other than 14 joints");
     gains_.W.resize(14);
@@ -98,9 +101,19 @@ void ReachGraspController::blend(bool have_pressure) {
   t[kOpposition].rho.setConstant(g.opposition * far + g.opposition_floor);
 
   const double pi = 3.14159265358979323846;
+  const double together =
+      std::clamp(1.0 - s.f.segment<3>(GraspTasks::kTip0).maxCoeff() / g.tip_press_near, 0.0, 1.0);
   for (int k = 0; k < 3; ++k) {
     const double near = std::max(1.0 - s.f[GraspTasks::kTip0 + k], 0.0);
     t[kTipSurface].rho[k] = g.tip_surface * near;
+    double target = 0.0;
+    if (have_pressure && g.tip_press > 0.0) {
+      const TaskVariable& tac = t[kTactile];
+      const double p = tac.y[k] + tac.y[k + 3];  // finger k's tip and proximal pads
+      const double lack = g.tactile_target > 0.0 ? std::clamp(1.0 - p / g.tactile_target, 0.0, 1.0) : 0.0;
+      target = -g.tip_press * lack * together;
+    }
+    t[kTipSurface].y_target[k] = target;
     t[kTipAlignment].rho[k] = g.tip_alignment * near;
     const double f_pad = s.f[GraspTasks::kProximal0 + k];
     t[kProximalAlignment].rho[k] = std::max(g.proximal_alignment * std::sin(pi * f_pad), 0.0);

@@ -9,7 +9,11 @@
 ///   palm position   y* = y - palm_step n(palm)       rho = palm_position max(f_palm, 0)
 ///   hand axis       y* = -1                          rho = hand_axis max(f_palm, 0)
 ///   opposition      y* = 0                           rho = opposition max(f_palm, 0) + opposition_floor
-///   tip on surface  y*_k = 0                         rho_k = tip_surface max(1 - f_tip_k, 0)
+///   tip on surface  y*_k = -tip_press clip(1 - p_k / tactile_target, 0, 1)
+///                                      clip(1 - max_j f_tip_j / tip_press_near, 0, 1)
+///                                                    rho_k = tip_surface max(1 - f_tip_k, 0)
+///                   (p_k: finger k's tip + proximal pad pressure; y*_k = 0 without pressure or
+///                   with tip_press = 0, the default)
 ///   tip alignment   y*_k = -1                        rho_k = tip_alignment max(1 - f_tip_k, 0)
 ///   proximal pads   y*_k = -1                        rho_k = max(proximal_alignment sin(pi f_pad_k), 0)
 ///   joint limits, table, object, finger collision: y* = 0, constant rho
@@ -46,6 +50,14 @@ struct ReachGraspGains {
   double tactile = 1e3;
   double tactile_target = 0.02;
   double tactile_near = 0.1;  ///< f at a pad below which its tactile precision ramps up
+  /// Depth (in f) inside the estimated surface of the tip targets while a finger's pads read less
+  /// than tactile_target (paper: "at the surface close the fingers until the pressure sensors
+  /// indicate the desired contact"); fades linearly to 0 as the pressure reaches tactile_target.
+  /// 0 (default): the tips stop on the estimated surface.
+  double tip_press = 0.0;
+  /// The press starts as the farthest tip comes within this f of the surface (the fingers close
+  /// together: one finger pressing alone pushes the object away).
+  double tip_press_near = 0.1;
   double max_step = 0.01;     ///< rad per step, uniform scaling of the joint step
   bool dynamic = false;       ///< the dynamic form: penalise a = delta - delta_prev with H
   double acceleration_weight = 1e-2;  ///< H = acceleration_weight * W

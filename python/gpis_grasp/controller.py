@@ -54,6 +54,8 @@ GAIN_NAMES: tuple[str, ...] = (
     "tactile",
     "tactile_target",
     "tactile_near",
+    "tip_press",
+    "tip_press_near",
     "max_step",
     "dynamic",
     "acceleration_weight",

@@ -50,6 +50,9 @@ from gpis_grasp.sim import (
 __all__ = [
     "GraspConfig",
     "GraspResult",
+    "PHYSICS_GAINS",
+    "GPIS_PHYSICS_GAINS",
+    "physics_gains",
     "fit_primitive",
     "make_potential",
     "run_grasp",
@@ -76,6 +79,28 @@ _FINGERS = (
 )
 
 
+#: Controller gains for the physics (passed to ReachGraspController over its kinematic defaults).
+#: tip_press: while a finger's pads read less than tactile_target, its tip target lies 1 cm (f 0.1)
+#: inside the estimated surface, once every tip is within f 0.05 of it (the paper: at the surface,
+#: close the fingers until the pressure sensors indicate contact; together, so that one finger
+#: alone does not push the object away). Measured (seed 2011, 27 placements each, see README):
+#: gpis 22/81 -> 29/81, primitive 66/81 -> 67/81.
+PHYSICS_GAINS: dict[str, Any] = {"tip_press": 0.1, "tip_press_near": 0.05}
+#: Added for potentials with a GPIS (modes "gpis", "gpis+primitive"): the default construction's
+#: zero set lies inside the object, so the palm face and finger bases keep 1.5 cm (f 0.15, stiffer)
+#: off the estimate instead of 5 mm, and the opposition holds from the start (gpis 29/81 -> 35/81;
+#: in primitive mode the same gains measured 64/81, so they are not used there).
+GPIS_PHYSICS_GAINS: dict[str, Any] = {"opposition_floor": 1000.0, "object_margin": 0.15,
+                                      "object_collision": 1e4}
+
+
+def physics_gains(mode: str) -> dict[str, Any]:
+    """The default controller gains for the simulated robot in a mode (:data:`PHYSICS_GAINS`, plus
+    :data:`GPIS_PHYSICS_GAINS` when the potential is a GPIS); GraspConfig.controller_gains
+    overrides them key by key."""
+    return {**PHYSICS_GAINS, **(GPIS_PHYSICS_GAINS if mode.startswith("gpis") else {})}
+
+
 @dataclass
 class GraspConfig:
     """Parameters of one grasp run (defaults: the issue's)."""
@@ -95,6 +120,8 @@ class GraspConfig:
     touch_spacing: float = 0.008  #: a touch is new when this far from every touch used (m)
     # -- perception (gpis_grasp.perception): defaults = the old construction (the controller is
     # tuned on it); perception.TRUSTED_PERCEPTION switches on the measured better estimate --
+    #: mode "gpis": the GPIS prior mean, "constant" (1) or "sphere" (perception.sphere_prior)
+    prior_mean: str = "constant"
     stereo_free_space: bool = False  #: free-space observations along the stereo rays
     stereo_free_distances: tuple[float, ...] = (0.02, 0.04, 0.08)  #: m before each hit
     stereo_free_cos: float = 0.7  #: f = normal_scale * d * this (the unknown incidence angle)
@@ -147,6 +174,7 @@ class GraspConfig:
     metric_resolution: int = 24
     snapshot_every: float = 0.25  #: s between replay frames
     capture_estimates: bool = False  #: keep the estimate's zero level set at each metric moment
+    #: overrides of :func:`physics_gains` (cfg.mode), key by key
     controller_gains: dict = field(default_factory=dict)
 
     def describe(self) -> dict:
@@ -325,7 +353,7 @@ def run_grasp(cfg: GraspConfig | None = None, keep_scene: bool = False) -> Grasp
     stereo = stereo.thinned(cfg.stereo_points, rng)
     potential, info = make_potential(cfg, stereo, eye)
     is_gp = isinstance(potential, _core.GPIS)
-    gains = dict(cfg.controller_gains)
+    gains = {**physics_gains(cfg.mode), **cfg.controller_gains}
     ctrl = ReachGraspController(robot, potential, TABLE_TOP_Z, dt=cfg.control_dt, **gains)
 
     log: dict[str, list] = {k: [] for k in (

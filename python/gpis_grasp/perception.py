@@ -42,6 +42,7 @@ __all__ = [
     "interior_observations",
     "kind_of",
     "select_new_touches",
+    "sphere_prior",
     "stereo_normals",
     "touch_consistent",
     "table_observations",
@@ -172,6 +173,31 @@ def interior_observations(
     return pts, np.full(n, -s * cfg.interior_depth * r), np.full(n, (s * cfg.interior_sigma) ** 2)
 
 
+def sphere_prior(stereo: Observation, eye: np.ndarray, cfg: Any) -> Any:
+    """A shape-agnostic prior mean for the GPIS: a sphere (f = normal_scale * signed distance)
+    centred on the object's guessed vertical axis (as :func:`interior_observations`: half the
+    silhouette's width r behind the point nearest the camera) at mid seen height, radius r.
+
+    With the constant prior mean 1, f is flat (no gradient) farther than a few length scales from
+    the stereo points, so a hand starting there gets no pull towards the object, and the unseen
+    far side is open. The sphere gives the far field a slope towards the object and closes the
+    back; near the data the GP's residual follows the stereo points and the touches."""
+    from gpis_grasp.shapes import SpherePotential
+
+    p = stereo.points
+    v = p[:, :2].mean(axis=0) - np.asarray(eye)[:2]
+    v /= np.linalg.norm(v)
+    w = np.array([-v[1], v[0]])
+    lat = p[:, :2] @ w
+    lo, hi = np.percentile(lat, [2, 98])
+    r = max(0.5 * float(hi - lo), 0.01)
+    depth = float(np.percentile(p[:, :2] @ v, 2))
+    c_xy = 0.5 * (lo + hi) * w + (depth + r) * v
+    top = float(np.percentile(p[:, 2], 98))
+    z = 0.5 * (TABLE_TOP_Z + top)
+    return SpherePotential(np.array([c_xy[0], c_xy[1], z]), r, 1.0 / cfg.normal_scale)
+
+
 def _new_gpis(cfg: Any, prior: Any = 1.0) -> gg.GPIS:
     return gg.GPIS(
         gg.SquaredExponential(cfg.length_scale, 1.0),
@@ -202,7 +228,13 @@ def initial_potential(cfg: Any, stereo: Observation, eye: np.ndarray) -> tuple[A
             return prim, info
         gp = _new_gpis(cfg, prim)
     elif cfg.mode == "gpis":
-        gp = _new_gpis(cfg)
+        prior_mean = getattr(cfg, "prior_mean", "constant")
+        if prior_mean == "sphere" and len(stereo) >= 5:
+            gp = _new_gpis(cfg, sphere_prior(stereo, eye, cfg))
+        elif prior_mean in ("constant", "sphere"):
+            gp = _new_gpis(cfg)
+        else:
+            raise ValueError(f"prior_mean is {prior_mean!r}, expected 'constant' or 'sphere'")
     else:
         raise ValueError(f"mode is {cfg.mode!r}, expected 'gpis', 'primitive' or 'gpis+primitive'")
     if len(stereo) == 0:

@@ -197,3 +197,17 @@ def test_cli_prints_the_success_table(capsys) -> None:
     assert main(["kinematic-grasp", "--models", "analytic"]) == 0
     out = capsys.readouterr().out
     assert "analytic: 27 / 27 grasped" in out
+
+
+def test_tip_press_moves_tip_targets_inside_until_pressure(robot) -> None:
+    pot = potential_for(OBJECTS["ball"], DEFAULT_PLACEMENT)
+    q = rollout(robot, pot, steps=300)["q"][-1]  # tips at the surface
+    plain = ReachGraspController(robot, pot)
+    plain.step(q, pressure=np.zeros(6))
+    assert not plain.tasks["tip_surface"].y_target.any()  # default: on the estimated surface
+    ctrl = ReachGraspController(robot, pot, tip_press=0.1, tip_press_near=1e9)
+    ctrl.step(q, pressure=np.zeros(6))
+    np.testing.assert_allclose(ctrl.tasks["tip_surface"].y_target, -0.1, rtol=1e-6)
+    ctrl.step(q, pressure={"thumb_3_pad": 0.5})  # the thumb feels its contact: no press there
+    y = ctrl.tasks["tip_surface"].y_target
+    assert y[2] == 0.0 and y[0] < -0.09 and y[1] < -0.09

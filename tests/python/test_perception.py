@@ -155,3 +155,15 @@ def test_primitive_modes_still_build(ball_stereo):
     assert shape_metric(gp, scene, 16)["similarity"] > 0.3
     with pytest.raises(ValueError, match="mode"):
         initial_potential(_cfg(mode="nope"), stereo, eye)
+
+
+def test_sphere_prior_gives_the_far_field_a_slope(ball_stereo):
+    scene, stereo, eye = ball_stereo
+    flat, _ = initial_potential(_cfg(prior_mean="constant"), stereo, eye)
+    sphere, _ = initial_potential(_cfg(prior_mean="sphere"), stereo, eye)
+    far = np.array([[0.5, 0.35, TABLE_TOP_Z + 0.05]])  # 35 cm from the ball: beyond the data
+    g_flat = flat.evaluate(far, True, False).gradient[0]
+    g_sphere = sphere.evaluate(far, True, False).gradient[0]
+    assert g_sphere[1] > 0.0 and np.linalg.norm(g_sphere) > 10 * np.linalg.norm(g_flat)  # rising away
+    with pytest.raises(ValueError, match="prior_mean"):
+        initial_potential(_cfg(prior_mean="nope"), stereo, eye)

@@ -177,6 +177,34 @@ TEST_F(ControllerTest, PrecisionsAreBlendedByTheAlgorithmOnesRules) {
   }
 }
 
+TEST_F(ControllerTest, TipPressMovesTipTargetsInsideUntilTheFingerFeelsPressure) {
+  auto ball = std::make_shared<gpis::SpherePotential>(Eigen::Vector3d(0.5, 0.0, 0.745), 0.045);
+  ReachGraspGains gains;
+  ReachGraspController plain(*model_, ball, 0.7, gains);
+  plain.step(q_, Eigen::VectorXd(), Eigen::VectorXd::Zero(6));
+  EXPECT_TRUE(plain.tasks()[kTipSurface].y_target.isZero());  // default: on the surface
+  gains.tip_press = 0.1;
+  gains.tip_press_near = 1e9;  // the press as if every tip were at the surface
+  ReachGraspController ctrl(*model_, ball, 0.7, gains);
+  ctrl.step(q_);
+  EXPECT_TRUE(ctrl.tasks()[kTipSurface].y_target.isZero());  // no pressure given
+  Eigen::VectorXd p = Eigen::VectorXd::Zero(6);
+  p[1] = 0.005;  // finger 2's tip pad: a quarter of tactile_target
+  p[5] = 0.05;   // the thumb's proximal pad: past it
+  ctrl.step(q_, Eigen::VectorXd(), p);
+  const Eigen::VectorXd& y = ctrl.tasks()[kTipSurface].y_target;
+  EXPECT_NEAR(y[0], -0.1, 1e-9);
+  EXPECT_NEAR(y[1], -0.1 * 0.75, 1e-9);
+  EXPECT_NEAR(y[2], 0.0, 1e-12);
+  // The press waits for the farthest tip: with it beyond tip_press_near there is none.
+  gains.tip_press_near = 0.5 * ctrl.tip_f().maxCoeff();
+  ReachGraspController waiting(*model_, ball, 0.7, gains);
+  waiting.step(q_, Eigen::VectorXd(), p);
+  EXPECT_TRUE(waiting.tasks()[kTipSurface].y_target.isZero());
+  gains.tip_press = -0.1;
+  EXPECT_THROW(ReachGraspController(*model_, ball, 0.7, gains), std::invalid_argument);
+}
+
 TEST_F(ControllerTest, StepIsClampedAndWithinJointLimits) {
   auto ball = std::make_shared<gpis::SpherePotential>(Eigen::Vector3d(0.5, 0.1, 0.745), 0.045);
   for (bool dynamic : {false, true}) {
