@@ -164,6 +164,7 @@ def test_sphere_prior_gives_the_far_field_a_slope(ball_stereo):
     far = np.array([[0.5, 0.35, TABLE_TOP_Z + 0.05]])  # 35 cm from the ball: beyond the data
     g_flat = flat.evaluate(far, True, False).gradient[0]
     g_sphere = sphere.evaluate(far, True, False).gradient[0]
-    assert g_sphere[1] > 0.0 and np.linalg.norm(g_sphere) > 10 * np.linalg.norm(g_flat)  # rising away
+    # rising away from the ball, where the constant prior is flat
+    assert g_sphere[1] > 0.0 and np.linalg.norm(g_sphere) > 10 * np.linalg.norm(g_flat)
     with pytest.raises(ValueError, match="prior_mean"):
         initial_potential(_cfg(prior_mean="nope"), stereo, eye)
