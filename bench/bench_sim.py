@@ -61,11 +61,17 @@ def main() -> None:
     print("grasp scene (can), 1 kHz physics, 100 Hz control, one core; simulated / wall time:")
     print(f"  physics alone                     {a:6.1f} x real time")
     print(f"  physics + control                 {b:6.1f} x real time")
-    print(f"  physics + control + GPIS updates  {c:6.1f} x real time "
-          f"(full grasp: {s['simulated_time']:.1f} s simulated, GPIS {s['gpis_size']} observations, "
-          f"{s['touches_used']} touches fused, success {s['success']})")
-    print(f"  the same run with setup (scene, stereo, GPIS fit, two shape metrics) {c_all:6.1f} x real time")
-    print(f"  goal >= 10x: {'met' if min(a, b, c) >= 10 else 'NOT met'} (slowest {min(a, b, c):.1f}x)")
+    print(
+        f"  physics + control + GPIS updates  {c:6.1f} x real time "
+        f"(full grasp: {s['simulated_time']:.1f} s simulated, GPIS {s['gpis_size']} observations, "
+        f"{s['touches_used']} touches fused, success {s['success']})"
+    )
+    print(
+        f"  the same run with setup (scene, stereo, GPIS fit, two shape metrics) {c_all:6.1f} x real time"
+    )
+    print(
+        f"  goal >= 10x: {'met' if min(a, b, c) >= 10 else 'NOT met'} (slowest {min(a, b, c):.1f}x)"
+    )
 
 
 if __name__ == "__main__":

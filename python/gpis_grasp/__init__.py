@@ -22,6 +22,7 @@ from gpis_grasp._core import (  # noqa: E402
     SquaredExponential,
     ThinPlate,
 )
+from gpis_grasp.controller import ReachGraspController, rollout  # noqa: E402
 from gpis_grasp.gpis import GPIS, sample_prior_shape  # noqa: E402
 from gpis_grasp.levelset import evaluate_grid, grid_points, zero_level_set  # noqa: E402
 from gpis_grasp.metrics import shape_similarity, volume_iou  # noqa: E402
@@ -32,7 +33,6 @@ from gpis_grasp.shapes import (  # noqa: E402
     SpherePotential,
     potential_for,
 )
-from gpis_grasp.controller import ReachGraspController, rollout  # noqa: E402
 
 __all__ = [
     "GPIS",

@@ -12,8 +12,14 @@ from collections.abc import Sequence
 
 #: subcommand -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
-    "demo": ("gpis_grasp.demo", "the main job: grasp the can in simulation; write summary, figures, replay"),
-    "shape-demo": ("gpis_grasp.shape_demo", "estimate a random 2D shape from touches; write a figure"),
+    "demo": (
+        "gpis_grasp.demo",
+        "the main job: grasp the can in simulation; write summary, figures, replay",
+    ),
+    "shape-demo": (
+        "gpis_grasp.shape_demo",
+        "estimate a random 2D shape from touches; write a figure",
+    ),
     "grasp-experiment": (
         "gpis_grasp.experiments.grasp_experiment",
         "experiment B: simulated grasps of box, can, ball over placements; success with Wilson intervals",

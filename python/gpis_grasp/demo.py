@@ -18,20 +18,34 @@ from typing import Any
 
 import numpy as np
 
-from gpis_grasp.scene import DEFAULT_OBJECT, DEFAULT_PLACEMENT, OBJECTS, TABLE_CENTRE_XY, TABLE_SIZE, TABLE_TOP_Z, Placement
+from gpis_grasp.scene import (
+    DEFAULT_OBJECT,
+    DEFAULT_PLACEMENT,
+    OBJECTS,
+    TABLE_CENTRE_XY,
+    TABLE_SIZE,
+    TABLE_TOP_Z,
+    Placement,
+)
 
 __all__ = ["add_arguments", "run", "write_outputs"]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, default=Path("out/demo"), help="output directory")
-    p.add_argument("--object", default=DEFAULT_OBJECT, choices=sorted(OBJECTS), help="object to grasp")
+    p.add_argument(
+        "--object", default=DEFAULT_OBJECT, choices=sorted(OBJECTS), help="object to grasp"
+    )
     p.add_argument("--x", type=float, default=DEFAULT_PLACEMENT.x, help="object x on the table (m)")
     p.add_argument("--y", type=float, default=DEFAULT_PLACEMENT.y, help="object y on the table (m)")
     p.add_argument("--yaw", type=float, default=DEFAULT_PLACEMENT.yaw, help="object yaw (rad)")
-    p.add_argument("--mode", default="gpis", choices=["gpis", "primitive", "gpis+primitive"],
-                   help="potential: GPIS from the points, fitted primitive (the paper's robot "
-                   "mode), or GPIS on the primitive as prior mean")
+    p.add_argument(
+        "--mode",
+        default="gpis",
+        choices=["gpis", "primitive", "gpis+primitive"],
+        help="potential: GPIS from the points, fitted primitive (the paper's robot "
+        "mode), or GPIS on the primitive as prior mean",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
     p.add_argument("--no-noise", action="store_true", help="perfect perception")
 
@@ -40,8 +54,14 @@ def _table_mesh() -> tuple[np.ndarray, np.ndarray]:
     sx, sy, th = TABLE_SIZE
     cx, cy = TABLE_CENTRE_XY
     z = TABLE_TOP_Z
-    v = np.array([[cx - sx / 2, cy - sy / 2, z], [cx + sx / 2, cy - sy / 2, z],
-                  [cx + sx / 2, cy + sy / 2, z], [cx - sx / 2, cy + sy / 2, z]])
+    v = np.array(
+        [
+            [cx - sx / 2, cy - sy / 2, z],
+            [cx + sx / 2, cy - sy / 2, z],
+            [cx + sx / 2, cy + sy / 2, z],
+            [cx - sx / 2, cy + sy / 2, z],
+        ]
+    )
     return v, np.array([[0, 1, 2], [0, 2, 3]])
 
 
@@ -59,15 +79,30 @@ def _scene_figure(result: Any, path: Path) -> None:
         ax = fig.add_subplot(1, len(snaps), k + 1, projection="3d")
         T = np.asarray(s["object"])
         w = ov @ T[:3, :3].T + T[:3, 3]
-        ax.plot_trisurf(w[:, 0], w[:, 1], w[:, 2], triangles=of, color="tab:blue", alpha=0.8, linewidth=0)
+        ax.plot_trisurf(
+            w[:, 0], w[:, 1], w[:, 2], triangles=of, color="tab:blue", alpha=0.8, linewidth=0
+        )
         est = [e for e in result.estimates if e["t"] <= s["t"] + 1e-9]
         if est and len(est[-1]["faces"]):
             e = est[-1]
-            ax.plot_trisurf(e["verts"][:, 0], e["verts"][:, 1], e["verts"][:, 2], triangles=e["faces"],
-                            color="tab:green", alpha=0.3, linewidth=0)
+            ax.plot_trisurf(
+                e["verts"][:, 0],
+                e["verts"][:, 1],
+                e["verts"][:, 2],
+                triangles=e["faces"],
+                color="tab:green",
+                alpha=0.3,
+                linewidth=0,
+            )
         for ci, chain in enumerate(DRAW_CHAINS):
             p = np.array([s["links"][n] for n in chain])
-            ax.plot(p[:, 0], p[:, 1], p[:, 2], color="0.4" if ci == 0 else "tab:orange", lw=3 if ci == 0 else 2)
+            ax.plot(
+                p[:, 0],
+                p[:, 1],
+                p[:, 2],
+                color="0.4" if ci == 0 else "tab:orange",
+                lw=3 if ci == 0 else 2,
+            )
         t = np.reshape(s["touches"], (-1, 3))
         if len(t):
             ax.scatter(t[:, 0], t[:, 1], t[:, 2], color="red", s=12)
@@ -94,7 +129,11 @@ def _series_figures(result: Any, out: Path) -> list[Path]:
     tr = t[reach]
     entries = [log["tasks"][i] for i in reach]
     paths = []
-    events = [(e["t"], e["event"]) for e in result.events if e["event"] in ("first touch", "grasp", "lifted")]
+    events = [
+        (e["t"], e["event"])
+        for e in result.events
+        if e["event"] in ("first touch", "grasp", "lifted")
+    ]
 
     def marks(ax: Any) -> None:
         for te, name in events:
@@ -200,8 +239,14 @@ def write_outputs(result: Any, out: Path, title: str) -> dict[str, Path]:
     for p in _series_figures(result, out):
         files[p.stem] = p
     files["replay"] = write_replay(
-        out / "replay.html", result.snapshots, result.obj, result.estimates, title,
-        DRAW_CHAINS, _table_mesh(), np.asarray(result.summary["object_start"]) + [0.0, 0.0, 0.1],
+        out / "replay.html",
+        result.snapshots,
+        result.obj,
+        result.estimates,
+        title,
+        DRAW_CHAINS,
+        _table_mesh(),
+        np.asarray(result.summary["object_start"]) + [0.0, 0.0, 0.1],
     )
     return files
 
@@ -210,18 +255,26 @@ def run(args: argparse.Namespace) -> int:
     from gpis_grasp.grasp import GraspConfig, run_grasp
 
     cfg = GraspConfig(
-        obj=args.object, placement=Placement(args.x, args.y, args.yaw), mode=args.mode,
-        seed=args.seed, perception_noise=not args.no_noise, capture_estimates=True,
+        obj=args.object,
+        placement=Placement(args.x, args.y, args.yaw),
+        mode=args.mode,
+        seed=args.seed,
+        perception_noise=not args.no_noise,
+        capture_estimates=True,
     )
     result = run_grasp(cfg)
-    title = (f"gpis-grasp demo: {args.object} at ({args.x:.2f}, {args.y:.2f}), mode {args.mode}: "
-             + ("SUCCESS" if result.summary["success"] else "FAILED"))
+    title = (
+        f"gpis-grasp demo: {args.object} at ({args.x:.2f}, {args.y:.2f}), mode {args.mode}: "
+        + ("SUCCESS" if result.summary["success"] else "FAILED")
+    )
     files = write_outputs(result, args.out, title)
     s = result.summary
     print(title)
-    print(f"  time to grasp {s['time_to_grasp']:.2f} s, touches used {s['touches_used']}, "
-          f"lift {s['lift_height']:.3f} m, drift {s['drift']:.4f} m, "
-          f"shape similarity {s['similarity_perceived']:.2f} -> {s['similarity_final']:.2f}")
+    print(
+        f"  time to grasp {s['time_to_grasp']:.2f} s, touches used {s['touches_used']}, "
+        f"lift {s['lift_height']:.3f} m, drift {s['drift']:.4f} m, "
+        f"shape similarity {s['similarity_perceived']:.2f} -> {s['similarity_final']:.2f}"
+    )
     print(f"  simulated {s['simulated_time']:.1f} s in {s['wall_time']:.1f} s wall")
     for name, path in files.items():
         print(f"  {name:11s} {path}")

@@ -61,20 +61,37 @@ __all__ = [
 
 #: Links drawn in figures and the replay (a polyline per chain).
 DRAW_CHAINS: tuple[tuple[str, ...], ...] = (
-    ("pedestal_link", "arm_base_link", "arm_1_link", "arm_2_link", "arm_3_link", "arm_4_link",
-     "arm_5_link", "arm_6_link", "arm_7_link", "palm_link"),
+    (
+        "pedestal_link",
+        "arm_base_link",
+        "arm_1_link",
+        "arm_2_link",
+        "arm_3_link",
+        "arm_4_link",
+        "arm_5_link",
+        "arm_6_link",
+        "arm_7_link",
+        "palm_link",
+    ),
     ("palm_link", "finger_11_link", "finger_12_link", "finger_13_link", "finger_1_end"),
     ("palm_link", "finger_21_link", "finger_22_link", "finger_23_link", "finger_2_end"),
     ("palm_link", "thumb_1_link", "thumb_2_link", "thumb_3_link", "thumb_end"),
 )
 _HAND_FLEXION = ("finger_12", "finger_13", "finger_22", "finger_23", "thumb_2", "thumb_3")
 _THUMB_PADS = (PAD_ORDER.index("thumb_3_pad"), PAD_ORDER.index("thumb_2_pad"))
-_FINGER_PADS = tuple(PAD_ORDER.index(p) for p in
-                     ("finger_13_pad", "finger_23_pad", "finger_12_pad", "finger_22_pad"))
+_FINGER_PADS = tuple(
+    PAD_ORDER.index(p) for p in ("finger_13_pad", "finger_23_pad", "finger_12_pad", "finger_22_pad")
+)
 #: Per finger (1, 2, thumb): its pads' indices in PAD_ORDER and its flexion joints (proximal, distal).
 _FINGERS = (
-    ((PAD_ORDER.index("finger_13_pad"), PAD_ORDER.index("finger_12_pad")), ("finger_12", "finger_13")),
-    ((PAD_ORDER.index("finger_23_pad"), PAD_ORDER.index("finger_22_pad")), ("finger_22", "finger_23")),
+    (
+        (PAD_ORDER.index("finger_13_pad"), PAD_ORDER.index("finger_12_pad")),
+        ("finger_12", "finger_13"),
+    ),
+    (
+        (PAD_ORDER.index("finger_23_pad"), PAD_ORDER.index("finger_22_pad")),
+        ("finger_22", "finger_23"),
+    ),
     ((PAD_ORDER.index("thumb_3_pad"), PAD_ORDER.index("thumb_2_pad")), ("thumb_2", "thumb_3")),
 )
 
@@ -90,8 +107,11 @@ PHYSICS_GAINS: dict[str, Any] = {"tip_press": 0.1, "tip_press_near": 0.05}
 #: zero set lies inside the object, so the palm face and finger bases keep 1.5 cm (f 0.15, stiffer)
 #: off the estimate instead of 5 mm, and the opposition holds from the start (gpis 29/81 -> 35/81;
 #: in primitive mode the same gains measured 64/81, so they are not used there).
-GPIS_PHYSICS_GAINS: dict[str, Any] = {"opposition_floor": 1000.0, "object_margin": 0.15,
-                                      "object_collision": 1e4}
+GPIS_PHYSICS_GAINS: dict[str, Any] = {
+    "opposition_floor": 1000.0,
+    "object_margin": 0.15,
+    "object_collision": 1e4,
+}
 
 
 def physics_gains(mode: str) -> dict[str, Any]:
@@ -143,16 +163,22 @@ class GraspConfig:
     stereo_interior: bool = False  #: completion prior: inside points on the object's guessed axis
     interior_depth: float = 0.5  #: their value: -normal_scale * this * the silhouette half-width
     interior_sigma: float = 0.01  #: m, as a distance (value std normal_scale * this)
-    touch_gate: float | None = None  #: drop touches with |f| > this many posterior sd (moved object)
+    touch_gate: float | None = (
+        None  #: drop touches with |f| > this many posterior sd (moved object)
+    )
     touch_gate_floor: float = 0.05  #: ... but always accept |f| below this
-    stereo_surface_offset: float = 0.0  #: m: stereo points get f = normal_scale * this (shrinks the estimate)
+    stereo_surface_offset: float = (
+        0.0  #: m: stereo points get f = normal_scale * this (shrinks the estimate)
+    )
     reach_timeout: float = 15.0  #: s of controller time before giving up
     #: Pressure control on the position-controlled hand (paper: "at the surface, close the fingers
     #: until the pressure sensors indicate the desired contact"): once every tip is within f <
     #: close_near of the surface, each finger whose pads read less than close_pressure gets its
     #: flexion targets moved further closed at close_rate (rad/s), up to close_max; the joint
     #: motors then press with the offset's torque. 0 disables it.
-    close_rate: float = 0.0  #: off: +1/27 box in primitive mode, -9/27 can in gpis mode (phantom surface)
+    close_rate: float = (
+        0.0  #: off: +1/27 box in primitive mode, -9/27 can in gpis mode (phantom surface)
+    )
     close_near: float = 0.06
     close_pressure: float = 0.02
     close_max: float = 0.6
@@ -179,7 +205,9 @@ class GraspConfig:
 
     def describe(self) -> dict:
         d = asdict(self)
-        d["obj"] = self.obj if isinstance(self.obj, str) else getattr(self.obj, "name", str(self.obj))
+        d["obj"] = (
+            self.obj if isinstance(self.obj, str) else getattr(self.obj, "name", str(self.obj))
+        )
         d["placement"] = {"x": self.placement.x, "y": self.placement.y, "yaw": self.placement.yaw}
         return d
 
@@ -200,7 +228,9 @@ class GraspResult:
 
 
 # ---- potentials ----
-def fit_primitive(kind: str, points: np.ndarray, table_z: float = TABLE_TOP_Z) -> tuple[ObjectSpec, Placement]:
+def fit_primitive(
+    kind: str, points: np.ndarray, table_z: float = TABLE_TOP_Z
+) -> tuple[ObjectSpec, Placement]:
     """The paper's real-robot mode: a primitive of the given kind standing on the table, fitted to
     segmented surface points (N, 3) by least squares on the exact signed distance."""
     from scipy.optimize import least_squares
@@ -229,7 +259,9 @@ def fit_primitive(kind: str, points: np.ndarray, table_z: float = TABLE_TOP_Z) -
         x0 = [c[0], c[1], 0.05, 0.05, h0, yaw0]
 
         def unpack(x):
-            return ObjectSpec("box", (abs(x[2]), abs(x[3]), abs(x[4])), 0.1), Placement(x[0], x[1], x[5])
+            return ObjectSpec("box", (abs(x[2]), abs(x[3]), abs(x[4])), 0.1), Placement(
+                x[0], x[1], x[5]
+            )
     else:
         raise ValueError(f"kind is {kind!r}, expected 'ball', 'can' or 'box'")
 
@@ -240,7 +272,9 @@ def fit_primitive(kind: str, points: np.ndarray, table_z: float = TABLE_TOP_Z) -
 
     def residual(x):
         spec, pl = unpack(x)
-        return np.concatenate([true_potential(spec, pl)(points), weight * np.abs(x[2:2 + n_dims])])
+        return np.concatenate(
+            [true_potential(spec, pl)(points), weight * np.abs(x[2 : 2 + n_dims])]
+        )
 
     lo = np.r_[c[0] - 0.15, c[1] - 0.15, np.full(n_dims, 0.005)]
     hi = np.r_[c[0] + 0.15, c[1] + 0.15, np.full(n_dims, 0.4)]
@@ -293,8 +327,9 @@ class _Lifter:
     limit, and the result is clipped to the limits minus a margin, so the commanded palm path is
     one the arm can follow."""
 
-    def __init__(self, robot: Any, q: np.ndarray, orientation_weight: float = 0.1,
-                 limit_margin: float = 0.05) -> None:
+    def __init__(
+        self, robot: Any, q: np.ndarray, orientation_weight: float = 0.1, limit_margin: float = 0.05
+    ) -> None:
         self.robot = robot
         T = robot.frame_poses(q, "palm_centre")
         self.p0, self.R0 = T[:3, 3].copy(), T[:3, :3].copy()
@@ -312,7 +347,9 @@ class _Lifter:
         q = q_ref.copy()
         for _ in range(self.passes):  # Gauss-Newton passes per control step
             T = r.frame_poses(q, "palm_centre")
-            e = np.concatenate([self.p0 + np.array([0, 0, dz]) - T[:3, 3], _orientation_error(T[:3, :3], self.R0)])
+            e = np.concatenate(
+                [self.p0 + np.array([0, 0, dz]) - T[:3, 3], _orientation_error(T[:3, :3], self.R0)]
+            )
             Jp = r.point_jacobians(q, "palm_centre")[:, self.arm]
             # Angular Jacobian from the axis Jacobians: omega x a_k = dA_k / dq, for the x, y, z axes.
             Ja = r.axis_jacobians(q, ["palm_centre"] * 3, np.eye(3))[:, :, self.arm]
@@ -325,7 +362,9 @@ class _Lifter:
             cost = 1e-3 + 10.0 * np.clip(1.0 - room / 0.15, 0.0, 1.0) ** 2
             Jw_ = J * self.w[:, None]
             dq = np.linalg.solve(Jw_.T @ Jw_ + np.diag(cost), Jw_.T @ (self.w * e))
-            dq *= min(1.0, self.max_step / max(float(np.abs(dq).max()), 1e-12))  # no null-space jumps
+            dq *= min(
+                1.0, self.max_step / max(float(np.abs(dq).max()), 1e-12)
+            )  # no null-space jumps
             q[self.arm] = np.clip(qa + dq, self.lo, self.hi)
         return q
 
@@ -340,8 +379,13 @@ def run_grasp(cfg: GraspConfig | None = None, keep_scene: bool = False) -> Grasp
     robot = load_default_robot()
     q0 = start_posture(robot)
     scene = build_scene(
-        cfg.obj, cfg.placement, q0=q0, settle_steps=200, time_step=cfg.physics_dt,
-        solver_iterations=cfg.solver_iterations, setpoint_acceleration=cfg.setpoint_acceleration,
+        cfg.obj,
+        cfg.placement,
+        q0=q0,
+        settle_steps=200,
+        time_step=cfg.physics_dt,
+        solver_iterations=cfg.solver_iterations,
+        setpoint_acceleration=cfg.setpoint_acceleration,
     )
     sim = scene.sim
     n_sub = int(round(cfg.control_dt / cfg.physics_dt))
@@ -356,9 +400,24 @@ def run_grasp(cfg: GraspConfig | None = None, keep_scene: bool = False) -> Grasp
     gains = {**physics_gains(cfg.mode), **cfg.controller_gains}
     ctrl = ReachGraspController(robot, potential, TABLE_TOP_Z, dt=cfg.control_dt, **gains)
 
-    log: dict[str, list] = {k: [] for k in (
-        "t", "phase", "q", "q_cmd", "dq", "pressure", "pad_force", "palm_position", "object_position",
-        "contacts", "gpis_size", "touches_used", "tasks")}
+    log: dict[str, list] = {
+        k: []
+        for k in (
+            "t",
+            "phase",
+            "q",
+            "q_cmd",
+            "dq",
+            "pressure",
+            "pad_force",
+            "palm_position",
+            "object_position",
+            "contacts",
+            "gpis_size",
+            "touches_used",
+            "tasks",
+        )
+    }
     snapshots: list[dict] = []
     events: list[dict] = [{"t": 0.0, "event": "perceived", "stereo_points": len(stereo)}]
     used_touches = np.zeros((0, 3))
@@ -380,12 +439,20 @@ def run_grasp(cfg: GraspConfig | None = None, keep_scene: bool = False) -> Grasp
         nonlocal metric_wall
         w0 = time.perf_counter()
         m = shape_metric(potential, scene, cfg.metric_resolution)
-        m.update(t=sim.time - t_start, tag=tag, gpis_size=int(potential.num_observations) if is_gp else 0)
+        m.update(
+            t=sim.time - t_start, tag=tag, gpis_size=int(potential.num_observations) if is_gp else 0
+        )
         metrics.append(m)
         if cfg.capture_estimates:
             v, f, _ = gg.zero_level_set(potential, scene.bounds(0.06), 28)
-            estimates.append({"t": m["t"], "label": f"{tag}, {m['gpis_size']} obs, similarity "
-                              f"{m['similarity']:.2f}", "verts": v, "faces": f})
+            estimates.append(
+                {
+                    "t": m["t"],
+                    "label": f"{tag}, {m['gpis_size']} obs, similarity {m['similarity']:.2f}",
+                    "verts": v,
+                    "faces": f,
+                }
+            )
         metric_wall += time.perf_counter() - w0
 
     def record(phase: str, q_cmd: np.ndarray, st: Any, task_entry: dict | None) -> None:
@@ -432,9 +499,16 @@ def run_grasp(cfg: GraspConfig | None = None, keep_scene: bool = False) -> Grasp
         st = sim.tactile()
         added = 0
         if is_gp and len(st.touch_pads):
-            obs = touch_observations(st, rng if cfg.perception_noise else None, body=scene.body,
-                                     sigma_point=cfg.touch_sigma, sigma_normal=cfg.touch_normal_sigma)
-            sub = select_new_touches(obs, state_forces(st, scene.body), used_touches, cfg.touch_spacing)
+            obs = touch_observations(
+                st,
+                rng if cfg.perception_noise else None,
+                body=scene.body,
+                sigma_point=cfg.touch_sigma,
+                sigma_normal=cfg.touch_normal_sigma,
+            )
+            sub = select_new_touches(
+                obs, state_forces(st, scene.body), used_touches, cfg.touch_spacing
+            )
             if len(sub):
                 added = fuse_touches(potential, sub, cfg)
                 used_touches = np.vstack([used_touches, sub.points])
@@ -444,8 +518,14 @@ def run_grasp(cfg: GraspConfig | None = None, keep_scene: bool = False) -> Grasp
             snapshot("first touch")
         record("reach", q_cmd, st, entry)
         if added:
-            events.append({"t": sim.time - t_start, "event": "touches added", "count": added,
-                           "gpis_size": int(potential.num_observations)})
+            events.append(
+                {
+                    "t": sim.time - t_start,
+                    "event": "touches added",
+                    "count": added,
+                    "gpis_size": int(potential.num_observations),
+                }
+            )
         if sim.time - t_start >= next_metric or (added and metric_on_touch):
             metric("reach")
             next_metric = sim.time - t_start + cfg.metric_every
@@ -531,10 +611,15 @@ def run_grasp(cfg: GraspConfig | None = None, keep_scene: bool = False) -> Grasp
     arrays = {k: (np.array(v) if k not in ("tasks", "phase") else v) for k, v in log.items()}
     arrays["metrics"] = metrics
     return GraspResult(
-        summary, arrays, snapshots, events,
+        summary,
+        arrays,
+        snapshots,
+        events,
         {"stereo": stereo.points, "touches": used_touches},
         estimates,
-        potential, scene if keep_scene else None, scene.obj,
+        potential,
+        scene if keep_scene else None,
+        scene.obj,
     )
 
 

@@ -28,26 +28,55 @@ def object_mesh(obj: Any, segments: int = 24) -> tuple[np.ndarray, np.ndarray]:
     if obj.kind == "box":
         h = 0.5 * np.asarray(obj.dims)
         v = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * h
-        f = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
-                      [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+        f = np.array(
+            [
+                [0, 1, 3],
+                [0, 3, 2],
+                [4, 6, 7],
+                [4, 7, 5],
+                [0, 4, 5],
+                [0, 5, 1],
+                [2, 3, 7],
+                [2, 7, 6],
+                [0, 2, 6],
+                [0, 6, 4],
+                [1, 5, 7],
+                [1, 7, 3],
+            ]
+        )
         return v, f
     if obj.kind == "can":
         r, h = obj.dims
         a = np.linspace(0, 2 * np.pi, segments, endpoint=False)
         ring = np.c_[r * np.cos(a), r * np.sin(a)]
-        v = np.vstack([np.c_[ring, np.full(segments, -h / 2)], np.c_[ring, np.full(segments, h / 2)],
-                       [[0, 0, -h / 2], [0, 0, h / 2]]])
+        v = np.vstack(
+            [
+                np.c_[ring, np.full(segments, -h / 2)],
+                np.c_[ring, np.full(segments, h / 2)],
+                [[0, 0, -h / 2], [0, 0, h / 2]],
+            ]
+        )
         f = []
         for i in range(segments):
             j = (i + 1) % segments
-            f += [[i, j, segments + j], [i, segments + j, segments + i],
-                  [2 * segments, j, i], [2 * segments + 1, segments + i, segments + j]]
+            f += [
+                [i, j, segments + j],
+                [i, segments + j, segments + i],
+                [2 * segments, j, i],
+                [2 * segments + 1, segments + i, segments + j],
+            ]
         return v, np.array(f)
     # ball: a UV sphere
     r = obj.dims[0]
     th = np.linspace(0, np.pi, segments // 2 + 1)
     ph = np.linspace(0, 2 * np.pi, segments, endpoint=False)
-    v = np.array([[r * np.sin(t) * np.cos(p), r * np.sin(t) * np.sin(p), r * np.cos(t)] for t in th for p in ph])
+    v = np.array(
+        [
+            [r * np.sin(t) * np.cos(p), r * np.sin(t) * np.sin(p), r * np.cos(t)]
+            for t in th
+            for p in ph
+        ]
+    )
     f = []
     for i in range(len(th) - 1):
         for j in range(segments):
@@ -175,14 +204,23 @@ def write_replay(
         "target": _r(target),
         "chains": [list(c) for c in chains],
         "frames": [
-            {"t": float(s["t"]), "tag": s["tag"], "object": _r(s["object"]),
-             "links": {k: _r(v) for k, v in s["links"].items()}, "touches": _r(np.reshape(s["touches"], (-1, 3)))}
+            {
+                "t": float(s["t"]),
+                "tag": s["tag"],
+                "object": _r(s["object"]),
+                "links": {k: _r(v) for k, v in s["links"].items()},
+                "touches": _r(np.reshape(s["touches"], (-1, 3))),
+            }
             for s in frames
         ],
         "object": {"verts": _r(ov), "faces": np.asarray(of, dtype=int).tolist()},
         "estimates": [
-            {"t": float(e["t"]), "label": e["label"], "verts": _r(e["verts"]),
-             "faces": np.asarray(e["faces"], dtype=int).tolist()}
+            {
+                "t": float(e["t"]),
+                "label": e["label"],
+                "verts": _r(e["verts"]),
+                "faces": np.asarray(e["faces"], dtype=int).tolist(),
+            }
             for e in sorted(estimates, key=lambda e: e["t"])
         ],
         "table": {"verts": _r(table[0]), "faces": np.asarray(table[1], dtype=int).tolist()},

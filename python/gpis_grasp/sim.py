@@ -74,7 +74,9 @@ def pose(position: np.ndarray | tuple[float, float, float], yaw: float = 0.0) ->
     return T
 
 
-def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray = np.array([0.0, 0.0, 1.0])) -> np.ndarray:
+def look_at(
+    eye: np.ndarray, target: np.ndarray, up: np.ndarray = np.array([0.0, 0.0, 1.0])
+) -> np.ndarray:
     """world_T_camera (4, 4), camera z along the view direction, x to the right, y down."""
     eye = np.asarray(eye, dtype=float)
     z = np.asarray(target, dtype=float) - eye
@@ -137,9 +139,7 @@ class MeshObject:
         cls, mesh: Any, name: str, scale: float = 1.0, mass: float = 0.15, friction: float = 0.8
     ) -> MeshObject:
         v = np.asarray(mesh.vertices, dtype=float) * scale
-        centre = (
-            np.asarray(mesh.center_mass) * scale if mesh.is_watertight else v.mean(axis=0)
-        )
+        centre = np.asarray(mesh.center_mass) * scale if mesh.is_watertight else v.mean(axis=0)
         return cls(name, v - centre, np.asarray(mesh.faces, dtype=np.int64), mass, friction)
 
     @property
@@ -169,7 +169,9 @@ class SimWorld:
         path = Path(urdf_path) if urdf_path is not None else default_urdf_path()
         if not path.is_file():
             raise FileNotFoundError(f"URDF file not found: {path}")
-        opts = _core.WorldOptions(time_step=time_step, solver_iterations=solver_iterations, **options)
+        opts = _core.WorldOptions(
+            time_step=time_step, solver_iterations=solver_iterations, **options
+        )
         self.world = _core.World.from_urdf_file(str(path), opts)
         self.joint_names: tuple[str, ...] = tuple(self.world.joint_names)
         self.pads = load_tactile_pads(path.parent / "sdh_tactile_pads.json") if pads else {}
@@ -180,7 +182,11 @@ class SimWorld:
                 pitch = _texel_pitch(p.positions)
                 specs.append(
                     _core.TactilePadSpec(
-                        name, p.link, p.positions, p.normals, p.active.astype(float),
+                        name,
+                        p.link,
+                        p.positions,
+                        p.normals,
+                        p.active.astype(float),
                         texel_area=pitch * pitch,
                     )
                 )
@@ -258,11 +264,17 @@ class SimWorld:
                 part = np.concatenate([np.full(len(p), i) for i, p in enumerate(obj.parts)])
                 return int(
                     self.world.add_convex_compound(
-                        np.ascontiguousarray(verts), part.astype(np.int32), T, obj.mass, obj.friction
+                        np.ascontiguousarray(verts),
+                        part.astype(np.int32),
+                        T,
+                        obj.mass,
+                        obj.friction,
                     )
                 )
             return int(
-                self.world.add_convex_hull(np.ascontiguousarray(obj.vertices), T, obj.mass, obj.friction)
+                self.world.add_convex_hull(
+                    np.ascontiguousarray(obj.vertices), T, obj.mass, obj.friction
+                )
             )
         T = pose(placement.centre(obj), placement.yaw)
         if obj.kind == "ball":
@@ -273,7 +285,9 @@ class SimWorld:
         if obj.kind == "can":
             return int(self.world.add_cylinder(obj.dims[0], obj.dims[1], T, obj.mass, obj.friction))
         if obj.kind == "box":
-            return int(self.world.add_box(np.array(obj.dims, dtype=float), T, obj.mass, obj.friction))
+            return int(
+                self.world.add_box(np.array(obj.dims, dtype=float), T, obj.mass, obj.friction)
+            )
         raise ValueError(f"unknown object kind '{obj.kind}'")
 
     def body_pose(self, body: int) -> np.ndarray:
@@ -464,7 +478,11 @@ class LaserScanner:
         el = np.radians(np.linspace(-0.5, 0.5, self.rows) * self.elevation_deg)
         A, E = np.meshgrid(az, el)
         d_s = np.stack(
-            [np.sin(A.ravel()) * np.cos(E.ravel()), np.sin(E.ravel()), np.cos(A.ravel()) * np.cos(E.ravel())],
+            [
+                np.sin(A.ravel()) * np.cos(E.ravel()),
+                np.sin(E.ravel()),
+                np.cos(A.ravel()) * np.cos(E.ravel()),
+            ],
             axis=1,
         )
         return self.world_T_scanner[:3, 3].copy(), d_s @ self.world_T_scanner[:3, :3].T
@@ -570,7 +588,9 @@ class Scene:
         if isinstance(self.obj, MeshObject):
             r = float(np.linalg.norm(self.obj.vertices[:, :2], axis=1).max())
             lo = np.array([self.placement.x - r, self.placement.y - r, TABLE_TOP_Z])
-            hi = np.array([self.placement.x + r, self.placement.y + r, TABLE_TOP_Z + self.obj.height])
+            hi = np.array(
+                [self.placement.x + r, self.placement.y + r, TABLE_TOP_Z + self.obj.height]
+            )
         else:
             c = self.placement.centre(self.obj)
             if self.obj.kind == "ball":

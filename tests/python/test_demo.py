@@ -10,7 +10,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from gpis_grasp.cli import main
 
 
@@ -18,7 +17,9 @@ from gpis_grasp.cli import main
 def demo_dir(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("demo")
     # The ball in the primitive mode is the quickest full run; the default (the can) runs the same code.
-    code = main(["demo", "--out", str(out), "--object", "ball", "--mode", "primitive", "--seed", "3"])
+    code = main(
+        ["demo", "--out", str(out), "--object", "ball", "--mode", "primitive", "--seed", "3"]
+    )
     assert code == 0
     return out
 
@@ -43,9 +44,19 @@ def test_replay_draws_the_scene_in_headless_chromium(demo_dir: Path, tmp_path: P
     shot = tmp_path / "shot.png"
     url = (demo_dir / "replay.html").resolve().as_uri() + "?frame=5"
     subprocess.run(
-        ["chromium", "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars",
-         f"--screenshot={shot}", "--window-size=800,600", url],
-        check=True, capture_output=True, timeout=120,
+        [
+            "chromium",
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--hide-scrollbars",
+            f"--screenshot={shot}",
+            "--window-size=800,600",
+            url,
+        ],
+        check=True,
+        capture_output=True,
+        timeout=120,
     )
     img = mpimg.imread(shot)[..., :3]
     assert img.shape[:2] == (600, 800)

@@ -5,10 +5,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import gpis_grasp as gg
 import numpy as np
 import pytest
-
-import gpis_grasp as gg
 from gpis_grasp.cli import main
 from gpis_grasp.experiments import figures, fusion, meshes, shape
 from gpis_grasp.experiments.runner import (

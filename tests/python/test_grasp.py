@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from gpis_grasp.grasp import GraspConfig, _grasp_ready, fit_primitive, run_grasp
 from gpis_grasp.scene import OBJECTS, Placement
 from gpis_grasp.shapes import sample_surface
@@ -38,12 +37,15 @@ def test_same_seed_gives_the_same_grasp(ball_run) -> None:
 
 
 def test_gpis_mode_adds_touches_incrementally() -> None:
-    r = run_grasp(GraspConfig(obj="can", mode="gpis", seed=0, reach_timeout=8.0, lift_time=0.5,
-                              hold_time=0.2))
+    r = run_grasp(
+        GraspConfig(obj="can", mode="gpis", seed=0, reach_timeout=8.0, lift_time=0.5, hold_time=0.2)
+    )
     size = r.log["gpis_size"]
     s = r.summary
     # stereo points plus the perception's free-space, table and completion observations
-    assert size[0] == s["stereo_points"] + sum(s.get(k, 0) for k in ("free_space_points", "table_points", "interior_points"))
+    assert size[0] == s["stereo_points"] + sum(
+        s.get(k, 0) for k in ("free_space_points", "table_points", "interior_points")
+    )
     assert np.all(np.diff(size) >= 0)  # observations only ever come in
     assert size[-1] > size[0]  # touches were fused during the reach
     assert 0 < size[-1] - size[0] <= s["touches_used"]  # the gate may drop some of the touches used

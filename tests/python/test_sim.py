@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from gpis_grasp import load_default_robot
 from gpis_grasp.scene import OBJECTS, TABLE_TOP_Z, Placement
 from gpis_grasp.sim import (
@@ -13,7 +12,6 @@ from gpis_grasp.sim import (
     LaserScanner,
     MeshObject,
     SimWorld,
-    StereoCamera,
     build_scene,
     look_at,
     pose,
@@ -33,7 +31,11 @@ def test_resting_box_contact_forces_sum_to_its_weight() -> None:
     sim = SimWorld(solver_iterations=50, pads=False)
     sim.add_table()
     m = 0.7
-    box = int(sim.world.add_box(np.array([0.08, 0.06, 0.05]), pose((0.6, 0.0, TABLE_TOP_Z + 0.026)), m, 0.8))
+    box = int(
+        sim.world.add_box(
+            np.array([0.08, 0.06, 0.05]), pose((0.6, 0.0, TABLE_TOP_Z + 0.026)), m, 0.8
+        )
+    )
     sim.step(800)
     c = sim.world.contacts()
     on_box = (c["body_a"] == box) | (c["body_b"] == box)
@@ -72,7 +74,9 @@ def test_motors_keep_velocity_and_position_limits(robot) -> None:
     q = sim.q()
     assert peak.max() <= 1.05  # the set point moves at the limit; the motor lags a little
     assert q[robot.joint_index("thumb_2")] <= np.pi / 2 + 1e-3
-    np.testing.assert_allclose(q[robot.joint_index("arm_2")], q0[robot.joint_index("arm_2")] + 0.8, atol=1e-2)
+    np.testing.assert_allclose(
+        q[robot.joint_index("arm_2")], q0[robot.joint_index("arm_2")] + 0.8, atol=1e-2
+    )
     # The mimic joint follows the knuckle (the only multibody joint beyond q).
     mb = np.asarray(sim.world.multibody_joint_positions())
     assert mb.size == 15

@@ -67,24 +67,57 @@ def grasp_task(key: str, params: dict, base_seed: int) -> list[dict]:
         obj = mesh_objects(Path(params["mesh_dir"]))[obj]
     seed = int(rng_for(base_seed, key).integers(2**31))
     cfg = GraspConfig(
-        obj=obj, placement=Placement(params["x"], params["y"], params["yaw"]), mode=params["mode"],
-        seed=seed, perception_noise=params.get("noise", True), metric_every=1e9,
+        obj=obj,
+        placement=Placement(params["x"], params["y"], params["yaw"]),
+        mode=params["mode"],
+        seed=seed,
+        perception_noise=params.get("noise", True),
+        metric_every=1e9,
     )
     s = run_grasp(cfg).summary
-    keep = ("success", "grasp_triggered", "time_to_grasp", "touches_used", "gpis_size", "drift",
-            "lift_height", "similarity_perceived", "similarity_final", "iou_final", "simulated_time",
-            "wall_time")
+    keep = (
+        "success",
+        "grasp_triggered",
+        "time_to_grasp",
+        "touches_used",
+        "gpis_size",
+        "drift",
+        "lift_height",
+        "similarity_perceived",
+        "similarity_final",
+        "iou_final",
+        "simulated_time",
+        "wall_time",
+    )
     row = {k: (None if isinstance(s[k], float) and not math.isfinite(s[k]) else s[k]) for k in keep}
-    row.update(object=params["object"], mode=params["mode"], x=params["x"], y=params["y"], yaw=params["yaw"])
+    row.update(
+        object=params["object"],
+        mode=params["mode"],
+        x=params["x"],
+        y=params["y"],
+        yaw=params["yaw"],
+    )
     return [row]
 
 
-def make_tasks(objects: tuple[str, ...], placements: list[Placement], mode: str, noise: bool,
-               mesh_dir: str | None = None) -> list[Task]:
+def make_tasks(
+    objects: tuple[str, ...],
+    placements: list[Placement],
+    mode: str,
+    noise: bool,
+    mesh_dir: str | None = None,
+) -> list[Task]:
     tasks = []
     for name in objects:
         for k, p in enumerate(placements):
-            params = {"object": name, "x": p.x, "y": p.y, "yaw": p.yaw, "mode": mode, "noise": noise}
+            params = {
+                "object": name,
+                "x": p.x,
+                "y": p.y,
+                "yaw": p.yaw,
+                "mode": mode,
+                "noise": noise,
+            }
             if mesh_dir:
                 params["mesh_dir"] = mesh_dir
             tasks.append(Task(f"{mode}/{name}/{k:03d}", params))
@@ -94,7 +127,7 @@ def make_tasks(objects: tuple[str, ...], placements: list[Placement], mode: str,
 def summarise(records: list[dict]) -> list[dict]:
     rows = [r for rec in records for r in rec["rows"]]
     table = []
-    for (mode, name) in sorted({(r["mode"], r["object"]) for r in rows}):
+    for mode, name in sorted({(r["mode"], r["object"]) for r in rows}):
         sel = [r for r in rows if r["object"] == name and r["mode"] == mode]
         k = sum(bool(r["success"]) for r in sel)
         lo, hi = wilson_interval(k, len(sel))
@@ -104,22 +137,34 @@ def summarise(records: list[dict]) -> list[dict]:
             v = [r[key] for r in src if r[key] is not None]
             return float(np.median(v)) if v else float("nan")
 
-        table.append({
-            "mode": mode, "object": name, "n": len(sel), "successes": k, "rate": k / len(sel),
-            "wilson_lo": lo, "wilson_hi": hi, "time_to_grasp_median": med("time_to_grasp", ok),
-            "touches_median": med("touches_used", sel), "similarity_final_median": med("similarity_final", sel),
-        })
+        table.append(
+            {
+                "mode": mode,
+                "object": name,
+                "n": len(sel),
+                "successes": k,
+                "rate": k / len(sel),
+                "wilson_lo": lo,
+                "wilson_hi": hi,
+                "time_to_grasp_median": med("time_to_grasp", ok),
+                "touches_median": med("touches_used", sel),
+                "similarity_final_median": med("similarity_final", sel),
+            }
+        )
     return table
 
 
 def format_table(table: list[dict]) -> str:
-    lines = ["| mode | object | n | success | 95% Wilson | time to grasp (median, s) | touches (median) | similarity (median) |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| mode | object | n | success | 95% Wilson | time to grasp (median, s) | touches (median) | similarity (median) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for t in table:
         lines.append(
             f"| {t['mode']} | {t['object']} | {t['n']} | {t['successes']}/{t['n']} ({100 * t['rate']:.0f}%) | "
             f"[{100 * t['wilson_lo']:.0f}%, {100 * t['wilson_hi']:.0f}%] | {t['time_to_grasp_median']:.2f} | "
-            f"{t['touches_median']:.0f} | {t['similarity_final_median']:.2f} |")
+            f"{t['touches_median']:.0f} | {t['similarity_final_median']:.2f} |"
+        )
     return "\n".join(lines)
 
 
@@ -150,10 +195,20 @@ def run(args: argparse.Namespace) -> int:
     tasks = make_tasks(objects, placements, args.mode, not args.no_noise, mesh_dir)
     tag = f"{args.mode}{'-meshes' if args.meshes else ''}"
     records = run_tasks(
-        grasp_task, tasks, args.out / f"results-{tag}.jsonl", args.seed,
-        meta={"experiment": "grasp-B", "mode": args.mode, "placements": len(placements),
-              "objects": list(objects), "noise": not args.no_noise},
-        workers=args.workers, resume=args.resume, desc=f"grasps ({tag})",
+        grasp_task,
+        tasks,
+        args.out / f"results-{tag}.jsonl",
+        args.seed,
+        meta={
+            "experiment": "grasp-B",
+            "mode": args.mode,
+            "placements": len(placements),
+            "objects": list(objects),
+            "noise": not args.no_noise,
+        },
+        workers=args.workers,
+        resume=args.resume,
+        desc=f"grasps ({tag})",
     )
     table = summarise(records)
     (args.out / f"table-{tag}.json").write_text(json.dumps(table, indent=2))
