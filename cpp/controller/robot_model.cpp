@@ -467,52 +467,49 @@ RowMatrixXd RobotModel::frame_poses(const Eigen::Ref<const RowMatrixXd>& qs,
   return out;
 }
 
-void RobotModel::point_positions(const Eigen::Ref<const RowMatrixXd>& qs, const std::vector<int>& frames,
-                                 const Eigen::Ref<const Points>& frame_p, Points* world_p,
-                                 RowMatrixXd* J_p_q) const {
-  check_batch(qs, frames, frame_p.rows());
+void RobotModel::batched_vectors(const Eigen::Ref<const RowMatrixXd>& qs,
+                                 const std::vector<int>& frames,
+                                 const Eigen::Ref<const Points>& frame_v, bool is_point,
+                                 Points* world_v, RowMatrixXd* J_v_q) const {
+  check_batch(qs, frames, frame_v.rows());
   const Eigen::Index F = static_cast<Eigen::Index>(frames.size());
   const int n = num_joints();
-  if (world_p) world_p->resize(qs.rows() * F, 3);
-  if (J_p_q) J_p_q->resize(qs.rows() * F * 3, n);
+  if (world_v) world_v->resize(qs.rows() * F, 3);
+  if (J_v_q) J_v_q->resize(qs.rows() * F * 3, n);
   RobotWorkspace ws = make_workspace();
   Eigen::Matrix<double, 3, Eigen::Dynamic> J(3, n);
   for (Eigen::Index b = 0; b < qs.rows(); ++b) {
     update(qs.row(b).transpose(), ws);
     for (Eigen::Index f = 0; f < F; ++f) {
       const int fr = frames[f];
-      const Eigen::Vector3d p = frame_p.row(f).transpose();
-      if (world_p) world_p->row(b * F + f) = (ws.world_R_body[fr] * p + ws.world_p_body[fr]).transpose();
-      if (J_p_q) {
-        point_jacobian(ws, fr, p, J);
-        J_p_q->middleRows((b * F + f) * 3, 3) = J;
+      const Eigen::Vector3d v = frame_v.row(f).transpose();
+      if (world_v) {
+        Eigen::Vector3d w = ws.world_R_body[fr] * v;
+        if (is_point) w += ws.world_p_body[fr];
+        world_v->row(b * F + f) = w.transpose();
+      }
+      if (J_v_q) {
+        if (is_point) {
+          point_jacobian(ws, fr, v, J);
+        } else {
+          axis_jacobian(ws, fr, v, J);
+        }
+        J_v_q->middleRows((b * F + f) * 3, 3) = J;
       }
     }
   }
 }
 
+void RobotModel::point_positions(const Eigen::Ref<const RowMatrixXd>& qs, const std::vector<int>& frames,
+                                 const Eigen::Ref<const Points>& frame_p, Points* world_p,
+                                 RowMatrixXd* J_p_q) const {
+  batched_vectors(qs, frames, frame_p, true, world_p, J_p_q);
+}
+
 void RobotModel::axis_directions(const Eigen::Ref<const RowMatrixXd>& qs, const std::vector<int>& frames,
                                  const Eigen::Ref<const Points>& frame_d, Points* world_d,
                                  RowMatrixXd* J_d_q) const {
-  check_batch(qs, frames, frame_d.rows());
-  const Eigen::Index F = static_cast<Eigen::Index>(frames.size());
-  const int n = num_joints();
-  if (world_d) world_d->resize(qs.rows() * F, 3);
-  if (J_d_q) J_d_q->resize(qs.rows() * F * 3, n);
-  RobotWorkspace ws = make_workspace();
-  Eigen::Matrix<double, 3, Eigen::Dynamic> J(3, n);
-  for (Eigen::Index b = 0; b < qs.rows(); ++b) {
-    update(qs.row(b).transpose(), ws);
-    for (Eigen::Index f = 0; f < F; ++f) {
-      const int fr = frames[f];
-      const Eigen::Vector3d d = frame_d.row(f).transpose();
-      if (world_d) world_d->row(b * F + f) = (ws.world_R_body[fr] * d).transpose();
-      if (J_d_q) {
-        axis_jacobian(ws, fr, d, J);
-        J_d_q->middleRows((b * F + f) * 3, 3) = J;
-      }
-    }
-  }
+  batched_vectors(qs, frames, frame_d, false, world_d, J_d_q);
 }
 
 }  // namespace gpis_grasp::controller

@@ -157,6 +157,10 @@ class RobotModel {
   RobotModel() = default;
   void check_frame(int frame) const;
   void check_q(const Eigen::Ref<const Eigen::VectorXd>& q) const;
+  /// The batched pass behind point_positions (is_point) and axis_directions.
+  void batched_vectors(const Eigen::Ref<const RowMatrixXd>& qs, const std::vector<int>& frames,
+                       const Eigen::Ref<const Points>& frame_v, bool is_point, Points* world_v,
+                       RowMatrixXd* J_v_q) const;
   void check_batch(const Eigen::Ref<const RowMatrixXd>& qs, const std::vector<int>& frames,
                    Eigen::Index rows_fixed) const;
 
