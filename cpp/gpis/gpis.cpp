@@ -168,13 +168,8 @@ Prediction Gpis::predict(const PointsRef& queries, bool gradient, bool hessian,
   check_points(queries, dim_, "queries");
   const Index m = queries.rows();
   const int d = dim_;
-  // A row-major Ref may still have an outer stride; the streamed loops want dense rows.
-  RowMatrixXd dense;
-  const double* x = queries.data();
-  if (queries.outerStride() != queries.cols() && m > 1) {
-    dense = queries;
-    x = dense.data();
-  }
+  RowMatrixXd storage;
+  const double* x = dense_rows(queries, storage);
   Prediction p;
   p.mean.resize(m);
   if (gradient) p.gradient.resize(m, d);

@@ -23,6 +23,12 @@ void check_points(const PointsRef& x, int dim, const char* name) {
   }
 }
 
+const double* dense_rows(const PointsRef& x, RowMatrixXd& storage) {
+  if (x.rows() <= 1 || x.outerStride() == x.cols()) return x.data();
+  storage = x;
+  return storage.data();
+}
+
 PotentialValues Potential::evaluate(const PointsRef& x, bool gradient, bool hessian) const {
   const int d = dim();
   check_points(x, d, "points");
@@ -31,9 +37,9 @@ PotentialValues Potential::evaluate(const PointsRef& x, bool gradient, bool hess
   out.value.resize(n);
   if (gradient) out.gradient.resize(n, d);
   if (hessian) out.hessian.resize(n, d * d);
-  // x may be a strided view; evaluate_into wants a dense row-major block.
-  const RowMatrixXd dense = x;
-  evaluate_into(dense.data(), n, out.value.data(), gradient ? out.gradient.data() : nullptr,
+  RowMatrixXd storage;
+  const double* data = dense_rows(x, storage);
+  evaluate_into(data, n, out.value.data(), gradient ? out.gradient.data() : nullptr,
                 hessian ? out.hessian.data() : nullptr);
   return out;
 }

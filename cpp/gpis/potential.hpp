@@ -52,6 +52,9 @@ class ConstantPotential final : public Potential {
   double value_;
 };
 
+/// Row-major dense data of x: x.data() when its rows are contiguous, else a copy kept in storage.
+const double* dense_rows(const PointsRef& x, RowMatrixXd& storage);
+
 /// Throws std::invalid_argument naming `name` when `x` is not (N, dim) or holds NaN or inf.
 void check_points(const PointsRef& x, int dim, const char* name);
 

@@ -377,3 +377,17 @@ def test_variance_lies_between_zero_and_prior(seed, kind):
     pts, nrm = sphere(10, rng)
     v = gg.GPIS(k).add(pts, normals=nrm).predict(rng.uniform(-1, 1, size=(30, 3))).variance
     assert np.all(v >= 0) and np.all(v <= k.variance)
+
+
+def test_strided_queries_give_the_same_prediction():
+    # Every other row of a larger array: rows with an outer stride, mapped without a copy by the
+    # bindings and made dense inside; also through the Potential interface.
+    rng = np.random.default_rng(1058390)
+    pts, nrm = sphere(20, rng)
+    gp = gg.GPIS(gg.SquaredExponential(0.3)).add(pts, normals=nrm)
+    big = rng.uniform(-0.5, 0.5, size=(40, 3))
+    strided, dense = big[::2], np.ascontiguousarray(big[::2])
+    a, b = gp.predict(strided, hessian=True), gp.predict(dense, hessian=True)
+    np.testing.assert_array_equal(a.mean, b.mean)
+    np.testing.assert_array_equal(a.hessian, b.hessian)
+    np.testing.assert_array_equal(gp.evaluate(strided).gradient, b.gradient)
