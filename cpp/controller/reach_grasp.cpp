@@ -43,8 +43,12 @@ ReachGraspController::ReachGraspController(const RobotModel& model,
   if (!(gains_.max_step > 0.0)) throw std::invalid_argument("max_step must be > 0");
   check_gain(gains_.palm_position, "palm_position");
   check_gain(gains_.palm_step, "palm_step");
+  check_gain(gains_.palm_gradient_ref, "palm_gradient_ref");
+  if (!std::isfinite(gains_.palm_depth) || gains_.palm_depth > 0.0)
+    throw std::invalid_argument("palm_depth must be finite and <= 0, got " + std::to_string(gains_.palm_depth));
   check_gain(gains_.hand_axis, "hand_axis");
   check_gain(gains_.tip_surface, "tip_surface");
+  check_gain(gains_.tip_palm_near, "tip_palm_near");
   check_gain(gains_.opposition, "opposition");
   check_gain(gains_.opposition_floor, "opposition_floor");
   check_gain(gains_.tip_alignment, "tip_alignment");
@@ -95,16 +99,21 @@ void ReachGraspController::blend(bool have_pressure) {
   const double gn = grad.norm();
   TaskVariable& palm = t[kPalmPosition];
   palm.y_target = palm.y;
-  if (gn > 1e-12) palm.y_target -= (g.palm_step / gn) * grad;
-  palm.rho.setConstant(g.palm_position * far);
+  if (gn > 1e-12) {
+    const double step = g.palm_gradient_ref > 0.0 ? g.palm_step * std::min(1.0, gn / g.palm_gradient_ref)
+                                                  : g.palm_step;
+    palm.y_target -= (step / gn) * grad;
+  }
+  palm.rho.setConstant(g.palm_position * std::max(f_palm - g.palm_depth, 0.0));
   t[kHandAxis].rho.setConstant(g.hand_axis * far);
   t[kOpposition].rho.setConstant(g.opposition * far + g.opposition_floor);
 
   const double pi = 3.14159265358979323846;
   const double together =
       std::clamp(1.0 - s.f.segment<3>(GraspTasks::kTip0).maxCoeff() / g.tip_press_near, 0.0, 1.0);
+  const double palm_gate = g.tip_palm_near > 0.0 ? std::clamp(1.0 - far / g.tip_palm_near, 0.0, 1.0) : 1.0;
   for (int k = 0; k < 3; ++k) {
-    const double near = std::max(1.0 - s.f[GraspTasks::kTip0 + k], 0.0);
+    const double near = palm_gate * std::max(1.0 - s.f[GraspTasks::kTip0 + k], 0.0);
     t[kTipSurface].rho[k] = g.tip_surface * near;
     double target = 0.0;
     if (have_pressure && g.tip_press > 0.0) {

@@ -6,7 +6,7 @@
 /// step in closed form and returns the next joint targets. No state machine: approach, orientation,
 /// opening and closing emerge from f at the palm and the tips.
 ///
-///   palm position   y* = y - palm_step n(palm)       rho = palm_position max(f_palm, 0)
+///   palm position   y* = y - palm_step n(palm)       rho = palm_position max(f_palm - palm_depth, 0)
 ///   hand axis       y* = -1                          rho = hand_axis max(f_palm, 0)
 ///   opposition      y* = 0                           rho = opposition max(f_palm, 0) + opposition_floor
 ///   tip on surface  y*_k = -tip_press clip(1 - p_k / tactile_target, 0, 1)
@@ -34,8 +34,20 @@ struct ReachGraspGains {
   double dt = 0.01;  ///< control period, s
   double palm_position = 1e3;
   double palm_step = 0.05;  ///< m along -n(palm) per step in the palm target
+  /// f value the palm centre is driven to: the palm precision is palm_position max(f_palm -
+  /// palm_depth, 0). 0 (the paper): the palm centre stops on the estimated surface; < 0: it goes
+  /// on into the estimate (towards the object's middle), held off by the palm-face collision points.
+  double palm_depth = 0.0;
+  /// |grad f| at or above which the palm target takes the full palm_step; below it the step shrinks
+  /// in proportion, so the palm settles where f has its minimum instead of hopping across it.
+  /// 0 (the paper): always the full step along the normalised gradient.
+  double palm_gradient_ref = 0.0;
   double hand_axis = 1e2;   ///< not in the original's table; Algorithm 1 makes it prop. to f(palm)
   double tip_surface = 4e2;
+  /// The fingertips wait for the palm: their surface and alignment precisions are scaled by
+  /// clip(1 - max(f_palm, 0) / tip_palm_near, 0, 1), so a finger does not reach the object (and
+  /// push it) while the palm is still far. 0 (the paper): no gating.
+  double tip_palm_near = 0.0;
   double opposition = 1e1;
   /// Precision of the opposition that does not fade with f(palm) (the original's table has a
   /// constant 1e1; Algorithm 1 prop. to f(palm)): rho = opposition max(f_palm, 0) + opposition_floor.

@@ -42,7 +42,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--mode",
         default="gpis",
-        choices=["gpis", "primitive", "gpis+primitive"],
+        choices=["gpis", "primitive", "gpis+primitive", "true-shape"],
         help="potential: GPIS from the points, fitted primitive (the paper's robot "
         "mode), or GPIS on the primitive as prior mean",
     )

@@ -8,7 +8,8 @@ Pipeline (:func:`run_grasp`):
    each point also carries the weak normal "faces the camera", paper section II-C.2);
    ``mode="primitive"`` the paper's real-robot mode, a primitive (sphere, upright cylinder or box)
    fitted to the points by least squares; ``mode="gpis+primitive"`` a GPIS whose prior mean is
-   that primitive;
+   that primitive; ``mode="true-shape"`` the exact shape (not perception: the upper bound that
+   separates the controller's and the physics' failures from perception's);
 3. run the reach-and-grasp controller (Algorithm 1) in closed loop with the physics: control at
    100 Hz on the measured joint positions, physics at 1 kHz, the pads' pressure fed back; every
    new touch (a contact on a pad farther than ``touch_spacing`` from the touches already used) is
@@ -52,6 +53,7 @@ __all__ = [
     "GraspResult",
     "PHYSICS_GAINS",
     "GPIS_PHYSICS_GAINS",
+    "SHAPE_PHYSICS_GAINS",
     "physics_gains",
     "fit_primitive",
     "make_potential",
@@ -114,11 +116,22 @@ GPIS_PHYSICS_GAINS: dict[str, Any] = {
 }
 
 
+#: Added for analytic potentials (modes "primitive", "true-shape"): the fingertips wait for the
+#: palm (their precisions fade in as f(palm) falls below 0.4), so a finger reaching ahead of the
+#: palm does not hit the object first and push it away. Measured (seed 2011, 27 placements each,
+#: see README): primitive ball/can/box 24/25/18 -> 27/25/19, true shape 24/24/19 -> 27/27/18
+#: (0.3 and 0.5 measured 69/81 and 68/81 in primitive mode); in mode "gpis" (0.5) it measured
+#: 35/81 -> 24/81 (before touches the estimate's zero set is not closed behind the object), so
+#: it is not used there.
+SHAPE_PHYSICS_GAINS: dict[str, Any] = {"tip_palm_near": 0.4}
+
+
 def physics_gains(mode: str) -> dict[str, Any]:
     """The default controller gains for the simulated robot in a mode (:data:`PHYSICS_GAINS`, plus
-    :data:`GPIS_PHYSICS_GAINS` when the potential is a GPIS); GraspConfig.controller_gains
-    overrides them key by key."""
-    return {**PHYSICS_GAINS, **(GPIS_PHYSICS_GAINS if mode.startswith("gpis") else {})}
+    :data:`GPIS_PHYSICS_GAINS` when the potential is a GPIS, :data:`SHAPE_PHYSICS_GAINS` when it is
+    an analytic shape); GraspConfig.controller_gains overrides them key by key."""
+    extra = GPIS_PHYSICS_GAINS if mode.startswith("gpis") else SHAPE_PHYSICS_GAINS
+    return {**PHYSICS_GAINS, **extra}
 
 
 @dataclass
@@ -127,7 +140,7 @@ class GraspConfig:
 
     obj: str | ObjectSpec | MeshObject = DEFAULT_OBJECT
     placement: Placement = DEFAULT_PLACEMENT
-    mode: str = "gpis"  #: "gpis", "primitive" or "gpis+primitive"
+    mode: str = "gpis"  #: "gpis", "primitive", "gpis+primitive" or "true-shape" (the upper bound)
     seed: int = 0
     perception_noise: bool = True
     stereo_points: int = 250

@@ -15,7 +15,9 @@ segmented, thinned points of the visible side), per ``cfg.mode``:
     ``table_depth`` below the table top, under and around the segmented points' footprint, gets
     f = normal_scale * table_depth (the signed distance to a bottom face on the table).
 - ``"primitive"``: the paper's real-robot mode, a primitive fitted to the points;
-- ``"gpis+primitive"``: a GPIS whose prior mean is that primitive, with the same observations.
+- ``"gpis+primitive"``: a GPIS whose prior mean is that primitive, with the same observations;
+- ``"true-shape"``: not perception but its upper bound, the exact analytic shape (box, can, ball) at
+  its placement: what the controller and the physics achieve when the shape is known.
 
 :func:`select_new_touches` keeps the touches of one tactile reading that are farther than
 ``cfg.touch_spacing`` from every touch used, and :func:`fuse_touches` adds them (point + normal,
@@ -212,6 +214,13 @@ def initial_potential(cfg: Any, stereo: Observation, eye: np.ndarray) -> tuple[A
     from gpis_grasp.grasp import fit_primitive
 
     info: dict = {}
+    if cfg.mode == "true-shape":
+        from gpis_grasp.shapes import potential_for
+
+        if isinstance(cfg.obj, MeshObject):
+            raise ValueError("mode 'true-shape' needs a box, can or ball, got a mesh object")
+        spec = OBJECTS[cfg.obj] if isinstance(cfg.obj, str) else cfg.obj
+        return potential_for(spec, cfg.placement), info
     if cfg.mode in ("primitive", "gpis+primitive"):
         spec, pl = fit_primitive(kind_of(cfg.obj), stereo.points)
         info["primitive"] = {
@@ -236,7 +245,9 @@ def initial_potential(cfg: Any, stereo: Observation, eye: np.ndarray) -> tuple[A
         else:
             raise ValueError(f"prior_mean is {prior_mean!r}, expected 'constant' or 'sphere'")
     else:
-        raise ValueError(f"mode is {cfg.mode!r}, expected 'gpis', 'primitive' or 'gpis+primitive'")
+        raise ValueError(
+            f"mode is {cfg.mode!r}, expected 'gpis', 'primitive', 'gpis+primitive' or 'true-shape'"
+        )
     if len(stereo) == 0:
         return gp, info
     s = cfg.normal_scale

@@ -211,3 +211,16 @@ def test_tip_press_moves_tip_targets_inside_until_pressure(robot) -> None:
     ctrl.step(q, pressure={"thumb_3_pad": 0.5})  # the thumb feels its contact: no press there
     y = ctrl.tasks["tip_surface"].y_target
     assert y[2] == 0.0 and y[0] < -0.09 and y[1] < -0.09
+
+
+def test_palm_depth_and_tip_gate_reach_the_core(robot) -> None:
+    pot = potential_for(OBJECTS["ball"], DEFAULT_PLACEMENT)
+    q = robot.home_posture()
+    ctrl = ReachGraspController(robot, pot, palm_depth=-0.2, tip_palm_near=2.0)
+    ctrl.step(q)
+    f_palm = ctrl.palm_f
+    np.testing.assert_allclose(ctrl.tasks["palm_position"].rho, 1e3 * (f_palm + 0.2))
+    gate = max(1.0 - f_palm / 2.0, 0.0)
+    np.testing.assert_allclose(ctrl.tasks["tip_surface"].rho, 4e2 * gate * (1.0 - ctrl.tip_f))
+    with pytest.raises(ValueError, match="palm_depth"):
+        ReachGraspController(robot, pot, palm_depth=0.1)

@@ -96,6 +96,8 @@ def test_failed_tasks_are_reported_after_the_others_are_stored(tmp_path: Path) -
     with pytest.raises(TaskFailed) as info:
         run_tasks(_counting_task, tasks, path, 5, workers=0, progress=False)
     assert list(info.value.errors) == ["t1"]
+    # the report says where it was raised, not only the message
+    assert "_counting_task" in info.value.errors["t1"]
     assert sorted(ResultStore(path).read()[1]) == ["t0", "t2", "t3"]
 
 

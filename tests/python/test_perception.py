@@ -168,3 +168,13 @@ def test_sphere_prior_gives_the_far_field_a_slope(ball_stereo):
     assert g_sphere[1] > 0.0 and np.linalg.norm(g_sphere) > 10 * np.linalg.norm(g_flat)
     with pytest.raises(ValueError, match="prior_mean"):
         initial_potential(_cfg(prior_mean="nope"), stereo, eye)
+
+
+def test_true_shape_mode_is_the_exact_shape(ball_stereo):
+    scene, stereo, eye = ball_stereo
+    pot, _ = initial_potential(_cfg(mode="true-shape"), stereo, eye)
+    # the scene's own object at its own placement: similarity 1 up to the grid
+    assert shape_metric(pot, scene, 16)["similarity"] > 0.95
+    c = scene.placement.centre(scene.obj)
+    f = pot.evaluate(np.stack([c, c + [0.0, 0.0, 0.2]]), False).value
+    assert f[0] < 0.0 < f[1]

@@ -170,7 +170,9 @@ def format_table(table: list[dict]) -> str:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, default=Path("out/grasp-experiment"))
-    p.add_argument("--mode", default="gpis", choices=["gpis", "primitive", "gpis+primitive"])
+    p.add_argument(
+        "--mode", default="gpis", choices=["gpis", "primitive", "gpis+primitive", "true-shape"]
+    )
     p.add_argument("--objects", default=",".join(OBJECT_NAMES))
     p.add_argument("--meshes", action="store_true", help="the mesh objects instead of box/can/ball")
     p.add_argument("--nx", type=int, default=3)

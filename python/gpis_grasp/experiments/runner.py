@@ -33,6 +33,7 @@ import hashlib
 import json
 import os
 import time
+import traceback
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -59,6 +60,13 @@ class Task:
 
     key: str
     params: dict = field(default_factory=dict)
+
+
+def _describe_error(e: BaseException) -> str:
+    """Type, message and where it was raised (the innermost frames), for a task's error report."""
+    frames = traceback.extract_tb(e.__traceback__)[-3:]
+    where = "; ".join(f"{Path(f.filename).name}:{f.lineno} in {f.name}" for f in frames)
+    return f"{type(e).__name__}: {e}" + (f" (at {where})" if where else "")
 
 
 class TaskFailed(RuntimeError):
@@ -228,7 +236,7 @@ def run_tasks(
                 try:
                     rec = _execute(fn, t.key, t.params, base_seed, n_threads)
                 except Exception as e:  # stored tasks stay; report all failures at the end
-                    errors[t.key] = f"{type(e).__name__}: {e}"
+                    errors[t.key] = _describe_error(e)
                 else:
                     store.append(rec)
                     done[t.key] = rec
@@ -279,7 +287,7 @@ def _run_on_client(
             try:
                 rec = fut.result()
             except Exception as e:  # keep collecting the others
-                errors[key] = f"{type(e).__name__}: {e}"
+                errors[key] = _describe_error(e)
             else:
                 store.append(rec)
                 done[key] = rec

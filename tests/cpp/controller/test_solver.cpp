@@ -205,6 +205,40 @@ TEST_F(ControllerTest, TipPressMovesTipTargetsInsideUntilTheFingerFeelsPressure)
   EXPECT_THROW(ReachGraspController(*model_, ball, 0.7, gains), std::invalid_argument);
 }
 
+TEST_F(ControllerTest, PalmDepthGradientRefAndTipGateFollowTheirRules) {
+  auto ball = std::make_shared<gpis::SpherePotential>(Eigen::Vector3d(0.5, 0.0, 0.745), 0.045);
+  ReachGraspGains gains;
+  gains.palm_depth = -0.2;
+  gains.palm_gradient_ref = 1e3;  // far above |grad f| here: the step shrinks in proportion
+  gains.tip_palm_near = 2.0;
+  ReachGraspController ctrl(*model_, ball, 0.7, gains);
+  ctrl.step(q_);
+  const auto& t = ctrl.tasks();
+  const double f_palm = ctrl.palm_f();
+  ASSERT_GT(f_palm, 0.2);
+  EXPECT_NEAR(t[kPalmPosition].rho[0], 1e3 * (f_palm + 0.2), 1e-9);
+  const double gn = ctrl.grasp_tasks().state().grad_f.row(GraspTasks::kPalm).norm();
+  ASSERT_LT(gn, 1e3);
+  const Eigen::Vector3d step = t[kPalmPosition].y_target - t[kPalmPosition].y;
+  EXPECT_NEAR(step.norm(), 0.05 * gn / 1e3, 1e-12);
+  const double gate = 1.0 - f_palm / 2.0;
+  for (int k = 0; k < 3; ++k) {
+    EXPECT_NEAR(t[kTipSurface].rho[k], 4e2 * gate * (1.0 - ctrl.tip_f()[k]), 1e-9);
+    EXPECT_NEAR(t[kTipAlignment].rho[k], 1e3 * gate * (1.0 - ctrl.tip_f()[k]), 1e-9);
+  }
+  // A palm beyond tip_palm_near: the tips wait.
+  gains.tip_palm_near = 0.5 * f_palm;
+  ReachGraspController waiting(*model_, ball, 0.7, gains);
+  waiting.step(q_);
+  EXPECT_TRUE(waiting.tasks()[kTipSurface].rho.isZero());
+  EXPECT_TRUE(waiting.tasks()[kTipAlignment].rho.isZero());
+  gains.palm_depth = 0.1;
+  EXPECT_THROW(ReachGraspController(*model_, ball, 0.7, gains), std::invalid_argument);
+  gains.palm_depth = 0.0;
+  gains.tip_palm_near = -1.0;
+  EXPECT_THROW(ReachGraspController(*model_, ball, 0.7, gains), std::invalid_argument);
+}
+
 TEST_F(ControllerTest, StepIsClampedAndWithinJointLimits) {
   auto ball = std::make_shared<gpis::SpherePotential>(Eigen::Vector3d(0.5, 0.1, 0.745), 0.045);
   for (bool dynamic : {false, true}) {
