@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <stdexcept>
 #include <utility>
 
@@ -29,12 +30,19 @@ std::string shape(Index r, Index c) {
 
 /// Per-thread scratch for the streamed prediction, grown on demand and then reused, so the
 /// control loop's calls allocate nothing once warm.
+/// Per-thread scratch of `arrays` arrays of `stride(n)` doubles each, the first at a 64-byte
+/// boundary. The alignment is part of the result: Eigen's vectorised sums peel off the elements
+/// before the first aligned packet, so a buffer that lands at another address mod 32 (malloc
+/// differs from run to run) sums in another order and changes the last bits of f, grad f and the
+/// Hessian, enough to change a closed-loop grasp. Every array starts on a 64-byte boundary.
 struct Workspace {
   std::vector<double> buf;
+  static Index stride(Index n) { return (n + 7) & ~Index(7); }
   double* get(Index n, int arrays) {
-    const std::size_t need = static_cast<std::size_t>(n) * arrays;
+    const std::size_t need = static_cast<std::size_t>(stride(n)) * arrays + 8;
     if (buf.size() < need) buf.resize(need);
-    return buf.data();
+    const auto addr = reinterpret_cast<std::uintptr_t>(buf.data());
+    return buf.data() + ((64 - addr % 64) % 64) / sizeof(double);
   }
 };
 Workspace& thread_workspace() {
@@ -97,19 +105,20 @@ void Gpis::data_term(const double* x, Index m, double* value, double* gradient,
   const int d = dim_;
   const bool need_derivs = gradient != nullptr || hessian != nullptr;
   const bool need_g3 = hessian != nullptr;
+  const Index ns = Workspace::stride(n);
   using Arr = Eigen::Map<Eigen::ArrayXd>;
   using CArr = Eigen::Map<const Eigen::ArrayXd>;
 
   auto one_query = [&](Index i, double* scratch) {
-    // scratch layout: D (d arrays), r2, g0, g1, g2, g3, s, u, t
+    // scratch layout: D (d arrays), r2, g0, g1, g2, g3, s, u, t, each ns doubles
     const double* q = x + i * d;
-    Arr r2(scratch + d * n, n), g0(scratch + (d + 1) * n, n), g1(scratch + (d + 2) * n, n),
-        g2(scratch + (d + 3) * n, n), g3(scratch + (d + 4) * n, n), s(scratch + (d + 5) * n, n),
-        u(scratch + (d + 6) * n, n), t(scratch + (d + 7) * n, n);
+    Arr r2(scratch + d * ns, n), g0(scratch + (d + 1) * ns, n), g1(scratch + (d + 2) * ns, n),
+        g2(scratch + (d + 3) * ns, n), g3(scratch + (d + 4) * ns, n), s(scratch + (d + 5) * ns, n),
+        u(scratch + (d + 6) * ns, n), t(scratch + (d + 7) * ns, n);
     r2.setZero();
     s.setZero();
     for (int c = 0; c < d; ++c) {
-      Arr D(scratch + c * n, n);
+      Arr D(scratch + c * ns, n);
       D = q[c] - pts_soa_.col(c).array();
       r2 += D.square();
       s += alpha_grad_.col(c).array() * D;
@@ -121,7 +130,7 @@ void Gpis::data_term(const double* x, Index m, double* value, double* gradient,
     u = g1 * av - g2 * s;
     if (gradient) {
       for (int c = 0; c < d; ++c) {
-        const Arr D(scratch + c * n, n);
+        const Arr D(scratch + c * ns, n);
         gradient[i * d + c] += (u * D - g1 * alpha_grad_.col(c).array()).sum();
       }
     }
@@ -130,9 +139,9 @@ void Gpis::data_term(const double* x, Index m, double* value, double* gradient,
       const double usum = u.sum();
       double* H = hessian + i * d * d;
       for (int c = 0; c < d; ++c) {
-        const Arr Dc(scratch + c * n, n);
+        const Arr Dc(scratch + c * ns, n);
         for (int e = c; e < d; ++e) {
-          const Arr De(scratch + e * n, n);
+          const Arr De(scratch + e * ns, n);
           double h = (t * Dc * De -
                       g2 * (alpha_grad_.col(c).array() * De + alpha_grad_.col(e).array() * Dc))
                          .sum();

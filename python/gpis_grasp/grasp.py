@@ -155,6 +155,11 @@ class GraspConfig:
     # tuned on it); perception.TRUSTED_PERCEPTION switches on the measured better estimate --
     #: mode "gpis": the GPIS prior mean, "constant" (1) or "sphere" (perception.sphere_prior)
     prior_mean: str = "constant"
+    #: GPIS modes: project each stereo point onto the plane of its this many nearest points
+    #: (perception.smooth_points; 0: off). Raises the perceived similarity (7 placements each,
+    #: median ball 0.20 -> 0.48, can 0.16 -> 0.32, box 0.04 -> 0.06 with 12) but measured fewer
+    #: grasps in experiment B (gpis 33/81 -> 28/81 with 20), so it is off by default
+    stereo_smoothing: int = 0
     stereo_free_space: bool = False  #: free-space observations along the stereo rays
     stereo_free_distances: tuple[float, ...] = (0.02, 0.04, 0.08)  #: m before each hit
     stereo_free_cos: float = 0.7  #: f = normal_scale * d * this (the unknown incidence angle)
@@ -383,10 +388,22 @@ class _Lifter:
 
 
 def run_grasp(cfg: GraspConfig | None = None, keep_scene: bool = False) -> GraspResult:
-    """One grasp: perceive, fit, reach and grasp with touch fusion, lift, hold, evaluate."""
+    """One grasp: perceive, fit, reach and grasp with touch fusion, lift, hold, evaluate.
+
+    Runs with BLAS and OpenMP limited to one thread: the closed loop is chaotic (a last-bit
+    difference in a sum changes a grasp), multi-threaded OpenBLAS and OpenMP sums depend on the
+    thread count, and with both thread pools active the results even differed from run to run
+    (measured on the demo). One thread makes a seed give the same grasp on every machine; the
+    loop's GPIS is small (a few hundred observations), so little speed is lost."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1):
+        return _run_grasp(cfg or GraspConfig(), keep_scene)
+
+
+def _run_grasp(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
     from gpis_grasp.controller import ReachGraspController
 
-    cfg = cfg or GraspConfig()
     wall0 = time.perf_counter()
     rng = np.random.default_rng(cfg.seed)
     robot = load_default_robot()

@@ -27,6 +27,7 @@ contact as free space).
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -44,6 +45,7 @@ __all__ = [
     "interior_observations",
     "kind_of",
     "select_new_touches",
+    "smooth_points",
     "sphere_prior",
     "stereo_normals",
     "touch_consistent",
@@ -81,6 +83,31 @@ def stereo_normals(obs: Observation, eye: np.ndarray) -> np.ndarray:
     """Weak normal observations for stereo points: the surface seen faces the camera."""
     d = np.asarray(eye)[None, :] - obs.points
     return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def smooth_points(obs: Observation, neighbours: int) -> Observation:
+    """The points projected onto the plane fitted (least squares) to each one's `neighbours`
+    nearest points: a local-plane (moving least squares, degree 1) filter of the stereo depth
+    noise. The covariances are kept (a conservative bound on the remaining error).
+
+    Why: each stereo point enters the GPIS as f = 0 at its measured position. Depth noise scatters
+    the points of one surface patch through a shell a few mm thick, and the GP, shown f = 0 at many
+    depths within a length scale, infers a flat f across the shell: the slope at the surface (and
+    with a prior mean, the prior's slope) is lost. Projecting the points onto local planes removes
+    most of that scatter before the fit."""
+    if neighbours < 3 or len(obs) < neighbours:
+        return obs
+    from scipy.spatial import cKDTree
+
+    p = obs.points
+    _, idx = cKDTree(p).query(p, k=neighbours)
+    q = p[idx]  # (N, k, 3)
+    m = q.mean(axis=1)
+    d = q - m[:, None, :]
+    _, v = np.linalg.eigh(np.einsum("nki,nkj->nij", d, d))
+    n = v[:, :, 0]  # smallest-eigenvalue direction: the local plane's normal
+    moved = p - np.einsum("ni,ni->n", p - m, n)[:, None] * n
+    return replace(obs, points=moved)
 
 
 def _along_sigma(obs: Observation) -> np.ndarray:
@@ -250,6 +277,7 @@ def initial_potential(cfg: Any, stereo: Observation, eye: np.ndarray) -> tuple[A
         )
     if len(stereo) == 0:
         return gp, info
+    stereo = smooth_points(stereo, getattr(cfg, "stereo_smoothing", 0))
     s = cfg.normal_scale
     sigma = _along_sigma(stereo)
     if cfg.stereo_normal_sigma is not None:

@@ -391,3 +391,24 @@ def test_strided_queries_give_the_same_prediction():
     np.testing.assert_array_equal(a.mean, b.mean)
     np.testing.assert_array_equal(a.hessian, b.hessian)
     np.testing.assert_array_equal(gp.evaluate(strided).gradient, b.gradient)
+
+
+def test_evaluation_does_not_depend_on_where_the_scratch_lands() -> None:
+    # The per-thread scratch is reallocated when a larger GPIS is evaluated; the sums must not
+    # change with its address (Eigen's vectorised sums peel off an alignment-dependent head).
+    rng = np.random.default_rng(0)
+    u = rng.normal(size=(250, 3))
+    u /= np.linalg.norm(u, axis=1)[:, None]
+    gp = gg.GPIS(gg.SquaredExponential(0.05, 1.0), prior_mean=1.0, normal_scale=10.0)
+    gp.add(0.05 * u[:125], value_noise=1e-3)
+    gp.add(0.05 * u[125:], normals=u[125:], value_noise=1e-6, gradient_noise=0.1)
+    q = rng.uniform(-0.08, 0.08, (4, 3))
+    ref = gp.evaluate(q, True, True)
+    for n in (300, 500, 800, 1200, 1800, 2400):
+        big = gg.GPIS(gg.SquaredExponential(0.05, 1.0), prior_mean=1.0)
+        big.add(rng.uniform(-1.0, 1.0, (n, 3)), value_noise=1e-2)
+        big.evaluate(q[:1], True, True)  # grows this thread's scratch: a new buffer
+        again = gp.evaluate(q, True, True)
+        np.testing.assert_array_equal(again.value, ref.value)
+        np.testing.assert_array_equal(again.gradient, ref.gradient)
+        np.testing.assert_array_equal(again.hessian, ref.hessian)

@@ -73,3 +73,30 @@ def test_lift_trigger_needs_thumb_and_a_finger() -> None:
     assert _grasp_ready(p, 0.04)
     with pytest.raises(ValueError, match="mode"):
         run_grasp(GraspConfig(mode="magic"))
+
+
+_SHORT_GPIS_RUN = """
+import hashlib, numpy as np
+from gpis_grasp.grasp import GraspConfig, run_grasp
+r = run_grasp(GraspConfig(obj="can", mode="gpis", seed=0, reach_timeout=4.0, lift_time=0.2,
+                          hold_time=0.1, metric_every=1.0))
+print(hashlib.sha256(np.ascontiguousarray(r.log["q"]).tobytes()).hexdigest())
+"""
+
+
+def test_gpis_grasp_is_the_same_in_another_process() -> None:
+    # Another process has other heap addresses and hash seeds: a sum whose order depends on either
+    # (or on the thread count) makes the chaotic closed loop diverge within a few steps.
+    import os
+    import subprocess
+    import sys
+
+    def run(hash_seed: str) -> str:
+        env = {**os.environ, "PYTHONHASHSEED": hash_seed}
+        out = subprocess.run(
+            [sys.executable, "-c", _SHORT_GPIS_RUN], env=env, capture_output=True, text=True
+        )
+        assert out.returncode == 0, out.stderr
+        return out.stdout.strip()
+
+    assert run("1") == run("9")

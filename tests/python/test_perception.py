@@ -13,6 +13,7 @@ from gpis_grasp.perception import (
     fuse_touches,
     initial_potential,
     select_new_touches,
+    smooth_points,
     table_observations,
     touch_consistent,
 )
@@ -178,3 +179,19 @@ def test_true_shape_mode_is_the_exact_shape(ball_stereo):
     c = scene.placement.centre(scene.obj)
     f = pot.evaluate(np.stack([c, c + [0.0, 0.0, 0.2]]), False).value
     assert f[0] < 0.0 < f[1]
+
+
+def test_smooth_points_removes_depth_scatter_and_keeps_a_plane():
+    rng = np.random.default_rng(3)
+    xy = rng.uniform(-0.05, 0.05, size=(300, 2))
+    flat = np.c_[xy, np.full(300, 0.8)]
+    cov = np.tile(np.eye(3) * 1e-6, (300, 1, 1))
+    exact = Observation("stereo", flat, cov)
+    np.testing.assert_allclose(smooth_points(exact, 12).points, flat, atol=1e-12)
+    noisy = Observation("stereo", flat + [0.0, 0.0, 1.0] * rng.normal(0, 0.003, (300, 1)), cov)
+    out = smooth_points(noisy, 12)
+    assert out.points.shape == flat.shape and out.covariance is noisy.covariance
+    before = np.std(noisy.points[:, 2] - 0.8)
+    after = np.std(out.points[:, 2] - 0.8)
+    assert after < 0.5 * before
+    assert smooth_points(noisy, 0) is noisy  # off
