@@ -48,6 +48,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
     p.add_argument("--no-noise", action="store_true", help="perfect perception")
+    p.add_argument(
+        "--require-success",
+        action="store_true",
+        help="exit with status 1 when the grasp fails (default: 0 once the files are written; "
+        "the outcome is printed and in summary.json)",
+    )
 
 
 def _table_mesh() -> tuple[np.ndarray, np.ndarray]:
@@ -279,4 +285,4 @@ def run(args: argparse.Namespace) -> int:
     for name, path in files.items():
         print(f"  {name:11s} {path}")
     print(f"open {files['replay'].resolve()} in a browser to watch the replay")
-    return 0 if s["success"] else 1
+    return 1 if args.require_success and not s["success"] else 0

@@ -276,6 +276,11 @@ def initial_potential(cfg: Any, stereo: Observation, eye: np.ndarray) -> tuple[A
             f"mode is {cfg.mode!r}, expected 'gpis', 'primitive', 'gpis+primitive' or 'true-shape'"
         )
     if len(stereo) == 0:
+        if gp.dim == 0:  # a constant prior mean and no data: no potential for the controller
+            raise ValueError(
+                "stereo has no points: the camera sees none of the object (occluded or out of "
+                "view), so there is nothing to fit the GPIS to"
+            )
         return gp, info
     stereo = smooth_points(stereo, getattr(cfg, "stereo_smoothing", 0))
     s = cfg.normal_scale

@@ -18,7 +18,18 @@ def demo_dir(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("demo")
     # The ball in the primitive mode is the quickest full run; the default (the can) runs the same code.
     code = main(
-        ["demo", "--out", str(out), "--object", "ball", "--mode", "primitive", "--seed", "3"]
+        [
+            "demo",
+            "--out",
+            str(out),
+            "--object",
+            "ball",
+            "--mode",
+            "primitive",
+            "--seed",
+            "3",
+            "--require-success",
+        ]
     )
     assert code == 0
     return out

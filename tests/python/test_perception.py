@@ -195,3 +195,12 @@ def test_smooth_points_removes_depth_scatter_and_keeps_a_plane():
     after = np.std(out.points[:, 2] - 0.8)
     assert after < 0.5 * before
     assert smooth_points(noisy, 0) is noisy  # off
+
+
+def test_no_stereo_points_is_a_clear_error(ball_stereo):
+    scene, stereo, eye = ball_stereo
+    empty = stereo.subset(np.zeros(0, dtype=int))
+    with pytest.raises(ValueError, match="sees none of the object"):
+        initial_potential(_cfg(mode="gpis"), empty, eye)
+    with pytest.raises(ValueError, match="too few"):
+        initial_potential(_cfg(mode="primitive"), empty, eye)
