@@ -105,10 +105,11 @@ _FINGERS = (
 #: alone does not push the object away). Measured (seed 2011, 27 placements each, see README):
 #: gpis 22/81 -> 29/81, primitive 66/81 -> 67/81.
 PHYSICS_GAINS: dict[str, Any] = {"tip_press": 0.1, "tip_press_near": 0.05}
-#: Added for potentials with a GPIS (modes "gpis", "gpis+primitive"): the default construction's
-#: zero set lies inside the object, so the palm face and finger bases keep 1.5 cm (f 0.15, stiffer)
-#: off the estimate instead of 5 mm, and the opposition holds from the start (gpis 29/81 -> 35/81;
-#: in primitive mode the same gains measured 64/81, so they are not used there).
+#: Added for a GPIS about the constant bias (mode "gpis"): the default construction's zero set
+#: lies inside the object, so the palm face and finger bases keep 1.5 cm (f 0.15, stiffer) off the
+#: estimate instead of 5 mm, and the opposition holds from the start (gpis 29/81 -> 35/81, and
+#: 55 -> 62/81 with the palm-near trigger; in primitive mode the same gains measured 64/81, so
+#: they are not used there, nor in "gpis+primitive", whose estimate is closed from the start).
 GPIS_PHYSICS_GAINS: dict[str, Any] = {
     "opposition_floor": 1000.0,
     "object_margin": 0.15,
@@ -128,9 +129,10 @@ SHAPE_PHYSICS_GAINS: dict[str, Any] = {"tip_palm_near": 0.4}
 
 def physics_gains(mode: str) -> dict[str, Any]:
     """The default controller gains for the simulated robot in a mode (:data:`PHYSICS_GAINS`, plus
-    :data:`GPIS_PHYSICS_GAINS` when the potential is a GPIS, :data:`SHAPE_PHYSICS_GAINS` when it is
-    an analytic shape); GraspConfig.controller_gains overrides them key by key."""
-    extra = GPIS_PHYSICS_GAINS if mode.startswith("gpis") else SHAPE_PHYSICS_GAINS
+    :data:`GPIS_PHYSICS_GAINS` for a GPIS about a constant bias (mode "gpis"),
+    :data:`SHAPE_PHYSICS_GAINS` for an analytic shape or a GPIS about one ("gpis+primitive": a
+    closed shape from the start); GraspConfig.controller_gains overrides them key by key."""
+    extra = GPIS_PHYSICS_GAINS if mode == "gpis" else SHAPE_PHYSICS_GAINS
     return {**PHYSICS_GAINS, **extra}
 
 
@@ -145,6 +147,12 @@ class GraspConfig:
     perception_noise: bool = True
     stereo_points: int = 250
     length_scale: float = 0.05  #: GPIS kernel length scale (m)
+    #: GPIS kernel signal variance (f^2), the scale of the residual about the prior mean; None:
+    #: 1 about the constant bias (mode "gpis"), 1e-3 about a fitted primitive ("gpis+primitive":
+    #: with 1, the stereo points' depth scatter, all at f = 0, cancels the primitive's slope at
+    #: the surface (|grad f| 9.8 -> 0.1 on a test sphere with 2 mm noise) and the mode measured
+    #: 17/81 in experiment B; 1e-2: 60/81; 1e-3 with SHAPE_PHYSICS_GAINS: 67/81)
+    kernel_variance: float | None = None
     normal_scale: float = 10.0  #: grad f = normal_scale * n: f rises ~1 over 10 cm, as the bias
     #: std of weak "faces the camera" normals for the stereo points, or None for value-only points
     stereo_normal_sigma: float | None = None
@@ -201,6 +209,15 @@ class GraspConfig:
     close_pressure: float = 0.02
     close_max: float = 0.6
     pressure_threshold: float = 0.04  #: total of the six pads' readings that triggers the lift
+    #: ... with the thumb and one finger each reading at least this share of it (0: the total alone)
+    trigger_share: float = 0.25
+    #: ... or, whatever the share, once f at the palm centre is below this (-inf: never). The
+    #: palm at the estimated surface means the hand is around the object: the squeeze closes the
+    #: fingers that do not touch yet, instead of one finger pushing the object while the others
+    #: search. Measured (seed 2011, 27 placements each, README): gpis 33 -> 62/81, primitive
+    #: 71 -> 75/81, true shape 72 -> 77/81 (0.05: gpis 62, 0.15: gpis 58 and true shape 76,
+    #: 0.2: 58 and 71; share 0 alone, the paper's total: 59 and 66, early touches lift too soon)
+    trigger_palm_near: float = 0.1
     squeeze: float = 0.25  #: rad added to the flexion joints' targets while holding and lifting
     squeeze_time: float = 0.4
     lift_height: float = 0.15
@@ -485,6 +502,34 @@ def _run_grasp(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
             )
         metric_wall += time.perf_counter() - w0
 
+    def fuse(st: Any) -> int:
+        """Fuses the new touches of a tactile reading into a GPIS potential; returns how many."""
+        nonlocal used_touches
+        if not is_gp or not len(st.touch_pads):
+            return 0
+        obs = touch_observations(
+            st,
+            rng if cfg.perception_noise else None,
+            body=scene.body,
+            sigma_point=cfg.touch_sigma,
+            sigma_normal=cfg.touch_normal_sigma,
+        )
+        sub = select_new_touches(obs, state_forces(st, scene.body), used_touches, cfg.touch_spacing)
+        if not len(sub):
+            return 0
+        added = fuse_touches(potential, sub, cfg)
+        used_touches = np.vstack([used_touches, sub.points])
+        if added:
+            events.append(
+                {
+                    "t": sim.time - t_start,
+                    "event": "touches added",
+                    "count": added,
+                    "gpis_size": int(potential.num_observations),
+                }
+            )
+        return added
+
     def record(phase: str, q_cmd: np.ndarray, st: Any, task_entry: dict | None) -> None:
         log["t"].append(sim.time - t_start)
         log["phase"].append(phase)
@@ -527,42 +572,21 @@ def _run_grasp(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
         sim.set_targets(q_cmd)
         sim.step(n_sub)
         st = sim.tactile()
-        added = 0
-        if is_gp and len(st.touch_pads):
-            obs = touch_observations(
-                st,
-                rng if cfg.perception_noise else None,
-                body=scene.body,
-                sigma_point=cfg.touch_sigma,
-                sigma_normal=cfg.touch_normal_sigma,
-            )
-            sub = select_new_touches(
-                obs, state_forces(st, scene.body), used_touches, cfg.touch_spacing
-            )
-            if len(sub):
-                added = fuse_touches(potential, sub, cfg)
-                used_touches = np.vstack([used_touches, sub.points])
+        added = fuse(st)
         if len(st.touch_pads) and first_touch is None:
             first_touch = sim.time - t_start
             events.append({"t": first_touch, "event": "first touch"})
             snapshot("first touch")
         record("reach", q_cmd, st, entry)
-        if added:
-            events.append(
-                {
-                    "t": sim.time - t_start,
-                    "event": "touches added",
-                    "count": added,
-                    "gpis_size": int(potential.num_observations),
-                }
-            )
         if sim.time - t_start >= next_metric or (added and metric_on_touch):
             metric("reach")
             next_metric = sim.time - t_start + cfg.metric_every
         if sim.time - t_start >= next_snap:
             snapshot("reach")
             next_snap += cfg.snapshot_every
-        if _grasp_ready(st.totals, cfg.pressure_threshold):
+        if _grasp_ready(
+            st.totals, cfg.pressure_threshold, cfg.trigger_share, ctrl.palm_f, cfg.trigger_palm_near
+        ):
             triggered = True
             break
     t_grasp = sim.time - t_start if triggered else float("nan")
@@ -578,9 +602,15 @@ def _run_grasp(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
         q_sq = q_hold.copy()
         q_sq[idx] += cfg.squeeze
         sim.set_targets(q_sq)
+        squeeze_touches = 0
         for _ in range(int(round(cfg.squeeze_time / cfg.control_dt))):
             sim.step(n_sub)
-            record("squeeze", q_sq, sim.tactile(), None)
+            st = sim.tactile()
+            # the object still stands where it was seen: its touches refine the GPIS
+            squeeze_touches += fuse(st)
+            record("squeeze", q_sq, st, None)
+        if squeeze_touches and math.isfinite(cfg.metric_every):
+            metric("squeezed")
         palm0 = sim.link_pose("palm_centre")
         palm_T_obj0 = np.linalg.inv(palm0) @ scene.object_pose()
         lifter = _Lifter(robot, q_hold)
@@ -653,14 +683,26 @@ def _run_grasp(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
     )
 
 
-def _grasp_ready(totals: np.ndarray, threshold: float) -> bool:
+def _grasp_ready(
+    totals: np.ndarray,
+    threshold: float,
+    share: float = 0.25,
+    palm_f: float = math.inf,
+    palm_near: float = -math.inf,
+) -> bool:
     """The lift trigger: total pressure past the threshold, with the thumb and at least one finger
-    each reading at least a quarter of it (one finger alone would push the object away)."""
+    each reading at least `share` of it (one finger alone would push the object away), or with
+    the palm centre within f < palm_near of the estimated surface (the hand is around the object:
+    the squeeze closes the other fingers). share 0: the total alone (the paper)."""
+    if totals.sum() < threshold:
+        return False
+    if palm_f < palm_near:
+        return True
     thumb = totals[list(_THUMB_PADS)].sum()
     f1 = totals[[PAD_ORDER.index("finger_13_pad"), PAD_ORDER.index("finger_12_pad")]].sum()
     f2 = totals[[PAD_ORDER.index("finger_23_pad"), PAD_ORDER.index("finger_22_pad")]].sum()
-    q = 0.25 * threshold
-    return bool(totals.sum() >= threshold and thumb >= q and max(f1, f2) >= q)
+    q = share * threshold
+    return bool(thumb >= q and max(f1, f2) >= q)
 
 
 def state_forces(st: Any, body: int) -> np.ndarray:

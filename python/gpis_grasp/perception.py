@@ -15,7 +15,9 @@ segmented, thinned points of the visible side), per ``cfg.mode``:
     ``table_depth`` below the table top, under and around the segmented points' footprint, gets
     f = normal_scale * table_depth (the signed distance to a bottom face on the table).
 - ``"primitive"``: the paper's real-robot mode, a primitive fitted to the points;
-- ``"gpis+primitive"``: a GPIS whose prior mean is that primitive, with the same observations;
+- ``"gpis+primitive"``: a GPIS whose prior mean is that primitive, with the same observations and
+  a small kernel variance (1e-3: the residual about a fitted shape is a few mm; with the bias's 1,
+  the stereo points' depth scatter, all at f = 0, cancels the primitive's slope at the surface);
 - ``"true-shape"``: not perception but its upper bound, the exact analytic shape (box, can, ball) at
   its placement: what the controller and the physics achieve when the shape is known.
 
@@ -227,9 +229,12 @@ def sphere_prior(stereo: Observation, eye: np.ndarray, cfg: Any) -> Any:
     return SpherePotential(np.array([c_xy[0], c_xy[1], z]), r, 1.0 / cfg.normal_scale)
 
 
-def _new_gpis(cfg: Any, prior: Any = 1.0) -> gg.GPIS:
+def _new_gpis(cfg: Any, prior: Any = 1.0, variance: float = 1.0) -> gg.GPIS:
+    """A GPIS for the grasp; cfg.kernel_variance (when set) overrides the mode's `variance`."""
+    if getattr(cfg, "kernel_variance", None) is not None:
+        variance = cfg.kernel_variance
     return gg.GPIS(
-        gg.SquaredExponential(cfg.length_scale, 1.0),
+        gg.SquaredExponential(cfg.length_scale, variance),
         prior_mean=prior,
         normal_scale=cfg.normal_scale,
     )
@@ -262,7 +267,7 @@ def initial_potential(cfg: Any, stereo: Observation, eye: np.ndarray) -> tuple[A
         prim = potential_for(spec, pl)
         if cfg.mode == "primitive":
             return prim, info
-        gp = _new_gpis(cfg, prim)
+        gp = _new_gpis(cfg, prim, variance=1e-3)  # the residual about a fitted shape is small
     elif cfg.mode == "gpis":
         prior_mean = getattr(cfg, "prior_mean", "constant")
         if prior_mean == "sphere" and len(stereo) >= 5:

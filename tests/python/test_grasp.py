@@ -47,7 +47,13 @@ def test_gpis_mode_adds_touches_incrementally() -> None:
         s.get(k, 0) for k in ("free_space_points", "table_points", "interior_points")
     )
     assert np.all(np.diff(size) >= 0)  # observations only ever come in
-    assert size[-1] > size[0]  # touches were fused during the reach
+    assert size[-1] > size[0]  # touches were fused
+    # ... during the reach and the squeeze, while the object stands where the camera saw it, and
+    # not once it moves with the hand
+    phase = np.asarray(r.log["phase"])
+    grew = np.flatnonzero(np.diff(size) > 0) + 1
+    assert set(phase[grew]) <= {"reach", "squeeze"}
+    assert size[phase == "lift"].min() == size[-1]
     assert 0 < size[-1] - size[0] <= s["touches_used"]  # the gate may drop some of the touches used
 
 
@@ -65,10 +71,15 @@ def test_primitive_fit_recovers_the_object(name: str) -> None:
     np.testing.assert_allclose(fit.dims, spec.dims, atol=6e-3)
 
 
-def test_lift_trigger_needs_thumb_and_a_finger() -> None:
+def test_lift_trigger_needs_thumb_and_a_finger_or_the_palm_at_the_surface() -> None:
     p = np.zeros(6)
     p[2] = 0.1  # thumb tip alone
     assert not _grasp_ready(p, 0.04)
+    # ... unless the palm centre is at the estimated surface (the hand is around the object)
+    assert _grasp_ready(p, 0.04, palm_f=0.05, palm_near=0.1)
+    assert not _grasp_ready(p, 0.04, palm_f=0.15, palm_near=0.1)
+    assert not _grasp_ready(0.1 * p, 0.04, palm_f=0.0, palm_near=0.1)  # the total is too low
+    assert _grasp_ready(p, 0.04, share=0.0)  # the total alone (the paper)
     p[0] = 0.02  # and finger 1's tip
     assert _grasp_ready(p, 0.04)
     with pytest.raises(ValueError, match="mode"):
