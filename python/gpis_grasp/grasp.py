@@ -468,6 +468,7 @@ def _run_grasp(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
     snapshots: list[dict] = []
     events: list[dict] = [{"t": 0.0, "event": "perceived", "stereo_points": len(stereo)}]
     used_touches = np.zeros((0, 3))
+    first_touch: float | None = None
     metrics: list[dict] = []
     estimates: list[dict] = []
 
@@ -530,6 +531,14 @@ def _run_grasp(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
             )
         return added
 
+    def note_first_touch(st: Any) -> None:
+        """The first contact on a pad (a touch point, or pressure on a texel) is an event."""
+        nonlocal first_touch
+        if first_touch is None and (len(st.touch_pads) or float(st.totals.sum()) > 0.0):
+            first_touch = sim.time - t_start
+            events.append({"t": first_touch, "event": "first touch"})
+            snapshot("first touch")
+
     def record(phase: str, q_cmd: np.ndarray, st: Any, task_entry: dict | None) -> None:
         log["t"].append(sim.time - t_start)
         log["phase"].append(phase)
@@ -556,7 +565,6 @@ def _run_grasp(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
     loop_wall0 = time.perf_counter()
     metric_wall = 0.0  # the perception metric above is setup, not loop
     st = sim.tactile()
-    first_touch = None
     finger_joints = [np.array([robot.joint_index(j) for j in joints]) for _, joints in _FINGERS]
     closing = np.zeros(len(_FINGERS))  # rad added to each finger's flexion targets
     while sim.time - t_start < cfg.reach_timeout:
@@ -573,10 +581,7 @@ def _run_grasp(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
         sim.step(n_sub)
         st = sim.tactile()
         added = fuse(st)
-        if len(st.touch_pads) and first_touch is None:
-            first_touch = sim.time - t_start
-            events.append({"t": first_touch, "event": "first touch"})
-            snapshot("first touch")
+        note_first_touch(st)
         record("reach", q_cmd, st, entry)
         if sim.time - t_start >= next_metric or (added and metric_on_touch):
             metric("reach")
@@ -608,6 +613,7 @@ def _run_grasp(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
             st = sim.tactile()
             # the object still stands where it was seen: its touches refine the GPIS
             squeeze_touches += fuse(st)
+            note_first_touch(st)
             record("squeeze", q_sq, st, None)
         if squeeze_touches and math.isfinite(cfg.metric_every):
             metric("squeezed")

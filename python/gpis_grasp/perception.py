@@ -59,7 +59,8 @@ __all__ = [
 #: grasp loop"): free space on the stereo rays, the table layer, the axis completion prior, touch
 #: normals with 5x their nominal noise, the touch gate. Not the GraspConfig default: in experiment B
 #: on this tree it raised the final similarity (medians -0.42/-1.33/-0.18 -> 0.45/0.39/0.64 for
-#: ball/box/can) but lowered grasp success (36/81 -> 19/81) with the controller as tuned today.
+#: ball/box/can) but lowered grasp success (36/81 -> 19/81; with the palm-near lift trigger
+#: 62/81 -> 26/81) with the controller as tuned today.
 #: Use ``dataclasses.replace(cfg, **TRUSTED_PERCEPTION)``.
 TRUSTED_PERCEPTION: dict[str, Any] = dict(
     stereo_free_space=True,
