@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -237,6 +237,21 @@ class GraspConfig:
     capture_estimates: bool = False  #: keep the estimate's zero level set at each metric moment
     #: overrides of :func:`physics_gains` (cfg.mode), key by key
     controller_gains: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        # A NaN anywhere would run a grasp that means nothing; name the field instead.
+        for f in fields(self):
+            v = getattr(self, f.name)
+            vals = v if isinstance(v, tuple) else (v,)
+            if any(isinstance(x, float) and math.isnan(x) for x in vals):
+                raise ValueError(f"GraspConfig.{f.name} is NaN")
+        pl = self.placement
+        if not all(math.isfinite(v) for v in (pl.x, pl.y, pl.yaw)):
+            raise ValueError(f"GraspConfig.placement must be finite, got {pl}")
+        for name in ("control_dt", "physics_dt", "pressure_threshold", "reach_timeout"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"GraspConfig.{name} must be positive and finite, got {v!r}")
 
     def describe(self) -> dict:
         d = asdict(self)

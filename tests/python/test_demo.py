@@ -85,3 +85,11 @@ def test_replay_draws_the_scene_in_headless_chromium(demo_dir: Path, tmp_path: P
     assert share((0xE0, 0x7B, 0x00)) > 0.0005
     blue = (rgb[:, 2] > rgb[:, 0] + 0.2) & (rgb[:, 2] > rgb[:, 1] + 0.1)
     assert blue.mean() > 0.0005
+
+
+def test_demo_with_bad_input_says_what_is_wrong(tmp_path: Path, capsys) -> None:
+    # argparse cannot see a NaN position: the command names it and exits 2, without a traceback
+    assert main(["demo", "--out", str(tmp_path), "--x", "nan"]) == 2
+    err = capsys.readouterr().err
+    assert "gpis-grasp demo: error: GraspConfig.placement must be finite" in err
+    assert not any(tmp_path.iterdir())  # nothing half-written

@@ -86,6 +86,23 @@ def test_lift_trigger_needs_thumb_and_a_finger_or_the_palm_at_the_surface() -> N
         run_grasp(GraspConfig(mode="magic"))
 
 
+@pytest.mark.parametrize(
+    "field, value, match",
+    [
+        ("pressure_threshold", float("nan"), "pressure_threshold is NaN"),
+        ("trigger_palm_near", float("nan"), "trigger_palm_near is NaN"),
+        ("stereo_free_distances", (0.02, float("nan")), "stereo_free_distances is NaN"),
+        ("pressure_threshold", 0.0, "pressure_threshold must be positive"),
+        ("control_dt", -0.01, "control_dt must be positive"),
+    ],
+)
+def test_a_bad_grasp_config_names_its_field(field: str, value, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        GraspConfig(**{field: value})
+    with pytest.raises(ValueError, match="placement must be finite"):
+        GraspConfig(placement=Placement(0.5, float("nan")))
+
+
 _SHORT_GPIS_RUN = """
 import hashlib, numpy as np
 from gpis_grasp.grasp import GraspConfig, run_grasp
