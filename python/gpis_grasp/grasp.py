@@ -151,7 +151,8 @@ class GraspConfig:
     #: 1 about the constant bias (mode "gpis"), 1e-3 about a fitted primitive ("gpis+primitive":
     #: with 1, the stereo points' depth scatter, all at f = 0, cancels the primitive's slope at
     #: the surface (|grad f| 9.8 -> 0.1 on a test sphere with 2 mm noise) and the mode measured
-    #: 17/81 in experiment B; 1e-2: 60/81; 1e-3 with SHAPE_PHYSICS_GAINS: 67/81)
+    #: 17/81 in experiment B; 1e-2 with GPIS_PHYSICS_GAINS: 60/81; 1e-3 with SHAPE_PHYSICS_GAINS:
+    #: 67/81)
     kernel_variance: float | None = None
     normal_scale: float = 10.0  #: grad f = normal_scale * n: f rises ~1 over 10 cm, as the bias
     #: std of weak "faces the camera" normals for the stereo points, or None for value-only points
@@ -604,9 +605,7 @@ def _run_grasp(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
         if sim.time - t_start >= next_snap:
             snapshot("reach")
             next_snap += cfg.snapshot_every
-        if _grasp_ready(
-            st.totals, cfg.pressure_threshold, cfg.trigger_share, ctrl.palm_f, cfg.trigger_palm_near
-        ):
+        if _grasp_ready(st.totals, cfg, ctrl.palm_f):
             triggered = True
             break
     t_grasp = sim.time - t_start if triggered else float("nan")
@@ -704,25 +703,21 @@ def _run_grasp(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
     )
 
 
-def _grasp_ready(
-    totals: np.ndarray,
-    threshold: float,
-    share: float = 0.25,
-    palm_f: float = math.inf,
-    palm_near: float = -math.inf,
-) -> bool:
-    """The lift trigger: total pressure past the threshold, with the thumb and at least one finger
-    each reading at least `share` of it (one finger alone would push the object away), or with
-    the palm centre within f < palm_near of the estimated surface (the hand is around the object:
-    the squeeze closes the other fingers). share 0: the total alone (the paper)."""
+def _grasp_ready(totals: np.ndarray, cfg: GraspConfig, palm_f: float) -> bool:
+    """The lift trigger: total pressure past cfg.pressure_threshold, with the thumb and at least
+    one finger each reading at least cfg.trigger_share of it (one finger alone would push the
+    object away), or with f at the palm centre (palm_f) below cfg.trigger_palm_near (the hand is
+    around the object: the squeeze closes the other fingers). trigger_share 0: the total alone
+    (the paper)."""
+    threshold = cfg.pressure_threshold
     if totals.sum() < threshold:
         return False
-    if palm_f < palm_near:
+    if palm_f < cfg.trigger_palm_near:
         return True
     thumb = totals[list(_THUMB_PADS)].sum()
     f1 = totals[[PAD_ORDER.index("finger_13_pad"), PAD_ORDER.index("finger_12_pad")]].sum()
     f2 = totals[[PAD_ORDER.index("finger_23_pad"), PAD_ORDER.index("finger_22_pad")]].sum()
-    q = share * threshold
+    q = cfg.trigger_share * threshold
     return bool(thumb >= q and max(f1, f2) >= q)
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from gpis_grasp.grasp import GraspConfig, _grasp_ready, fit_primitive, run_grasp
@@ -72,16 +74,17 @@ def test_primitive_fit_recovers_the_object(name: str) -> None:
 
 
 def test_lift_trigger_needs_thumb_and_a_finger_or_the_palm_at_the_surface() -> None:
+    cfg = GraspConfig(pressure_threshold=0.04, trigger_palm_near=0.1)
     p = np.zeros(6)
     p[2] = 0.1  # thumb tip alone
-    assert not _grasp_ready(p, 0.04)
+    assert not _grasp_ready(p, cfg, palm_f=0.5)
     # ... unless the palm centre is at the estimated surface (the hand is around the object)
-    assert _grasp_ready(p, 0.04, palm_f=0.05, palm_near=0.1)
-    assert not _grasp_ready(p, 0.04, palm_f=0.15, palm_near=0.1)
-    assert not _grasp_ready(0.1 * p, 0.04, palm_f=0.0, palm_near=0.1)  # the total is too low
-    assert _grasp_ready(p, 0.04, share=0.0)  # the total alone (the paper)
+    assert _grasp_ready(p, cfg, palm_f=0.05)
+    assert not _grasp_ready(p, cfg, palm_f=0.15)
+    assert not _grasp_ready(0.1 * p, cfg, palm_f=0.0)  # the total is too low
+    assert _grasp_ready(p, replace(cfg, trigger_share=0.0), palm_f=0.5)  # the total alone (paper)
     p[0] = 0.02  # and finger 1's tip
-    assert _grasp_ready(p, 0.04)
+    assert _grasp_ready(p, cfg, palm_f=0.5)
     with pytest.raises(ValueError, match="mode"):
         run_grasp(GraspConfig(mode="magic"))
 
