@@ -2,8 +2,10 @@
 
 1. physics alone (the robot holding its start posture over the can, 1 kHz),
 2. physics + control (Algorithm 1 at 100 Hz on the fitted primitive),
-3. physics + control + GPIS: the full grasp loop with a GPIS potential (250 stereo points) and the
-   touches fused as they happen (gpis_grasp.grasp.run_grasp, reach phase and lift).
+3. physics + control + GPIS: the full grasp loop with a GPIS potential (250 stereo points), the
+   touches fused as they happen and the object tracked by the camera every 0.1 s while reaching
+   (gpis_grasp.grasp.run_grasp, reach phase and lift); and the same grasp without the tracking,
+   to show what it costs.
 
 Goal: >= 10x real time. Run: ``python bench/bench_sim.py``.
 """
@@ -45,11 +47,15 @@ def physics_and_control(seconds: float = 5.0) -> float:
     return seconds / (time.perf_counter() - t0)
 
 
-def full_loop() -> tuple[float, float, dict]:
+def full_loop(track_every: float = 0.1) -> tuple[float, float, dict]:
     """The full grasp with the shape metric only where the experiment asks for it (perceived and
     at the grasp): real-time factor of the closed loop alone (physics + control + touch fusion +
-    logging, every step of reach, squeeze, lift and hold) and of the whole run with setup."""
-    r = run_grasp(GraspConfig(obj="can", mode="gpis", seed=0, metric_every=math.inf))
+    tracking + logging, every step of reach, squeeze, lift and hold) and of the whole run with
+    setup."""
+    cfg = GraspConfig(
+        obj="can", mode="gpis", seed=0, metric_every=math.inf, track_every=track_every
+    )
+    r = run_grasp(cfg)
     s = r.summary
     return s["simulated_time"] / s["loop_wall_time"], s["simulated_time"] / s["wall_time"], s
 
@@ -58,13 +64,19 @@ def main() -> None:
     a = physics_alone()
     b = physics_and_control()
     c, c_all, s = full_loop()
+    d, _, s_off = full_loop(math.inf)
     print("grasp scene (can), 1 kHz physics, 100 Hz control, one core; simulated / wall time:")
     print(f"  physics alone                     {a:6.1f} x real time")
     print(f"  physics + control                 {b:6.1f} x real time")
     print(
         f"  physics + control + GPIS updates  {c:6.1f} x real time "
         f"(full grasp: {s['simulated_time']:.1f} s simulated, GPIS {s['gpis_size']} observations, "
-        f"{s['touches_used']} touches fused, success {s['success']})"
+        f"{s['touches_used']} touches fused, {s['track_moves']} tracking moves, "
+        f"success {s['success']})"
+    )
+    print(
+        f"  ... the same grasp without tracking {d:6.1f} x real time "
+        f"(tracking costs {100 * (d / c - 1):.0f}% more wall time; success {s_off['success']})"
     )
     print(
         f"  the same run with setup (scene, stereo, GPIS fit, two shape metrics) {c_all:6.1f} x real time"

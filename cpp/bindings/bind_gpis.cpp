@@ -154,6 +154,23 @@ void bind_gpis(py::module_& m) {
       .def(py::init<int, double>(), "dim"_a, "value"_a)
       .def_property_readonly("value", &ConstantPotential::constant);
 
+  py::class_<TranslatedPotential, Potential, py::smart_holder>(
+      m, "TranslatedPotential",
+      "f(x) = inner(x - offset): a shape estimate moved rigidly by a translation (an object that "
+      "was pushed). The offset can be set between evaluations; the inner potential is shared, "
+      "so updates to it (GPIS.add) show through.")
+      .def(py::init([](std::shared_ptr<Potential> inner, const Eigen::VectorXd& offset) {
+             return std::make_shared<TranslatedPotential>(
+                 std::shared_ptr<const Potential>(std::move(inner)), offset);
+           }),
+           "inner"_a, "offset"_a)
+      .def_property(
+          "offset", [](const TranslatedPotential& p) { return Eigen::VectorXd(p.offset()); },
+          &TranslatedPotential::set_offset)
+      .def_property_readonly("inner", [](const TranslatedPotential& p) {
+        return std::const_pointer_cast<Potential>(p.inner());
+      });
+
   py::class_<Hyperparameters>(m, "Hyperparameters")
       .def(py::init<double, double, double, double, double>(), "length_scale"_a, "variance"_a,
            "value_noise_scale"_a = 1.0, "gradient_noise_scale"_a = 1.0, "normal_scale"_a = 1.0)

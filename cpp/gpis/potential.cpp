@@ -1,9 +1,11 @@
 #include "gpis/potential.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <stdexcept>
 #include <string>
+#include <utility>
 
 namespace gpis_grasp::gpis {
 
@@ -54,6 +56,40 @@ void ConstantPotential::evaluate_into(const double*, Eigen::Index n, double* val
   for (Eigen::Index i = 0; i < n; ++i) value[i] = value_;
   if (gradient) std::fill(gradient, gradient + n * dim_, 0.0);
   if (hessian) std::fill(hessian, hessian + n * dim_ * dim_, 0.0);
+}
+
+TranslatedPotential::TranslatedPotential(std::shared_ptr<const Potential> inner,
+                                         const Eigen::VectorXd& offset)
+    : inner_(std::move(inner)) {
+  if (!inner_) throw std::invalid_argument("inner potential must not be null");
+  if (inner_->dim() > 192) throw std::invalid_argument("TranslatedPotential: dimension above 192");
+  set_offset(offset);
+}
+
+void TranslatedPotential::set_offset(const Eigen::VectorXd& offset) {
+  const int d = inner_->dim();
+  if (offset.size() != d) {
+    throw std::invalid_argument("offset has " + std::to_string(offset.size()) +
+                                " entries, expected " + std::to_string(d) +
+                                " (the inner potential's dimension)");
+  }
+  if (!offset.allFinite()) throw std::invalid_argument("offset holds NaN or inf");
+  offset_ = offset;
+}
+
+void TranslatedPotential::evaluate_into(const double* x, Eigen::Index n, double* value,
+                                        double* gradient, double* hessian) const {
+  constexpr Eigen::Index kBuffer = 192;  // doubles on the stack per chunk
+  const Eigen::Index d = offset_.size();
+  const Eigen::Index chunk = std::max<Eigen::Index>(1, kBuffer / d);
+  std::array<double, kBuffer> shifted;  // d <= kBuffer: checked by the constructor
+  for (Eigen::Index i0 = 0; i0 < n; i0 += chunk) {
+    const Eigen::Index m = std::min(chunk, n - i0);
+    for (Eigen::Index i = 0; i < m; ++i)
+      for (Eigen::Index j = 0; j < d; ++j) shifted[i * d + j] = x[(i0 + i) * d + j] - offset_[j];
+    inner_->evaluate_into(shifted.data(), m, value + i0, gradient ? gradient + i0 * d : nullptr,
+                          hessian ? hessian + i0 * d * d : nullptr);
+  }
 }
 
 }  // namespace gpis_grasp::gpis

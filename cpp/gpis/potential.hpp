@@ -52,6 +52,28 @@ class ConstantPotential final : public Potential {
   double value_;
 };
 
+/// A potential moved rigidly by a translation: f(x) = inner(x - offset), with the inner
+/// potential's gradient and Hessian. Lets a shape estimate kept in the frame it was perceived in
+/// follow an object that was pushed (the offset is re-estimated from new sensor data) without
+/// refitting it. The offset may be changed between evaluations (not concurrently with them).
+class TranslatedPotential final : public Potential {
+ public:
+  /// Throws std::invalid_argument for a null inner potential or an offset that is not (dim,) and
+  /// finite.
+  TranslatedPotential(std::shared_ptr<const Potential> inner, const Eigen::VectorXd& offset);
+  int dim() const override { return inner_->dim(); }
+  const Eigen::VectorXd& offset() const { return offset_; }
+  void set_offset(const Eigen::VectorXd& offset);
+  const std::shared_ptr<const Potential>& inner() const { return inner_; }
+  /// Allocation-free: shifts the points in fixed-size chunks on the stack.
+  void evaluate_into(const double* x, Eigen::Index n, double* value, double* gradient,
+                     double* hessian) const override;
+
+ private:
+  std::shared_ptr<const Potential> inner_;
+  Eigen::VectorXd offset_;
+};
+
 /// Row-major dense data of x: x.data() when its rows are contiguous, else a copy kept in storage.
 const double* dense_rows(const PointsRef& x, RowMatrixXd& storage);
 

@@ -21,6 +21,7 @@ from gpis_grasp._core import (  # noqa: E402
     Potential,
     SquaredExponential,
     ThinPlate,
+    TranslatedPotential,
 )
 from gpis_grasp.controller import ReachGraspController, rollout  # noqa: E402
 from gpis_grasp.gpis import GPIS, sample_prior_shape  # noqa: E402
@@ -50,6 +51,7 @@ __all__ = [
     "Robot",
     "SquaredExponential",
     "ThinPlate",
+    "TranslatedPotential",
     "evaluate_grid",
     "grid_points",
     "load_default_robot",

@@ -6,7 +6,7 @@ import collections.abc
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['BoxPotential', 'ConstantPotential', 'CylinderPotential', 'GPIS', 'Hyperparameters', 'Kernel', 'Matern52', 'Potential', 'PotentialValues', 'ReachGraspController', 'ReachGraspGains', 'RobotModel', 'ShapeKind', 'ShapePotential', 'SpherePotential', 'SquaredExponential', 'TactilePadSpec', 'TaskParameters', 'TaskVariable', 'ThinPlate', 'World', 'WorldOptions', 'potential_profile']
+__all__: list[str] = ['BoxPotential', 'ConstantPotential', 'CylinderPotential', 'GPIS', 'Hyperparameters', 'Kernel', 'Matern52', 'Potential', 'PotentialValues', 'ReachGraspController', 'ReachGraspGains', 'RobotModel', 'ShapeKind', 'ShapePotential', 'SpherePotential', 'SquaredExponential', 'TactilePadSpec', 'TaskParameters', 'TaskVariable', 'ThinPlate', 'TranslatedPotential', 'World', 'WorldOptions', 'potential_profile']
 class Kernel:
     """
     A stationary isotropic covariance k(x, x') = variance * psi(|x - x'| / length_scale), with the derivatives gradient observations need.
@@ -97,6 +97,21 @@ class ConstantPotential(Potential):
         ...
     @property
     def value(self) -> float:
+        ...
+class TranslatedPotential(Potential):
+    """
+    f(x) = inner(x - offset): a shape estimate moved rigidly by a translation (an object that was pushed). The offset can be set between evaluations; the inner potential is shared, so updates to it (GPIS.add) show through.
+    """
+    def __init__(self, inner: Potential, offset: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"]) -> None:
+        ...
+    @property
+    def inner(self) -> Potential:
+        ...
+    @property
+    def offset(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        ...
+    @offset.setter
+    def offset(self, arg1: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"]) -> None:
         ...
 class Hyperparameters:
     def __init__(self, length_scale: typing.SupportsFloat | typing.SupportsIndex, variance: typing.SupportsFloat | typing.SupportsIndex, value_noise_scale: typing.SupportsFloat | typing.SupportsIndex = 1.0, gradient_noise_scale: typing.SupportsFloat | typing.SupportsIndex = 1.0, normal_scale: typing.SupportsFloat | typing.SupportsIndex = 1.0) -> None:

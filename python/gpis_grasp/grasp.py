@@ -14,6 +14,8 @@ Pipeline (:func:`run_grasp`):
    100 Hz on the measured joint positions, physics at 1 kHz, the pads' pressure fed back; every
    new touch (a contact on a pad farther than ``touch_spacing`` from the touches already used) is
    added to the GPIS as it happens (incremental update; the controller sees the mutated GPIS);
+   every ``track_every`` s the camera looks again and the potential follows the object when a
+   finger pushed it (:mod:`gpis_grasp.tracking`; touches are fused in the estimate's frame);
 4. when the pads' pressure passes the threshold with the thumb and a finger in contact: hold
    (squeeze the fingers), lift the palm 0.15 m along world z by differential IK on the arm, hold
    2 s; success when the object moved with the hand (<= 2 cm drift relative to the palm) and
@@ -47,6 +49,7 @@ from gpis_grasp.sim import (
     start_posture,
     touch_observations,
 )
+from gpis_grasp.tracking import ObjectTracker, TrackerConfig
 
 __all__ = [
     "GraspConfig",
@@ -198,6 +201,18 @@ class GraspConfig:
         0.0  #: m: stereo points get f = normal_scale * this (shrinks the estimate)
     )
     reach_timeout: float = 15.0  #: s of controller time before giving up
+    #: Object tracking while reaching (gpis_grasp.tracking): every track_every s the stereo camera
+    #: looks again at a region of interest around the estimate, and the controller's potential
+    #: follows the object's translation in the table plane (a finger pushed it); math.inf: off
+    track_every: float = 0.1
+    track_points: int = 100  #: stereo points per look
+    #: m: smaller changes of the fitted translation are not followed. A few mm are the fit's noise
+    #: on a GPIS of one view; a push of 1-2 cm the closing hand absorbs, while following it makes
+    #: the hand chase the object it pushes. Measured (81 grasps per mode, README), with 150
+    #: points per look: 0.004: gpis 62, primitive 75, true shape 80; 0.01: 63, 75, 78; 0.015: 60,
+    #: 78, 76; 0.02: 60, 78, 79; with these defaults: 62, 75, 79 (no tracking: 62, 75, 77). A
+    #: change this small moves a mode by about 3 of 81: the closed loop is chaotic
+    track_deadband: float = 0.02
     #: Pressure control on the position-controlled hand (paper: "at the surface, close the fingers
     #: until the pressure sensors indicate the desired contact"): once every tip is within f <
     #: close_near of the surface, each finger whose pads read less than close_pressure gets its
@@ -253,6 +268,19 @@ class GraspConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"GraspConfig.{name} must be positive and finite, got {v!r}")
+        if not self.track_every > 0:
+            raise ValueError(
+                f"GraspConfig.track_every must be positive (inf: off), got {self.track_every!r}"
+            )
+        if not (
+            self.track_points >= 1
+            and math.isfinite(self.track_deadband)
+            and self.track_deadband >= 0
+        ):
+            raise ValueError(
+                "GraspConfig.track_points must be >= 1 and track_deadband finite and >= 0, got "
+                f"{self.track_points!r}, {self.track_deadband!r}"
+            )
 
     def describe(self) -> dict:
         d = asdict(self)
@@ -460,8 +488,27 @@ def _run_grasp(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
     stereo = stereo.thinned(cfg.stereo_points, rng)
     potential, info = make_potential(cfg, stereo, eye)
     is_gp = isinstance(potential, _core.GPIS)
+    tracker = None
+    if math.isfinite(cfg.track_every):
+        tracker = ObjectTracker(
+            potential,
+            scene.camera,
+            scene.body,
+            stereo.points,
+            TrackerConfig(
+                every=cfg.track_every, points=cfg.track_points, deadband=cfg.track_deadband
+            ),
+        )
+    # its own noise stream: tracking on or off leaves the touches' noise as it was
+    track_rng = np.random.default_rng([cfg.seed, 1]) if cfg.perception_noise else None
     gains = {**physics_gains(cfg.mode), **cfg.controller_gains}
-    ctrl = ReachGraspController(robot, potential, TABLE_TOP_Z, dt=cfg.control_dt, **gains)
+    ctrl = ReachGraspController(
+        robot,
+        tracker.potential if tracker else potential,
+        TABLE_TOP_Z,
+        dt=cfg.control_dt,
+        **gains,
+    )
 
     log: dict[str, list] = {
         k: []
@@ -478,6 +525,7 @@ def _run_grasp(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
             "contacts",
             "gpis_size",
             "touches_used",
+            "object_offset",
             "tasks",
         )
     }
@@ -488,6 +536,10 @@ def _run_grasp(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
     metrics: list[dict] = []
     estimates: list[dict] = []
 
+    def offset() -> np.ndarray:
+        """(3,) the tracker's estimate of how far the object moved since it was perceived."""
+        return tracker.offset if tracker is not None else np.zeros(3)
+
     def snapshot(tag: str) -> None:
         poses = sim.link_poses()
         snap = {
@@ -495,7 +547,8 @@ def _run_grasp(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
             "tag": tag,
             "links": {n: poses[n][:3, 3].tolist() for chain in DRAW_CHAINS for n in chain},
             "object": scene.object_pose().tolist(),
-            "touches": used_touches.tolist(),
+            # drawn where the controller sees the object (the tracker's offset)
+            "touches": (used_touches + offset()).tolist(),
         }
         snapshots.append(snap)
 
@@ -513,7 +566,7 @@ def _run_grasp(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
                 {
                     "t": m["t"],
                     "label": f"{tag}, {m['gpis_size']} obs, similarity {m['similarity']:.2f}",
-                    "verts": v,
+                    "verts": v + offset(),
                     "faces": f,
                 }
             )
@@ -531,6 +584,8 @@ def _run_grasp(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
             sigma_point=cfg.touch_sigma,
             sigma_normal=cfg.touch_normal_sigma,
         )
+        if tracker is not None:  # the estimate's frame: where the object was perceived
+            obs.points = tracker.to_estimate_frame(obs.points)
         sub = select_new_touches(obs, state_forces(st, scene.body), used_touches, cfg.touch_spacing)
         if not len(sub):
             return 0
@@ -568,6 +623,7 @@ def _run_grasp(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
         log["contacts"].append(int(len(st.touch_pads)))
         log["gpis_size"].append(int(potential.num_observations) if is_gp else 0)
         log["touches_used"].append(len(used_touches))
+        log["object_offset"].append(offset())
         log["tasks"].append(task_entry)
 
     metric_wall = 0.0
@@ -577,6 +633,7 @@ def _run_grasp(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
     # 3: reach and grasp in closed loop
     triggered = False
     next_metric, next_snap = cfg.metric_every, cfg.snapshot_every
+    next_look = cfg.track_every
     metric_on_touch = math.isfinite(cfg.metric_every) and cfg.metric_every < 1e6
     loop_wall0 = time.perf_counter()
     metric_wall = 0.0  # the perception metric above is setup, not loop
@@ -596,6 +653,16 @@ def _run_grasp(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
         sim.set_targets(q_cmd)
         sim.step(n_sub)
         st = sim.tactile()
+        if tracker is not None and sim.time - t_start >= next_look:
+            next_look += cfg.track_every
+            if tracker.look(sim, track_rng):
+                events.append(
+                    {
+                        "t": sim.time - t_start,
+                        "event": "object moved",
+                        "offset": tracker.offset.tolist(),
+                    }
+                )
         added = fuse(st)
         note_first_touch(st)
         record("reach", q_cmd, st, entry)
@@ -674,6 +741,9 @@ def _run_grasp(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
         "touches_used": int(len(used_touches)),
         "gpis_size": int(potential.num_observations) if is_gp else 0,
         "stereo_points": len(stereo),
+        #: looks that moved the estimate, and its final offset (m; object tracking)
+        "track_moves": tracker.moves if tracker else 0,
+        "track_offset": tracker.offset.tolist() if tracker else [0.0, 0.0, 0.0],
         "drift": lifted["drift"],
         "lift_height": lifted["height"],
         "similarity_perceived": metrics[0]["similarity"],

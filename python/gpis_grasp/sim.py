@@ -421,7 +421,16 @@ class StereoCamera:
         return 0.5 * self.width / math.tan(math.radians(0.5 * self.fov_deg))
 
     def rays(self) -> tuple[np.ndarray, np.ndarray]:
-        """Origin (3,) and unit ray directions (H * W, 3) in world."""
+        """Origin (3,) and unit ray directions (H * W, 3) in world (cached per camera setting)."""
+        key = (self.width, self.height, self.fov_deg, self.world_T_camera.tobytes())
+        cached = getattr(self, "_rays", None)
+        if cached is None or cached[0] != key:
+            cached = (key, self._compute_rays())
+            self._rays = cached
+        origin, d = cached[1]
+        return origin.copy(), d
+
+    def _compute_rays(self) -> tuple[np.ndarray, np.ndarray]:
         f = self.focal_px
         u = np.arange(self.width) + 0.5 - 0.5 * self.width
         v = np.arange(self.height) + 0.5 - 0.5 * self.height
@@ -429,7 +438,21 @@ class StereoCamera:
         d_cam = np.stack([uu.ravel() / f, vv.ravel() / f, np.ones(uu.size)], axis=1)
         d_cam /= np.linalg.norm(d_cam, axis=1, keepdims=True)
         R = self.world_T_camera[:3, :3]
-        return self.world_T_camera[:3, 3].copy(), d_cam @ R.T
+        d = d_cam @ R.T
+        d.flags.writeable = False  # shared by every call
+        return self.world_T_camera[:3, 3].copy(), d
+
+    def pixels_near(self, centre: np.ndarray, radius: float) -> np.ndarray:
+        """Indices of the pixels whose rays pass within radius of centre (3,) in front of the
+        camera: the region of interest around an object (cheap re-perception)."""
+        c = np.asarray(centre, dtype=float).reshape(3)
+        if not np.all(np.isfinite(c)) or not (radius > 0):
+            raise ValueError(f"centre must be finite and radius positive, got {c}, {radius}")
+        origin, d = self.rays()
+        v = c - origin
+        along = d @ v
+        miss = np.sum(v * v) - along**2
+        return np.flatnonzero((along > 0) & (miss <= radius * radius))
 
     def depth_sigma(self, z: np.ndarray) -> np.ndarray:
         return z**2 * self.disparity_sigma / (self.focal_px * self.baseline)
@@ -440,11 +463,25 @@ class StereoCamera:
         rng: np.random.Generator | None,
         body: int | None = None,
         max_points: int | None = None,
+        pixels: np.ndarray | None = None,
+        max_range: float | None = None,
     ) -> Observation:
         """Noisy surface points of what the camera sees (only of `body` when given: the
-        segmentation of the paper's uniformly coloured objects), thinned to max_points."""
+        segmentation of the paper's uniformly coloured objects), thinned to max_points; only
+        through the given pixel indices (a region of interest, :meth:`pixels_near`) and up to
+        max_range (m; default the camera's) when given."""
         origin, d = self.rays()
-        hits = world.ray_cast(origin, origin + self.max_range * d)
+        reach = self.max_range if max_range is None else float(max_range)
+        if not reach > 0:
+            raise ValueError(f"max_range must be positive, got {max_range}")
+        if pixels is not None:
+            pixels = np.asarray(pixels, dtype=np.intp).ravel()
+            if pixels.size and (pixels.min() < 0 or pixels.max() >= len(d)):
+                raise ValueError(
+                    f"pixels must be indices in [0, {len(d)}), got {pixels.min()}..{pixels.max()}"
+                )
+            d = d[pixels]
+        hits = world.ray_cast(origin, origin + reach * d)
         keep = hits["hit"] > 0.5
         if body is not None:
             keep &= hits["body"] == body

@@ -163,3 +163,33 @@ TEST(ShapePotentials, BadArgumentsThrowNamingTheArgument) {
   bad << 0.0, nan, 0.0;
   EXPECT_NE(message([&] { ball.evaluate(bad); }).find("points"), std::string::npos);
 }
+
+// A translated potential is the inner one at x - offset, derivatives included, for batches longer
+// than its stack chunk; the offset can move; bad offsets and a null inner one are errors.
+TEST(TranslatedPotentialTest, IsTheInnerPotentialAtTheShiftedPoints) {
+  using gpis_grasp::gpis::TranslatedPotential;
+  const Eigen::Vector3d offset(0.03, -0.02, 0.0);
+  for (const auto& inner : shapes()) {
+    TranslatedPotential moved(inner, offset);
+    EXPECT_EQ(moved.dim(), 3);
+    RowMatrixXd x = uniform(150, 3, -0.1, 0.1);  // more rows than one chunk (64)
+    x.rowwise() += kCentre.transpose();
+    const RowMatrixXd shifted = x.rowwise() - offset.transpose();
+    const auto a = moved.evaluate(x, true, true);
+    const auto b = inner->evaluate(shifted, true, true);
+    EXPECT_TRUE(matrices_near(a.value, b.value, 0.0));
+    EXPECT_TRUE(matrices_near(a.gradient, b.gradient, 0.0));
+    EXPECT_TRUE(matrices_near(a.hessian, b.hessian, 0.0));
+    // the zero set moved with the offset: the inner shape's centre + offset is inside
+    const RowMatrixXd c = (kCentre + offset).transpose();
+    EXPECT_LT(moved.evaluate(c, false).value[0], 0.0);
+    moved.set_offset(Eigen::Vector3d::Zero());
+    EXPECT_TRUE(matrices_near(moved.evaluate(x, false).value, inner->evaluate(x, false).value, 0.0));
+  }
+  const auto inner = shapes().front();
+  EXPECT_THROW(TranslatedPotential(nullptr, offset), std::invalid_argument);
+  EXPECT_THROW(TranslatedPotential(inner, Eigen::Vector2d(0.0, 0.0)), std::invalid_argument);
+  TranslatedPotential moved(inner, offset);
+  EXPECT_THROW(moved.set_offset(Eigen::Vector3d(0.0, std::nan(""), 0.0)), std::invalid_argument);
+  EXPECT_TRUE(matrices_near(moved.offset(), offset, 0.0));  // a rejected offset changes nothing
+}
