@@ -3,7 +3,7 @@
 1. physics alone (the robot holding its start posture over the can, 1 kHz),
 2. physics + control (Algorithm 1 at 100 Hz on the fitted primitive),
 3. physics + control + GPIS: the full grasp loop with a GPIS potential (250 stereo points), the
-   touches fused as they happen and the object tracked by the camera every 0.1 s while reaching
+   touches fused as they happen and the object tracked by the camera every 0.2 s while reaching
    (gpis_grasp.grasp.run_grasp, reach phase and lift); and the same grasp without the tracking,
    to show what it costs.
 
@@ -47,7 +47,7 @@ def physics_and_control(seconds: float = 5.0) -> float:
     return seconds / (time.perf_counter() - t0)
 
 
-def full_loop(track_every: float = 0.1) -> tuple[float, float, dict]:
+def full_loop(track_every: float = 0.2) -> tuple[float, float, dict]:
     """The full grasp with the shape metric only where the experiment asks for it (perceived and
     at the grasp): real-time factor of the closed loop alone (physics + control + touch fusion +
     tracking + logging, every step of reach, squeeze, lift and hold) and of the whole run with

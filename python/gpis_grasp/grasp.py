@@ -203,14 +203,15 @@ class GraspConfig:
     reach_timeout: float = 15.0  #: s of controller time before giving up
     #: Object tracking while reaching (gpis_grasp.tracking): every track_every s the stereo camera
     #: looks again at a region of interest around the estimate, and the controller's potential
-    #: follows the object's translation in the table plane (a finger pushed it); math.inf: off
-    track_every: float = 0.1
+    #: follows the object's translation in the table plane (a finger pushed it); math.inf: off.
+    #: Every 0.1 s measured the same (gpis 63, primitive 77, true shape 78) at twice the cost
+    track_every: float = 0.2
     track_points: int = 100  #: stereo points per look
     #: m: smaller changes of the fitted translation are not followed. A few mm are the fit's noise
     #: on a GPIS of one view; a push of 1-2 cm the closing hand absorbs, while following it makes
     #: the hand chase the object it pushes. Measured (81 grasps per mode, README), with 150
     #: points per look: 0.004: gpis 62, primitive 75, true shape 80; 0.01: 63, 75, 78; 0.015: 60,
-    #: 78, 76; 0.02: 60, 78, 79; with these defaults: 62, 75, 79 (no tracking: 62, 75, 77). A
+    #: 78, 76; 0.02: 60, 78, 79; with these defaults: 62, 77, 78 (no tracking: 62, 75, 77). A
     #: change this small moves a mode by about 3 of 81: the closed loop is chaotic
     track_deadband: float = 0.02
     #: Pressure control on the position-controlled hand (paper: "at the surface, close the fingers

@@ -67,7 +67,7 @@ def estimate_translation(
 
 @dataclass
 class TrackerConfig:
-    every: float = 0.1  #: s between looks
+    every: float = 0.2  #: s between looks
     points: int = 100  #: stereo points used per look (thinned)
     min_points: int = 30  #: fewer visible points (the hand in front): no update
     deadband: float = 0.02  #: m: smaller changes of the offset are not followed (module doc)
