@@ -22,7 +22,7 @@ import numpy as np
 
 from gpis_grasp import _core
 
-__all__ = ["ObjectTracker", "estimate_translation"]
+__all__ = ["ObjectTracker", "TrackerConfig", "estimate_translation"]
 
 
 def estimate_translation(
@@ -67,6 +67,8 @@ def estimate_translation(
 
 @dataclass
 class TrackerConfig:
+    """How often and how the tracker looks (the grasp sets these from GraspConfig.track_*)."""
+
     every: float = 0.2  #: s between looks
     points: int = 100  #: stereo points used per look (thinned)
     min_points: int = 30  #: fewer visible points (the hand in front): no update

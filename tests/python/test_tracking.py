@@ -129,6 +129,11 @@ def test_tracker_follows_an_object_moved_in_the_world(mode):
     assert np.median(moved_f) < 0.03 and np.median(moved_f) < 0.3 * np.median(still_f)
     side = seen[0]
     np.testing.assert_allclose(tracker.to_estimate_frame(side[None])[0], side - tracker.offset)
+    # out of the region of interest (knocked off the table): no points, no move, no error
+    before = tracker.offset.copy()
+    scene.sim.world.set_body_pose(scene.body, pose(T[:3, 3] + [0.0, 2.0, 0.0]))
+    assert not tracker.look(scene.sim, rng)
+    np.testing.assert_array_equal(tracker.offset, before)
 
 
 def test_grasp_logs_tracking_and_can_switch_it_off():
