@@ -122,7 +122,7 @@ void bind_sim(py::module_& m) {
   py::class_<WorldOptions>(m, "WorldOptions", "Construction options of a simulation World.")
       .def(py::init([](double time_step, double gravity, int solver_iterations,
                        double motor_position_gain, double motor_velocity_gain, double link_friction,
-                       double setpoint_acceleration) {
+                       double setpoint_acceleration, double link_spinning_friction) {
              WorldOptions o;
              o.setpoint_acceleration = setpoint_acceleration;
              o.time_step = time_step;
@@ -131,17 +131,20 @@ void bind_sim(py::module_& m) {
              o.motor_position_gain = motor_position_gain;
              o.motor_velocity_gain = motor_velocity_gain;
              o.link_friction = link_friction;
+             o.link_spinning_friction = link_spinning_friction;
              return o;
            }),
            "time_step"_a = 1e-3, "gravity"_a = 9.81, "solver_iterations"_a = 50,
            "motor_position_gain"_a = 0.2, "motor_velocity_gain"_a = 1.0, "link_friction"_a = 1.0,
-           "setpoint_acceleration"_a = 10.0)
+           "setpoint_acceleration"_a = 10.0, "link_spinning_friction"_a = 0.005)
       .def_readwrite("time_step", &WorldOptions::time_step, "fixed physics step (s), in (0, 1e-3]")
       .def_readwrite("gravity", &WorldOptions::gravity, "along -z (m/s^2)")
       .def_readwrite("solver_iterations", &WorldOptions::solver_iterations)
       .def_readwrite("motor_position_gain", &WorldOptions::motor_position_gain)
       .def_readwrite("motor_velocity_gain", &WorldOptions::motor_velocity_gain)
       .def_readwrite("link_friction", &WorldOptions::link_friction)
+      .def_readwrite("link_spinning_friction", &WorldOptions::link_spinning_friction,
+                     "torsional friction of the robot's links (m; soft pads), 0: point contacts")
       .def_readwrite("setpoint_acceleration", &WorldOptions::setpoint_acceleration,
                      "rad/s^2 bound of the motors' set-point profile");
 

@@ -326,6 +326,10 @@ World::World(const std::string& urdf_xml, const WorldOptions& options)
     throw std::invalid_argument("options.setpoint_acceleration must be > 0");
   if (!(options.motor_position_gain > 0.0 && options.motor_position_gain <= 1.0))
     throw std::invalid_argument("options.motor_position_gain must be in (0, 1]");
+  if (!(options.link_friction >= 0.0) || !std::isfinite(options.link_friction))
+    throw std::invalid_argument("options.link_friction must be finite and >= 0");
+  if (!(options.link_spinning_friction >= 0.0) || !std::isfinite(options.link_spinning_friction))
+    throw std::invalid_argument("options.link_spinning_friction must be finite and >= 0 (m)");
   urdf::ModelInterfaceSharedPtr model;
   try {
     model = urdf::parseURDF(urdf_xml);
@@ -492,6 +496,7 @@ World::World(const std::string& urdf_xml, const WorldOptions& options)
     auto col = std::make_unique<btMultiBodyLinkCollider>(m.mb.get(), i);
     col->setCollisionShape(compound.get());
     col->setFriction(options.link_friction);
+    col->setSpinningFriction(options.link_spinning_friction);
     col->setUserIndex(i);
     col->setUserIndex2(kTagRobot);
     m.robot_shapes.push_back(std::move(compound));

@@ -41,6 +41,11 @@ struct WorldOptions {
   double motor_position_gain = 0.2;  ///< btMultiBodyJointMotor kp (fraction of the error per step)
   double motor_velocity_gain = 1.0;  ///< btMultiBodyJointMotor kd
   double link_friction = 1.0;     ///< friction coefficient of the robot's links (pads are rubber)
+  /// Spinning (torsional) friction of the robot's links, m: a soft pad touches over a patch, not a
+  /// point, so it resists the object turning about the contact normal (the soft-finger contact
+  /// model; rigid point contacts let a pinched object swing about the pinch axis). Bullet combines
+  /// it with the other body's friction coefficient. 0: point contacts.
+  double link_spinning_friction = 0.005;
   /// Acceleration limit (rad/s^2) of the motors' set-point profile: the set point moves towards
   /// the target with a trapezoidal velocity profile bounded by this and the URDF velocity limit.
   double setpoint_acceleration = 10.0;

@@ -696,7 +696,7 @@ class WorldOptions:
     """
     Construction options of a simulation World.
     """
-    def __init__(self, time_step: typing.SupportsFloat | typing.SupportsIndex = 0.001, gravity: typing.SupportsFloat | typing.SupportsIndex = 9.81, solver_iterations: typing.SupportsInt | typing.SupportsIndex = 50, motor_position_gain: typing.SupportsFloat | typing.SupportsIndex = 0.2, motor_velocity_gain: typing.SupportsFloat | typing.SupportsIndex = 1.0, link_friction: typing.SupportsFloat | typing.SupportsIndex = 1.0, setpoint_acceleration: typing.SupportsFloat | typing.SupportsIndex = 10.0) -> None:
+    def __init__(self, time_step: typing.SupportsFloat | typing.SupportsIndex = 0.001, gravity: typing.SupportsFloat | typing.SupportsIndex = 9.81, solver_iterations: typing.SupportsInt | typing.SupportsIndex = 50, motor_position_gain: typing.SupportsFloat | typing.SupportsIndex = 0.2, motor_velocity_gain: typing.SupportsFloat | typing.SupportsIndex = 1.0, link_friction: typing.SupportsFloat | typing.SupportsIndex = 1.0, setpoint_acceleration: typing.SupportsFloat | typing.SupportsIndex = 10.0, link_spinning_friction: typing.SupportsFloat | typing.SupportsIndex = 0.005) -> None:
         ...
     @property
     def gravity(self) -> float:
@@ -711,6 +711,14 @@ class WorldOptions:
         ...
     @link_friction.setter
     def link_friction(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def link_spinning_friction(self) -> float:
+        """
+        torsional friction of the robot's links (m; soft pads), 0: point contacts
+        """
+    @link_spinning_friction.setter
+    def link_spinning_friction(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
     def motor_position_gain(self) -> float:

@@ -80,6 +80,11 @@ TEST(World, BuildsTheUrdfJointsAndLinks) {
   WorldOptions bad;
   bad.time_step = 0.01;
   EXPECT_THROW(World::from_urdf_file(kUrdf, bad), std::invalid_argument);
+  WorldOptions bad_spin;
+  bad_spin.link_spinning_friction = -0.001;
+  EXPECT_THROW(World::from_urdf_file(kUrdf, bad_spin), std::invalid_argument);
+  bad_spin.link_spinning_friction = std::nan("");
+  EXPECT_THROW(World::from_urdf_file(kUrdf, bad_spin), std::invalid_argument);
   EXPECT_THROW(w->set_joint_targets(Eigen::VectorXd::Zero(3)), std::invalid_argument);
 }
 
