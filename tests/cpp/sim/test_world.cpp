@@ -265,5 +265,42 @@ TEST(World, RaysHitTheSphereOnItsSurface) {
   EXPECT_EQ(h.body[2], -1);
 }
 
+// Soft-finger contacts against a hand calculation. A ball rests on the axis of a turntable made of
+// one robot link; the turntable jumps to 1 rad/s. A point contact on the axis cannot twist the
+// ball (lateral friction at the axis has no lever arm); the links' spinning friction s gives the
+// torsional torque s_c m g with s_c = s * mu_ball (the ball's own spinning friction is 0), so
+// the ball spins up at alpha = s_c g / (2/5 r^2) until it turns with the plate.
+TEST(World, SpinningFrictionTwistsAPointContactAsTheHandCalculationSays) {
+  const std::string urdf = R"(<robot name='turntable'>
+  <link name='base'/>
+  <link name='plate'>
+    <inertial><mass value='5'/><inertia ixx='0.1' iyy='0.1' izz='0.1' ixy='0' ixz='0' iyz='0'/></inertial>
+    <collision><origin xyz='0 0 -0.01'/><geometry><box size='0.4 0.4 0.02'/></geometry></collision>
+  </link>
+  <joint name='spin' type='revolute'>
+    <parent link='base'/><child link='plate'/><origin xyz='0 0 0.5'/><axis xyz='0 0 1'/>
+    <limit lower='-100' upper='100' effort='200' velocity='1'/>
+  </joint>
+</robot>)";
+  const double r = 0.05, mu = 0.8, g = 9.81, s = 0.005;
+  auto spin_after = [&](double spinning, double seconds) {
+    WorldOptions o;
+    o.link_spinning_friction = spinning;
+    o.setpoint_acceleration = 1e4;  // the plate is at 1 rad/s within a step or two
+    World w(urdf, o);
+    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+    T.translation() = Eigen::Vector3d(0.0, 0.0, 0.5 + r - 1e-4);
+    const int ball = w.add_sphere(r, T, 0.2, mu);
+    w.step(300);  // settle on the plate
+    w.set_joint_targets(Eigen::VectorXd::Constant(1, 50.0));
+    w.step(static_cast<int>(std::lround(seconds / o.time_step)));
+    return w.body_angular_velocity(ball).z();
+  };
+  const double alpha = s * mu * g / (0.4 * r * r);  // 39 rad/s^2
+  const double t = 0.012;                            // well before the ball reaches 1 rad/s
+  EXPECT_NEAR(spin_after(s, t), alpha * t, 0.02 * alpha * t);  // measured: equal to 5 digits
+  EXPECT_NEAR(spin_after(s, 1.0), 1.0, 0.05);      // then it turns with the plate
+  EXPECT_NEAR(spin_after(0.0, 1.0), 0.0, 0.05);    // point contacts: it does not
+}
 }  // namespace
 }  // namespace gpis_grasp::sim
