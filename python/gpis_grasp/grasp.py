@@ -16,7 +16,8 @@ Pipeline (:func:`run_grasp`):
    added to the GPIS as it happens (incremental update; the controller sees the mutated GPIS);
    every ``track_every`` s the camera looks again and the potential follows the object when a
    finger pushed it (:mod:`gpis_grasp.tracking`; touches are fused in the estimate's frame);
-4. when the pads' pressure passes the threshold with the thumb and a finger in contact: hold
+4. when the pads' pressure passes the threshold with the thumb and a finger in contact, or with
+   the palm centre at the estimated surface (``trigger_share``, ``trigger_palm_near``): hold
    (squeeze the fingers), lift the palm 0.15 m along world z by differential IK on the arm, hold
    2 s; success when the object moved with the hand (<= 2 cm drift relative to the palm) and
    stands at least 0.10 m above the table.
@@ -211,8 +212,9 @@ class GraspConfig:
     #: on a GPIS of one view; a push of 1-2 cm the closing hand absorbs, while following it makes
     #: the hand chase the object it pushes. Measured (81 grasps per mode, README), with 150
     #: points per look: 0.004: gpis 62, primitive 75, true shape 80; 0.01: 63, 75, 78; 0.015: 60,
-    #: 78, 76; 0.02: 60, 78, 79; with these defaults: 62, 77, 78 (no tracking: 62, 75, 77). A
-    #: change this small moves a mode by about 3 of 81: the closed loop is chaotic
+    #: 78, 76; 0.02: 60, 78, 79; with these defaults: 62, 77, 78 (no tracking: 62, 75, 77), all
+    #: with point contacts; with the soft-finger contacts (sim): 63, 78, 79. A change this small
+    #: moves a mode by about 3 of 81: the closed loop is chaotic
     track_deadband: float = 0.02
     #: Pressure control on the position-controlled hand (paper: "at the surface, close the fingers
     #: until the pressure sensors indicate the desired contact"): once every tip is within f <
