@@ -683,7 +683,7 @@ def _run_grasp(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
     snapshot("grasp" if triggered else "timeout")
     metric("grasp")
 
-    lifted = {"drift": float("nan"), "height": float("nan")}
+    lifted = {"drift": float("nan"), "hold_drift": float("nan"), "height": float("nan")}
     if triggered:
         # 4: hold (squeeze), lift, hold
         q_hold = sim.q()
@@ -719,6 +719,7 @@ def _run_grasp(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
                 next_snap += cfg.snapshot_every
         events.append({"t": sim.time - t_start, "event": "lifted"})
         snapshot("lifted")
+        palm_T_obj_lifted = np.linalg.inv(sim.link_pose("palm_centre")) @ scene.object_pose()
         for _ in range(int(round(cfg.hold_time / cfg.control_dt))):
             sim.step(n_sub)
             record("hold", q_ref, sim.tactile(), None)
@@ -730,6 +731,7 @@ def _run_grasp(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
         palm1 = sim.link_pose("palm_centre")
         palm_T_obj1 = np.linalg.inv(palm1) @ scene.object_pose()
         lifted["drift"] = float(np.linalg.norm(palm_T_obj1[:3, 3] - palm_T_obj0[:3, 3]))
+        lifted["hold_drift"] = float(np.linalg.norm(palm_T_obj1[:3, 3] - palm_T_obj_lifted[:3, 3]))
         lifted["height"] = float(scene.object_pose()[2, 3] - obj_start[2, 3])
     loop_wall = time.perf_counter() - loop_wall0 - metric_wall
     success = bool(
@@ -747,7 +749,11 @@ def _run_grasp(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
         #: looks that moved the estimate, and its final offset (m; object tracking)
         "track_moves": tracker.moves if tracker else 0,
         "track_offset": tracker.offset.tolist() if tracker else [0.0, 0.0, 0.0],
+        #: m, the object's displacement relative to the palm from the start of the lift to the end
+        #: of the hold (the success criterion), and during the hold alone (a grasp that shifted
+        #: in the lift and then held still, or one still slipping)
         "drift": lifted["drift"],
+        "hold_drift": lifted["hold_drift"],
         "lift_height": lifted["height"],
         "similarity_perceived": metrics[0]["similarity"],
         "similarity_final": final["similarity"],

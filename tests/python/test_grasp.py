@@ -23,6 +23,7 @@ def test_ball_is_grasped_lifted_and_held(ball_run) -> None:
     assert s["success"], s
     assert s["lift_height"] >= 0.10  # the criterion
     assert s["drift"] <= 0.02
+    assert 0.0 <= s["hold_drift"] <= 0.005  # and still while held (measured 0.2 mm)
     # The log covers every control step of every phase at 100 Hz.
     t = ball_run.log["t"]
     np.testing.assert_allclose(np.diff(t), 0.01, atol=1e-9)

@@ -82,6 +82,7 @@ def grasp_task(key: str, params: dict, base_seed: int) -> list[dict]:
         "touches_used",
         "gpis_size",
         "drift",
+        "hold_drift",
         "lift_height",
         "similarity_perceived",
         "similarity_final",
