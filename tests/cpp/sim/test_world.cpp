@@ -85,6 +85,9 @@ TEST(World, BuildsTheUrdfJointsAndLinks) {
   EXPECT_THROW(World::from_urdf_file(kUrdf, bad_spin), std::invalid_argument);
   bad_spin.link_spinning_friction = std::nan("");
   EXPECT_THROW(World::from_urdf_file(kUrdf, bad_spin), std::invalid_argument);
+  WorldOptions bad_friction;
+  bad_friction.link_friction = -1.0;
+  EXPECT_THROW(World::from_urdf_file(kUrdf, bad_friction), std::invalid_argument);
   EXPECT_THROW(w->set_joint_targets(Eigen::VectorXd::Zero(3)), std::invalid_argument);
 }
 
