@@ -83,11 +83,6 @@ DRAW_CHAINS: tuple[tuple[str, ...], ...] = (
     ("palm_link", "finger_21_link", "finger_22_link", "finger_23_link", "finger_2_end"),
     ("palm_link", "thumb_1_link", "thumb_2_link", "thumb_3_link", "thumb_end"),
 )
-_HAND_FLEXION = ("finger_12", "finger_13", "finger_22", "finger_23", "thumb_2", "thumb_3")
-_THUMB_PADS = (PAD_ORDER.index("thumb_3_pad"), PAD_ORDER.index("thumb_2_pad"))
-_FINGER_PADS = tuple(
-    PAD_ORDER.index(p) for p in ("finger_13_pad", "finger_23_pad", "finger_12_pad", "finger_22_pad")
-)
 #: Per finger (1, 2, thumb): its pads' indices in PAD_ORDER and its flexion joints (proximal, distal).
 _FINGERS = (
     (
@@ -100,6 +95,8 @@ _FINGERS = (
     ),
     ((PAD_ORDER.index("thumb_3_pad"), PAD_ORDER.index("thumb_2_pad")), ("thumb_2", "thumb_3")),
 )
+#: The six flexion joints the squeeze closes (every finger's proximal and distal joint).
+_HAND_FLEXION = tuple(j for _, joints in _FINGERS for j in joints)
 
 
 #: Controller gains for the physics (passed to ReachGraspController over its kinematic defaults).
@@ -207,7 +204,7 @@ class GraspConfig:
     #: follows the object's translation in the table plane (a finger pushed it); math.inf: off.
     #: Every 0.1 s measured the same (gpis 63, primitive 77, true shape 78) at twice the cost
     track_every: float = 0.2
-    track_points: int = 100  #: stereo points per look
+    track_points: int = TrackerConfig.points  #: stereo points per look
     #: m: smaller changes of the fitted translation are not followed. A few mm are the fit's noise
     #: on a GPIS of one view; a push of 1-2 cm the closing hand absorbs, while following it makes
     #: the hand chase the object it pushes. Measured (81 grasps per mode, README), with 150
@@ -215,7 +212,7 @@ class GraspConfig:
     #: 78, 76; 0.02: 60, 78, 79; with these defaults: 62, 77, 78 (no tracking: 62, 75, 77), all
     #: with point contacts; with the soft-finger contacts (sim): 63, 78, 79. A change this small
     #: moves a mode by about 3 of 81: the closed loop is chaotic
-    track_deadband: float = 0.02
+    track_deadband: float = TrackerConfig.deadband
     #: Pressure control on the position-controlled hand (paper: "at the surface, close the fingers
     #: until the pressure sensors indicate the desired contact"): once every tip is within f <
     #: close_near of the surface, each finger whose pads read less than close_pressure gets its
@@ -498,9 +495,7 @@ def _run_grasp(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
             scene.camera,
             scene.body,
             stereo.points,
-            TrackerConfig(
-                every=cfg.track_every, points=cfg.track_points, deadband=cfg.track_deadband
-            ),
+            TrackerConfig(points=cfg.track_points, deadband=cfg.track_deadband),
         )
     # its own noise stream: tracking on or off leaves the touches' noise as it was
     track_rng = np.random.default_rng([cfg.seed, 1]) if cfg.perception_noise else None
@@ -613,6 +608,10 @@ def _run_grasp(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
             events.append({"t": first_touch, "event": "first touch"})
             snapshot("first touch")
 
+    def palm_T_obj() -> np.ndarray:
+        """(4, 4) the object's pose in the palm centre's frame (the drift measure)."""
+        return np.linalg.inv(sim.link_pose("palm_centre")) @ scene.object_pose()
+
     def record(phase: str, q_cmd: np.ndarray, st: Any, task_entry: dict | None) -> None:
         log["t"].append(sim.time - t_start)
         log["phase"].append(phase)
@@ -701,8 +700,7 @@ def _run_grasp(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
             record("squeeze", q_sq, st, None)
         if squeeze_touches and math.isfinite(cfg.metric_every):
             metric("squeezed")
-        palm0 = sim.link_pose("palm_centre")
-        palm_T_obj0 = np.linalg.inv(palm0) @ scene.object_pose()
+        palm_T_obj0 = palm_T_obj()
         lifter = _Lifter(robot, q_hold)
         q_ref = q_sq.copy()
         steps_lift = int(round(cfg.lift_time / cfg.control_dt))
@@ -719,7 +717,7 @@ def _run_grasp(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
                 next_snap += cfg.snapshot_every
         events.append({"t": sim.time - t_start, "event": "lifted"})
         snapshot("lifted")
-        palm_T_obj_lifted = np.linalg.inv(sim.link_pose("palm_centre")) @ scene.object_pose()
+        palm_T_obj_lifted = palm_T_obj()
         for _ in range(int(round(cfg.hold_time / cfg.control_dt))):
             sim.step(n_sub)
             record("hold", q_ref, sim.tactile(), None)
@@ -728,8 +726,7 @@ def _run_grasp(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
                 next_snap += cfg.snapshot_every
         events.append({"t": sim.time - t_start, "event": "held"})
         snapshot("held")
-        palm1 = sim.link_pose("palm_centre")
-        palm_T_obj1 = np.linalg.inv(palm1) @ scene.object_pose()
+        palm_T_obj1 = palm_T_obj()
         lifted["drift"] = float(np.linalg.norm(palm_T_obj1[:3, 3] - palm_T_obj0[:3, 3]))
         lifted["hold_drift"] = float(np.linalg.norm(palm_T_obj1[:3, 3] - palm_T_obj_lifted[:3, 3]))
         lifted["height"] = float(scene.object_pose()[2, 3] - obj_start[2, 3])
@@ -793,9 +790,7 @@ def _grasp_ready(totals: np.ndarray, cfg: GraspConfig, palm_f: float) -> bool:
         return False
     if palm_f < cfg.trigger_palm_near:
         return True
-    thumb = totals[list(_THUMB_PADS)].sum()
-    f1 = totals[[PAD_ORDER.index("finger_13_pad"), PAD_ORDER.index("finger_12_pad")]].sum()
-    f2 = totals[[PAD_ORDER.index("finger_23_pad"), PAD_ORDER.index("finger_22_pad")]].sum()
+    f1, f2, thumb = (totals[list(pads)].sum() for pads, _ in _FINGERS)
     q = cfg.trigger_share * threshold
     return bool(thumb >= q and max(f1, f2) >= q)
 

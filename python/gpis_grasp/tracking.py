@@ -67,9 +67,9 @@ def estimate_translation(
 
 @dataclass
 class TrackerConfig:
-    """How often and how the tracker looks (the grasp sets these from GraspConfig.track_*)."""
+    """How the tracker looks (the grasp sets these from GraspConfig.track_*; when to look is the
+    caller's: the grasp loop every GraspConfig.track_every s)."""
 
-    every: float = 0.2  #: s between looks
     points: int = 100  #: stereo points used per look (thinned)
     min_points: int = 30  #: fewer visible points (the hand in front): no update
     deadband: float = 0.02  #: m: smaller changes of the offset are not followed (module doc)

@@ -9,7 +9,7 @@ import gpis_grasp as gg
 import numpy as np
 import pytest
 from gpis_grasp import _core
-from gpis_grasp.grasp import GraspConfig, make_potential
+from gpis_grasp.grasp import GraspConfig, make_potential, run_grasp
 from gpis_grasp.scene import Placement
 from gpis_grasp.sim import build_scene, pose
 from gpis_grasp.tracking import ObjectTracker, estimate_translation
@@ -127,8 +127,8 @@ def test_tracker_follows_an_object_moved_in_the_world(mode):
     moved_f = np.abs(tracker.potential.evaluate(seen).value)
     still_f = np.abs(est.evaluate(seen).value)
     assert np.median(moved_f) < 0.03 and np.median(moved_f) < 0.3 * np.median(still_f)
-    side = seen[0]
-    np.testing.assert_allclose(tracker.to_estimate_frame(side[None])[0], side - tracker.offset)
+    # the same points taken back to the estimate's frame (where touches are fused) lie on it
+    assert np.median(np.abs(est.evaluate(tracker.to_estimate_frame(seen)).value)) < 0.03
     # out of the region of interest (knocked off the table): no points, no move, no error
     before = tracker.offset.copy()
     scene.sim.world.set_body_pose(scene.body, pose(T[:3, 3] + [0.0, 2.0, 0.0]))
@@ -140,8 +140,6 @@ def test_grasp_logs_tracking_and_can_switch_it_off():
     cfg = GraspConfig(
         obj="ball", placement=Placement(0.5, 0.0), reach_timeout=0.3, metric_every=math.inf
     )
-    from gpis_grasp.grasp import run_grasp
-
     on = run_grasp(cfg)
     assert np.asarray(on.log["object_offset"]).shape == (len(on.log["t"]), 3)
     assert "track_moves" in on.summary
