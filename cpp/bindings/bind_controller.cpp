@@ -147,6 +147,7 @@ void bind_controller(py::module_& m) {
       .def_readwrite("palm_depth", &ReachGraspGains::palm_depth)
       .def_readwrite("palm_gradient_ref", &ReachGraspGains::palm_gradient_ref)
       .def_readwrite("tip_palm_near", &ReachGraspGains::tip_palm_near)
+      .def_readwrite("hand_axis_up", &ReachGraspGains::hand_axis_up)
       .def_readwrite("tip_press", &ReachGraspGains::tip_press)
       .def_readwrite("tip_press_near", &ReachGraspGains::tip_press_near)
       .def_readwrite("max_step", &ReachGraspGains::max_step)

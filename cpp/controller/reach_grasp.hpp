@@ -43,6 +43,9 @@ struct ReachGraspGains {
   /// 0 (the paper): always the full step along the normalised gradient.
   double palm_gradient_ref = 0.0;
   double hand_axis = 1e2;   ///< not in the original's table; Algorithm 1 makes it prop. to f(palm)
+  /// The hand axis aligns with -(n + hand_axis_up e_z) / |n + hand_axis_up e_z| instead of -n:
+  /// the palm tilts towards approaching from above. 0 (the paper): with the surface normal.
+  double hand_axis_up = 0.0;
   double tip_surface = 4e2;
   /// The fingertips wait for the palm: their surface and alignment precisions are scaled by
   /// clip(1 - max(f_palm, 0) / tip_palm_near, 0, 1), so a finger does not reach the object (and

@@ -137,7 +137,8 @@ double GraspTasks::opposition() const {
   return c.norm();
 }
 
-void GraspTasks::alignment_row(int i, double& y, Eigen::Ref<Eigen::RowVectorXd> J) const {
+void GraspTasks::alignment_row(int i, double& y, Eigen::Ref<Eigen::RowVectorXd> J,
+                               const Eigen::Vector3d& bias) const {
   const Eigen::Vector3d g = state_.grad_f.row(i).transpose();
   const Eigen::Vector3d z = state_.world_z.row(i).transpose();
   const double gn = g.norm();
@@ -148,11 +149,29 @@ void GraspTasks::alignment_row(int i, double& y, Eigen::Ref<Eigen::RowVectorXd> 
   }
   const Eigen::Vector3d n = g / gn;
   const Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> H(state_.hess_f.row(i).data());
-  // d<n, z>/dx = z^T N = (H (z - n <n, z>))^T / |g| with N = (I - n n^T) H / |g| (H symmetric).
-  const Eigen::Vector3d v = H * (z - n * n.dot(z)) / gn;
-  y = n.dot(z);
+  if (bias.isZero(0.0)) {
+    // d<n, z>/dx = z^T N = (H (z - n <n, z>))^T / |g| with N = (I - n n^T) H / |g| (H symmetric).
+    const Eigen::Vector3d v = H * (z - n * n.dot(z)) / gn;
+    y = n.dot(z);
+    J.noalias() = v.transpose() * state_.J_p[i];
+    J.noalias() += n.transpose() * state_.J_z[i];
+    return;
+  }
+  const Eigen::Vector3d u = n + bias;
+  const double un = u.norm();
+  if (!(un > 1e-12)) {  // the bias cancels the normal: no direction either
+    y = 0.0;
+    J.setZero();
+    return;
+  }
+  const Eigen::Vector3d m = u / un;
+  // dm/dx = (I - m m^T) N / |u|, so d<m, z>/dx = (H (I - n n^T)(I - m m^T) z)^T / (|g| |u|).
+  Eigen::Vector3d w = z - m * m.dot(z);
+  w -= n * n.dot(w);
+  const Eigen::Vector3d v = H * w / (gn * un);
+  y = m.dot(z);
   J.noalias() = v.transpose() * state_.J_p[i];
-  J.noalias() += n.transpose() * state_.J_z[i];
+  J.noalias() += m.transpose() * state_.J_z[i];
 }
 
 void GraspTasks::update(const Eigen::Ref<const Eigen::VectorXd>& q, const gpis::Potential& potential,

@@ -136,11 +136,13 @@ class GraspTasks {
   const std::vector<std::array<int, 2>>& finger_pairs() const { return finger_pairs_; }
   /// Indices of the table points (into GraspState points).
   const std::vector<int>& table_point_indices() const { return table_idx_; }
+  /// y = <m, z_i> with m = (n(x_i) + bias) / |n(x_i) + bias| and its Jacobian row, for oriented
+  /// point i with a Hessian (bias = 0: the plain alignment <n, z_i> of update()). After update().
+  void alignment_row(int point, double& y, Eigen::Ref<Eigen::RowVectorXd> J,
+                     const Eigen::Vector3d& bias = Eigen::Vector3d::Zero()) const;
 
  private:
   void add_task(TaskId id, int dim);
-  /// y = <n(x_i), z_i>, J = z^T N J_p + n^T J_z, for oriented point i with a Hessian.
-  void alignment_row(int point, double& y, Eigen::Ref<Eigen::RowVectorXd> J) const;
 
   RobotModel model_;
   GraspFrames frames_;

@@ -43,6 +43,7 @@ GAIN_NAMES: tuple[str, ...] = (
     "palm_depth",
     "palm_gradient_ref",
     "hand_axis",
+    "hand_axis_up",
     "tip_surface",
     "tip_palm_near",
     "opposition",

@@ -239,6 +239,40 @@ TEST_F(ControllerTest, PalmDepthGradientRefAndTipGateFollowTheirRules) {
   EXPECT_THROW(ReachGraspController(*model_, ball, 0.7, gains), std::invalid_argument);
 }
 
+TEST_F(ControllerTest, HandAxisUpTiltsTheHandAxisTargetTowardsApproachingFromAbove) {
+  // A ball beside the palm: its normal at the palm is nearly horizontal.
+  auto ball = std::make_shared<gpis::SpherePotential>(Eigen::Vector3d(0.5, 0.25, 0.9), 0.045);
+  ReachGraspGains gains;
+  ReachGraspController plain(*model_, ball, 0.7, gains);
+  plain.step(q_);
+  gains.hand_axis_up = 3.0;
+  ReachGraspController up(*model_, ball, 0.7, gains);
+  const Eigen::VectorXd q_up = up.step(q_);
+  const GraspState& s = up.grasp_tasks().state();
+  const Eigen::Vector3d n = s.grad_f.row(GraspTasks::kPalm).normalized().transpose();
+  const Eigen::Vector3d z = s.world_z.row(GraspTasks::kPalm).transpose();
+  const Eigen::Vector3d m = (n + Eigen::Vector3d(0.0, 0.0, 3.0)).normalized();
+  EXPECT_NEAR(up.tasks()[kHandAxis].y[0], m.dot(z), 1e-12);
+  EXPECT_NEAR(plain.tasks()[kHandAxis].y[0], n.dot(z), 1e-12);
+  EXPECT_EQ(up.tasks()[kHandAxis].rho[0], plain.tasks()[kHandAxis].rho[0]);
+  // Many steps: the palm's z axis ends nearer to -e_z than without the tilt.
+  ReachGraspController a(*model_, ball, 0.7, ReachGraspGains{}), b(*model_, ball, 0.7, gains);
+  Eigen::VectorXd qa = q_, qb = q_;
+  for (int i = 0; i < 150; ++i) {
+    qa = a.step(qa);
+    qb = b.step(qb);
+  }
+  a.step(qa);
+  b.step(qb);
+  const double za = a.grasp_tasks().state().world_z(GraspTasks::kPalm, 2);
+  const double zb = b.grasp_tasks().state().world_z(GraspTasks::kPalm, 2);
+  EXPECT_LT(zb, za - 0.1) << "palm z . e_z without " << za << ", with hand_axis_up " << zb;
+  gains.hand_axis_up = -1.0;
+  EXPECT_THROW(ReachGraspController(*model_, ball, 0.7, gains), std::invalid_argument);
+  gains.hand_axis_up = std::nan("");
+  EXPECT_THROW(ReachGraspController(*model_, ball, 0.7, gains), std::invalid_argument);
+}
+
 TEST_F(ControllerTest, StepIsClampedAndWithinJointLimits) {
   auto ball = std::make_shared<gpis::SpherePotential>(Eigen::Vector3d(0.5, 0.1, 0.745), 0.045);
   for (bool dynamic : {false, true}) {
