@@ -8,6 +8,7 @@
 ///
 ///   palm position   y* = y - palm_step n(palm)       rho = palm_position max(f_palm - palm_depth, 0)
 ///   hand axis       y* = -1                          rho = hand_axis max(f_palm, 0)
+///                   (y = <z_palm, n>, or <z_palm, m> with m = (n + hand_axis_up e_z) normalised)
 ///   opposition      y* = 0                           rho = opposition max(f_palm, 0) + opposition_floor
 ///   tip on surface  y*_k = -tip_press clip(1 - p_k / tactile_target, 0, 1)
 ///                                      clip(1 - max_j f_tip_j / tip_press_near, 0, 1)

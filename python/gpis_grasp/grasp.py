@@ -213,6 +213,7 @@ class GraspConfig:
     #: looks again at a region of interest around the estimate, and the controller's potential
     #: follows the object's translation in the table plane (a finger pushed it); math.inf: off.
     #: Every 0.1 s measured the same (gpis 63, primitive 77, true shape 78) at twice the cost
+    #: (before hand_axis_up; with it, gpis measured 74 with tracking and 70 without)
     track_every: float = 0.2
     track_points: int = TrackerConfig.points  #: stereo points per look
     #: m: smaller changes of the fitted translation are not followed. A few mm are the fit's noise
