@@ -56,6 +56,7 @@ __all__ = [
     "GraspConfig",
     "GraspResult",
     "PHYSICS_GAINS",
+    "GPIS_APPROACH_GAINS",
     "GPIS_PHYSICS_GAINS",
     "SHAPE_PHYSICS_GAINS",
     "physics_gains",
@@ -111,21 +112,22 @@ PHYSICS_GAINS: dict[str, Any] = {"tip_press": 0.1, "tip_press_near": 0.05}
 #: estimate instead of 5 mm, and the opposition holds from the start (gpis 29/81 -> 35/81, and
 #: 55 -> 62/81 with the palm-near trigger; in primitive mode the same gains measured 64/81, so
 #: they are not used there, nor in "gpis+primitive", whose estimate is closed from the start).
-#: hand_axis_up: the hand axis aligns with -(n + 3 e_z) normalised instead of -n. The estimate
-#: of one stereo view is open at the back and its gradient faces the camera, so the palm came in
-#: from the side, tilted about 25 degrees down, and the thumb ended on top of the object pressing
-#: it down with 15-20 N while the other two fingers pinched it (most of the grasps that shifted
-#: 2-4 cm in the hand during the lift); tilted towards approaching from above, the hand grasps
-#: as it does on the closed primitive. Measured (81 grasps, README): seed 2011 gpis 63 -> 74
-#: (1: 70, 2: 74, 5: 75, 10: 74), seed 2012 59 -> 78 (5: 76); in gpis+primitive mode 72 -> 74
-#: and 71 -> 72 (can 27/27 both, box -2 both), in primitive and true-shape mode 78 -> 77 and
-#: 79 -> 78 (the hand already comes from above), so it is used in mode "gpis" only.
 GPIS_PHYSICS_GAINS: dict[str, Any] = {
     "opposition_floor": 1000.0,
     "object_margin": 0.15,
     "object_collision": 1e4,
-    "hand_axis_up": 3.0,
 }
+#: Added for both GPIS modes ("gpis", "gpis+primitive"): the hand axis aligns with -(n + 3 e_z)
+#: normalised instead of -n. The estimate of one stereo view is open at the back and its
+#: gradient faces the camera, so the palm came in from the side, tilted about 25 degrees down,
+#: and the thumb ended on top of the object pressing it down with 15-20 N while the other two
+#: fingers pinched it (most of the grasps that shifted 2-4 cm in the hand during the lift);
+#: tilted towards approaching from above, the hand grasps as it does on the closed primitive.
+#: Measured (81 grasps, README), seeds 2011 / 2012: gpis 63 -> 74 / 59 -> 78 with the squeeze of
+#: 0.25 (1: 70, 2: 74, 5: 75 / 76, 10: 74); gpis+primitive 73 -> 76 / 71 -> 72 with the squeeze
+#: of 0.2 (can 23 -> 27 / 24 -> 27, box 23 -> 22 / 20 -> 18); in primitive and true-shape mode
+#: 78 -> 77 and 79 -> 78 (the hand already comes from above there), so not used there.
+GPIS_APPROACH_GAINS: dict[str, Any] = {"hand_axis_up": 3.0}
 
 
 #: Added for analytic potentials (modes "primitive", "true-shape"): the fingertips wait for the
@@ -142,9 +144,11 @@ def physics_gains(mode: str) -> dict[str, Any]:
     """The default controller gains for the simulated robot in a mode (:data:`PHYSICS_GAINS`, plus
     :data:`GPIS_PHYSICS_GAINS` for a GPIS about a constant bias (mode "gpis"),
     :data:`SHAPE_PHYSICS_GAINS` for an analytic shape or a GPIS about one ("gpis+primitive": a
-    closed shape from the start); GraspConfig.controller_gains overrides them key by key."""
+    closed shape from the start), and :data:`GPIS_APPROACH_GAINS` for both GPIS modes);
+    GraspConfig.controller_gains overrides them key by key."""
     extra = GPIS_PHYSICS_GAINS if mode == "gpis" else SHAPE_PHYSICS_GAINS
-    return {**PHYSICS_GAINS, **extra}
+    approach = GPIS_APPROACH_GAINS if mode in ("gpis", "gpis+primitive") else {}
+    return {**PHYSICS_GAINS, **extra, **approach}
 
 
 @dataclass

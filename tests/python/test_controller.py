@@ -224,3 +224,20 @@ def test_palm_depth_and_tip_gate_reach_the_core(robot) -> None:
     np.testing.assert_allclose(ctrl.tasks["tip_surface"].rho, 4e2 * gate * (1.0 - ctrl.tip_f))
     with pytest.raises(ValueError, match="palm_depth"):
         ReachGraspController(robot, pot, palm_depth=0.1)
+
+
+def test_hand_axis_up_reaches_the_core(robot) -> None:
+    # A ball beside the palm: with the tilt, the hand axis value is <z_palm, m>, m = (n + up e_z)
+    # normalised, so it differs from the paper's <z_palm, n>; the precision is the same.
+    pot = potential_for(OBJECTS["ball"], Placement(0.5, 0.25, 0.0))
+    q = robot.home_posture()
+    plain = ReachGraspController(robot, pot)
+    up = ReachGraspController(robot, pot, hand_axis_up=3.0)
+    plain.step(q)
+    up.step(q)
+    y0, y1 = plain.tasks["hand_axis"].y[0], up.tasks["hand_axis"].y[0]
+    assert abs(y1 - y0) > 1e-3
+    assert -1.0 <= y1 <= 1.0
+    np.testing.assert_array_equal(plain.tasks["hand_axis"].rho, up.tasks["hand_axis"].rho)
+    with pytest.raises(ValueError, match="hand_axis_up"):
+        ReachGraspController(robot, pot, hand_axis_up=-1.0)

@@ -6,7 +6,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from gpis_grasp.grasp import GraspConfig, _grasp_ready, fit_primitive, run_grasp
+from gpis_grasp.grasp import GraspConfig, _grasp_ready, fit_primitive, physics_gains, run_grasp
 from gpis_grasp.scene import OBJECTS, Placement
 from gpis_grasp.shapes import sample_surface
 
@@ -132,3 +132,14 @@ def test_gpis_grasp_is_the_same_in_another_process() -> None:
         return out.stdout.strip()
 
     assert run("1") == run("9")
+
+
+def test_gpis_modes_approach_from_above_and_overrides_win() -> None:
+    # The estimate of one view faces the camera: both GPIS modes tilt the hand axis upwards;
+    # the analytic shapes use the paper's alignment with the normal.
+    for mode in ("gpis", "gpis+primitive"):
+        assert physics_gains(mode)["hand_axis_up"] == 3.0
+    for mode in ("primitive", "true-shape"):
+        assert "hand_axis_up" not in physics_gains(mode)
+    assert physics_gains("gpis")["object_margin"] == 0.15
+    assert "object_margin" not in physics_gains("gpis+primitive")
