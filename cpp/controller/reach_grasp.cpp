@@ -109,7 +109,8 @@ void ReachGraspController::blend(bool have_pressure) {
   t[kHandAxis].rho.setConstant(g.hand_axis * far);
   if (g.hand_axis_up > 0.0) {
     double y;
-    tasks_.alignment_row(GraspTasks::kPalm, y, t[kHandAxis].J.row(0), Eigen::Vector3d(0.0, 0.0, g.hand_axis_up));
+    const Eigen::Vector3d up(0.0, 0.0, g.hand_axis_up);
+    tasks_.alignment_row(GraspTasks::kPalm, y, t[kHandAxis].J.row(0), up);
     t[kHandAxis].y[0] = y;
   }
   t[kOpposition].rho.setConstant(g.opposition * far + g.opposition_floor);

@@ -134,7 +134,7 @@ def test_gpis_grasp_is_the_same_in_another_process() -> None:
     assert run("1") == run("9")
 
 
-def test_gpis_modes_approach_from_above_and_overrides_win() -> None:
+def test_gpis_modes_approach_from_above() -> None:
     # The estimate of one view faces the camera: both GPIS modes tilt the hand axis upwards;
     # the analytic shapes use the paper's alignment with the normal.
     for mode in ("gpis", "gpis+primitive"):

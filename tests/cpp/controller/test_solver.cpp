@@ -247,7 +247,7 @@ TEST_F(ControllerTest, HandAxisUpTiltsTheHandAxisTargetTowardsApproachingFromAbo
   plain.step(q_);
   gains.hand_axis_up = 3.0;
   ReachGraspController up(*model_, ball, 0.7, gains);
-  const Eigen::VectorXd q_up = up.step(q_);
+  up.step(q_);
   const GraspState& s = up.grasp_tasks().state();
   const Eigen::Vector3d n = s.grad_f.row(GraspTasks::kPalm).normalized().transpose();
   const Eigen::Vector3d z = s.world_z.row(GraspTasks::kPalm).transpose();
