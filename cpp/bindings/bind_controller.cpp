@@ -147,7 +147,6 @@ void bind_controller(py::module_& m) {
       .def_readwrite("palm_depth", &ReachGraspGains::palm_depth)
       .def_readwrite("palm_gradient_ref", &ReachGraspGains::palm_gradient_ref)
       .def_readwrite("tip_palm_near", &ReachGraspGains::tip_palm_near)
-      .def_readwrite("hand_axis_up", &ReachGraspGains::hand_axis_up)
       .def_readwrite("tip_press", &ReachGraspGains::tip_press)
       .def_readwrite("tip_press_near", &ReachGraspGains::tip_press_near)
       .def_readwrite("max_step", &ReachGraspGains::max_step)
@@ -162,6 +161,7 @@ void bind_controller(py::module_& m) {
       .def_readwrite("object_margin", &TaskParameters::object_margin)
       .def_readwrite("finger_distance", &TaskParameters::finger_distance)
       .def_readwrite("tactile_stiffness", &TaskParameters::tactile_stiffness)
+      .def_readwrite("hand_axis_up", &TaskParameters::hand_axis_up)
       .def_readwrite("posture_target", &TaskParameters::posture_target);
 
   py::class_<ReachGraspController>(m, "ReachGraspController",

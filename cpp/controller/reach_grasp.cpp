@@ -47,7 +47,6 @@ ReachGraspController::ReachGraspController(const RobotModel& model,
   if (!std::isfinite(gains_.palm_depth) || gains_.palm_depth > 0.0)
     throw std::invalid_argument("palm_depth must be finite and <= 0, got " + std::to_string(gains_.palm_depth));
   check_gain(gains_.hand_axis, "hand_axis");
-  check_gain(gains_.hand_axis_up, "hand_axis_up");
   check_gain(gains_.tip_surface, "tip_surface");
   check_gain(gains_.tip_palm_near, "tip_palm_near");
   check_gain(gains_.opposition, "opposition");
@@ -107,12 +106,6 @@ void ReachGraspController::blend(bool have_pressure) {
   }
   palm.rho.setConstant(g.palm_position * std::max(f_palm - g.palm_depth, 0.0));
   t[kHandAxis].rho.setConstant(g.hand_axis * far);
-  if (g.hand_axis_up > 0.0) {
-    double y;
-    const Eigen::Vector3d up(0.0, 0.0, g.hand_axis_up);
-    tasks_.alignment_row(GraspTasks::kPalm, y, t[kHandAxis].J.row(0), up);
-    t[kHandAxis].y[0] = y;
-  }
   t[kOpposition].rho.setConstant(g.opposition * far + g.opposition_floor);
 
   const double pi = 3.14159265358979323846;

@@ -8,7 +8,8 @@
 ///
 ///   palm position   y* = y - palm_step n(palm)       rho = palm_position max(f_palm - palm_depth, 0)
 ///   hand axis       y* = -1                          rho = hand_axis max(f_palm, 0)
-///                   (y = <z_palm, n>, or <z_palm, m> with m = (n + hand_axis_up e_z) normalised)
+///                   (y = <z_palm, n>; <z_palm, m>, m = n + hand_axis_up e_z normalised, with
+///                   TaskParameters::hand_axis_up > 0)
 ///   opposition      y* = 0                           rho = opposition max(f_palm, 0) + opposition_floor
 ///   tip on surface  y*_k = -tip_press clip(1 - p_k / tactile_target, 0, 1)
 ///                                      clip(1 - max_j f_tip_j / tip_press_near, 0, 1)
@@ -44,9 +45,6 @@ struct ReachGraspGains {
   /// 0 (the paper): always the full step along the normalised gradient.
   double palm_gradient_ref = 0.0;
   double hand_axis = 1e2;   ///< not in the original's table; Algorithm 1 makes it prop. to f(palm)
-  /// The hand axis aligns with -(n + hand_axis_up e_z) / |n + hand_axis_up e_z| instead of -n:
-  /// the palm tilts towards approaching from above. 0 (the paper): with the surface normal.
-  double hand_axis_up = 0.0;
   double tip_surface = 4e2;
   /// The fingertips wait for the palm: their surface and alignment precisions are scaled by
   /// clip(1 - max(f_palm, 0) / tip_palm_near, 0, 1), so a finger does not reach the object (and

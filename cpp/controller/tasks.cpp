@@ -32,6 +32,10 @@ std::vector<FramePoint> GraspFrames::default_table_points() {
 
 GraspTasks::GraspTasks(const RobotModel& model, GraspFrames frames, TaskParameters params)
     : model_(model), frames_(std::move(frames)), params_(std::move(params)), n_(model.num_joints()) {
+  if (!(params_.hand_axis_up >= 0.0) || !std::isfinite(params_.hand_axis_up)) {
+    throw std::invalid_argument("hand_axis_up must be finite and >= 0, got " +
+                                std::to_string(params_.hand_axis_up));
+  }
   if (!(params_.joint_limit_margin >= 0.0 && params_.joint_limit_margin < 0.5)) {
     throw std::invalid_argument("joint_limit_margin must be in [0, 0.5)");
   }
@@ -216,7 +220,8 @@ void GraspTasks::update(const Eigen::Ref<const Eigen::VectorXd>& q, const gpis::
   // hand axis, tip and proximal alignments
   {
     double y;
-    alignment_row(kPalm, y, tasks_[kHandAxis].J.row(0));
+    const Eigen::Vector3d up(0.0, 0.0, params_.hand_axis_up);
+    alignment_row(kPalm, y, tasks_[kHandAxis].J.row(0), up);
     tasks_[kHandAxis].y[0] = y;
     for (int k = 0; k < 3; ++k) {
       alignment_row(kTip0 + k, y, tasks_[kTipAlignment].J.row(k));

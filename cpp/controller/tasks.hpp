@@ -89,6 +89,10 @@ struct TaskParameters {
   double object_margin = 0.05;      ///< f value below which object-collision points are pushed out
   double finger_distance = 0.03;    ///< m, minimum distance between tips / ends of different fingers
   double tactile_stiffness = 200.0; ///< pressure per metre of pad motion along its normal (1 / 5 mm)
+  /// The hand axis task measures <z_palm, m>, m = (n + hand_axis_up e_z) / |n + hand_axis_up e_z|,
+  /// instead of <z_palm, n>: driven to -1, the palm tilts towards approaching from above.
+  /// 0 (the paper): the surface normal.
+  double hand_axis_up = 0.0;
   Eigen::VectorXd posture_target;   ///< (posture_joints,) hand home posture; empty = zeros
 };
 
@@ -136,13 +140,13 @@ class GraspTasks {
   const std::vector<std::array<int, 2>>& finger_pairs() const { return finger_pairs_; }
   /// Indices of the table points (into GraspState points).
   const std::vector<int>& table_point_indices() const { return table_idx_; }
-  /// y = <m, z_i> with m = (n(x_i) + bias) / |n(x_i) + bias| and its Jacobian row, for oriented
-  /// point i with a Hessian (bias = 0: the plain alignment <n, z_i> of update()). After update().
-  void alignment_row(int point, double& y, Eigen::Ref<Eigen::RowVectorXd> J,
-                     const Eigen::Vector3d& bias = Eigen::Vector3d::Zero()) const;
 
  private:
   void add_task(TaskId id, int dim);
+  /// y = <m, z_i> with m = (n(x_i) + bias) / |n(x_i) + bias| and its Jacobian row, for oriented
+  /// point i with a Hessian (bias = 0: the plain alignment <n, z_i>).
+  void alignment_row(int point, double& y, Eigen::Ref<Eigen::RowVectorXd> J,
+                     const Eigen::Vector3d& bias = Eigen::Vector3d::Zero()) const;
 
   RobotModel model_;
   GraspFrames frames_;

@@ -43,7 +43,6 @@ GAIN_NAMES: tuple[str, ...] = (
     "palm_depth",
     "palm_gradient_ref",
     "hand_axis",
-    "hand_axis_up",
     "tip_surface",
     "tip_palm_near",
     "opposition",
@@ -72,6 +71,7 @@ PARAMETER_NAMES: tuple[str, ...] = (
     "object_margin",
     "finger_distance",
     "tactile_stiffness",
+    "hand_axis_up",
     "posture_target",
 )
 

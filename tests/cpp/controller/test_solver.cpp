@@ -5,6 +5,7 @@
 #include <Eigen/QR>
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <memory>
 #include <string>
 
@@ -242,11 +243,11 @@ TEST_F(ControllerTest, PalmDepthGradientRefAndTipGateFollowTheirRules) {
 TEST_F(ControllerTest, HandAxisUpTiltsTheHandAxisTargetTowardsApproachingFromAbove) {
   // A ball beside the palm: its normal at the palm is nearly horizontal.
   auto ball = std::make_shared<gpis::SpherePotential>(Eigen::Vector3d(0.5, 0.25, 0.9), 0.045);
-  ReachGraspGains gains;
-  ReachGraspController plain(*model_, ball, 0.7, gains);
+  TaskParameters params;
+  ReachGraspController plain(*model_, ball, 0.7);
   plain.step(q_);
-  gains.hand_axis_up = 3.0;
-  ReachGraspController up(*model_, ball, 0.7, gains);
+  params.hand_axis_up = 3.0;
+  ReachGraspController up(*model_, ball, 0.7, ReachGraspGains{}, GraspFrames{}, params);
   up.step(q_);
   const GraspState& s = up.grasp_tasks().state();
   const Eigen::Vector3d n = s.grad_f.row(GraspTasks::kPalm).normalized().transpose();
@@ -256,7 +257,8 @@ TEST_F(ControllerTest, HandAxisUpTiltsTheHandAxisTargetTowardsApproachingFromAbo
   EXPECT_NEAR(plain.tasks()[kHandAxis].y[0], n.dot(z), 1e-12);
   EXPECT_EQ(up.tasks()[kHandAxis].rho[0], plain.tasks()[kHandAxis].rho[0]);
   // Many steps: the palm's z axis ends nearer to -e_z than without the tilt.
-  ReachGraspController a(*model_, ball, 0.7, ReachGraspGains{}), b(*model_, ball, 0.7, gains);
+  ReachGraspController a(*model_, ball, 0.7);
+  ReachGraspController b(*model_, ball, 0.7, ReachGraspGains{}, GraspFrames{}, params);
   Eigen::VectorXd qa = q_, qb = q_;
   for (int i = 0; i < 150; ++i) {
     qa = a.step(qa);
@@ -267,10 +269,12 @@ TEST_F(ControllerTest, HandAxisUpTiltsTheHandAxisTargetTowardsApproachingFromAbo
   const double za = a.grasp_tasks().state().world_z(GraspTasks::kPalm, 2);
   const double zb = b.grasp_tasks().state().world_z(GraspTasks::kPalm, 2);
   EXPECT_LT(zb, za - 0.1) << "palm z . e_z without " << za << ", with hand_axis_up " << zb;
-  gains.hand_axis_up = -1.0;
-  EXPECT_THROW(ReachGraspController(*model_, ball, 0.7, gains), std::invalid_argument);
-  gains.hand_axis_up = std::nan("");
-  EXPECT_THROW(ReachGraspController(*model_, ball, 0.7, gains), std::invalid_argument);
+  for (const double bad : {-1.0, std::nan(""), std::numeric_limits<double>::infinity()}) {
+    params.hand_axis_up = bad;
+    EXPECT_THROW(ReachGraspController(*model_, ball, 0.7, ReachGraspGains{}, GraspFrames{}, params),
+                 std::invalid_argument)
+        << bad;
+  }
 }
 
 TEST_F(ControllerTest, StepIsClampedAndWithinJointLimits) {

@@ -192,46 +192,34 @@ TEST_F(TasksTest, JacobiansMatchCentralDifferencesWithAGpis) {
   check_jacobians(*g, q, frame_at(q, "palm_centre").z() - 0.1, params);
 }
 
-TEST_F(TasksTest, BiasedAlignmentRowMatchesCentralDifferencesAndItsDefinition) {
+TEST_F(TasksTest, HandAxisUpRowIsItsDefinitionAndMatchesCentralDifferences) {
   Eigen::VectorXd q = home_q();
   q[0] = 0.3;
   const Eigen::Vector3d c = frame_at(q, "palm_centre") + Eigen::Vector3d(0.05, -0.02, -0.06);
-  const Eigen::Matrix3d R = Eigen::AngleAxisd(0.4, Eigen::Vector3d(0.1, 0.2, 1.0).normalized()).toRotationMatrix();
+  const Eigen::Matrix3d R =
+      Eigen::AngleAxisd(0.4, Eigen::Vector3d(0.1, 0.2, 1.0).normalized()).toRotationMatrix();
   const gpis::BoxPotential box(c, Eigen::Vector3d(0.06, 0.06, 0.11), R);
   const auto g = ball_gpis(c, 0.045, 60);
   const Eigen::VectorXd none;
-  for (const gpis::Potential* f : {static_cast<const gpis::Potential*>(&box), static_cast<const gpis::Potential*>(g.get())}) {
-    GraspTasks tasks(*model_);
-    for (const double up : {0.0, 0.7, 3.0}) {
-      const Eigen::Vector3d bias(0.0, 0.0, up);
+  for (const gpis::Potential* f : {static_cast<const gpis::Potential*>(&box),
+                                   static_cast<const gpis::Potential*>(g.get())}) {
+    for (const double up : {0.7, 3.0}) {
+      TaskParameters params;
+      params.object_margin = 0.9;
+      params.finger_distance = 0.2;
+      params.hand_axis_up = up;
+      GraspTasks tasks(*model_, GraspFrames{}, params);
       tasks.update(q, *f, -10.0, none);
-      double y;
-      Eigen::RowVectorXd J(14);
-      tasks.alignment_row(GraspTasks::kPalm, y, J, bias);
-      // y by its definition: <(n + bias) / |n + bias|, z_palm>
-      const Eigen::Vector3d n = tasks.state().grad_f.row(GraspTasks::kPalm).normalized().transpose();
-      const Eigen::Vector3d z = tasks.state().world_z.row(GraspTasks::kPalm).transpose();
-      EXPECT_NEAR(y, (n + bias).normalized().dot(z), 1e-12) << "up " << up;
-      if (up == 0.0) {  // the plain row of update()
-        EXPECT_EQ(y, tasks.tasks()[kHandAxis].y[0]);
-        EXPECT_TRUE(matrices_near(J, tasks.tasks()[kHandAxis].J.row(0), 0.0));
-      }
-      const double h = 1e-6;
-      Eigen::RowVectorXd J_fd(14);
-      for (int j = 0; j < 14; ++j) {
-        Eigen::VectorXd qp = q, qm = q;
-        qp[j] += h;
-        qm[j] -= h;
-        double yp, ym;
-        Eigen::RowVectorXd scratch(14);
-        tasks.update(qp, *f, -10.0, none);
-        tasks.alignment_row(GraspTasks::kPalm, yp, scratch, bias);
-        tasks.update(qm, *f, -10.0, none);
-        tasks.alignment_row(GraspTasks::kPalm, ym, scratch, bias);
-        J_fd[j] = (yp - ym) / (2 * h);
-      }
-      EXPECT_GT(J.norm(), 1e-3);
-      EXPECT_TRUE(matrices_near(J, J_fd, 1e-5 * (1.0 + J.cwiseAbs().maxCoeff()))) << "up " << up;
+      // y by its definition: <(n + up e_z) / |n + up e_z|, z_palm>
+      const GraspState& s = tasks.state();
+      const Eigen::Vector3d n = s.grad_f.row(GraspTasks::kPalm).normalized().transpose();
+      const Eigen::Vector3d z = s.world_z.row(GraspTasks::kPalm).transpose();
+      EXPECT_NEAR(tasks.tasks()[kHandAxis].y[0], (n + Eigen::Vector3d(0, 0, up)).normalized().dot(z),
+                  1e-12)
+          << "up " << up;
+      EXPECT_GT(tasks.tasks()[kHandAxis].J.norm(), 1e-3);
+      // Every task's Jacobian, the hand axis row included, against central differences.
+      check_jacobians(*f, q, -10.0, params);
     }
   }
 }
