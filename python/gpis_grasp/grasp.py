@@ -252,9 +252,10 @@ class GraspConfig:
     #: rad added to the flexion joints' targets while holding and lifting. The blocked motors press
     #: at their torque limit whatever the offset; the offset bounds how far a finger follows an
     #: object that moves in the hand (a larger one squeezes it out like soap). Measured (81 grasps
-    #: per mode, seeds 2011 / 2012, README): 0.25: gpis 74 / 78, gpis+primitive 72 / 71,
-    #: primitive 78 / 76, true shape 79 / 78; 0.2: 78 / 78, 73 / 71, 78 / 75, 78 / 78; 0.15
-    #: (seed 2011): 78, 73, 78, 77; 0.1: 63, 72, 74, 81; 0.4 (an earlier tree): gpis 60
+    #: per mode, seeds 2011 / 2012, README; gpis+primitive before it took hand_axis_up): 0.25:
+    #: gpis 74 / 78, gpis+primitive 72 / 71, primitive 78 / 76, true shape 79 / 78; 0.2: 78 / 78,
+    #: 73 / 71, 78 / 75, 78 / 78; 0.15 (seed 2011): 78, 73, 78, 77; 0.1: 63, 72, 74, 81; 0.4 (an
+    #: earlier tree): gpis 60
     squeeze: float = 0.2
     squeeze_time: float = 0.4
     lift_height: float = 0.15
