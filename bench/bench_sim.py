@@ -79,7 +79,8 @@ def main() -> None:
         f"(tracking costs {100 * (d / c - 1):.0f}% more wall time; success {s_off['success']})"
     )
     print(
-        f"  the same run with setup (scene, stereo, GPIS fit, two shape metrics) {c_all:6.1f} x real time"
+        "  the same run with setup (scene, stereo, GPIS fit, two shape metrics) "
+        f"{c_all:6.1f} x real time"
     )
     print(
         f"  goal >= 10x: {'met' if min(a, b, c) >= 10 else 'NOT met'} (slowest {min(a, b, c):.1f}x)"

@@ -22,7 +22,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     ),
     "grasp-experiment": (
         "gpis_grasp.experiments.grasp_experiment",
-        "experiment B: simulated grasps of box, can, ball over placements; success with Wilson intervals",
+        "experiment B: simulated grasps of box, can, ball over placements; "
+        "success with Wilson intervals",
     ),
     "kinematic-grasp": (
         "gpis_grasp.experiments.kinematic_grasp",

@@ -84,7 +84,8 @@ DRAW_CHAINS: tuple[tuple[str, ...], ...] = (
     ("palm_link", "finger_21_link", "finger_22_link", "finger_23_link", "finger_2_end"),
     ("palm_link", "thumb_1_link", "thumb_2_link", "thumb_3_link", "thumb_end"),
 )
-#: Per finger (1, 2, thumb): its pads' indices in PAD_ORDER and its flexion joints (proximal, distal).
+#: Per finger (1, 2, thumb): its pads' indices in PAD_ORDER and its flexion joints (proximal,
+#: distal).
 _FINGERS = (
     (
         (PAD_ORDER.index("finger_13_pad"), PAD_ORDER.index("finger_12_pad")),
@@ -452,7 +453,7 @@ class _Lifter:
                 [self.p0 + np.array([0, 0, dz]) - T[:3, 3], _orientation_error(T[:3, :3], self.R0)]
             )
             Jp = r.point_jacobians(q, "palm_centre")[:, self.arm]
-            # Angular Jacobian from the axis Jacobians: omega x a_k = dA_k / dq, for the x, y, z axes.
+            # Angular Jacobian from the axis Jacobians: omega x a_k = dA_k / dq (x, y, z axes).
             Ja = r.axis_jacobians(q, ["palm_centre"] * 3, np.eye(3))[:, :, self.arm]
             A = T[:3, :3].T  # rows: the frame's axes in world
             Jw = 0.5 * np.einsum("kij,kjn->in", _skew(A), Ja)  # 0.5 sum_k a_k x dA_k/dq

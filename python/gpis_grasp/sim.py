@@ -75,13 +75,15 @@ def pose(position: np.ndarray | tuple[float, float, float], yaw: float = 0.0) ->
 
 
 def look_at(
-    eye: np.ndarray, target: np.ndarray, up: np.ndarray = np.array([0.0, 0.0, 1.0])
+    eye: np.ndarray, target: np.ndarray, up: tuple[float, float, float] = (0.0, 0.0, 1.0)
 ) -> np.ndarray:
     """world_T_camera (4, 4), camera z along the view direction, x to the right, y down."""
     eye = np.asarray(eye, dtype=float)
     z = np.asarray(target, dtype=float) - eye
+    if not np.linalg.norm(z) > 1e-12:
+        raise ValueError(f"eye and target coincide (or hold NaN): {eye}, {target}")
     z /= np.linalg.norm(z)
-    x = np.cross(z, up)
+    x = np.cross(z, np.asarray(up, dtype=float))
     if np.linalg.norm(x) < 1e-9:
         raise ValueError("eye, target and up are collinear")
     x /= np.linalg.norm(x)
@@ -156,7 +158,7 @@ ObjectLike = Union[str, ObjectSpec, MeshObject]
 
 
 class SimWorld:
-    """The Bullet world with the LWA3 + SDH, its six tactile pads (in :data:`PAD_ORDER`) and bodies."""
+    """The Bullet world with the LWA3 + SDH, its six tactile pads (:data:`PAD_ORDER`) and bodies."""
 
     def __init__(
         self,

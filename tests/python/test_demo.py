@@ -16,7 +16,8 @@ from gpis_grasp.cli import main
 @pytest.fixture(scope="module")
 def demo_dir(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("demo")
-    # The ball in the primitive mode is the quickest full run; the default (the can) runs the same code.
+    # The ball in the primitive mode is the quickest full run; the default (the can) runs the same
+    # code.
     code = main(
         [
             "demo",

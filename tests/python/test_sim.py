@@ -165,6 +165,24 @@ def test_laser_points_lie_on_the_surface_within_a_millimetre() -> None:
     assert np.abs(r).max() < 6e-3
 
 
+def test_look_at_frames_the_target_and_rejects_degenerate_views() -> None:
+    eye, target = np.array([0.5, -0.8, 1.1]), np.array([0.5, 0.0, 0.75])
+    T = look_at(eye, target)
+    R = T[:3, :3]
+    np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
+    assert np.linalg.det(R) > 0.0
+    np.testing.assert_allclose(T[:3, 3], eye)
+    d = (target - eye) / np.linalg.norm(target - eye)
+    np.testing.assert_allclose(R[:, 2], d, atol=1e-12)  # z looks at the target
+    assert R[2, 1] < 0.0  # image y points down
+    with pytest.raises(ValueError, match="coincide"):
+        look_at(eye, eye)
+    with pytest.raises(ValueError, match="coincide"):
+        look_at(eye, np.array([np.nan, 0.0, 0.0]))
+    with pytest.raises(ValueError, match="collinear"):
+        look_at(eye, eye + np.array([0.0, 0.0, -1.0]))
+
+
 def test_touch_observations_give_surface_points_and_outward_normals(robot) -> None:
     sim = SimWorld(gravity=0.0)
     q = robot.home_posture()

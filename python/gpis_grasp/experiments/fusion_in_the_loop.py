@@ -189,7 +189,8 @@ def _print(name: str, summary: list[dict]) -> None:
         )
         print(
             f"{e['object']:5s} k={e['k']:2d} sim {e['similarity']:6.2f} "
-            f"(mean {e['similarity_mean']:6.2f}, min {e['similarity_min']:6.2f}) iou {e['iou']:.2f}{extra}"
+            f"(mean {e['similarity_mean']:6.2f}, min {e['similarity_min']:6.2f}) "
+            f"iou {e['iou']:.2f}{extra}"
         )
 
 

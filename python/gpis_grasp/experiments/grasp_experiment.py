@@ -37,7 +37,7 @@ def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, flo
 
 
 def mesh_objects(directory: Path) -> dict[str, Any]:
-    """Mesh objects made with trimesh, written as STL/OBJ and loaded back through MeshObject.load."""
+    """Mesh objects made with trimesh, written as STL/OBJ and loaded back by MeshObject.load."""
     import trimesh
 
     from gpis_grasp.sim import MeshObject
@@ -157,13 +157,16 @@ def summarise(records: list[dict]) -> list[dict]:
 
 def format_table(table: list[dict]) -> str:
     lines = [
-        "| mode | object | n | success | 95% Wilson | time to grasp (median, s) | touches (median) | similarity (median) |",
+        "| mode | object | n | success | 95% Wilson | time to grasp (median, s) "
+        "| touches (median) | similarity (median) |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for t in table:
         lines.append(
-            f"| {t['mode']} | {t['object']} | {t['n']} | {t['successes']}/{t['n']} ({100 * t['rate']:.0f}%) | "
-            f"[{100 * t['wilson_lo']:.0f}%, {100 * t['wilson_hi']:.0f}%] | {t['time_to_grasp_median']:.2f} | "
+            f"| {t['mode']} | {t['object']} | {t['n']} "
+            f"| {t['successes']}/{t['n']} ({100 * t['rate']:.0f}%) "
+            f"| [{100 * t['wilson_lo']:.0f}%, {100 * t['wilson_hi']:.0f}%] "
+            f"| {t['time_to_grasp_median']:.2f} | "
             f"{t['touches_median']:.0f} | {t['similarity_final_median']:.2f} |"
         )
     return "\n".join(lines)
