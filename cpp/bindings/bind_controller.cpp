@@ -162,6 +162,7 @@ void bind_controller(py::module_& m) {
       .def_readwrite("finger_distance", &TaskParameters::finger_distance)
       .def_readwrite("tactile_stiffness", &TaskParameters::tactile_stiffness)
       .def_readwrite("hand_axis_up", &TaskParameters::hand_axis_up)
+      .def_readwrite("thumb_opposition", &TaskParameters::thumb_opposition)
       .def_readwrite("posture_target", &TaskParameters::posture_target);
 
   py::class_<ReachGraspController>(m, "ReachGraspController",

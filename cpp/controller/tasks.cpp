@@ -36,6 +36,10 @@ GraspTasks::GraspTasks(const RobotModel& model, GraspFrames frames, TaskParamete
     throw std::invalid_argument("hand_axis_up must be finite and >= 0, got " +
                                 std::to_string(params_.hand_axis_up));
   }
+  if (!(params_.thumb_opposition >= 0.0) || !std::isfinite(params_.thumb_opposition)) {
+    throw std::invalid_argument("thumb_opposition must be finite and >= 0, got " +
+                                std::to_string(params_.thumb_opposition));
+  }
   if (!(params_.joint_limit_margin >= 0.0 && params_.joint_limit_margin < 0.5)) {
     throw std::invalid_argument("joint_limit_margin must be in [0, 0.5)");
   }
@@ -135,11 +139,13 @@ void GraspTasks::add_task(TaskId id, int dim) {
   t.J = RowMatrixXd::Zero(dim, n_);
 }
 
-double GraspTasks::opposition() const {
-  Eigen::Vector3d c = Eigen::Vector3d::Zero();
-  for (int k = 0; k < 3; ++k) c += state_.world_z.row(kTip0 + k).transpose();
-  return c.norm();
+Eigen::Vector3d GraspTasks::opposition_sum() const {
+  const double w = params_.thumb_opposition;
+  return state_.world_z.row(kTip0).transpose() + state_.world_z.row(kTip0 + 1).transpose() +
+         w * state_.world_z.row(kTip0 + 2).transpose();
 }
+
+double GraspTasks::opposition() const { return opposition_sum().norm(); }
 
 void GraspTasks::alignment_row(int i, double& y, Eigen::Ref<Eigen::RowVectorXd> J,
                                const Eigen::Vector3d& bias) const {
@@ -238,15 +244,14 @@ void GraspTasks::update(const Eigen::Ref<const Eigen::VectorXd>& q, const gpis::
       t.J.row(k).noalias() = s.grad_f.row(kTip0 + k) * s.J_p[kTip0 + k];
     }
   }
-  // opposition: y = |c|^2, c = sum z_tip, J = 2 c^T sum J_z
+  // opposition: y = |c|^2, c = z_tip1 + z_tip2 + w z_thumb, J = 2 c^T (J_z1 + J_z2 + w J_zt)
   {
     TaskVariable& t = tasks_[kOpposition];
-    Eigen::Vector3d c = Eigen::Vector3d::Zero();
-    for (int k = 0; k < 3; ++k) c += s.world_z.row(kTip0 + k).transpose();
+    const Eigen::Vector3d c = opposition_sum();
     t.y[0] = c.squaredNorm();
     t.J.row(0).noalias() = 2.0 * c.transpose() * s.J_z[kTip0];
     t.J.row(0).noalias() += 2.0 * c.transpose() * s.J_z[kTip0 + 1];
-    t.J.row(0).noalias() += 2.0 * c.transpose() * s.J_z[kTip0 + 2];
+    t.J.row(0).noalias() += (2.0 * params_.thumb_opposition) * c.transpose() * s.J_z[kTip0 + 2];
   }
   // joint limits: y_j = min(0, q_j - lo_j) + max(0, q_j - hi_j) inside the margin corners
   {

@@ -38,7 +38,7 @@ enum TaskId : int {
   kPalmPosition = 0,   ///< (3) palm-centre position
   kHandAxis,           ///< (1) <z_palm, n(palm)> -> -1
   kTipSurface,         ///< (3) f(tip_k) -> 0
-  kOpposition,         ///< (1) |sum_k z_tip_k|^2 -> 0
+  kOpposition,         ///< (1) |z_tip1 + z_tip2 + w z_thumb|^2 -> 0 (w = thumb_opposition)
   kTipAlignment,       ///< (3) <n(tip_k), z_tip_k> -> -1, Jacobian with the Hessian term
   kProximalAlignment,  ///< (3) <n(pad_k), z_pad_k> -> -1 at the proximal pads
   kJointLimits,        ///< (n) hinge inside a margin of each joint's range -> 0
@@ -93,6 +93,10 @@ struct TaskParameters {
   /// instead of <z_palm, n>: driven to -1, the palm tilts towards approaching from above.
   /// 0 (the paper): the surface normal.
   double hand_axis_up = 0.0;
+  /// Weight w of the thumb in the opposition task, y = |z_tip1 + z_tip2 + w z_thumb|^2. 1 (the
+  /// paper): three equal normals cancel at 120 degrees, the tripod (knuckle near pi/3); 2: the
+  /// two fingers side by side against the thumb cancel it, the parallel grasp (knuckle near 0).
+  double thumb_opposition = 1.0;
   Eigen::VectorXd posture_target;   ///< (posture_joints,) hand home posture; empty = zeros
 };
 
@@ -134,7 +138,7 @@ class GraspTasks {
   const TaskParameters& parameters() const { return params_; }
   int num_points() const { return static_cast<int>(point_frame_.size()); }
   int num_potential_points() const { return num_f_points_; }
-  /// |sum of tip normals| (the paper's y_o) after update().
+  /// |z_tip1 + z_tip2 + w z_thumb| (the paper's y_o, w = 1) after update().
   double opposition() const;
   /// Indices of the finger-collision point pairs (into GraspState points).
   const std::vector<std::array<int, 2>>& finger_pairs() const { return finger_pairs_; }
@@ -143,6 +147,8 @@ class GraspTasks {
 
  private:
   void add_task(TaskId id, int dim);
+  /// z_tip1 + z_tip2 + w z_thumb at the current state.
+  Eigen::Vector3d opposition_sum() const;
   /// y = <m, z_i> with m = (n(x_i) + bias) / |n(x_i) + bias| and its Jacobian row, for oriented
   /// point i with a Hessian (bias = 0: the plain alignment <n, z_i>).
   void alignment_row(int point, double& y, Eigen::Ref<Eigen::RowVectorXd> J,

@@ -589,6 +589,12 @@ class TaskParameters:
     @tactile_stiffness.setter
     def tactile_stiffness(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
+    @property
+    def thumb_opposition(self) -> float:
+        ...
+    @thumb_opposition.setter
+    def thumb_opposition(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
 class ReachGraspController:
     """
     Algorithm 1 (C++). Use gpis_grasp.ReachGraspController.

@@ -72,6 +72,7 @@ PARAMETER_NAMES: tuple[str, ...] = (
     "finger_distance",
     "tactile_stiffness",
     "hand_axis_up",
+    "thumb_opposition",
     "posture_target",
 )
 

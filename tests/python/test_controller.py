@@ -226,6 +226,20 @@ def test_palm_depth_and_tip_gate_reach_the_core(robot) -> None:
         ReachGraspController(robot, pot, palm_depth=0.1)
 
 
+def test_thumb_opposition_reaches_the_core(robot) -> None:
+    # The opposition value is |z_tip1 + z_tip2 + w z_thumb|^2 with the tips' z axes (their normals).
+    pot = potential_for(OBJECTS["box"], Placement(0.5, 0.0, 0.0))
+    q = robot.home_posture()
+    tips = robot.frame_poses(q, ["finger_1_tip", "finger_2_tip", "thumb_tip"])[:, :3, 2]
+    for w in (1.0, 2.0):
+        ctrl = ReachGraspController(robot, pot, thumb_opposition=w)
+        ctrl.step(q)
+        expected = float(np.sum((tips[0] + tips[1] + w * tips[2]) ** 2))
+        assert ctrl.tasks["opposition"].y[0] == pytest.approx(expected, abs=1e-12)
+    with pytest.raises(ValueError, match="thumb_opposition"):
+        ReachGraspController(robot, pot, thumb_opposition=float("nan"))
+
+
 def test_hand_axis_up_reaches_the_core(robot) -> None:
     # A ball beside the palm: with the tilt, the hand axis value is <z_palm, m>, m = (n + up e_z)
     # normalised, so it differs from the paper's <z_palm, n>; the precision is the same.

@@ -277,6 +277,25 @@ TEST_F(ControllerTest, HandAxisUpTiltsTheHandAxisTargetTowardsApproachingFromAbo
   }
 }
 
+TEST_F(ControllerTest, ThumbOppositionTwoOpensTheKnuckleTowardsTheParallelGrasp) {
+  // A box below the palm; the same gains and posture, only the thumb's weight in the opposition
+  // differs: with 2 the fingers turn side by side against the thumb (knuckle towards 0).
+  auto box = std::make_shared<gpis::BoxPotential>(Eigen::Vector3d(0.5, 0.0, 0.755),
+                                                  Eigen::Vector3d(0.06, 0.06, 0.11),
+                                                  Eigen::Matrix3d::Identity());
+  TaskParameters params;
+  params.thumb_opposition = 2.0;
+  ReachGraspController tripod(*model_, box, 0.7);
+  ReachGraspController parallel(*model_, box, 0.7, ReachGraspGains{}, GraspFrames{}, params);
+  Eigen::VectorXd qa = q_, qb = q_;
+  for (int i = 0; i < 200; ++i) {
+    qa = tripod.step(qa);
+    qb = parallel.step(qb);
+  }
+  const int knuckle = model_->joint_index("knuckle");
+  EXPECT_LT(qb[knuckle], qa[knuckle] - 0.2) << "knuckle w=1 " << qa[knuckle] << ", w=2 " << qb[knuckle];
+}
+
 TEST_F(ControllerTest, StepIsClampedAndWithinJointLimits) {
   auto ball = std::make_shared<gpis::SpherePotential>(Eigen::Vector3d(0.5, 0.1, 0.745), 0.045);
   for (bool dynamic : {false, true}) {

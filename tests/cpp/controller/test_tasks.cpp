@@ -6,6 +6,7 @@
 #include <atomic>
 #include <cmath>
 #include <cstdlib>
+#include <limits>
 #include <memory>
 #include <new>
 #include <string>
@@ -221,6 +222,40 @@ TEST_F(TasksTest, HandAxisUpRowIsItsDefinitionAndMatchesCentralDifferences) {
       // Every task's Jacobian, the hand axis row included, against central differences.
       check_jacobians(*f, q, -10.0, params);
     }
+  }
+}
+
+TEST_F(TasksTest, ThumbOppositionWeightsTheThumbNormalAndMatchesCentralDifferences) {
+  Eigen::VectorXd q = home_q();
+  q[7] = 0.4;   // knuckle between parallel and tripod
+  q[12] = 0.7;  // thumb_2 flexed, so the thumb normal differs from the fingers'
+  const Eigen::Vector3d c = frame_at(q, "palm_centre") + Eigen::Vector3d(0.02, 0.01, -0.05);
+  const gpis::BoxPotential box(c, Eigen::Vector3d(0.06, 0.06, 0.11), Eigen::Matrix3d::Identity());
+  const Eigen::VectorXd none;
+  double y_plain = 0.0;
+  for (const double w : {1.0, 0.5, 2.0}) {
+    TaskParameters params;
+    params.object_margin = 0.9;
+    params.finger_distance = 0.2;
+    params.thumb_opposition = w;
+    GraspTasks tasks(*model_, GraspFrames{}, params);
+    tasks.update(q, box, -10.0, none);
+    // y by its definition: |z_tip1 + z_tip2 + w z_thumb|^2
+    const GraspState& s = tasks.state();
+    const Eigen::Vector3d sum = s.world_z.row(GraspTasks::kTip0).transpose() +
+                                s.world_z.row(GraspTasks::kTip0 + 1).transpose() +
+                                w * s.world_z.row(GraspTasks::kTip0 + 2).transpose();
+    const double y = tasks.tasks()[kOpposition].y[0];
+    EXPECT_NEAR(y, sum.squaredNorm(), 1e-12) << "w " << w;
+    EXPECT_NEAR(tasks.opposition(), sum.norm(), 1e-12) << "w " << w;
+    if (w == 1.0) y_plain = y;
+    else EXPECT_GT(std::abs(y - y_plain), 1e-3) << "w " << w;
+    check_jacobians(box, q, -10.0, params);
+  }
+  for (const double bad : {-0.5, std::nan(""), std::numeric_limits<double>::infinity()}) {
+    TaskParameters params;
+    params.thumb_opposition = bad;
+    EXPECT_THROW(GraspTasks(*model_, GraspFrames{}, params), std::invalid_argument) << bad;
   }
 }
 
