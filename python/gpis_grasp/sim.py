@@ -84,8 +84,8 @@ def look_at(
         raise ValueError(f"eye and target coincide (or hold NaN): {eye}, {target}")
     z /= np.linalg.norm(z)
     x = np.cross(z, np.asarray(up, dtype=float))
-    if np.linalg.norm(x) < 1e-9:
-        raise ValueError("eye, target and up are collinear")
+    if not np.linalg.norm(x) > 1e-9:
+        raise ValueError(f"eye, target and up are collinear (or up holds NaN): up {up}")
     x /= np.linalg.norm(x)
     y = np.cross(z, x)
     T = np.eye(4)

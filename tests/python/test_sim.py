@@ -181,6 +181,8 @@ def test_look_at_frames_the_target_and_rejects_degenerate_views() -> None:
         look_at(eye, np.array([np.nan, 0.0, 0.0]))
     with pytest.raises(ValueError, match="collinear"):
         look_at(eye, eye + np.array([0.0, 0.0, -1.0]))
+    with pytest.raises(ValueError, match="up holds NaN"):
+        look_at(eye, target, up=(0.0, float("nan"), 1.0))
 
 
 def test_touch_observations_give_surface_points_and_outward_normals(robot) -> None:

@@ -62,6 +62,12 @@ Eigen::VectorXd stacked_solution(const std::vector<TaskVariable>& tasks, const E
   return A.colPivHouseholderQr().solve(b);
 }
 
+/// q after `steps` closed-loop kinematic steps of ctrl from q0 (q <- q_next).
+Eigen::VectorXd roll_out(ReachGraspController& ctrl, Eigen::VectorXd q, int steps) {
+  for (int i = 0; i < steps; ++i) q = ctrl.step(q);
+  return q;
+}
+
 }  // namespace
 
 TEST(StepSolver, KinematicStepEqualsStackedWeightedLeastSquares) {
@@ -259,11 +265,7 @@ TEST_F(ControllerTest, HandAxisUpTiltsTheHandAxisTargetTowardsApproachingFromAbo
   // Many steps: the palm's z axis ends nearer to -e_z than without the tilt.
   ReachGraspController a(*model_, ball, 0.7);
   ReachGraspController b(*model_, ball, 0.7, ReachGraspGains{}, GraspFrames{}, params);
-  Eigen::VectorXd qa = q_, qb = q_;
-  for (int i = 0; i < 150; ++i) {
-    qa = a.step(qa);
-    qb = b.step(qb);
-  }
+  const Eigen::VectorXd qa = roll_out(a, q_, 150), qb = roll_out(b, q_, 150);
   a.step(qa);
   b.step(qb);
   const double za = a.grasp_tasks().state().world_z(GraspTasks::kPalm, 2);
@@ -287,11 +289,7 @@ TEST_F(ControllerTest, ThumbOppositionTwoOpensTheKnuckleTowardsTheParallelGrasp)
   params.thumb_opposition = 2.0;
   ReachGraspController tripod(*model_, box, 0.7);
   ReachGraspController parallel(*model_, box, 0.7, ReachGraspGains{}, GraspFrames{}, params);
-  Eigen::VectorXd qa = q_, qb = q_;
-  for (int i = 0; i < 200; ++i) {
-    qa = tripod.step(qa);
-    qb = parallel.step(qb);
-  }
+  const Eigen::VectorXd qa = roll_out(tripod, q_, 200), qb = roll_out(parallel, q_, 200);
   const int knuckle = model_->joint_index("knuckle");
   EXPECT_LT(qb[knuckle], qa[knuckle] - 0.2) << "knuckle w=1 " << qa[knuckle] << ", w=2 " << qb[knuckle];
 }
