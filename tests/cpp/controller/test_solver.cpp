@@ -62,7 +62,7 @@ Eigen::VectorXd stacked_solution(const std::vector<TaskVariable>& tasks, const E
   return A.colPivHouseholderQr().solve(b);
 }
 
-/// q after `steps` closed-loop kinematic steps of ctrl from q0 (q <- q_next).
+/// q after `steps` closed-loop kinematic steps of ctrl (q <- q_next) from the given q.
 Eigen::VectorXd roll_out(ReachGraspController& ctrl, Eigen::VectorXd q, int steps) {
   for (int i = 0; i < steps; ++i) q = ctrl.step(q);
   return q;
@@ -291,7 +291,8 @@ TEST_F(ControllerTest, ThumbOppositionTwoOpensTheKnuckleTowardsTheParallelGrasp)
   ReachGraspController parallel(*model_, box, 0.7, ReachGraspGains{}, GraspFrames{}, params);
   const Eigen::VectorXd qa = roll_out(tripod, q_, 200), qb = roll_out(parallel, q_, 200);
   const int knuckle = model_->joint_index("knuckle");
-  EXPECT_LT(qb[knuckle], qa[knuckle] - 0.2) << "knuckle w=1 " << qa[knuckle] << ", w=2 " << qb[knuckle];
+  EXPECT_LT(qb[knuckle], qa[knuckle] - 0.2)
+      << "knuckle with w = 1: " << qa[knuckle] << ", with w = 2: " << qb[knuckle];
 }
 
 TEST_F(ControllerTest, StepIsClampedAndWithinJointLimits) {

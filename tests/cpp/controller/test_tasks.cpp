@@ -248,8 +248,11 @@ TEST_F(TasksTest, ThumbOppositionWeightsTheThumbNormalAndMatchesCentralDifferenc
     const double y = tasks.tasks()[kOpposition].y[0];
     EXPECT_NEAR(y, sum.squaredNorm(), 1e-12) << "w " << w;
     EXPECT_NEAR(tasks.opposition(), sum.norm(), 1e-12) << "w " << w;
-    if (w == 1.0) y_plain = y;
-    else EXPECT_GT(std::abs(y - y_plain), 1e-3) << "w " << w;
+    if (w == 1.0) {
+      y_plain = y;
+    } else {
+      EXPECT_GT(std::abs(y - y_plain), 1e-3) << "w " << w;
+    }
     check_jacobians(box, q, -10.0, params);
   }
   for (const double bad : {-0.5, std::nan(""), std::numeric_limits<double>::infinity()}) {
