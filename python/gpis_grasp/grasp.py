@@ -18,9 +18,10 @@ Pipeline (:func:`run_grasp`):
    finger pushed it (:mod:`gpis_grasp.tracking`; touches are fused in the estimate's frame);
 4. when the pads' pressure passes the threshold with the thumb and a finger in contact, or with
    the palm centre at the estimated surface (``trigger_share``, ``trigger_palm_near``): hold
-   (squeeze the fingers), lift the palm 0.15 m along world z by differential IK on the arm, hold
-   2 s; success when the object moved with the hand (<= 2 cm drift relative to the palm) and
-   stands at least 0.10 m above the table.
+   (squeeze the fingers, then hold each finger's targets at most ``squeeze_follow`` beyond where
+   it stands), lift the palm 0.15 m along world z by differential IK on the arm, hold 2 s;
+   success when the object moved with the hand (<= 2 cm drift relative to the palm) and stands
+   at least 0.10 m above the table.
 
 Everything is logged per control step: q, commanded q, every task's y, y* and rho, the pads'
 pressure, contacts, the GPIS size, the palm speed, and at a few moments the shape metric of the
@@ -250,15 +251,32 @@ class GraspConfig:
     #: 71 -> 75/81, true shape 72 -> 77/81 (0.05: gpis 62, 0.15: gpis 58 and true shape 76,
     #: 0.2: 58 and 71; share 0 alone, the paper's total: 59 and 66, early touches lift too soon)
     trigger_palm_near: float = 0.1
-    #: rad added to the flexion joints' targets while holding and lifting. The blocked motors press
-    #: at their torque limit whatever the offset; the offset bounds how far a finger follows an
-    #: object that moves in the hand (a larger one squeezes it out like soap). Measured (81 grasps
-    #: per mode, seeds 2011 / 2012, README; gpis+primitive before it took hand_axis_up): 0.25:
-    #: gpis 74 / 78, gpis+primitive 72 / 71, primitive 78 / 76, true shape 79 / 78; 0.2: 78 / 78,
-    #: 73 / 71, 78 / 75, 78 / 78; 0.15 (seed 2011): 78, 73, 78, 77; 0.1: 63, 72, 74, 81; 0.4 (an
-    #: earlier tree): gpis 60
+    #: rad added to the flexion joints' targets for the squeeze: it closes the fingers that do not
+    #: touch yet. A blocked motor presses at its torque limit whatever the offset; what is left of
+    #: the offset once a finger is blocked bounds how far it follows an object that moves in the
+    #: hand (a larger one squeezes it out like soap), and :attr:`squeeze_follow` bounds that for
+    #: the lift and the hold. Measured (81 grasps per mode, seeds 2011 / 2012, README, before
+    #: squeeze_follow; gpis+primitive before it took hand_axis_up): 0.25: gpis 74 / 78,
+    #: gpis+primitive 72 / 71, primitive 78 / 76, true shape 79 / 78; 0.2: 78 / 78, 73 / 71, 78 /
+    #: 75, 78 / 78; 0.15 (seed 2011): 78, 73, 78, 77; 0.1: 63, 72, 74, 81; 0.4 (an earlier tree):
+    #: gpis 60
     squeeze: float = 0.2
     squeeze_time: float = 0.4
+    #: rad: after the squeeze, each flexion joint's target is held at most this far beyond where
+    #: the joint stands (math.inf: the squeeze's whole offset stays). A finger blocked by the
+    #: object still presses at its motor's torque limit, but it can follow the object only this
+    #: far. Every blocked finger presses at its limit, and on a box (flat faces: the contact
+    #: normals do not turn as it moves) those forces do not balance: once the table stops holding
+    #: it, the stronger fingers push the box through the grasp, the weaker one giving way, until
+    #: the squeeze's offset runs out (gpis box 14, seed 2011: the proximal joints of finger 1 and
+    #: the thumb closed 0.17 rad in the lift, finger 2's opened 0.16, the box turned 37 degrees in
+    #: the hand, drift 18 mm). Measured (81 grasps per mode, seeds 2011 / 2012 / 2013, README):
+    #: 0.08: gpis 80 / 80 / 81 (box 27 / 26 / 27), gpis+primitive 75 / 73 / 77, primitive 78 /
+    #: 77 / 77, true shape 80 / 78 / 78; inf: 78 / 78 / 79 (box 25 / 25 / 26), 76 / 72 / 76, 78 /
+    #: 75 / 79, 78 / 78 / 77; gpis box with 0.03, 0.06, 0.1, 0.15: 25 / 21 / 25, 26 / 26 / 26,
+    #: 26 / 26 / 27, 26 / 26 / 27 (an earlier tree, squeeze 0.25, true shape: 0.02: 73, 0: the
+    #: grip is lost, 29)
+    squeeze_follow: float = 0.08
     lift_height: float = 0.15
     lift_time: float = 1.5
     hold_time: float = 2.0
@@ -287,6 +305,10 @@ class GraspConfig:
         pl = self.placement
         if not all(math.isfinite(v) for v in (pl.x, pl.y, pl.yaw)):
             raise ValueError(f"GraspConfig.placement must be finite, got {pl}")
+        if not self.squeeze_follow >= 0:
+            raise ValueError(
+                f"GraspConfig.squeeze_follow must be >= 0 (inf: off), got {self.squeeze_follow!r}"
+            )
         for name in ("control_dt", "physics_dt", "pressure_threshold", "reach_timeout"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
@@ -723,6 +745,9 @@ def _run_grasp(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
             record("squeeze", q_sq, st, None)
         if squeeze_touches and math.isfinite(cfg.metric_every):
             metric("squeezed")
+        # a blocked finger keeps pressing, but follows the object at most squeeze_follow
+        q_sq[idx] = np.minimum(q_sq[idx], sim.q()[idx] + cfg.squeeze_follow)
+        sim.set_targets(q_sq)
         palm_T_obj0 = palm_T_obj()
         lifter = _Lifter(robot, q_hold)
         q_ref = q_sq.copy()

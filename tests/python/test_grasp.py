@@ -98,6 +98,7 @@ def test_lift_trigger_needs_thumb_and_a_finger_or_the_palm_at_the_surface() -> N
         ("stereo_free_distances", (0.02, float("nan")), "stereo_free_distances is NaN"),
         ("pressure_threshold", 0.0, "pressure_threshold must be positive"),
         ("control_dt", -0.01, "control_dt must be positive"),
+        ("squeeze_follow", -0.1, "squeeze_follow must be >= 0"),
     ],
 )
 def test_a_bad_grasp_config_names_its_field(field: str, value, match: str) -> None:
@@ -143,3 +144,36 @@ def test_gpis_modes_approach_from_above() -> None:
         assert "hand_axis_up" not in physics_gains(mode)
     assert physics_gains("gpis")["object_margin"] == 0.15
     assert "object_margin" not in physics_gains("gpis+primitive")
+
+
+def test_blocked_fingers_follow_the_object_at_most_squeeze_follow() -> None:
+    # Experiment B's gpis box 14 (seed 2011): with the squeeze's whole offset left, finger 1 and
+    # the thumb, blocked on the box at their torque limits, pushed it through the grasp during the
+    # lift (their proximal joints closed 0.17 rad, the box turned 37 degrees in the hand).
+    import math
+
+    from gpis_grasp.grasp import _HAND_FLEXION
+    from gpis_grasp.robot import load_default_robot
+
+    idx = [load_default_robot().joint_index(j) for j in _HAND_FLEXION]
+    base = GraspConfig(
+        obj="box", placement=Placement(0.5, 0.0, 1.2), seed=1767119888, hold_time=0.5
+    )
+    runs = {f: run_grasp(replace(base, squeeze_follow=f)) for f in (0.08, math.inf)}
+    closed = {}
+    for f, r in runs.items():
+        assert r.summary["grasp_triggered"]
+        phase = np.asarray(r.log["phase"])
+        q, q_cmd = r.log["q"][:, idx], r.log["q_cmd"][:, idx]
+        start = np.flatnonzero(phase == "lift")[0]
+        q0 = q[start - 1]  # where the fingers stood when the squeeze ended
+        if math.isfinite(f):  # the lift's targets: at most f beyond that
+            assert np.all(q_cmd[start:] <= q0 + f + 1e-12)
+        else:  # the squeeze's targets throughout
+            np.testing.assert_array_equal(
+                q_cmd[start:], np.broadcast_to(q_cmd[start - 1], q_cmd[start:].shape)
+            )
+        closed[f] = float((q[start:] - q0).max())  # the farthest a flexion joint closed
+    assert closed[0.08] <= 0.08 + 0.01
+    assert closed[math.inf] > 0.12
+    assert runs[0.08].summary["drift"] < 0.5 * runs[math.inf].summary["drift"]
