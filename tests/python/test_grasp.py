@@ -2,11 +2,20 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import numpy as np
 import pytest
-from gpis_grasp.grasp import GraspConfig, _grasp_ready, fit_primitive, physics_gains, run_grasp
+from gpis_grasp.grasp import (
+    _HAND_FLEXION,
+    GraspConfig,
+    _grasp_ready,
+    fit_primitive,
+    physics_gains,
+    run_grasp,
+)
+from gpis_grasp.robot import load_default_robot
 from gpis_grasp.scene import OBJECTS, Placement
 from gpis_grasp.shapes import sample_surface
 
@@ -150,11 +159,6 @@ def test_blocked_fingers_follow_the_object_at_most_squeeze_follow() -> None:
     # Experiment B's gpis box 14 (seed 2011): with the squeeze's whole offset left, finger 1 and
     # the thumb, blocked on the box at their torque limits, pushed it through the grasp during the
     # lift (their proximal joints closed 0.17 rad, the box turned 37 degrees in the hand).
-    import math
-
-    from gpis_grasp.grasp import _HAND_FLEXION
-    from gpis_grasp.robot import load_default_robot
-
     idx = [load_default_robot().joint_index(j) for j in _HAND_FLEXION]
     base = GraspConfig(
         obj="box", placement=Placement(0.5, 0.0, 1.2), seed=1767119888, hold_time=0.5
