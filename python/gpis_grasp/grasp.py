@@ -731,7 +731,7 @@ def _run_grasp(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
     if triggered:
         # 4: hold (squeeze), lift, hold
         q_hold = sim.q()
-        idx = [robot.joint_index(j) for j in _HAND_FLEXION]
+        idx = np.concatenate(finger_joints)  # the joints of _HAND_FLEXION, in its order
         q_sq = q_hold.copy()
         q_sq[idx] += cfg.squeeze
         sim.set_targets(q_sq)
@@ -745,7 +745,8 @@ def _run_grasp(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
             record("squeeze", q_sq, st, None)
         if squeeze_touches and math.isfinite(cfg.metric_every):
             metric("squeezed")
-        # a blocked finger keeps pressing, but follows the object at most squeeze_follow
+        # a blocked finger keeps pressing, but follows the object at most squeeze_follow (sent
+        # here too, not only by the lift's steps: with lift_time 0 the hold starts at once)
         q_sq[idx] = np.minimum(q_sq[idx], sim.q()[idx] + cfg.squeeze_follow)
         sim.set_targets(q_sq)
         palm_T_obj0 = palm_T_obj()
