@@ -19,13 +19,14 @@ import time
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from gpis_grasp.grasp import GraspConfig, run_grasp  # noqa: E402
+from gpis_grasp.grasp import GraspConfig, RecordConfig, run_grasp  # noqa: E402
 from gpis_grasp.robot import load_default_robot  # noqa: E402
-from gpis_grasp.sim import build_scene  # noqa: E402
+from gpis_grasp.sim import PhysicsConfig, build_scene  # noqa: E402
+from gpis_grasp.tracking import TrackerConfig  # noqa: E402
 
 
 def physics_alone(seconds: float = 5.0) -> float:
-    sc = build_scene("can", solver_iterations=25, setpoint_acceleration=40.0)
+    sc = build_scene("can", **PhysicsConfig().world_options())
     t0 = time.perf_counter()
     sc.sim.step(int(seconds / sc.sim.time_step))
     return seconds / (time.perf_counter() - t0)
@@ -33,12 +34,12 @@ def physics_alone(seconds: float = 5.0) -> float:
 
 def physics_and_control(seconds: float = 5.0) -> float:
     from gpis_grasp.controller import ReachGraspController
-    from gpis_grasp.scene import DEFAULT_PLACEMENT, OBJECTS
-    from gpis_grasp.shapes import potential_for
+    from gpis_grasp.objects import OBJECTS
+    from gpis_grasp.scene import DEFAULT_PLACEMENT
 
     robot = load_default_robot()
-    sc = build_scene("can", solver_iterations=25, setpoint_acceleration=40.0)
-    ctrl = ReachGraspController(robot, potential_for(OBJECTS["can"], DEFAULT_PLACEMENT))
+    sc = build_scene("can", **PhysicsConfig().world_options())
+    ctrl = ReachGraspController(robot, OBJECTS["can"].potential(DEFAULT_PLACEMENT))
     t0 = time.perf_counter()
     for _ in range(int(seconds / 0.01)):
         st = sc.sim.tactile()
@@ -53,7 +54,11 @@ def full_loop(track_every: float = 0.2) -> tuple[float, float, dict]:
     tracking + logging, every step of reach, squeeze, lift and hold) and of the whole run with
     setup."""
     cfg = GraspConfig(
-        obj="can", mode="gpis", seed=0, metric_every=math.inf, track_every=track_every
+        obj="can",
+        mode="gpis",
+        seed=0,
+        record=RecordConfig(metric_every=math.inf),
+        tracking=TrackerConfig(every=track_every),
     )
     r = run_grasp(cfg)
     s = r.summary

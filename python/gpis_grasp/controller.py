@@ -19,21 +19,22 @@ from typing import Any, Union
 import numpy as np
 
 from gpis_grasp import _core
-from gpis_grasp.robot import FINGERTIP_PADS, PROXIMAL_PADS, Robot
+from gpis_grasp.robot import HAND_JOINTS, PAD_ORDER, Robot
 from gpis_grasp.scene import TABLE_TOP_Z
 
 __all__ = [
     "GAIN_NAMES",
     "PRESSURE_PADS",
     "PARAMETER_NAMES",
+    "PalmLifter",
     "ReachGraspController",
     "TaskState",
     "grasp_criteria",
     "rollout",
 ]
 
-#: Order of the tactile task's rows and of a (6,) pressure array.
-PRESSURE_PADS: tuple[str, ...] = tuple(FINGERTIP_PADS) + tuple(PROXIMAL_PADS)
+#: Order of the tactile task's rows and of a (6,) pressure array (the robot's pad order).
+PRESSURE_PADS: tuple[str, ...] = PAD_ORDER
 
 #: Keyword gains of ReachGraspController that set precisions and step parameters.
 GAIN_NAMES: tuple[str, ...] = (
@@ -115,7 +116,7 @@ class ReachGraspController:
         g = _core.ReachGraspGains()
         p = _core.TaskParameters()
         home = robot.home_posture()
-        p.posture_target = np.array([home[robot.joint_index(j)] for j in _HAND_JOINTS], dtype=float)
+        p.posture_target = np.array([home[robot.joint_index(j)] for j in HAND_JOINTS], dtype=float)
         for name, value in gains.items():
             target = g if name in GAIN_NAMES else p
             if name in ("W", "posture_target"):
@@ -247,8 +248,6 @@ class ReachGraspController:
         return a
 
 
-_HAND_JOINTS = ("knuckle", "finger_12", "finger_13", "finger_22", "finger_23", "thumb_2", "thumb_3")
-
 #: Frames checked against the table top in grasp_criteria: every moving link from the elbow on.
 _TABLE_CHECK_SKIP = ("world", "pedestal_link", "arm_base_link", "arm_1_link", "arm_2_link")
 
@@ -348,3 +347,69 @@ def grasp_criteria(
         "lowest_z": lowest,
         "time_to_grasp": time_to_grasp,
     }
+
+
+def _orientation_error(R: np.ndarray, R0: np.ndarray) -> np.ndarray:
+    """Rotation vector (3,) taking R to R0 (world frame), small-angle accurate."""
+    E = R0 @ R.T
+    return 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
+
+
+def _skew(a: np.ndarray) -> np.ndarray:
+    """(K, 3, 3) cross-product matrices of the rows of a (K, 3)."""
+    S = np.zeros((len(a), 3, 3))
+    S[:, 0, 1], S[:, 0, 2], S[:, 1, 2] = -a[:, 2], a[:, 1], -a[:, 0]
+    return S - S.transpose(0, 2, 1)
+
+
+class PalmLifter:
+    """Differential IK on the arm joints: the palm centre up along world z from where it stood
+    at ``q``, its orientation kept loosely (the lift after a grasp).
+
+    One weighted damped least-squares step per call: position rows weighted 1, orientation rows
+    ``orientation_weight`` (a small tilt of a held object costs nothing, a joint driven into its
+    limit loses the object); the step cost of each arm joint grows as it nears a limit, and the
+    result is clipped to the limits minus ``limit_margin``, so the commanded palm path is one the
+    arm can follow. One step per control period tracks a smooth lift path (<= 1.5 mm per step);
+    the next call starts from the previous solution."""
+
+    def __init__(
+        self,
+        robot: Robot,
+        q: np.ndarray,
+        orientation_weight: float = 0.1,
+        limit_margin: float = 0.05,
+        max_step: float = 0.01,
+    ) -> None:
+        self.robot = robot
+        T = robot.frame_poses(q, "palm_centre")
+        self.p0, self.R0 = T[:3, 3].copy(), T[:3, :3].copy()
+        self.arm = np.arange(7)
+        self.w = np.r_[np.ones(3), np.full(3, orientation_weight)]
+        lo, hi = robot.lower_limits[self.arm], robot.upper_limits[self.arm]
+        self.lo, self.hi = lo + limit_margin, hi - limit_margin
+        self.max_step = max_step  #: rad per call
+
+    def target(self, q_ref: np.ndarray, dz: float) -> np.ndarray:
+        """Joint targets (n,) from q_ref that move the palm centre towards p0 + dz e_z."""
+        r = self.robot
+        q = q_ref.copy()
+        T = r.frame_poses(q, "palm_centre")
+        e = np.concatenate(
+            [self.p0 + np.array([0, 0, dz]) - T[:3, 3], _orientation_error(T[:3, :3], self.R0)]
+        )
+        Jp = r.point_jacobians(q, "palm_centre")[:, self.arm]
+        # Angular Jacobian from the axis Jacobians: omega x a_k = dA_k / dq (x, y, z axes).
+        Ja = r.axis_jacobians(q, ["palm_centre"] * 3, np.eye(3))[:, :, self.arm]
+        A = T[:3, :3].T  # rows: the frame's axes in world
+        Jw = 0.5 * np.einsum("kij,kjn->in", _skew(A), Ja)  # 0.5 sum_k a_k x dA_k/dq
+        J = np.vstack([Jp, Jw])
+        qa = q[self.arm]
+        # Step cost rising smoothly within 0.15 rad of a limit (margin excluded).
+        room = np.minimum(qa - self.lo, self.hi - qa)
+        cost = 1e-3 + 10.0 * np.clip(1.0 - room / 0.15, 0.0, 1.0) ** 2
+        Jw_ = J * self.w[:, None]
+        dq = np.linalg.solve(Jw_.T @ Jw_ + np.diag(cost), Jw_.T @ (self.w * e))
+        dq *= min(1.0, self.max_step / max(float(np.abs(dq).max()), 1e-12))  # no null-space jumps
+        q[self.arm] = np.clip(qa + dq, self.lo, self.hi)
+        return q

@@ -18,10 +18,9 @@ from typing import Any
 
 import numpy as np
 
+from gpis_grasp.objects import DEFAULT_OBJECT, OBJECTS
 from gpis_grasp.scene import (
-    DEFAULT_OBJECT,
     DEFAULT_PLACEMENT,
-    OBJECTS,
     TABLE_CENTRE_XY,
     TABLE_SIZE,
     TABLE_TOP_Z,
@@ -74,7 +73,7 @@ def _table_mesh() -> tuple[np.ndarray, np.ndarray]:
 def _scene_figure(result: Any, path: Path) -> None:
     import matplotlib.pyplot as plt
 
-    from gpis_grasp.grasp import DRAW_CHAINS
+    from gpis_grasp.robot import DRAW_CHAINS
     from gpis_grasp.replay import object_mesh
 
     wanted = ["start", "first touch", "grasp", "timeout", "lifted", "held"]
@@ -193,7 +192,7 @@ def _series_figures(result: Any, out: Path) -> list[Path]:
     fig.savefig(paths[-1], dpi=100)
     plt.close(fig)
 
-    from gpis_grasp.sim import PAD_ORDER
+    from gpis_grasp.robot import PAD_ORDER
 
     fig, ax = plt.subplots(figsize=(7, 3.0))
     pr = np.asarray(log["pressure"])
@@ -230,7 +229,7 @@ def write_outputs(result: Any, out: Path, title: str) -> dict[str, Path]:
     import matplotlib
 
     matplotlib.use("Agg")
-    from gpis_grasp.grasp import DRAW_CHAINS
+    from gpis_grasp.robot import DRAW_CHAINS
     from gpis_grasp.replay import write_replay
 
     out.mkdir(parents=True, exist_ok=True)
@@ -258,15 +257,16 @@ def write_outputs(result: Any, out: Path, title: str) -> dict[str, Path]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from gpis_grasp.grasp import GraspConfig, run_grasp
+    from gpis_grasp.grasp import GraspConfig, RecordConfig, run_grasp
+    from gpis_grasp.perception import PerceptionConfig
 
     cfg = GraspConfig(
         obj=args.object,
         placement=Placement(args.x, args.y, args.yaw),
         mode=args.mode,
         seed=args.seed,
-        perception_noise=not args.no_noise,
-        capture_estimates=True,
+        perception=PerceptionConfig(noise=not args.no_noise),
+        record=RecordConfig(capture_estimates=True),
     )
     result = run_grasp(cfg)
     title = (

@@ -1,94 +1,251 @@
-"""Perception for the grasp: the potential built from the stereo camera and refined by touch.
+"""Perception for the grasp: sensor readings become GP observations, the shape estimate the
+controller follows, and its refinement by touch.
 
-:func:`initial_potential` builds the controller's potential from one stereo observation (the
-segmented, thinned points of the visible side), per ``cfg.mode``:
+:func:`estimate_shape` builds the controller's potential from one stereo reading (the segmented,
+thinned points of the visible side), per estimate kind:
 
-- ``"gpis"``: a GPIS (prior mean 1) conditioned on
+- ``"gpis"``: a GPIS (prior mean 1, or a sphere guessed from the silhouette) conditioned on
   - the stereo points as value-zero observations, their depth noise entering as value noise
     through the slope of f at the surface (``normal_scale``), since the GP has no gradient yet;
-  - **free space along the stereo rays** (``stereo_free_space``): the segment between the camera
-    and each hit is empty, so a few points at known distances d before the hit get
-    f = normal_scale * d * ``stereo_free_cos`` (capped below the bias), with noise that covers
-    the hit's own depth error and the unknown incidence angle (Steinke et al., Williams &
-    Fitzgibbon use off-surface points the same way);
-  - **the table** (``table_free_space``): the object stands on the table, so a layer of points
-    ``table_depth`` below the table top, under and around the segmented points' footprint, gets
-    f = normal_scale * table_depth (the signed distance to a bottom face on the table).
-- ``"primitive"``: the paper's real-robot mode, a primitive fitted to the points;
-- ``"gpis+primitive"``: a GPIS whose prior mean is that primitive, with the same observations and
-  a small kernel variance (1e-3: the residual about a fitted shape is a few mm; with the bias's 1,
-  the stereo points' depth scatter, all at f = 0, cancels the primitive's slope at the surface);
-- ``"true-shape"``: not perception but its upper bound, the exact analytic shape (box, can, ball) at
-  its placement: what the controller and the physics achieve when the shape is known.
+  - optionally, **free space along the stereo rays** (``free_space``): the segment between the
+    camera and each hit is empty, so a few points at known distances d before the hit get
+    f = normal_scale * d * ``free_cos`` (capped below the bias), with noise that covers the hit's
+    own depth error and the unknown incidence angle (Steinke et al., Williams & Fitzgibbon use
+    off-surface points the same way);
+  - optionally, **the table** (``table_free_space``): the object stands on the table, so a layer
+    of points ``table_depth`` below the table top, under and around the points' footprint, gets
+    f = normal_scale * table_depth (the signed distance to a bottom face on the table);
+  - optionally, **an interior axis** (``interior``): a completion prior for the unseen side.
+- ``"primitive"``: the paper's real-robot mode, a primitive (ball, upright can or box) fitted to
+  the points by least squares (:func:`fit_primitive`);
+- ``"gpis+primitive"``: a GPIS whose prior mean is that primitive, with the same observations.
 
-:func:`select_new_touches` keeps the touches of one tactile reading that are farther than
-``cfg.touch_spacing`` from every touch used, and :func:`fuse_touches` adds them (point + normal,
-about 0.5 mm; plus, when ``touch_free_space`` is set, the pad's own volume just outside the
-contact as free space).
+Touch (:class:`TouchFusion`): each tactile reading's contacts become observations with normals
+(:func:`touch_observations`); those farther than ``spacing`` from every touch used are added to the
+GPIS as they happen (:func:`fuse_touches`: point + normal, about 0.5 mm).
 """
 
 from __future__ import annotations
 
-from dataclasses import replace
-from typing import Any
+import math
+from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
 import gpis_grasp as gg
 from gpis_grasp import _core
-from gpis_grasp.scene import OBJECTS, TABLE_TOP_Z, ObjectSpec
-from gpis_grasp.sim import MeshObject, Observation
+from gpis_grasp.objects import PRIMITIVES, Placement, Primitive
+from gpis_grasp.scene import TABLE_TOP_Z
+from gpis_grasp.sensors import RayReading
+
+if TYPE_CHECKING:
+    from gpis_grasp.sim import TactileState
 
 __all__ = [
+    "ESTIMATES",
+    "FusionConfig",
+    "Observation",
+    "PerceptionConfig",
     "TRUSTED_PERCEPTION",
+    "TouchFusion",
+    "estimate_shape",
+    "fit_primitive",
     "free_space_observations",
     "fuse_touches",
-    "initial_potential",
     "interior_observations",
-    "kind_of",
     "select_new_touches",
     "smooth_points",
     "sphere_prior",
     "stereo_normals",
-    "touch_consistent",
     "table_observations",
+    "touch_consistent",
+    "touch_observations",
 ]
 
-
-#: GraspConfig overrides for the estimate measured best in docs/experiments.md ("Perception in the
-#: grasp loop"): free space on the stereo rays, the table layer, the axis completion prior, touch
-#: normals with 5x their nominal noise, the touch gate. Not the GraspConfig default: in experiment B
-#: on this tree it raised the final similarity (medians -0.42/-1.33/-0.18 -> 0.45/0.39/0.64 for
-#: ball/box/can) but lowered grasp success (36/81 -> 19/81; with the palm-near lift trigger
-#: 62/81 -> 26/81) with the controller as tuned today.
-#: Use ``dataclasses.replace(cfg, **TRUSTED_PERCEPTION)``.
-TRUSTED_PERCEPTION: dict[str, Any] = dict(
-    stereo_free_space=True,
-    table_free_space=True,
-    stereo_interior=True,
-    touch_normal_noise_factor=5.0,
-    touch_gate=2.0,
-)
+#: The shape estimates :func:`estimate_shape` builds from a stereo reading.
+ESTIMATES = ("gpis", "primitive", "gpis+primitive")
 
 
-def kind_of(obj: Any) -> str:
-    """The primitive kind fitted for an object (meshes: the upright cylinder)."""
-    if isinstance(obj, ObjectSpec):
-        return obj.kind
-    if isinstance(obj, MeshObject):
-        return (
-            "can"  # a mesh is approximated by the closest primitive the paper had: upright cylinder
+@dataclass(frozen=True)
+class PerceptionConfig:
+    """How the stereo reading becomes the controller's potential (:func:`estimate_shape`)."""
+
+    noise: bool = True  #: sensor noise on (False: perfect stereo and touch)
+    stereo_points: int = 250  #: the reading is thinned to this many points
+    length_scale: float = 0.05  #: GPIS kernel length scale (m)
+    #: GPIS kernel signal variance (f^2), the scale of the residual about the prior mean; None:
+    #: the mode's preset (1 about the constant bias; 1e-3 about a fitted primitive, whose residual
+    #: is a few mm: with 1, the stereo points' depth scatter, all at f = 0, cancels the
+    #: primitive's slope at the surface)
+    kernel_variance: float | None = None
+    normal_scale: float = 10.0  #: grad f = normal_scale * n: f rises ~1 over 10 cm, as the bias
+    #: std of weak "faces the camera" normals for the stereo points, or None for value-only points
+    stereo_normal_sigma: float | None = None
+    #: the prior mean of a "gpis" estimate: "constant" (1) or "sphere" (:func:`sphere_prior`)
+    prior_mean: str = "constant"
+    #: project each stereo point onto the plane of its this many nearest points
+    #: (:func:`smooth_points`; 0: off)
+    smoothing: int = 0
+    surface_offset: float = 0.0  #: m: stereo points get f = normal_scale * this
+    free_space: bool = False  #: free-space observations along the stereo rays
+    free_distances: tuple[float, ...] = (0.02, 0.04, 0.08)  #: m before each hit
+    free_cos: float = 0.7  #: f = normal_scale * d * this (the unknown incidence angle)
+    free_cap: float = 0.9  #: free-space values stay below the bias 1
+    free_rel: float = 0.3  #: free-space value std: normal_scale * (depth sigma + rel * d)
+    free_every: int = 2  #: every n-th stereo ray gets free-space points
+    table_free_space: bool = False  #: a layer of free-space points below the table top
+    table_depth: float = 0.02  #: m below the table top
+    table_margin: float = 0.06  #: m around the stereo points' footprint
+    table_spacing: float = 0.02  #: m grid spacing
+    table_sigma: float = 0.005  #: m, as a distance (value std normal_scale * this)
+    interior: bool = False  #: completion prior: inside points on the object's guessed axis
+    interior_depth: float = 0.5  #: their value: -normal_scale * this * the silhouette half-width
+    interior_sigma: float = 0.01  #: m, as a distance (value std normal_scale * this)
+    fit_length_scale: bool = False  #: fit the length scale to the stereo data (likelihood)
+    length_scale_bounds: tuple[float, float] = (0.02, 0.15)
+
+    def __post_init__(self) -> None:
+        _check_finite_fields(self)
+        if self.prior_mean not in ("constant", "sphere"):
+            raise ValueError(
+                f"PerceptionConfig.prior_mean is {self.prior_mean!r}, expected 'constant' or "
+                "'sphere'"
+            )
+        if self.stereo_points < 1:
+            raise ValueError(
+                f"PerceptionConfig.stereo_points must be >= 1, got {self.stereo_points!r}"
+            )
+        for name in ("length_scale", "normal_scale"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"PerceptionConfig.{name} must be positive and finite, got {v!r}")
+
+
+@dataclass(frozen=True)
+class FusionConfig:
+    """How touches are fused into a GPIS estimate (:class:`TouchFusion`)."""
+
+    point_sigma: float = 5e-4  #: m, a touch's position noise
+    normal_sigma: float = 0.05  #: per-axis std of a touch's unit normal
+    spacing: float = 0.008  #: a touch is new when this far (m) from every touch used
+    value_noise: float = 1e-6  #: value variance of a touch besides its position covariance
+    normals: bool = True  #: False: touches as value-zero points only
+    normal_noise_factor: float = 1.0  #: inflates the touch normals' std (model mismatch)
+    free_space: bool = False  #: the pad's volume outside each touch is free space
+    free_distance: float = 0.01  #: m along the normal
+    gate: float | None = None  #: drop touches with |f| > this many posterior sd (moved object)
+    gate_floor: float = 0.05  #: ... but always accept |f| below this
+
+    def __post_init__(self) -> None:
+        _check_finite_fields(self)
+
+
+def _check_finite_fields(cfg: Any) -> None:
+    """A NaN or inf in a configuration would run something that means nothing; name the field."""
+    for name in cfg.__dataclass_fields__:
+        v = getattr(cfg, name)
+        for x in v if isinstance(v, tuple) else (v,):
+            if isinstance(x, float) and not math.isfinite(x):
+                raise ValueError(f"{type(cfg).__name__}.{name} is {x!r}, expected a finite value")
+
+
+#: Overrides (per configuration part) for the estimate that measures best in the offline harness
+#: (docs/experiments.md, "Perception in the grasp loop"): free space on the stereo rays, the table
+#: layer, the axis completion prior, touch normals with 5x their nominal noise, the touch gate. Not
+#: the default: the controller's gains are tuned on the default estimate, and with these the grasp
+#: succeeds less often (docs/experiments.md). Use ``cfg.with_parts(**TRUSTED_PERCEPTION)``.
+TRUSTED_PERCEPTION: dict[str, dict[str, Any]] = {
+    "perception": dict(free_space=True, table_free_space=True, interior=True),
+    "fusion": dict(normal_noise_factor=5.0, gate=2.0),
+}
+
+
+# ---- observations ----
+@dataclass
+class Observation:
+    """GPIS observations from one sensor: surface points with their position covariance and,
+    for touch, the surface normals."""
+
+    sensor: str
+    points: np.ndarray  #: (N, 3) world
+    covariance: np.ndarray  #: (N, 3, 3) position covariance (m^2)
+    normals: np.ndarray | None = None  #: (N, 3) unit outward normals, or None
+    normal_variance: float = 0.0  #: per-axis variance of the normals
+    body: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))  #: (N,) body ids
+
+    @classmethod
+    def from_reading(cls, reading: RayReading) -> Observation:
+        """The surface points of a ray sensor's reading (no normals)."""
+        return cls(reading.sensor, reading.points, reading.covariance, body=reading.body)
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+    def subset(self, index: np.ndarray) -> Observation:
+        return Observation(
+            self.sensor,
+            self.points[index],
+            self.covariance[index],
+            None if self.normals is None else self.normals[index],
+            self.normal_variance,
+            self.body[index] if len(self.body) else self.body,
         )
-    return OBJECTS[obj].kind
+
+    def add_to(self, gp: Any, value_noise: float = 1e-6) -> Any:
+        """Conditions a GPIS on these observations: f = 0 at each point, position uncertainty as
+        point_covariance, normals (if any) with this observation's normal variance."""
+        if len(self) == 0:
+            return gp
+        return gp.add(
+            self.points,
+            normals=self.normals,
+            value_noise=value_noise,
+            gradient_noise=max(self.normal_variance, 1e-6),
+            point_covariance=self.covariance,
+        )
 
 
-def stereo_normals(obs: Observation, eye: np.ndarray) -> np.ndarray:
+#: Contacts weaker than this (N) are not touches.
+TOUCH_MIN_FORCE = 0.05
+
+
+def touch_observations(
+    state: TactileState,
+    rng: np.random.Generator | None,
+    body: int | None = None,
+    sigma_point: float = 5e-4,
+    sigma_normal: float = 0.05,
+    min_force: float = TOUCH_MIN_FORCE,
+) -> Observation:
+    """Touches of the pads as surface observations with normals (the object's outward normal,
+    i.e. the negative of the pad's normal at the contact, paper Fig. 3), with small noise."""
+    keep = state.touch_forces >= min_force
+    if body is not None:
+        keep &= state.touch_bodies == body
+    p = state.touch_points[keep]
+    n = state.touch_normals[keep]
+    cov = np.broadcast_to(np.eye(3) * sigma_point**2, (len(p), 3, 3)).copy()
+    if rng is not None and len(p):
+        p = p + rng.normal(scale=sigma_point, size=p.shape)
+        n = n + rng.normal(scale=sigma_normal, size=n.shape)
+        n /= np.linalg.norm(n, axis=1, keepdims=True)
+    return Observation("touch", p, cov, n, sigma_normal**2, state.touch_bodies[keep])
+
+
+def touch_forces(state: TactileState, body: int, min_force: float = TOUCH_MIN_FORCE) -> np.ndarray:
+    """Forces (N) of the touches on `body`, in :func:`touch_observations`' order."""
+    keep = (state.touch_forces >= min_force) & (state.touch_bodies == body)
+    return state.touch_forces[keep]
+
+
+def stereo_normals(obs: RayReading | Observation, eye: np.ndarray) -> np.ndarray:
     """Weak normal observations for stereo points: the surface seen faces the camera."""
     d = np.asarray(eye)[None, :] - obs.points
     return d / np.linalg.norm(d, axis=1, keepdims=True)
 
 
-def smooth_points(obs: Observation, neighbours: int) -> Observation:
+def smooth_points(obs: RayReading, neighbours: int) -> RayReading:
     """The points projected onto the plane fitted (least squares) to each one's `neighbours`
     nearest points: a local-plane (moving least squares, degree 1) filter of the stereo depth
     noise. The covariances are kept (a conservative bound on the remaining error).
@@ -113,7 +270,7 @@ def smooth_points(obs: Observation, neighbours: int) -> Observation:
     return replace(obs, points=moved)
 
 
-def _along_sigma(obs: Observation) -> np.ndarray:
+def _along_sigma(obs: RayReading) -> np.ndarray:
     """Largest position standard deviation of each point (the stereo's along-ray depth error)."""
     if len(obs) == 0:
         return np.zeros(0)
@@ -121,35 +278,35 @@ def _along_sigma(obs: Observation) -> np.ndarray:
 
 
 def free_space_observations(
-    stereo: Observation, eye: np.ndarray, cfg: Any
+    stereo: RayReading, eye: np.ndarray, cfg: PerceptionConfig
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Off-surface observations on the stereo rays: points (M, 3), values (M,), value noise (M,).
 
-    For each stereo hit p seen from eye and each d in ``cfg.stereo_free_distances``, the point
+    For each stereo hit p seen from eye and each d in ``cfg.free_distances``, the point
     p - d u (u the unit ray direction) lies in free space. Its signed distance to the surface is
     between d cos(theta) (theta the unknown incidence angle) and d; the value is
-    normal_scale * d * cfg.stereo_free_cos, capped at cfg.stereo_free_cap (below the bias 1), with
-    a standard deviation of normal_scale * (depth sigma of the hit + cfg.stereo_free_rel * d).
-    Only every cfg.stereo_free_every-th ray contributes (rays are dense; a few hundred
+    normal_scale * d * cfg.free_cos, capped at cfg.free_cap (below the bias 1), with
+    a standard deviation of normal_scale * (depth sigma of the hit + cfg.free_rel * d).
+    Only every cfg.free_every-th ray contributes (rays are dense; a few hundred
     observations suffice)."""
-    if len(stereo) == 0 or not cfg.stereo_free_distances:
+    if len(stereo) == 0 or not cfg.free_distances:
         z = np.zeros(0)
         return np.zeros((0, 3)), z, z
     s = cfg.normal_scale
-    idx = np.arange(0, len(stereo), max(int(cfg.stereo_free_every), 1))
+    idx = np.arange(0, len(stereo), max(int(cfg.free_every), 1))
     p = stereo.points[idx]
     sig = _along_sigma(stereo)[idx]
     u = p - np.asarray(eye)[None, :]
     u /= np.linalg.norm(u, axis=1, keepdims=True)
     pts, vals, noise = [], [], []
-    for d in cfg.stereo_free_distances:
+    for d in cfg.free_distances:
         pts.append(p - d * u)
-        vals.append(np.full(len(p), min(s * d * cfg.stereo_free_cos, cfg.stereo_free_cap)))
-        noise.append((s * (sig + cfg.stereo_free_rel * d)) ** 2)
+        vals.append(np.full(len(p), min(s * d * cfg.free_cos, cfg.free_cap)))
+        noise.append((s * (sig + cfg.free_rel * d)) ** 2)
     return np.vstack(pts), np.concatenate(vals), np.concatenate(noise)
 
 
-def table_observations(stereo: Observation, cfg: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def table_observations(stereo: RayReading, cfg: PerceptionConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Free space below the table top: points (M, 3), values (M,), value noise (M,).
 
     A square grid with spacing cfg.table_spacing at z = TABLE_TOP_Z - cfg.table_depth over the
@@ -174,7 +331,7 @@ def table_observations(stereo: Observation, cfg: Any) -> tuple[np.ndarray, np.nd
 
 
 def interior_observations(
-    stereo: Observation, eye: np.ndarray, cfg: Any
+    stereo: RayReading, eye: np.ndarray, cfg: PerceptionConfig
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A completion prior for the unseen side: points (M, 3), values (M,), value noise (M,).
 
@@ -184,7 +341,7 @@ def interior_observations(
     camera (in x, y, along the viewing direction). A few points on that axis, over the middle of
     the seen height, get f = -normal_scale * cfg.interior_depth * r (inside), with a loose value
     std normal_scale * cfg.interior_sigma: touches override it where they disagree."""
-    if len(stereo) < 5 or not cfg.stereo_interior:
+    if len(stereo) < 5 or not cfg.interior:
         z = np.zeros(0)
         return np.zeros((0, 3)), z, z
     p = stereo.points
@@ -205,7 +362,7 @@ def interior_observations(
     return pts, np.full(n, -s * cfg.interior_depth * r), np.full(n, (s * cfg.interior_sigma) ** 2)
 
 
-def sphere_prior(stereo: Observation, eye: np.ndarray, cfg: Any) -> Any:
+def sphere_prior(stereo: RayReading, eye: np.ndarray, cfg: PerceptionConfig) -> Any:
     """A shape-agnostic prior mean for the GPIS: a sphere (f = normal_scale * signed distance)
     centred on the object's guessed vertical axis (as :func:`interior_observations`: half the
     silhouette's width r behind the point nearest the camera) at mid seen height, radius r.
@@ -230,10 +387,44 @@ def sphere_prior(stereo: Observation, eye: np.ndarray, cfg: Any) -> Any:
     return SpherePotential(np.array([c_xy[0], c_xy[1], z]), r, 1.0 / cfg.normal_scale)
 
 
-def _new_gpis(cfg: Any, prior: Any = 1.0, variance: float = 1.0) -> gg.GPIS:
-    """A GPIS for the grasp; cfg.kernel_variance (when set) overrides the mode's `variance`."""
-    if getattr(cfg, "kernel_variance", None) is not None:
-        variance = cfg.kernel_variance
+# ---- the estimate ----
+def fit_primitive(
+    kind: str, points: np.ndarray, table_z: float = TABLE_TOP_Z
+) -> tuple[Primitive, Placement]:
+    """The paper's real-robot mode: a primitive of the given kind ("ball", "can", "box")
+    standing on the table, fitted to segmented surface points (N, 3) by least squares on the
+    exact signed distance."""
+    from scipy.optimize import least_squares
+
+    if kind not in PRIMITIVES:
+        raise ValueError(f"kind is {kind!r}, expected one of {sorted(PRIMITIVES)}")
+    if len(points) < 5:
+        raise ValueError(f"points has {len(points)} rows: too few to fit a {kind}")
+    shape = PRIMITIVES[kind]
+    c = points.mean(axis=0)
+    top = float(points[:, 2].max())
+    x0 = shape.fit_start(points, c, max(top - table_z, 0.02))
+    n_dims = shape.fit_dims
+    # A weak pull towards small dimensions: from one viewpoint the far side is unseen, and without
+    # it a box could grow away from the camera at no cost; the seen faces pin the rest.
+    weight = 0.02 * math.sqrt(len(points))
+
+    def residual(x: np.ndarray) -> np.ndarray:
+        obj, pl = shape.from_fit(x)
+        return np.concatenate(
+            [obj.signed_distance(points, pl), weight * np.abs(x[2 : 2 + n_dims])]
+        )
+
+    lo = np.r_[c[0] - 0.15, c[1] - 0.15, np.full(n_dims, 0.005)]
+    hi = np.r_[c[0] + 0.15, c[1] + 0.15, np.full(n_dims, 0.4)]
+    if len(x0) > 2 + n_dims:  # the box's yaw
+        lo, hi = np.r_[lo, -10.0], np.r_[hi, 10.0]
+    x0 = np.clip(np.array(x0, dtype=float), lo + 1e-9, hi - 1e-9)
+    sol = least_squares(residual, x0, loss="soft_l1", f_scale=0.005, bounds=(lo, hi))
+    return shape.from_fit(sol.x)
+
+
+def _new_gpis(cfg: PerceptionConfig, prior: Any, variance: float) -> gg.GPIS:
     return gg.GPIS(
         gg.SquaredExponential(cfg.length_scale, variance),
         prior_mean=prior,
@@ -241,21 +432,25 @@ def _new_gpis(cfg: Any, prior: Any = 1.0, variance: float = 1.0) -> gg.GPIS:
     )
 
 
-def initial_potential(cfg: Any, stereo: Observation, eye: np.ndarray) -> tuple[Any, dict]:
-    """The potential for the controller from the stereo observation, per cfg.mode (see module
-    docstring); info holds the fitted primitive (if any) and observation counts."""
-    from gpis_grasp.grasp import fit_primitive
+def estimate_shape(
+    stereo: RayReading,
+    eye: np.ndarray,
+    cfg: PerceptionConfig,
+    estimate: str = "gpis",
+    primitive: str = "can",
+    kernel_variance: float = 1.0,
+) -> tuple[Any, dict]:
+    """The controller's potential from a stereo reading seen from eye (3,) (module docstring).
 
+    estimate: one of :data:`ESTIMATES`; primitive: the kind fitted for "primitive" and
+    "gpis+primitive"; kernel_variance: the GPIS kernel's, unless cfg.kernel_variance is set.
+    Returns the potential and info: the fitted primitive (if any) and observation counts.
+    ValueError when a GPIS about a constant prior mean gets no stereo point (nothing to fit)."""
     info: dict = {}
-    if cfg.mode == "true-shape":
-        from gpis_grasp.shapes import potential_for
-
-        if isinstance(cfg.obj, MeshObject):
-            raise ValueError("mode 'true-shape' needs a box, can or ball, got a mesh object")
-        spec = OBJECTS[cfg.obj] if isinstance(cfg.obj, str) else cfg.obj
-        return potential_for(spec, cfg.placement), info
-    if cfg.mode in ("primitive", "gpis+primitive"):
-        spec, pl = fit_primitive(kind_of(cfg.obj), stereo.points)
+    if cfg.kernel_variance is not None:
+        kernel_variance = cfg.kernel_variance
+    if estimate in ("primitive", "gpis+primitive"):
+        spec, pl = fit_primitive(primitive, stereo.points)
         info["primitive"] = {
             "kind": spec.kind,
             "dims": list(spec.dims),
@@ -263,24 +458,17 @@ def initial_potential(cfg: Any, stereo: Observation, eye: np.ndarray) -> tuple[A
             "y": pl.y,
             "yaw": pl.yaw,
         }
-        from gpis_grasp.shapes import potential_for
-
-        prim = potential_for(spec, pl)
-        if cfg.mode == "primitive":
+        prim = spec.potential(pl)
+        if estimate == "primitive":
             return prim, info
-        gp = _new_gpis(cfg, prim, variance=1e-3)  # the residual about a fitted shape is small
-    elif cfg.mode == "gpis":
-        prior_mean = getattr(cfg, "prior_mean", "constant")
-        if prior_mean == "sphere" and len(stereo) >= 5:
-            gp = _new_gpis(cfg, sphere_prior(stereo, eye, cfg))
-        elif prior_mean in ("constant", "sphere"):
-            gp = _new_gpis(cfg)
+        gp = _new_gpis(cfg, prim, kernel_variance)
+    elif estimate == "gpis":
+        if cfg.prior_mean == "sphere" and len(stereo) >= 5:
+            gp = _new_gpis(cfg, sphere_prior(stereo, eye, cfg), kernel_variance)
         else:
-            raise ValueError(f"prior_mean is {prior_mean!r}, expected 'constant' or 'sphere'")
+            gp = _new_gpis(cfg, 1.0, kernel_variance)
     else:
-        raise ValueError(
-            f"mode is {cfg.mode!r}, expected 'gpis', 'primitive', 'gpis+primitive' or 'true-shape'"
-        )
+        raise ValueError(f"estimate is {estimate!r}, expected one of {ESTIMATES}")
     if len(stereo) == 0:
         if gp.dim == 0:  # a constant prior mean and no data: no potential for the controller
             raise ValueError(
@@ -288,7 +476,14 @@ def initial_potential(cfg: Any, stereo: Observation, eye: np.ndarray) -> tuple[A
                 "view), so there is nothing to fit the GPIS to"
             )
         return gp, info
-    stereo = smooth_points(stereo, getattr(cfg, "stereo_smoothing", 0))
+    _condition_on_stereo(gp, smooth_points(stereo, cfg.smoothing), eye, cfg, info)
+    return gp, info
+
+
+def _condition_on_stereo(
+    gp: gg.GPIS, stereo: RayReading, eye: np.ndarray, cfg: PerceptionConfig, info: dict
+) -> None:
+    """Adds the stereo points (and the optional off-surface observations) to the GPIS."""
     s = cfg.normal_scale
     sigma = _along_sigma(stereo)
     if cfg.stereo_normal_sigma is not None:
@@ -304,15 +499,15 @@ def initial_potential(cfg: Any, stereo: Observation, eye: np.ndarray) -> tuple[A
         # for point_covariance to use).
         gp.add(
             stereo.points,
-            values=np.full(len(stereo), s * cfg.stereo_surface_offset),
+            values=np.full(len(stereo), s * cfg.surface_offset),
             value_noise=(s * sigma) ** 2 + 1e-6,
         )
     extra = []
-    if cfg.stereo_free_space:
+    if cfg.free_space:
         extra.append(("free_space", free_space_observations(stereo, eye, cfg)))
     if cfg.table_free_space:
         extra.append(("table", table_observations(stereo, cfg)))
-    if cfg.stereo_interior:
+    if cfg.interior:
         extra.append(("interior", interior_observations(stereo, eye, cfg)))
     for name, (p, v, n) in extra:
         if len(p):
@@ -322,9 +517,9 @@ def initial_potential(cfg: Any, stereo: Observation, eye: np.ndarray) -> tuple[A
         lo, hi = cfg.length_scale_bounds
         res = gp.fit_hyperparameters(length_scale_bounds=(lo, hi))
         info["fitted_length_scale"] = float(res.hyperparameters.length_scale)
-    return gp, info
 
 
+# ---- touch ----
 def select_new_touches(
     touches: Observation, forces: np.ndarray, used: np.ndarray, spacing: float
 ) -> Observation:
@@ -341,49 +536,102 @@ def select_new_touches(
     return touches.subset(np.array(new, dtype=int))
 
 
-def touch_consistent(potential: Any, touches: Observation, cfg: Any) -> np.ndarray:
+def touch_consistent(
+    potential: Any, touches: Observation, cfg: FusionConfig, normal_scale: float
+) -> np.ndarray:
     """Gate (N,) bool: a touch is consistent with the current estimate when its f is within
-    cfg.touch_gate standard deviations of 0 (posterior variance plus the touch's own noise
-    through the slope normal_scale), and beyond cfg.touch_gate_floor in value. Touches on an
+    cfg.gate standard deviations of 0 (posterior variance plus the touch's own noise
+    through the slope normal_scale), and beyond cfg.gate_floor in value. Touches on an
     object that has been pushed away from where the camera saw it fail the gate (the GPIS assumes
     a static object), as do those far inside the estimate."""
     pr = potential.predict(touches.points, gradient=False, variance=True)
-    sd = np.sqrt(np.maximum(pr.variance, 0.0) + (cfg.normal_scale * cfg.touch_sigma) ** 2)
-    return np.abs(pr.mean) <= np.maximum(cfg.touch_gate * sd, cfg.touch_gate_floor)
+    sd = np.sqrt(np.maximum(pr.variance, 0.0) + (normal_scale * cfg.point_sigma) ** 2)
+    return np.abs(pr.mean) <= np.maximum(cfg.gate * sd, cfg.gate_floor)
 
 
-def fuse_touches(potential: Any, touches: Observation, cfg: Any) -> int:
+def fuse_touches(
+    potential: Any, touches: Observation, cfg: FusionConfig, normal_scale: float
+) -> int:
     """Adds touches (points with outward normals) to a GPIS potential in place; returns the
     number of touches added (0 for a potential that is not a GPIS, or no touches).
 
-    Each touch: f = 0 (value noise cfg.touch_value_noise plus the position covariance through the
-    normal) and grad f = normal_scale * n (per-axis std normal_scale * cfg.touch_normal_sigma *
-    cfg.touch_normal_noise_factor). With cfg.touch_free_space, the point touch_free_distance
+    Each touch: f = 0 (value noise cfg.value_noise plus the position covariance through the
+    normal) and grad f = normal_scale * n (per-axis std normal_scale * cfg.normal_sigma *
+    cfg.normal_noise_factor). With cfg.free_space, the point touch_free_distance
     outside along n (inside the pad) also gets f = normal_scale * touch_free_distance."""
     if len(touches) == 0 or not isinstance(potential, _core.GPIS):
         return 0
-    s = cfg.normal_scale
-    if cfg.touch_gate is not None and potential.num_observations:
-        touches = touches.subset(np.flatnonzero(touch_consistent(potential, touches, cfg)))
+    s = normal_scale
+    if cfg.gate is not None and potential.num_observations:
+        touches = touches.subset(np.flatnonzero(touch_consistent(potential, touches, cfg, normal_scale)))
         if len(touches) == 0:
             return 0
-    if touches.normals is None or not cfg.touch_normals:
+    if touches.normals is None or not cfg.normals:
         potential.add(
-            touches.points, value_noise=cfg.touch_value_noise + (s * cfg.touch_sigma) ** 2
+            touches.points, value_noise=cfg.value_noise + (s * cfg.point_sigma) ** 2
         )
     else:
         potential.add(
             touches.points,
             normals=touches.normals,
-            value_noise=cfg.touch_value_noise,
-            gradient_noise=(s * cfg.touch_normal_sigma * cfg.touch_normal_noise_factor) ** 2,
+            value_noise=cfg.value_noise,
+            gradient_noise=(s * cfg.normal_sigma * cfg.normal_noise_factor) ** 2,
             point_covariance=touches.covariance,
         )
-    if cfg.touch_free_space and touches.normals is not None:
-        d = cfg.touch_free_distance
+    if cfg.free_space and touches.normals is not None:
+        d = cfg.free_distance
         potential.add(
             touches.points + d * touches.normals,
             values=np.full(len(touches), s * d),
-            value_noise=(s * (cfg.touch_sigma + 0.3 * d)) ** 2,
+            value_noise=(s * (cfg.point_sigma + 0.3 * d)) ** 2,
         )
     return int(len(touches))
+
+
+class TouchFusion:
+    """Fuses the touches of the grasp into a GPIS estimate as they happen.
+
+    Each tactile reading's touches on the object (:func:`touch_observations`, with the sensor
+    noise of cfg when rng is given) are moved into the estimate's frame (``to_estimate_frame``,
+    e.g. the tracker's: where the object was perceived), and those farther than cfg.spacing from
+    every touch used so far are added (:func:`fuse_touches`). A potential that is not a GPIS
+    takes no touches (and no random draw)."""
+
+    def __init__(
+        self,
+        potential: Any,
+        cfg: FusionConfig,
+        normal_scale: float,
+        body: int,
+        rng: np.random.Generator | None,
+        to_estimate_frame: Callable[[np.ndarray], np.ndarray] | None = None,
+    ) -> None:
+        self.potential = potential
+        self.cfg = cfg
+        self.normal_scale = normal_scale
+        self.body = int(body)
+        self.rng = rng
+        self.to_estimate_frame = to_estimate_frame
+        self.is_gpis = isinstance(potential, _core.GPIS)
+        self.used = np.zeros((0, 3))  #: (K, 3) the touches used, in the estimate's frame
+
+    def fuse(self, state: TactileState) -> int:
+        """Fuses the new touches of one tactile reading; returns how many were added."""
+        if not self.is_gpis or not len(state.touch_pads):
+            return 0
+        cfg = self.cfg
+        obs = touch_observations(
+            state,
+            self.rng,
+            body=self.body,
+            sigma_point=cfg.point_sigma,
+            sigma_normal=cfg.normal_sigma,
+        )
+        if self.to_estimate_frame is not None:
+            obs.points = self.to_estimate_frame(obs.points)
+        new = select_new_touches(obs, touch_forces(state, self.body), self.used, cfg.spacing)
+        if not len(new):
+            return 0
+        added = fuse_touches(self.potential, new, cfg, self.normal_scale)
+        self.used = np.vstack([self.used, new.points])
+        return added

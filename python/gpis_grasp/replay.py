@@ -21,69 +21,7 @@ BACKGROUND = "#f4f4f0"
 
 def object_mesh(obj: Any, segments: int = 24) -> tuple[np.ndarray, np.ndarray]:
     """Vertices (V, 3) and triangles (F, 3) of the object in its body frame (centre of mass)."""
-    from gpis_grasp.sim import MeshObject
-
-    if isinstance(obj, MeshObject):
-        return obj.vertices, obj.faces
-    if obj.kind == "box":
-        h = 0.5 * np.asarray(obj.dims)
-        v = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * h
-        f = np.array(
-            [
-                [0, 1, 3],
-                [0, 3, 2],
-                [4, 6, 7],
-                [4, 7, 5],
-                [0, 4, 5],
-                [0, 5, 1],
-                [2, 3, 7],
-                [2, 7, 6],
-                [0, 2, 6],
-                [0, 6, 4],
-                [1, 5, 7],
-                [1, 7, 3],
-            ]
-        )
-        return v, f
-    if obj.kind == "can":
-        r, h = obj.dims
-        a = np.linspace(0, 2 * np.pi, segments, endpoint=False)
-        ring = np.c_[r * np.cos(a), r * np.sin(a)]
-        v = np.vstack(
-            [
-                np.c_[ring, np.full(segments, -h / 2)],
-                np.c_[ring, np.full(segments, h / 2)],
-                [[0, 0, -h / 2], [0, 0, h / 2]],
-            ]
-        )
-        f = []
-        for i in range(segments):
-            j = (i + 1) % segments
-            f += [
-                [i, j, segments + j],
-                [i, segments + j, segments + i],
-                [2 * segments, j, i],
-                [2 * segments + 1, segments + i, segments + j],
-            ]
-        return v, np.array(f)
-    # ball: a UV sphere
-    r = obj.dims[0]
-    th = np.linspace(0, np.pi, segments // 2 + 1)
-    ph = np.linspace(0, 2 * np.pi, segments, endpoint=False)
-    v = np.array(
-        [
-            [r * np.sin(t) * np.cos(p), r * np.sin(t) * np.sin(p), r * np.cos(t)]
-            for t in th
-            for p in ph
-        ]
-    )
-    f = []
-    for i in range(len(th) - 1):
-        for j in range(segments):
-            a0, a1 = i * segments + j, i * segments + (j + 1) % segments
-            b0, b1 = a0 + segments, a1 + segments
-            f += [[a0, b0, b1], [a0, b1, a1]]
-    return v, np.array(f)
+    return obj.mesh(segments)
 
 
 _TEMPLATE = """<!DOCTYPE html>

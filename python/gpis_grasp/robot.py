@@ -39,6 +39,54 @@ PROXIMAL_PADS = ("finger_12_pad", "finger_22_pad", "thumb_2_pad")
 FINGERTIPS = ("finger_1_tip", "finger_2_tip", "thumb_tip")
 #: Ends of the distal links on their axes (z along the link).
 FINGER_ENDS = ("finger_1_end", "finger_2_end", "thumb_end")
+#: Order of the six tactile pads in the simulated world, in tactile readings and in the
+#: controller's (6,) pressure vector.
+PAD_ORDER: tuple[str, ...] = FINGERTIP_PADS + PROXIMAL_PADS
+
+
+@dataclass(frozen=True)
+class Finger:
+    """One finger of the hand: its pads and its flexion joints."""
+
+    name: str
+    tip_pad: str  #: the distal link's pad
+    proximal_pad: str
+    flexion_joints: tuple[str, str]  #: proximal, distal
+
+    @property
+    def pad_indices(self) -> tuple[int, int]:
+        """Indices of its (tip, proximal) pads in :data:`PAD_ORDER`."""
+        return PAD_ORDER.index(self.tip_pad), PAD_ORDER.index(self.proximal_pad)
+
+
+#: Fingers 1, 2 and the thumb.
+FINGERS: tuple[Finger, ...] = (
+    Finger("finger_1", "finger_13_pad", "finger_12_pad", ("finger_12", "finger_13")),
+    Finger("finger_2", "finger_23_pad", "finger_22_pad", ("finger_22", "finger_23")),
+    Finger("thumb", "thumb_3_pad", "thumb_2_pad", ("thumb_2", "thumb_3")),
+)
+#: The six flexion joints (every finger's proximal and distal joint), finger by finger.
+HAND_FLEXION_JOINTS: tuple[str, ...] = tuple(j for f in FINGERS for j in f.flexion_joints)
+#: The seven actuated hand joints, in the controller's posture-target order.
+HAND_JOINTS: tuple[str, ...] = ("knuckle",) + HAND_FLEXION_JOINTS
+#: Links drawn in figures and the replay: a polyline per chain (arm, finger 1, finger 2, thumb).
+DRAW_CHAINS: tuple[tuple[str, ...], ...] = (
+    (
+        "pedestal_link",
+        "arm_base_link",
+        "arm_1_link",
+        "arm_2_link",
+        "arm_3_link",
+        "arm_4_link",
+        "arm_5_link",
+        "arm_6_link",
+        "arm_7_link",
+        "palm_link",
+    ),
+    ("palm_link", "finger_11_link", "finger_12_link", "finger_13_link", "finger_1_end"),
+    ("palm_link", "finger_21_link", "finger_22_link", "finger_23_link", "finger_2_end"),
+    ("palm_link", "thumb_1_link", "thumb_2_link", "thumb_3_link", "thumb_end"),
+)
 
 #: Home posture: palm centre about (0.42, 0, 0.88) above the table in front (+x), approach axis
 #: pointing down; hand pre-shaped spherical (knuckle pi/3), fingers half open.
@@ -58,6 +106,10 @@ HOME_POSTURE: dict[str, float] = {
     "thumb_2": -math.pi / 6,
     "thumb_3": math.pi / 6,
 }
+#: Arm joints of the grasp's start posture: the home posture raised by 0.1 m (palm centre about
+#: (0.40, 0, 0.98), approach axis 10 degrees from straight down), so the open fingers (lowest at
+#: z ~ 0.90) clear the tallest object (0.82) wherever it stands.
+START_ARM: dict[str, float] = {"arm_2": -0.2, "arm_4": -1.225, "arm_6": -1.55}
 
 Frames = Union[str, Sequence[str]]
 
@@ -309,6 +361,15 @@ class Robot:
         if not batch:
             out = out[0]
         return out
+
+
+def start_posture(robot: Robot | None = None) -> np.ndarray:
+    """q0 (14,) of the grasp runs: the home posture with the arm raised (:data:`START_ARM`)."""
+    robot = robot or load_default_robot()
+    q = robot.home_posture()
+    for name, value in START_ARM.items():
+        q[robot.joint_index(name)] = value
+    return q
 
 
 def load_default_robot() -> Robot:

@@ -1,8 +1,9 @@
-"""The default scene shared by the controller, the simulation and the experiments.
+"""The fixed geometry of the default scene, shared by the controller, the simulation and the
+experiments: the table, the camera, where objects may stand.
 
 World frame = the robot URDF's ``world``: the floor under the arm's pedestal, z up, the table
-towards +x. Lengths in metres, masses in kilograms. Objects stand upright on the table top; a
-placement gives the object's centre in x, y and its yaw about z.
+towards +x. Lengths in metres. Objects (:mod:`gpis_grasp.objects`) stand upright on the table top;
+a placement gives the object's centre in x, y and its yaw about z.
 """
 
 from __future__ import annotations
@@ -12,13 +13,12 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = [
-    "DEFAULT_OBJECT",
+    "DEFAULT_CAMERA_EYE",
+    "DEFAULT_CAMERA_TARGET",
     "DEFAULT_PLACEMENT",
-    "OBJECTS",
     "TABLE_SIZE",
     "TABLE_TOP_Z",
     "TABLE_CENTRE_XY",
-    "ObjectSpec",
     "Placement",
     "placement_grid",
 ]
@@ -28,35 +28,9 @@ TABLE_TOP_Z = 0.70
 #: Table top centre (x, y) and its size (x, y, thickness).
 TABLE_CENTRE_XY = (0.70, 0.0)
 TABLE_SIZE = (0.80, 1.20, 0.04)
-
-
-@dataclass(frozen=True)
-class ObjectSpec:
-    """An object of the paper's section IV-B: kind 'ball' (dims = (radius,)), 'can'
-    (dims = (radius, height)) or 'box' (dims = (size_x, size_y, size_z))."""
-
-    kind: str
-    dims: tuple[float, ...]
-    mass: float
-    friction: float = 0.8
-
-    @property
-    def height(self) -> float:
-        """Extent along z when standing on the table."""
-        if self.kind == "ball":
-            return 2.0 * self.dims[0]
-        if self.kind == "can":
-            return self.dims[1]
-        return self.dims[2]
-
-
-#: The paper's three objects, sized for the Schunk hand (aperture about 0.2 m).
-OBJECTS = {
-    "ball": ObjectSpec("ball", (0.045,), 0.12),
-    "can": ObjectSpec("can", (0.035, 0.12), 0.20),
-    "box": ObjectSpec("box", (0.06, 0.06, 0.11), 0.15),
-}
-DEFAULT_OBJECT = "can"
+#: The stereo camera of the default scene: in front of the table, looking at the placements.
+DEFAULT_CAMERA_EYE = np.array([1.25, -0.45, 1.30])
+DEFAULT_CAMERA_TARGET = np.array([0.50, 0.0, TABLE_TOP_Z + 0.05])
 
 
 @dataclass(frozen=True)
@@ -66,10 +40,6 @@ class Placement:
     x: float
     y: float
     yaw: float = 0.0
-
-    def centre(self, spec: ObjectSpec) -> np.ndarray:
-        """World position of the object's centre when standing on the table top."""
-        return np.array([self.x, self.y, TABLE_TOP_Z + 0.5 * spec.height])
 
 
 DEFAULT_PLACEMENT = Placement(0.50, 0.0, 0.0)

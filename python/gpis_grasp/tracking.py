@@ -15,6 +15,7 @@ turned about z by a push is followed by its translation only.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -65,15 +66,34 @@ def estimate_translation(
     return t, rms
 
 
-@dataclass
+@dataclass(frozen=True)
 class TrackerConfig:
-    """How the tracker looks (the grasp sets these from GraspConfig.track_*; when to look is the
-    caller's: the grasp loop every GraspConfig.track_every s)."""
+    """When and how the tracker looks (the grasp loop looks every ``every`` s of its reach)."""
 
+    #: s between looks while reaching; math.inf: no tracking. 0.2 s gives the same grasps as
+    #: 0.1 s at half the cost (docs/grasp_loop.md)
+    every: float = 0.2
     points: int = 100  #: stereo points used per look (thinned)
     min_points: int = 30  #: fewer visible points (the hand in front): no update
     deadband: float = 0.02  #: m: smaller changes of the offset are not followed (module doc)
     margin: float = 0.04  #: m around the first view's extent: the region of interest
+
+    def __post_init__(self) -> None:
+        if not self.every > 0:
+            raise ValueError(f"TrackerConfig.every must be positive (inf: off), got {self.every!r}")
+        if not (self.points >= 1 and self.min_points >= 0):
+            raise ValueError(
+                f"TrackerConfig.points must be >= 1 and min_points >= 0, got {self.points!r}, "
+                f"{self.min_points!r}"
+            )
+        for name in ("deadband", "margin"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"TrackerConfig.{name} must be finite and >= 0, got {v!r}")
+
+    @property
+    def enabled(self) -> bool:
+        return math.isfinite(self.every)
 
 
 class ObjectTracker:

@@ -40,7 +40,7 @@ def mesh_objects(directory: Path) -> dict[str, Any]:
     """Mesh objects made with trimesh, written as STL/OBJ and loaded back by MeshObject.load."""
     import trimesh
 
-    from gpis_grasp.sim import MeshObject
+    from gpis_grasp.objects import MeshObject
 
     directory.mkdir(parents=True, exist_ok=True)
     meshes = {
@@ -60,7 +60,8 @@ def mesh_objects(directory: Path) -> dict[str, Any]:
 def grasp_task(key: str, params: dict, base_seed: int) -> list[dict]:
     """One grasp; returns one result row."""
     from gpis_grasp.experiments.runner import rng_for
-    from gpis_grasp.grasp import GraspConfig, run_grasp
+    from gpis_grasp.grasp import GraspConfig, RecordConfig, run_grasp
+    from gpis_grasp.perception import PerceptionConfig
 
     obj: Any = params["object"]
     if params.get("mesh_dir"):
@@ -71,8 +72,8 @@ def grasp_task(key: str, params: dict, base_seed: int) -> list[dict]:
         placement=Placement(params["x"], params["y"], params["yaw"]),
         mode=params["mode"],
         seed=seed,
-        perception_noise=params.get("noise", True),
-        metric_every=1e9,
+        perception=PerceptionConfig(noise=params.get("noise", True)),
+        record=RecordConfig(metric_every=1e9),
     )
     s = run_grasp(cfg).summary
     keep = (

@@ -22,8 +22,9 @@ import numpy as np
 
 from gpis_grasp.controller import grasp_criteria, rollout
 from gpis_grasp.robot import Robot, load_default_robot
-from gpis_grasp.scene import DEFAULT_PLACEMENT, OBJECTS, Placement, placement_grid
-from gpis_grasp.shapes import fitted_gpis, potential_for
+from gpis_grasp.objects import OBJECTS
+from gpis_grasp.scene import DEFAULT_PLACEMENT, Placement, placement_grid
+from gpis_grasp.shapes import fitted_gpis
 
 __all__ = ["add_arguments", "run", "run_case", "run_grid"]
 
@@ -40,7 +41,7 @@ def run_case(
 ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     """One rollout: returns (criteria with 'tip_distance_mm' to the true surface, log)."""
     spec = OBJECTS[obj]
-    truth = potential_for(spec, placement)
+    truth = spec.potential(placement)
     if model == "analytic":
         potential = truth
     elif model == "gpis":

@@ -1,0 +1,31 @@
+"""The end-to-end grasp of the paper's section IV-B in simulation, with online touch fusion.
+
+``run_grasp(GraspConfig(obj="can", mode="gpis"))`` perceives, estimates, reaches and grasps with
+touch fusion, squeezes, lifts, holds and evaluates (:mod:`gpis_grasp.grasp.episode`); the
+configuration is made of typed parts (:mod:`gpis_grasp.grasp.config`), with one preset per mode
+(:data:`MODE_PRESETS`).
+"""
+
+from __future__ import annotations
+
+from gpis_grasp.grasp.config import MODE_PRESETS, MODES, GraspConfig, ModePreset
+from gpis_grasp.grasp.episode import Episode, GraspResult, run_grasp
+from gpis_grasp.grasp.phases import FAILURES, LiftConfig, ReachConfig, TriggerConfig
+from gpis_grasp.grasp.recorder import RecordConfig, Recorder, shape_metric
+
+__all__ = [
+    "FAILURES",
+    "MODES",
+    "MODE_PRESETS",
+    "Episode",
+    "GraspConfig",
+    "GraspResult",
+    "LiftConfig",
+    "ModePreset",
+    "ReachConfig",
+    "RecordConfig",
+    "Recorder",
+    "TriggerConfig",
+    "run_grasp",
+    "shape_metric",
+]

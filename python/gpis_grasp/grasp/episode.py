@@ -1,0 +1,314 @@
+"""One simulated grasp as the paper's section IV-B runs it on the robot:
+
+1. **perceive**: the stereo camera sees the object (segmented by body, as the paper's hue
+   threshold does), thinned to a few hundred points;
+2. **estimate**: the potential the controller follows, per mode (:data:`MODE_PRESETS`): a GPIS
+   of the points, the fitted primitive, a GPIS about that primitive, or the exact shape;
+3. **reach and grasp** (:func:`~gpis_grasp.grasp.phases.reach`): Algorithm 1 in closed loop with
+   the physics (control at 100 Hz on the measured joints, physics at 1 kHz, the pads' pressure fed
+   back); every new touch is fused into the GPIS as it happens (the controller sees the refined
+   estimate at its next step) and the camera looks again now and then, so the potential follows
+   an object a finger pushed;
+4. **squeeze**, 5. **lift** 0.15 m by differential IK on the arm, 6. **hold** 2 s;
+7. **evaluate**: success when the object moved with the hand (at most 2 cm relative to the palm)
+   and rose at least 0.10 m; otherwise the reason (:data:`~gpis_grasp.grasp.phases.FAILURES`).
+
+The :class:`~gpis_grasp.grasp.recorder.Recorder` logs every control step (q, commanded q, every
+task's y, y* and rho, the pads, contacts, the GPIS size) and keeps events, replay frames and the
+estimate's shape metric against the true shape at a few moments.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from gpis_grasp.controller import ReachGraspController
+from gpis_grasp.grasp import phases
+from gpis_grasp.grasp.config import GraspConfig
+from gpis_grasp.grasp.phases import LiftOutcome
+from gpis_grasp.grasp.recorder import Recorder
+from gpis_grasp.objects import Primitive, SceneObject, resolve_object
+from gpis_grasp.perception import TouchFusion, estimate_shape
+from gpis_grasp.robot import FINGERS, Robot, load_default_robot, start_posture
+from gpis_grasp.scene import TABLE_TOP_Z
+from gpis_grasp.sensors import RayReading
+from gpis_grasp.sim import Scene, build_scene
+from gpis_grasp.tracking import ObjectTracker
+
+__all__ = ["Episode", "GraspResult", "run_grasp"]
+
+
+@dataclass
+class GraspResult:
+    """Outcome, log (arrays over control steps), snapshots and metrics of a grasp run."""
+
+    summary: dict
+    log: dict
+    snapshots: list
+    events: list
+    observations: dict  #: "stereo" (N, 3) points seen, "touches" (K, 3) touches fused
+    estimates: list = field(default_factory=list)
+    potential: Any = None  #: the estimate the controller followed (refined by the touches)
+    scene: Scene | None = None
+    obj: Any = None  #: the object grasped
+
+
+class Episode:
+    """The running grasp: the world, the robot, the estimate, the controller, the recorder.
+
+    Built by :meth:`perceive` and :meth:`estimate`; the phases
+    (:mod:`gpis_grasp.grasp.phases`) then run on it."""
+
+    def __init__(self, cfg: GraspConfig) -> None:
+        self.cfg = cfg
+        self.rng = np.random.default_rng(cfg.seed)
+        self.robot: Robot = load_default_robot()
+        self.obj: SceneObject = resolve_object(cfg.obj)
+        self.scene = build_scene(
+            self.obj,
+            cfg.placement,
+            q0=start_posture(self.robot),
+            settle_steps=200,
+            **cfg.physics.world_options(),
+        )
+        self.sim = self.scene.sim
+        self.n_sub = int(round(cfg.reach.control_dt / cfg.physics.time_step))
+        self.object_start = self.scene.object_pose()
+        #: per finger, the indices in q of its flexion joints (proximal, distal)
+        self.finger_joints = [
+            np.array([self.robot.joint_index(j) for j in f.flexion_joints]) for f in FINGERS
+        ]
+        self.flexion_joints = np.concatenate(self.finger_joints)
+        self.first_touch: float | None = None
+        self.tracker: ObjectTracker | None = None
+        self.track_rng: np.random.Generator | None = None
+
+    @property
+    def noise_rng(self) -> np.random.Generator | None:
+        """The sensors' noise stream (None: perfect perception)."""
+        return self.rng if self.cfg.perception.noise else None
+
+    # ---- 1-2: perceive and estimate ----
+    def perceive(self) -> RayReading:
+        """The stereo camera's reading of the object, thinned."""
+        camera = self.scene.camera
+        stereo = camera.observe(self.sim, self.noise_rng, body=self.scene.body)
+        return stereo.thinned(self.cfg.perception.stereo_points, self.rng)
+
+    def estimate(self, stereo: RayReading) -> tuple[Any, dict]:
+        """The potential of the mode from the stereo reading, and what was fitted."""
+        cfg = self.cfg
+        if cfg.preset.estimate is None:  # the exact shape: not perception
+            if not isinstance(self.obj, Primitive):
+                raise ValueError(
+                    f"mode 'true-shape' needs a box, can or ball, got a {self.obj.kind} object"
+                )
+            return self.obj.potential(cfg.placement), {}
+        eye = self.scene.camera.world_T_camera[:3, 3]
+        return estimate_shape(
+            stereo,
+            eye,
+            cfg.perception,
+            estimate=cfg.preset.estimate,
+            primitive=self.obj.primitive,
+            kernel_variance=cfg.kernel_variance(),
+        )
+
+    def start(self, stereo: RayReading, potential: Any) -> None:
+        """Tracker, controller, touch fusion and recorder on the estimate; time zero."""
+        cfg = self.cfg
+        self.potential = potential
+        if cfg.tracking.enabled:
+            self.tracker = ObjectTracker(
+                potential, self.scene.camera, self.scene.body, stereo.points, cfg.tracking
+            )
+            # its own noise stream: tracking on or off leaves the touches' noise as it was
+            self.track_rng = np.random.default_rng([cfg.seed, 1]) if cfg.perception.noise else None
+        self.controller = ReachGraspController(
+            self.robot,
+            self.tracker.potential if self.tracker else potential,
+            TABLE_TOP_Z,
+            dt=cfg.reach.control_dt,
+            **cfg.gains(),
+        )
+        self.fusion = TouchFusion(
+            potential,
+            cfg.fusion,
+            cfg.perception.normal_scale,
+            self.scene.body,
+            self.noise_rng,
+            self.tracker.to_estimate_frame if self.tracker else None,
+        )
+        self.recorder = Recorder(cfg.record, self.scene, potential, self.offset, self.touches)
+        self.recorder.start()
+        self.recorder.event("perceived", stereo_points=len(stereo))
+        self.recorder.snapshot("start")
+        self.recorder.metric("perceived")
+
+    # ---- what the phases share ----
+    def offset(self) -> np.ndarray:
+        """(3,) the tracker's estimate of how far the object moved since it was perceived."""
+        return self.tracker.offset if self.tracker is not None else np.zeros(3)
+
+    def touches(self) -> np.ndarray:
+        """(K, 3) the touches fused so far, in the estimate's frame."""
+        return self.fusion.used
+
+    def fuse(self, state: Any) -> int:
+        """Fuses the new touches of a tactile reading; returns how many were added."""
+        added = self.fusion.fuse(state)
+        if added:
+            self.recorder.event(
+                "touches added", count=added, gpis_size=int(self.potential.num_observations)
+            )
+        return added
+
+    def note_first_touch(self, state: Any) -> None:
+        """The first contact on a pad (a touch point, or pressure on a texel) is an event."""
+        if self.first_touch is None and (
+            len(state.touch_pads) or float(state.totals.sum()) > 0.0
+        ):
+            self.first_touch = self.recorder.t
+            self.recorder.event("first touch")
+            self.recorder.snapshot("first touch")
+
+    def palm_T_obj(self) -> np.ndarray:
+        """(4, 4) the object's pose in the palm centre's frame (the drift measure)."""
+        return np.linalg.inv(self.sim.link_pose("palm_centre")) @ self.scene.object_pose()
+
+
+def run_grasp(cfg: GraspConfig | None = None, keep_scene: bool = False) -> GraspResult:
+    """One grasp: perceive, estimate, reach and grasp with touch fusion, squeeze, lift, hold,
+    evaluate (module docstring).
+
+    Runs with BLAS and OpenMP limited to one thread: the closed loop is chaotic (a last-bit
+    difference in a sum changes a grasp), and multi-threaded sums depend on the thread count.
+    One thread makes a seed give the same grasp on every machine; the loop's GPIS is small (a
+    few hundred observations), so little speed is lost."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1):
+        return _run(cfg or GraspConfig(), keep_scene)
+
+
+def _run(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
+    wall0 = time.perf_counter()
+    ep = Episode(cfg)
+    stereo = ep.perceive()
+    if len(stereo) == 0 and cfg.preset.estimate is not None:
+        return _no_stereo_result(ep, wall0, keep_scene)
+    potential, info = ep.estimate(stereo)
+    ep.start(stereo, potential)
+    rec = ep.recorder
+    loop_wall0 = time.perf_counter()
+    rec.metric_wall = 0.0  # the metric at perception is setup, not loop
+
+    triggered = phases.reach(ep)
+    t_grasp = rec.t if triggered else float("nan")
+    rec.event("grasp" if triggered else "timeout")
+    rec.snapshot("grasp" if triggered else "timeout")
+    rec.metric("grasp")
+    outcome = LiftOutcome.missing()
+    if triggered:
+        q_hold, q_hand = phases.squeeze(ep)
+        at_start = ep.palm_T_obj()
+        q_ref = phases.lift(ep, q_hold, q_hand)
+        lifted = ep.palm_T_obj()
+        phases.hold(ep, q_ref)
+        height = float(ep.scene.object_pose()[2, 3] - ep.object_start[2, 3])
+        outcome = LiftOutcome.from_poses((at_start, lifted, ep.palm_T_obj()), height)
+    loop_wall = time.perf_counter() - loop_wall0 - rec.metric_wall
+
+    lift_cfg = cfg.lift
+    success = bool(
+        triggered and outcome.drift <= lift_cfg.max_drift and outcome.height >= lift_cfg.min_height
+    )
+    final = rec.metrics[-1]
+    tracker = ep.tracker
+    summary = {
+        "success": success,
+        #: None, or why the grasp failed (phases.FAILURES)
+        "failure": phases.failure_reason(triggered, outcome, lift_cfg),
+        "grasp_triggered": triggered,
+        "time_to_grasp": t_grasp,
+        "time_to_first_touch": ep.first_touch if ep.first_touch is not None else float("nan"),
+        "touches_used": int(len(ep.touches())),
+        "gpis_size": rec.gpis_size(),
+        "stereo_points": len(stereo),
+        #: looks that moved the estimate, and its final offset (m; object tracking)
+        "track_moves": tracker.moves if tracker else 0,
+        "track_offset": tracker.offset.tolist() if tracker else [0.0, 0.0, 0.0],
+        #: m, the object's displacement relative to the palm from the start of the lift to the end
+        #: of the hold (the success criterion), and during the hold alone
+        "drift": outcome.drift,
+        "hold_drift": outcome.hold_drift,
+        "lift_height": outcome.height,
+        "similarity_perceived": rec.metrics[0]["similarity"],
+        "similarity_final": final["similarity"],
+        "iou_final": final["iou"],
+        "simulated_time": rec.t,
+        "object_start": ep.object_start[:3, 3].tolist(),
+        "wall_time": time.perf_counter() - wall0,
+        #: wall time of the closed loop (reach, squeeze, lift, hold: physics, control, touch
+        #: fusion, logging), without setup, perception and the shape metrics
+        "loop_wall_time": loop_wall,
+        "config": cfg.describe(),
+        **info,
+    }
+    assert success == (summary["failure"] is None)
+    return GraspResult(
+        summary,
+        rec.arrays(),
+        rec.snapshots,
+        rec.events,
+        {"stereo": stereo.points, "touches": ep.touches()},
+        rec.estimates,
+        potential,
+        ep.scene if keep_scene else None,
+        ep.obj,
+    )
+
+
+def _no_stereo_result(ep: Episode, wall0: float, keep_scene: bool) -> GraspResult:
+    """The camera saw nothing of the object: no estimate, no reach; a failed result."""
+    nan = float("nan")
+    summary = {
+        "success": False,
+        "failure": "no stereo points",
+        "grasp_triggered": False,
+        "time_to_grasp": nan,
+        "time_to_first_touch": nan,
+        "touches_used": 0,
+        "gpis_size": 0,
+        "stereo_points": 0,
+        "track_moves": 0,
+        "track_offset": [0.0, 0.0, 0.0],
+        "drift": nan,
+        "hold_drift": nan,
+        "lift_height": nan,
+        "similarity_perceived": nan,
+        "similarity_final": nan,
+        "iou_final": nan,
+        "simulated_time": 0.0,
+        "object_start": ep.object_start[:3, 3].tolist(),
+        "wall_time": time.perf_counter() - wall0,
+        "loop_wall_time": 0.0,
+        "config": ep.cfg.describe(),
+    }
+    log: dict[str, Any] = {"metrics": []}
+    return GraspResult(
+        summary,
+        log,
+        [],
+        [{"t": 0.0, "event": "no stereo points"}],
+        {"stereo": np.zeros((0, 3)), "touches": np.zeros((0, 3))},
+        [],
+        None,
+        ep.scene if keep_scene else None,
+        ep.obj,
+    )
+
