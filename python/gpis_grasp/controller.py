@@ -7,7 +7,7 @@ for the next control period (``ctrl.dt``, 0.01 s). The C++ side holds a shared r
 potential: a GPIS that is refined in place with ``add()`` takes effect at the next step.
 
 ``rollout(robot, potential, ...)`` runs the closed loop kinematically (q <- q_next) and logs it;
-``grasp_criteria(robot, log)`` checks the issue's success criteria on such a log.
+``grasp_criteria(robot, log)`` checks the kinematic success criteria on such a log.
 """
 
 from __future__ import annotations
@@ -24,7 +24,6 @@ from gpis_grasp.scene import TABLE_TOP_Z
 
 __all__ = [
     "GAIN_NAMES",
-    "PRESSURE_PADS",
     "PARAMETER_NAMES",
     "PalmLifter",
     "ReachGraspController",
@@ -32,9 +31,6 @@ __all__ = [
     "grasp_criteria",
     "rollout",
 ]
-
-#: Order of the tactile task's rows and of a (6,) pressure array (the robot's pad order).
-PRESSURE_PADS: tuple[str, ...] = PAD_ORDER
 
 #: Keyword gains of ReachGraspController that set precisions and step parameters.
 GAIN_NAMES: tuple[str, ...] = (
@@ -136,7 +132,8 @@ class ReachGraspController:
         self, q: np.ndarray, dq: np.ndarray | None = None, pressure: Pressure = None
     ) -> np.ndarray:
         """Joint targets (n,) for the next control period from q (n,), optionally dq (n,) rad/s and
-        pressure: a dict pad name -> total pressure, or (6,) in the order ``PRESSURE_PADS``."""
+        pressure: a dict pad name -> total pressure, or (6,) in the order of
+        ``gpis_grasp.robot.PAD_ORDER``."""
         q = self._vector(q, "q")
         dq = None if dq is None else self._vector(dq, "dq")
         return np.asarray(self._core.step(q, dq, self._pressure(pressure)))
@@ -233,15 +230,15 @@ class ReachGraspController:
         if pressure is None:
             return None
         if isinstance(pressure, Mapping):
-            unknown = sorted(set(pressure) - set(PRESSURE_PADS))
+            unknown = sorted(set(pressure) - set(PAD_ORDER))
             if unknown:
-                raise ValueError(f"pressure names unknown pads {unknown}; pads: {PRESSURE_PADS}")
-            a = np.array([float(pressure.get(name, 0.0)) for name in PRESSURE_PADS])
+                raise ValueError(f"pressure names unknown pads {unknown}; pads: {PAD_ORDER}")
+            a = np.array([float(pressure.get(name, 0.0)) for name in PAD_ORDER])
         else:
             a = np.asarray(pressure, dtype=float)
             if a.shape != (6,):
                 raise ValueError(
-                    f"pressure has shape {a.shape}, expected (6,) in the order {PRESSURE_PADS}"
+                    f"pressure has shape {a.shape}, expected (6,) in the order {PAD_ORDER}"
                 )
         if not np.isfinite(a).all():
             raise ValueError("pressure holds NaN or inf")
@@ -304,7 +301,7 @@ def grasp_criteria(
     opposition_tolerance: float = 0.3,
     horizon: float = 6.0,
 ) -> dict[str, Any]:
-    """The issue's kinematic success criteria on a rollout log.
+    """The kinematic success criteria on a rollout log.
 
     At the last step within ``horizon`` seconds every fingertip has |f| < tip_tolerance and the
     opposition |sum of tip normals| < opposition_tolerance; over the whole run no joint leaves its

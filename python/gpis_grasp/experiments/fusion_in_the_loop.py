@@ -18,14 +18,14 @@ import argparse
 import csv
 import math
 from collections.abc import Sequence
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from gpis_grasp.perception import TRUSTED_PERCEPTION
-from gpis_grasp.scene import OBJECTS, TABLE_TOP_Z, Placement
+from gpis_grasp.objects import ObjectLike, resolve_object
+from gpis_grasp.perception import TRUSTED_PERCEPTION, Observation
+from gpis_grasp.scene import TABLE_TOP_Z, Placement
 
 __all__ = ["VARIANTS", "PLACEMENTS", "evaluate", "finger_touches", "main", "summarise"]
 
@@ -38,17 +38,17 @@ PLACEMENTS: tuple[Placement, ...] = (
     Placement(0.58, -0.12, 0.8),
 )
 
-#: Named perception settings (GraspConfig overrides) compared by the harness.
-VARIANTS: dict[str, dict[str, Any]] = {
-    "old": {},  # the GraspConfig defaults: value-only stereo, touch normals at nominal noise
-    "free": dict(stereo_free_space=True),
-    "free+table": dict(stereo_free_space=True, table_free_space=True),
+#: Named perception settings (GraspConfig.with_parts overrides) compared by the harness.
+VARIANTS: dict[str, dict[str, dict[str, Any]]] = {
+    "default": {},  # value-only stereo, touch normals at nominal noise
+    "free": {"perception": dict(free_space=True)},
+    "free+table": {"perception": dict(free_space=True, table_free_space=True)},
     "trusted": TRUSTED_PERCEPTION,
 }
 
 
 def finger_touches(
-    obj: Any,
+    obj: ObjectLike,
     placement: Placement,
     count: int,
     rng: np.random.Generator,
@@ -56,13 +56,10 @@ def finger_touches(
     sigma_normal: float = 0.05,
 ) -> Any:
     """count noisy touches (an Observation with normals) on the object's sides and top."""
-    from gpis_grasp.shapes import sample_surface
-    from gpis_grasp.sim import Observation
-
-    spec = OBJECTS[obj] if isinstance(obj, str) else obj
+    spec = resolve_object(obj)
     pts, nrm = np.zeros((0, 3)), np.zeros((0, 3))
     while len(pts) < count:
-        p, n = sample_surface(spec, placement, 4 * count, rng)
+        p, n = spec.sample_surface(placement, 4 * count, rng)
         keep = (n[:, 2] > -0.5) & (p[:, 2] > TABLE_TOP_Z + 0.01)
         pts, nrm = np.vstack([pts, p[keep]]), np.vstack([nrm, n[keep]])
     pts, nrm = pts[:count], nrm[:count]
@@ -74,7 +71,7 @@ def finger_touches(
 
 
 def evaluate(
-    overrides: dict[str, Any],
+    overrides: dict[str, dict[str, Any]],
     objects: Sequence[str] = ("ball", "can", "box"),
     placements: Sequence[Placement] = PLACEMENTS,
     ks: Sequence[int] = (0, 3, 6, 12),
@@ -87,26 +84,38 @@ def evaluate(
     (k = 0: stereo only). check_potential adds f at 10 cm from the surface and the fraction of
     grid points below the table estimated inside (phantom volume under the object)."""
     from gpis_grasp.grasp import GraspConfig, shape_metric
-    from gpis_grasp.perception import fuse_touches, initial_potential
-    from gpis_grasp.sim import build_scene, start_posture
+    from gpis_grasp.perception import estimate_shape, fuse_touches
+    from gpis_grasp.robot import start_posture
+    from gpis_grasp.sim import build_scene
 
     rows: list[dict] = []
     q0 = start_posture()
     for oi, obj in enumerate(objects):
         for pi, pl in enumerate(placements):
             rng = np.random.default_rng([seed, oi, pi])
-            cfg = replace(GraspConfig(obj=obj, placement=pl, mode=mode, seed=seed), **overrides)
+            cfg = GraspConfig(obj=obj, placement=pl, mode=mode, seed=seed).with_parts(**overrides)
+            per, fus = cfg.perception, cfg.fusion
             scene = build_scene(obj, pl, q0=q0, settle_steps=20)
             eye = scene.camera.world_T_camera[:3, 3]
             stereo = scene.camera.observe(scene.sim, rng, body=scene.body).thinned(
-                cfg.stereo_points, rng
+                per.stereo_points, rng
             )
-            pot, info = initial_potential(cfg, stereo, eye)
-            touches = finger_touches(obj, pl, max(ks), rng, cfg.touch_sigma, cfg.touch_normal_sigma)
+            if cfg.preset.estimate is None:  # the exact shape
+                pot, info = resolve_object(obj).potential(pl), {}
+            else:
+                pot, info = estimate_shape(
+                    stereo,
+                    eye,
+                    per,
+                    estimate=cfg.preset.estimate,
+                    primitive=resolve_object(obj).primitive,
+                    kernel_variance=cfg.kernel_variance(),
+                )
+            touches = finger_touches(obj, pl, max(ks), rng, fus.point_sigma, fus.normal_sigma)
             done = 0
             for k in sorted(ks):
                 for j in range(done, k):
-                    fuse_touches(pot, touches.subset(np.array([j])), cfg)
+                    fuse_touches(pot, touches.subset(np.array([j])), fus, per.normal_scale)
                 done = k
                 m = shape_metric(pot, scene, resolution)
                 row = {
@@ -116,7 +125,7 @@ def evaluate(
                     "yaw": pl.yaw,
                     "k": k,
                     **m,
-                    "length_scale": info.get("fitted_length_scale", cfg.length_scale),
+                    "length_scale": info.get("fitted_length_scale", per.length_scale),
                 }
                 if check_potential:
                     row.update(_potential_checks(pot, scene))
@@ -202,7 +211,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         action="append",
         default=[],
         metavar="NAME=PY",
-        help="an extra variant: name=dict literal of GraspConfig overrides",
+        help="an extra variant: name=dict literal of GraspConfig.with_parts overrides, e.g. "
+        "free={'perception': {'free_space': True}}",
     )
     ap.add_argument("--objects", default="ball,can,box")
     ap.add_argument("--ks", default="0,3,6,12")
