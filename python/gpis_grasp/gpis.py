@@ -10,7 +10,7 @@ from numpy.typing import ArrayLike
 
 from gpis_grasp import _core
 
-__all__ = ["GPIS", "GPISWarning", "sample_prior_shape"]
+__all__ = ["GPIS", "GPISWarning", "hyperparameters_repr", "kernel_repr", "sample_prior_shape"]
 
 #: The order of log_marginal_likelihood_gradient()'s entries (derivatives in the logs of these).
 ALL_HYPERPARAMETERS = (
@@ -27,9 +27,26 @@ class GPISWarning(UserWarning):
 
 
 def _as_2d(name: str, x: ArrayLike, dim: int | None) -> np.ndarray:
+    """x as (N, d), one point per row. A flat array is one point of a GP of known dimension d > 1
+    and N points of a 1D GP; on an empty GP (dim None) its meaning is ambiguous unless it holds a
+    single number, so it is refused."""
     a = np.asarray(x, dtype=np.float64)
-    if a.ndim == 1 and dim in (None, 0, 1):
-        a = a.reshape(-1, 1)
+    if a.ndim == 1:
+        if dim == 1 or (dim is None and a.size == 1):
+            a = a.reshape(-1, 1)
+        elif dim is None:
+            raise ValueError(
+                f"{name} has shape {a.shape}: a flat array is ambiguous while the GPIS is empty "
+                f"(its dimension is set by the first points): pass {name}.reshape(1, -1) for one "
+                f"point in {a.size}D or {name}.reshape(-1, 1) for {a.size} points in 1D"
+            )
+        elif a.size == dim:
+            a = a.reshape(1, -1)
+        else:
+            raise ValueError(
+                f"{name} has shape {a.shape}: expected (N, {dim}) with one point per row, or "
+                f"({dim},) for a single point"
+            )
     if a.ndim != 2:
         raise ValueError(f"{name} has shape {a.shape}: expected (N, d) with one point per row")
     return np.ascontiguousarray(a)
@@ -52,6 +69,8 @@ def _per_axis(name: str, x: ArrayLike, n: int, d: int) -> np.ndarray:
         return np.repeat(a[:, None], d, axis=1)
     if a.shape == (n, d):
         return np.ascontiguousarray(a)
+    if n == 1 and a.shape == (d,):  # the per-axis values of a single point
+        return np.ascontiguousarray(a.reshape(1, d))
     raise ValueError(f"{name} has shape {a.shape}: expected a scalar, ({n},) or ({n}, {d})")
 
 
@@ -93,8 +112,11 @@ class GPIS(_core.GPIS):
     ) -> GPIS:
         """Condition on N more observations and return self.
 
-        points (N, d), d in {1, 2, 3} ((N,) is read as N points in 1D); normals (N, d) or None for
-        value-only observations, normalised here (a normal observation says grad f = n);
+        points (N, d), d in {1, 2, 3}; a flat (d,) array is one point once the dimension is known
+        (from earlier points or the prior mean), (N,) N points of a 1D GPIS, and an empty GPIS
+        refuses a flat array of more than one number (say (1, d) or (N, 1)); normals (N, d) (a
+        single point's as (d,)) or None for value-only observations, normalised here (a normal
+        observation says grad f = n);
         values (N,) or None for surface points (f = 0); other values give off-surface observations.
         value_noise: scalar or (N,) variances; gradient_noise: scalar, (N,) or (N, d) per-axis
         variances. point_covariance (N, d) (diagonal) or (N, d, d): uncertainty of the point
@@ -112,6 +134,8 @@ class GPIS(_core.GPIS):
         cov = None
         if point_covariance is not None:
             c = np.asarray(point_covariance, dtype=np.float64)
+            if n == 1 and c.shape in ((d,), (d, d)):  # a single point's covariance
+                c = c[None]
             if c.shape == (n, d):
                 cov = np.ascontiguousarray(c)
             elif c.shape == (n, d, d):
@@ -133,12 +157,31 @@ class GPIS(_core.GPIS):
         hessian: bool = False,
         variance: bool = True,
     ) -> Any:
-        """Posterior at queries (M, d): ``.mean`` (M,), ``.gradient`` (M, d), ``.hessian``
-        (M, d, d), ``.variance`` (M,); what was not asked for is None."""
+        """Posterior at queries (M, d) (a single query as (d,)): ``.mean`` (M,), ``.gradient``
+        (M, d), ``.hessian`` (M, d, d), ``.variance`` (M,); what was not asked for is None."""
         q = queries
         if not (isinstance(q, np.ndarray) and q.ndim == 2):
-            q = _as_2d("queries", q, self.dim)
+            q = _as_2d("queries", q, self.dim or None)
         return super().predict(q, gradient, hessian, variance)
+
+    def __repr__(self) -> str:
+        n = self.num_observations
+        if n:
+            with_normals = int(np.count_nonzero(self.observations["has_normal"]))
+            size = f"{n} point{'s' if n != 1 else ''} ({with_normals} with normals)"
+        else:
+            size = "0 points"
+        dim = f"dim={self.dim}" if self.dim else "dim unknown"
+        h = self.hyperparameters
+        scales = "".join(
+            f", {k}={_fmt(getattr(h, k))}"
+            for k in ("value_noise_scale", "gradient_noise_scale", "normal_scale")
+            if getattr(h, k) != 1.0
+        )
+        return (
+            f"{type(self).__name__}({kernel_repr(self.kernel)}, "
+            f"prior_mean={_prior_mean_repr(self.prior_mean)}{scales}, {size}, {dim})"
+        )
 
     def _emit_warnings(self) -> None:
         for message in self._take_warnings():
@@ -254,6 +297,39 @@ class GPIS(_core.GPIS):
         self._emit_warnings()
         result.hyperparameters = self.hyperparameters
         return result
+
+
+def _fmt(x: float) -> str:
+    """A hyperparameter for people: 4 significant digits, 0.05 rather than 0.050000."""
+    return f"{x:.4g}"
+
+
+def kernel_repr(kernel: _core.Kernel) -> str:
+    """``SquaredExponential(length_scale=0.05, variance=1)``: the kernel's class and
+    hyperparameters, named as its constructor names them (a thin plate has a radius)."""
+    scale = "radius" if kernel.name == "ThinPlate" else "length_scale"
+    return f"{kernel.name}({scale}={_fmt(kernel.length_scale)}, variance={_fmt(kernel.variance)})"
+
+
+def hyperparameters_repr(h: _core.Hyperparameters) -> str:
+    """``Hyperparameters(length_scale=0.05, variance=1, ...)`` with readable numbers."""
+    names = ("length_scale", "variance") + ALL_HYPERPARAMETERS[2:]
+    return "Hyperparameters(" + ", ".join(f"{k}={_fmt(getattr(h, k))}" for k in names) + ")"
+
+
+def _prior_mean_repr(prior_mean: Any) -> str:
+    if isinstance(prior_mean, float):
+        return repr(prior_mean)
+    if isinstance(prior_mean, _core.ConstantPotential):
+        return f"ConstantPotential(dim={prior_mean.dim()}, value={_fmt(prior_mean.value)})"
+    r = repr(prior_mean)
+    # A bound class without a repr of its own shows an address: its class name says more.
+    return type(prior_mean).__name__ if r.startswith("<") else r
+
+
+# The bindings print these with std::to_string's six fixed decimals (0.050000); people read %g.
+_core.Kernel.__repr__ = kernel_repr  # type: ignore[method-assign,assignment]
+_core.Hyperparameters.__repr__ = hyperparameters_repr  # type: ignore[method-assign,assignment]
 
 
 def _restore_gpis(

@@ -97,7 +97,7 @@ def test_incremental_add_equals_refit():
 def test_papers_one_dimensional_example():
     # Paper Fig. 2: the object is the segment [2, 3]; bias 1; both ends observed with normals.
     gp = gg.GPIS(gg.SquaredExponential(0.5), prior_mean=1.0)
-    gp.add([2.0, 3.0], normals=[-1.0, 1.0], value_noise=1e-8, gradient_noise=1e-8)
+    gp.add([[2.0], [3.0]], normals=[[-1.0], [1.0]], value_noise=1e-8, gradient_noise=1e-8)
     p = gp.predict(np.array([[2.0], [3.0], [2.5], [1.0], [4.0]]))
     np.testing.assert_allclose(p.mean[:2], 0.0, atol=1e-6)
     assert p.mean[2] < 0 and p.mean[3] > 0 and p.mean[4] > 0
@@ -192,6 +192,72 @@ def test_bad_queries_and_empty_gp():
         gp.predict(np.zeros((4, 3)))
     with pytest.raises(ValueError, match="queries row 1"):
         gp.predict([[0.0, 0.0], [np.nan, 0.0]])
+
+
+def test_a_flat_array_is_one_point_once_the_dimension_is_known():
+    rng = np.random.default_rng(1058390)
+    pts, nrm = sphere(10, rng)
+    x, n = 1.05 * pts[0], nrm[0]
+    flat = gg.GPIS(gg.SquaredExponential(0.3)).add(pts, normals=nrm)
+    flat.add(np.array(x), normals=np.array(n), gradient_noise=[1e-2, 1e-2, 1e-3])
+    rows = gg.GPIS(gg.SquaredExponential(0.3)).add(pts, normals=nrm)
+    rows.add(x[None, :], normals=n[None, :], gradient_noise=[[1e-2, 1e-2, 1e-3]])
+    assert flat.num_observations == 11 and flat.num_unknowns == 11 * 4  # one touch, not three
+    np.testing.assert_array_equal(flat.alpha, rows.alpha)
+    p_flat, p_rows = flat.predict(np.array(x)), flat.predict(x[None, :])
+    assert p_flat.mean.shape == (1,) and p_flat.gradient.shape == (1, 3)
+    np.testing.assert_array_equal(p_flat.mean, p_rows.mean)
+    # A prior-mean potential fixes the dimension before any data: the first flat add is one point.
+    prior = gg.GPIS(gg.SquaredExponential(0.3), prior_mean=gg.ConstantPotential(3, 1.0))
+    prior.add(np.array(x), normals=np.array(n), point_covariance=np.full(3, 1e-6))
+    assert prior.num_observations == 1 and prior.observations["has_normal"].tolist() == [True]
+    # A 1D GPIS reads a flat array as that many points.
+    line = gg.GPIS(gg.SquaredExponential(0.5)).add([[2.0]])
+    line.add([3.0, 4.0])
+    assert line.num_observations == 3 and line.predict([2.5, 3.5, 5.0]).mean.shape == (3,)
+    with pytest.raises(ValueError, match=r"points has shape \(2,\): expected \(N, 3\)"):
+        flat.add(np.array([0.1, 0.2]))
+
+
+def test_an_empty_gpis_refuses_a_flat_array_and_says_how_to_shape_it():
+    gp = gg.GPIS(gg.SquaredExponential(0.3))
+    with pytest.raises(ValueError, match=r"points has shape \(3,\).*reshape\(1, -1\)"):
+        gp.add(np.array([0.1, 0.2, 0.3]), normals=np.array([1.0, 0.0, 0.0]))
+    with pytest.raises(ValueError, match=r"queries has shape \(3,\).*reshape\(-1, 1\)"):
+        gp.predict(np.array([0.1, 0.2, 0.3]))
+    assert gp.num_observations == 0 and gp.dim == 0
+    # rows fix the dimension, so the normal of that one point may be flat
+    gp.add([[0.1, 0.2, 0.3]], normals=np.array([1.0, 0.0, 0.0]))
+    assert gp.num_observations == 1 and gp.dim == 3
+    # a single number is one 1D point either way
+    assert gg.GPIS(gg.SquaredExponential(0.3)).add([2.0]).dim == 1
+
+
+def test_reprs_name_kernel_hyperparameters_prior_and_observations():
+    assert repr(gg.SquaredExponential(0.05)) == "SquaredExponential(length_scale=0.05, variance=1)"
+    assert repr(gg.ThinPlate(4.0, 2.5)) == "ThinPlate(radius=4, variance=2.5)"
+    assert repr(gg.Matern52(0.125)) == "Matern52(length_scale=0.125, variance=1)"
+    rng = np.random.default_rng(1058390)
+    pts, nrm = sphere(30, rng)
+    gp = gg.GPIS(gg.SquaredExponential(0.05))
+    assert repr(gp) == (
+        "GPIS(SquaredExponential(length_scale=0.05, variance=1), prior_mean=1.0, 0 points, "
+        "dim unknown)"
+    )
+    gp.add(pts, normals=nrm).add(0.5 * pts[:4])
+    assert repr(gp) == (
+        "GPIS(SquaredExponential(length_scale=0.05, variance=1), prior_mean=1.0, "
+        "34 points (30 with normals), dim=3)"
+    )
+    assert repr(gp.hyperparameters) == (
+        "Hyperparameters(length_scale=0.05, variance=1, value_noise_scale=1, "
+        "gradient_noise_scale=1, normal_scale=1)"
+    )
+    scaled = gg.GPIS(gg.Matern52(0.2), prior_mean=gg.ConstantPotential(2, 0.5), normal_scale=20)
+    assert repr(scaled) == (
+        "GPIS(Matern52(length_scale=0.2, variance=1), prior_mean=ConstantPotential(dim=2, "
+        "value=0.5), normal_scale=20, 0 points, dim=2)"
+    )
 
 
 def test_prior_mean_potential_is_refined_by_data():

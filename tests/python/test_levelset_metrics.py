@@ -54,7 +54,9 @@ def test_level_set_in_3d_of_a_gpis_sphere():
 
 
 def test_level_set_in_1d_and_empty_3d():
-    gp = gg.GPIS(gg.SquaredExponential(0.5)).add([2.0, 3.0], normals=[-1.0, 1.0], value_noise=1e-8)
+    gp = gg.GPIS(gg.SquaredExponential(0.5)).add(
+        [[2.0], [3.0]], normals=[[-1.0], [1.0]], value_noise=1e-8
+    )
     np.testing.assert_allclose(gg.zero_level_set(gp, [[0.0], [5.0]], 501), [2.0, 3.0], atol=1e-3)
     v, f, n = gg.zero_level_set(lambda x: np.ones(len(x)), [[0, 0, 0], [1, 1, 1]], 5)
     assert len(v) == 0 and len(f) == 0
