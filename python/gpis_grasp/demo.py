@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -28,7 +29,16 @@ from gpis_grasp.scene import (
     Placement,
 )
 
-__all__ = ["add_arguments", "run", "write_outputs"]
+__all__ = ["MODES", "MODE_HELP", "add_arguments", "outcome_lines", "run", "write_outputs"]
+
+#: How the potential is built (``GraspConfig.mode``).
+MODES = ("gpis", "primitive", "gpis+primitive", "true-shape")
+MODE_HELP = (
+    "the potential the controller follows. gpis: a GPIS from one stereo view, refined by every "
+    "touch; primitive: the paper's real-robot mode, a primitive (sphere, upright cylinder or box) "
+    "fitted to the stereo points; gpis+primitive: a GPIS whose prior mean is that primitive, "
+    "refined by touch; true-shape: the exact shape, not perception (the upper bound)"
+)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -42,16 +52,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--mode",
         default="gpis",
-        choices=["gpis", "primitive", "gpis+primitive", "true-shape"],
-        help="potential: GPIS from the points, fitted primitive (the paper's robot "
-        "mode), or GPIS on the primitive as prior mean",
+        choices=MODES,
+        help=MODE_HELP,
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
-    p.add_argument("--no-noise", action="store_true", help="perfect perception")
+    p.add_argument(
+        "--no-noise", action="store_true", help="perfect perception (no stereo depth noise)"
+    )
     p.add_argument(
         "--require-success",
         action="store_true",
-        help="exit with status 1 when the grasp fails (default: 0 once the files are written; "
+        help="exit with status 1 when the grasp fails (without it: 0 once the files are written; "
         "the outcome is printed and in summary.json)",
     )
 
@@ -71,8 +82,10 @@ def _table_mesh() -> tuple[np.ndarray, np.ndarray]:
     return v, np.array([[0, 1, 2], [0, 2, 3]])
 
 
-def _scene_figure(result: Any, path: Path) -> None:
+def _scene_figure(result: Any, path: Path, title: str) -> None:
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
 
     from gpis_grasp.grasp import DRAW_CHAINS
     from gpis_grasp.replay import object_mesh
@@ -80,7 +93,7 @@ def _scene_figure(result: Any, path: Path) -> None:
     wanted = ["start", "first touch", "grasp", "timeout", "lifted", "held"]
     snaps = [s for w in wanted for s in result.snapshots if s["tag"] == w][:4]
     ov, of = object_mesh(result.obj)
-    fig = plt.figure(figsize=(4.2 * len(snaps), 4.4))
+    fig = plt.figure(figsize=(4.2 * len(snaps), 4.6), layout="constrained")
     for k, s in enumerate(snaps):
         ax = fig.add_subplot(1, len(snaps), k + 1, projection="3d")
         T = np.asarray(s["object"])
@@ -120,10 +133,26 @@ def _scene_figure(result: Any, path: Path) -> None:
         ax.plot_surface(xx, yy, np.full_like(xx, TABLE_TOP_Z), color="tan", alpha=0.4)
         ax.set_title(f"{s['tag']} (t = {s['t']:.2f} s)")
         ax.view_init(elev=22, azim=-60)
-    fig.suptitle("blue: object, green: current GPIS estimate, orange: fingers, red: touches used")
-    fig.tight_layout()
+    fig.suptitle(title)
+    key = [
+        Patch(color="tab:blue", alpha=0.8, label="object"),
+        Patch(color="tab:green", alpha=0.3, label="GPIS estimate at that moment"),
+        Line2D([], [], color="0.4", lw=3, label="arm"),
+        Line2D([], [], color="tab:orange", lw=2, label="fingers"),
+        Line2D([], [], color="red", marker="o", ls="", ms=4, label="touches used"),
+    ]
+    fig.legend(handles=key, loc="outside lower center", ncols=len(key), frameon=False)
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+def _task_style(k: int) -> tuple[Any, str]:
+    """Colour and line style of the k-th task: the 20 colours of tab20, dark shades before light
+    ones, and a line style that changes with every task, so neighbours differ in both."""
+    import matplotlib
+
+    colour = matplotlib.colormaps["tab20"]((2 * k) % 20 + (k // 10) % 2)
+    return colour, ("-", "--", "-.", ":")[k % 4]
 
 
 def _series_figures(result: Any, out: Path) -> list[Path]:
@@ -142,9 +171,31 @@ def _series_figures(result: Any, out: Path) -> list[Path]:
     ]
 
     def marks(ax: Any) -> None:
-        for te, name in events:
+        """Dotted lines at the events inside the plotted time span, labelled at the top; events
+        closer than a label's width share one label."""
+        lo, hi = ax.get_xlim()
+        shown = [(te, name) for te, name in events if lo <= te <= hi]
+        groups: list[tuple[float, list[str]]] = []
+        for te, name in shown:
             ax.axvline(te, color="0.6", ls=":", lw=1)
-            ax.text(te, ax.get_ylim()[1], name, fontsize=7, rotation=90, va="top")
+            if groups and te - groups[-1][0] < 0.025 * (hi - lo):
+                groups[-1][1].append(name)
+            else:
+                groups.append((te, [name]))
+        for te, names in groups:
+            ax.annotate(
+                ", ".join(names),
+                (te, 1.0),
+                xycoords=ax.get_xaxis_transform(),
+                xytext=(2, -3),
+                textcoords="offset points",
+                fontsize=7,
+                rotation=90,
+                va="top",
+                ha="left",
+                color="0.3",
+            )
+        ax.set_xlim(lo, hi)
 
     fig, ax = plt.subplots(figsize=(7, 3.5))
     if entries:
@@ -163,19 +214,19 @@ def _series_figures(result: Any, out: Path) -> list[Path]:
     fig.savefig(paths[-1], dpi=100)
     plt.close(fig)
 
-    fig, ax = plt.subplots(figsize=(7, 3.5))
+    fig, ax = plt.subplots(figsize=(9, 4.0), layout="constrained")
     if entries:
         names = sorted(k[:-4] for k in entries[0] if k.endswith("/rho"))
-        for name in names:
+        for k, name in enumerate(names):
             rho = np.array([np.atleast_1d(e[name + "/rho"]).mean() for e in entries])
             if np.any(rho > 0):
-                ax.semilogy(tr, np.maximum(rho, 1e-3), label=name)
+                colour, style = _task_style(k)
+                ax.semilogy(tr, np.maximum(rho, 1e-3), label=name, color=colour, ls=style)
     ax.set_xlabel("t (s)")
     ax.set_ylabel("precision rho (mean over rows)")
-    ax.set_title("task precisions")
-    ax.legend(fontsize=6, ncol=2)
+    ax.set_title("task precisions in the reach (shown at least 1e-3)")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
     marks(ax)
-    fig.tight_layout()
     paths.append(out / "precisions.png")
     fig.savefig(paths[-1], dpi=100)
     plt.close(fig)
@@ -241,7 +292,7 @@ def write_outputs(result: Any, out: Path, title: str) -> dict[str, Path]:
     files["summary"] = out / "summary.json"
     files["summary"].write_text(json.dumps(_jsonable(summary), indent=2))
     files["scene"] = out / "scene.png"
-    _scene_figure(result, files["scene"])
+    _scene_figure(result, files["scene"], title)
     for p in _series_figures(result, out):
         files[p.stem] = p
     files["replay"] = write_replay(
@@ -257,6 +308,45 @@ def write_outputs(result: Any, out: Path, title: str) -> dict[str, Path]:
     return files
 
 
+def _finite(x: Any) -> bool:
+    return isinstance(x, (int, float, np.floating, np.integer)) and math.isfinite(float(x))
+
+
+def outcome_lines(summary: Mapping[str, Any]) -> tuple[str, str]:
+    """("SUCCESS" or "FAILED: <why>", the numbers that matter) of a grasp summary. What a failed
+    grasp never measured (no grasp: no time to grasp, no lift) is left out rather than shown as
+    nan; a failed grasp's lift and drift are shown against the limits they missed."""
+    s = summary
+    cfg = s.get("config") or {}
+    ok = bool(s["success"])
+    failure = s.get("failure")
+    outcome = "SUCCESS" if ok else (f"FAILED: {failure}" if failure else "FAILED")
+    parts = []
+    if _finite(s.get("time_to_grasp")):
+        parts.append(f"time to grasp {s['time_to_grasp']:.2f} s")
+    elif not s.get("grasp_triggered") and _finite(cfg.get("reach_timeout")):
+        parts.append(f"no grasp within {cfg['reach_timeout']:g} s")
+    if not ok and not s.get("grasp_triggered"):
+        first = s.get("time_to_first_touch")
+        parts.append(f"first touch at {first:.2f} s" if _finite(first) else "no touch")
+    parts.append(f"touches used {s['touches_used']}")
+    if _finite(s.get("lift_height")):
+        need = cfg.get("min_height")
+        limit = f" (needs >= {need:g} m)" if not ok and _finite(need) else ""
+        parts.append(f"lift {s['lift_height']:.3f} m{limit}")
+    if _finite(s.get("drift")):
+        most = cfg.get("max_drift")
+        limit = f" (at most {most:g} m)" if not ok and _finite(most) else ""
+        parts.append(f"drift {s['drift']:.4f} m{limit}")
+        if not ok and _finite(s.get("hold_drift")):
+            parts.append(f"of it in the hold {s['hold_drift']:.4f} m")
+    if _finite(s.get("similarity_perceived")) and _finite(s.get("similarity_final")):
+        parts.append(
+            f"shape similarity {s['similarity_perceived']:.2f} -> {s['similarity_final']:.2f}"
+        )
+    return outcome, ", ".join(parts)
+
+
 def run(args: argparse.Namespace) -> int:
     from gpis_grasp.grasp import GraspConfig, run_grasp
 
@@ -269,18 +359,15 @@ def run(args: argparse.Namespace) -> int:
         capture_estimates=True,
     )
     result = run_grasp(cfg)
+    s = result.summary
+    outcome, numbers = outcome_lines(s)
     title = (
         f"gpis-grasp demo: {args.object} at ({args.x:.2f}, {args.y:.2f}), mode {args.mode}: "
-        + ("SUCCESS" if result.summary["success"] else "FAILED")
+        + outcome
     )
     files = write_outputs(result, args.out, title)
-    s = result.summary
     print(title)
-    print(
-        f"  time to grasp {s['time_to_grasp']:.2f} s, touches used {s['touches_used']}, "
-        f"lift {s['lift_height']:.3f} m, drift {s['drift']:.4f} m, "
-        f"shape similarity {s['similarity_perceived']:.2f} -> {s['similarity_final']:.2f}"
-    )
+    print(f"  {numbers}")
     print(f"  simulated {s['simulated_time']:.1f} s in {s['wall_time']:.1f} s wall")
     for name, path in files.items():
         print(f"  {name:11s} {path}")

@@ -47,8 +47,8 @@ def plot_grasp_rollout(
         if key in log:
             ax.plot(t, np.maximum(np.asarray(log[key])[:, 0], 1e-3), label=name)
     ax.set_yscale("log")
-    ax.set_ylabel("precision rho")
-    ax.legend(loc="lower right", fontsize=8, ncol=2)
+    ax.set_ylabel("precision rho (first row)")
+    ax.legend(loc="center right", fontsize=8, ncol=2)
     ax = axes[2]
     ax.plot(t, log["palm_speed"], color="k")
     ax.set_ylabel("palm speed (m/s)")

@@ -14,7 +14,13 @@ import gpis_grasp as gg
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, default=Path("out/shape-demo"), help="output directory")
     p.add_argument("--seed", type=int, default=3, help="random seed of the object and the touches")
-    p.add_argument("--length-scale", type=float, default=0.35)
+    p.add_argument(
+        "--length-scale",
+        type=float,
+        default=0.35,
+        help="length scale of the squared-exponential kernel, of the random object's prior and "
+        "the estimate's (the box is [-1, 1]^2)",
+    )
 
 
 def surface_touches(true: gg.GPIS, n: int, rng: np.random.Generator, bounds: np.ndarray):
@@ -31,6 +37,8 @@ def run(args: argparse.Namespace) -> int:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
 
     rng = np.random.default_rng(args.seed)
     bounds = np.array([[-1.0, -1.0], [1.0, 1.0]])
@@ -42,7 +50,9 @@ def run(args: argparse.Namespace) -> int:
             break
     counts = [1, 3, 10, 30]
     pts, nrm = surface_touches(true, counts[-1], rng, bounds)
-    fig, axes = plt.subplots(1, len(counts) + 1, figsize=(3.2 * (len(counts) + 1), 3.4))
+    fig, axes = plt.subplots(
+        1, len(counts) + 1, figsize=(3.2 * (len(counts) + 1), 3.9), layout="constrained"
+    )
     (ax0, *rest) = axes
     axes_xy, ftrue = gg.evaluate_grid(true, bounds, 150)
     ext = [-1, 1, -1, 1]
@@ -58,11 +68,16 @@ def run(args: argparse.Namespace) -> int:
         ax.plot(pts[:k, 0], pts[:k, 1], "o", color="tab:blue", ms=3)
         s = gg.shape_similarity(true, est, bounds, 150)
         summary["similarity"][k] = s
-        ax.set_title(f"{k} touches: similarity {s:.2f}")
+        ax.set_title(f"{k} touch{'es' if k != 1 else ''}: similarity {s:.2f}")
     for ax in axes:
         ax.set_xticks([])
         ax.set_yticks([])
-    fig.tight_layout()
+    key = [
+        Patch(color="black", label="inside (f < 0): the object, then the estimate"),
+        Line2D([], [], color="r", lw=0.8, label="true surface"),
+        Line2D([], [], color="tab:blue", marker="o", ls="", ms=3, label="touches (with normals)"),
+    ]
+    fig.legend(handles=key, loc="outside lower center", ncols=len(key), frameon=False)
     args.out.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out / "shape_estimate.png", dpi=110)
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2))

@@ -156,7 +156,7 @@ def fig5_snapshots(
     ftrue = true.predict(grid, gradient=False, variance=False).mean.reshape(resolution, resolution)
     plt = _plt()
     ncol = len(counts) + 1
-    fig, axes = plt.subplots(2, ncol, figsize=(2.5 * ncol, 5.3))
+    fig, axes = plt.subplots(2, ncol, figsize=(2.5 * ncol, 5.3), layout="constrained")
     ext = [-1, 1, -1, 1]
     axes[0, 0].imshow((ftrue < 0).T, origin="lower", extent=ext, cmap="Greys", vmin=0, vmax=1.4)
     axes[0, 0].set_title("random object")
@@ -202,7 +202,10 @@ def fig5_snapshots(
         ax.set_xticks([])
         ax.set_yticks([])
     fig.colorbar(im, ax=axes[1, 1:].tolist(), shrink=0.8, label="sd of f")
-    fig.suptitle("Belief after more observations (black dots); red dashed: true surface")
+    fig.suptitle(
+        "Belief after more observations (black dots); red dashed: true surface, "
+        "white: estimated surface"
+    )
     result["paths"] = [str(p) for p in _save(fig, out / "fig5_snapshots")]
     return result
 

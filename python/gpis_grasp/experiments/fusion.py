@@ -272,7 +272,9 @@ def fusion_figure(
     ftrue = res["true"].reshape(r, r)
     colors = {"stereo": "tab:orange", "laser": "tab:green", "touch": "tab:red"}
     cases = list(res["cases"])
-    fig, axes = plt.subplots(2, len(cases) + 1, figsize=(2.9 * (len(cases) + 1), 6.0))
+    fig, axes = plt.subplots(
+        2, len(cases) + 1, figsize=(2.9 * (len(cases) + 1), 6.0), layout="constrained"
+    )
     a0 = axes[0, 0]
     a0.contour(ax_x, ax_y, ftrue.T, [0.0], colors="k", linewidths=1.0)
     for name, d in res["sensors"].items():
@@ -310,7 +312,7 @@ def fusion_figure(
             c["sd"].reshape(r, r).T, origin="lower", extent=ext, cmap="viridis", vmin=0, vmax=1
         )
         ax2.contour(ax_x, ax_y, ftrue.T, [0.0], colors="w", linewidths=0.6, linestyles="--")
-        ax2.set_title(f"sd (mean on surface {c['mean_sd_on_surface']:.3f})", fontsize=9)
+        ax2.set_title(f"sd, on the surface {c['mean_sd_on_surface']:.3f}", fontsize=9)
     for ax in axes.ravel():
         ax.tick_params(labelsize=7)
     fig.colorbar(im, ax=axes[1, 1:].tolist(), shrink=0.8, label="posterior sd of f")

@@ -173,19 +173,44 @@ def format_table(table: list[dict]) -> str:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--out", type=Path, default=Path("out/grasp-experiment"))
+    from gpis_grasp.demo import MODE_HELP, MODES
+
     p.add_argument(
-        "--mode", default="gpis", choices=["gpis", "primitive", "gpis+primitive", "true-shape"]
+        "--out",
+        type=Path,
+        default=Path("out/grasp-experiment"),
+        help="output directory (results-MODE.jsonl, table-MODE.json and .md)",
     )
-    p.add_argument("--objects", default=",".join(OBJECT_NAMES))
-    p.add_argument("--meshes", action="store_true", help="the mesh objects instead of box/can/ball")
-    p.add_argument("--nx", type=int, default=3)
-    p.add_argument("--ny", type=int, default=3)
-    p.add_argument("--yaws", default="0,0.6,1.2", help="comma-separated yaw angles (rad)")
-    p.add_argument("--no-noise", action="store_true")
-    p.add_argument("--workers", type=int, default=2)
-    p.add_argument("--seed", type=int, default=2011)
-    p.add_argument("--resume", action="store_true")
+    p.add_argument("--mode", default="gpis", choices=MODES, help=MODE_HELP)
+    p.add_argument(
+        "--objects",
+        default=",".join(OBJECT_NAMES),
+        help=f"comma-separated objects, of {', '.join(OBJECT_NAMES)}",
+    )
+    p.add_argument(
+        "--meshes",
+        action="store_true",
+        help="grasp the mesh objects (capsule, cone, hexagonal prism) instead of --objects",
+    )
+    p.add_argument("--nx", type=int, default=3, help="placements along the table's x")
+    p.add_argument("--ny", type=int, default=3, help="placements along the table's y")
+    p.add_argument(
+        "--yaws", default="0,0.6,1.2", help="comma-separated yaw angles (rad) at each placement"
+    )
+    p.add_argument(
+        "--no-noise", action="store_true", help="perfect perception (no stereo depth noise)"
+    )
+    p.add_argument(
+        "--workers", type=int, default=2, help="Dask worker processes (0: run in this process)"
+    )
+    p.add_argument(
+        "--seed", type=int, default=2011, help="base seed; each grasp's seed derives from it"
+    )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="keep the finished grasps in OUT/results-MODE.jsonl and run only the rest",
+    )
 
 
 def run(args: argparse.Namespace) -> int:

@@ -12,7 +12,10 @@ rollout figures (f, precisions, palm speed) of the default placement.
 from __future__ import annotations
 
 import argparse
+import inspect
+import math
 import sys
+import textwrap
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -68,7 +71,12 @@ def run_grid(
     return rows
 
 
+def _criterion_default(name: str) -> float:
+    return inspect.signature(grasp_criteria).parameters[name].default
+
+
 def format_table(rows: Sequence[dict[str, Any]]) -> str:
+    """One line per rollout, a total per model and a legend of the columns."""
     head = (
         f"{'object':6s} {'model':8s} {'x':>5s} {'y':>6s}  {'ok':3s} {'max|f_tip|':>10s} "
         f"{'opposition':>10s} {'tip d (mm)':>18s} {'t_grasp':>7s}  notes"
@@ -81,21 +89,54 @@ def format_table(rows: Sequence[dict[str, Any]]) -> str:
         if not r["opposed"]:
             notes.append("not opposed")
         d = " ".join(f"{v:+5.1f}" for v in r["tip_distance_mm"])
+        t_grasp = (
+            f"{r['time_to_grasp']:7.2f}" if math.isfinite(r["time_to_grasp"]) else f"{'-':>7s}"
+        )
         lines.append(
             f"{r['object']:6s} {r['model']:8s} {r['placement'].x:5.2f} {r['placement'].y:+6.2f}  "
             f"{'yes' if r['success'] else 'NO':3s} {np.abs(r['final_tip_f']).max():10.4f} "
-            f"{r['final_opposition']:10.3f} {d:>18s} {r['time_to_grasp']:7.2f}  {', '.join(notes)}"
+            f"{r['final_opposition']:10.3f} {d:>18s} {t_grasp}  {', '.join(notes)}"
         )
     for model in sorted({r["model"] for r in rows}):
         sel = [r for r in rows if r["model"] == model]
         lines.append(f"{model}: {sum(r['success'] for r in sel)} / {len(sel)} grasped")
+    tip_tol = _criterion_default("tip_tolerance")
+    opp_tol = _criterion_default("opposition_tolerance")
+    legend = [
+        "model: analytic = the object's exact potential, gpis = a GPIS fitted to noisy surface "
+        "points; x, y: placement (m)",
+        f"ok: grasped at the end (every tip |f| < {tip_tol:g}, opposition < {opp_tol:g}, all "
+        "finite, joints in limits, nothing below the table top)",
+        "max|f_tip|: largest |f| of the three fingertips at the last step (potential units)",
+        "opposition: |sum of the three fingertip normals| at the last step (the paper's y_o; "
+        "0: the fingers oppose)",
+        "tip d (mm): signed distance of finger 1, finger 2 and thumb tip to the true surface "
+        "(negative: inside)",
+        "t_grasp: s from which the tip and opposition criteria hold to the end (-: never)",
+        "notes: the criteria that failed",
+    ]
+    lines.append("")
+    lines += [textwrap.fill(e, 100, subsequent_indent="    ") for e in legend]
     return "\n".join(lines)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--points", type=int, default=100, help="surface points for the GPIS fits")
-    parser.add_argument("--models", default="analytic,gpis", help="comma-separated: analytic, gpis")
-    parser.add_argument("--figures", type=Path, default=None, help="write rollout figures here")
+    parser.add_argument(
+        "--points", type=int, default=100, help="noisy surface points each GPIS is fitted to"
+    )
+    parser.add_argument(
+        "--models",
+        default="analytic,gpis",
+        help="comma-separated potentials to roll out: analytic (the exact shape), gpis (a GPIS "
+        "fitted to --points surface points)",
+    )
+    parser.add_argument(
+        "--figures",
+        type=Path,
+        default=None,
+        help="directory for the rollout figures (f, precisions, palm speed) of the default "
+        "placement (default: no figures)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -119,7 +160,11 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from gpis_grasp.cli import HelpFormatter
+
+    parser = argparse.ArgumentParser(
+        description=__doc__.splitlines()[0], formatter_class=HelpFormatter
+    )
     add_arguments(parser)
     return run(parser.parse_args(argv))
 
