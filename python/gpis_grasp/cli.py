@@ -14,7 +14,8 @@ from collections.abc import Sequence
 COMMANDS: dict[str, tuple[str, str]] = {
     "demo": (
         "gpis_grasp.demo",
-        "the main job: grasp the can in simulation; write summary, figures, replay",
+        "the main job: grasp an object (the can by default) in simulation; write a summary, "
+        "figures and an HTML replay",
     ),
     "shape-demo": (
         "gpis_grasp.shape_demo",

@@ -1,11 +1,11 @@
 """``gpis-grasp demo``, the main job: one simulated grasp of the default scene (the can at the
 default table position), written out as a summary, figures and an HTML replay.
 
-Outputs in ``--out`` (default ``out/demo``): ``summary.json`` (success, times, touches, shape
-metric), ``scene.png`` (the scene at key moments: robot, object, current GPIS estimate),
-``potential.png`` (f at the palm and the fingertips over time), ``precisions.png`` (task
-precisions over time), ``palm_speed.png``, ``pressure.png`` and ``replay.html`` (self-contained:
-open it in a browser).
+Outputs in ``--out`` (default ``out/demo``): ``summary.json`` (success or why the grasp failed,
+times, touches, shape metric), ``scene.png`` (the scene at key moments: robot, object, current
+shape estimate), ``potential.png`` (f at the palm and the fingertips over time),
+``precisions.png`` (task precisions over time), ``palm_speed.png``, ``pressure.png`` and
+``replay.html`` (self-contained: open it in a browser).
 """
 
 from __future__ import annotations
@@ -136,7 +136,7 @@ def _scene_figure(result: Any, path: Path, title: str) -> None:
     fig.suptitle(title)
     key = [
         Patch(color="tab:blue", alpha=0.8, label="object"),
-        Patch(color="tab:green", alpha=0.3, label="GPIS estimate at that moment"),
+        Patch(color="tab:green", alpha=0.3, label="shape estimate at that moment"),
         Line2D([], [], color="0.4", lw=3, label="arm"),
         Line2D([], [], color="tab:orange", lw=2, label="fingers"),
         Line2D([], [], color="red", marker="o", ls="", ms=4, label="touches used"),
@@ -167,35 +167,47 @@ def _series_figures(result: Any, out: Path) -> list[Path]:
     events = [
         (e["t"], e["event"])
         for e in result.events
-        if e["event"] in ("first touch", "grasp", "lifted")
+        if e["event"] in ("first touch", "grasp", "timeout", "lifted")
     ]
 
     def marks(ax: Any) -> None:
-        """Dotted lines at the events inside the plotted time span, labelled at the top; events
-        closer than a label's width share one label."""
+        """Dotted lines at the events inside the plotted time span, labelled in the margin
+        above the plot (off the data); events closer than 2.5 % of the span share a label, and
+        labels that would overlap stack in rows."""
         lo, hi = ax.get_xlim()
-        shown = [(te, name) for te, name in events if lo <= te <= hi]
         groups: list[tuple[float, list[str]]] = []
-        for te, name in shown:
+        for te, name in events:
+            if not lo <= te <= hi:
+                continue
             ax.axvline(te, color="0.6", ls=":", lw=1)
             if groups and te - groups[-1][0] < 0.025 * (hi - lo):
                 groups[-1][1].append(name)
             else:
                 groups.append((te, [name]))
+        ax.set_xlim(lo, hi)
+        renderer = ax.figure.canvas.get_renderer()
+        taken: list[tuple[float, float, int]] = []  # label extents (display x) and their row
         for te, names in groups:
-            ax.annotate(
+            label = ax.annotate(
                 ", ".join(names),
                 (te, 1.0),
                 xycoords=ax.get_xaxis_transform(),
-                xytext=(2, -3),
+                xytext=(0, 2),
                 textcoords="offset points",
                 fontsize=7,
-                rotation=90,
-                va="top",
-                ha="left",
+                ha="center",
+                va="bottom",
                 color="0.3",
             )
-        ax.set_xlim(lo, hi)
+            box = label.get_window_extent(renderer)
+            row = 0
+            while any(r == row and box.x0 < x1 + 3 and box.x1 > x0 - 3 for x0, x1, r in taken):
+                row += 1
+            label.xyann = (0, 2 + 9 * row)
+            taken.append((box.x0, box.x1, row))
+        if taken:
+            rows = 1 + max(r for _, _, r in taken)
+            ax.set_title(ax.get_title(), pad=4 + 9 * rows)
 
     fig, ax = plt.subplots(figsize=(7, 3.5))
     if entries:

@@ -92,10 +92,13 @@ _TEMPLATE = """<!DOCTYPE html>
 body{margin:0;background:__BG__;font-family:sans-serif;color:#222}
 #bar{position:fixed;left:0;right:0;bottom:0;padding:8px;background:rgba(255,255,255,.85);display:flex;gap:10px;align-items:center}
 #slider{flex:1} #info{position:fixed;left:10px;top:8px;font-size:14px;white-space:pre}
+#key{position:fixed;right:10px;top:8px;font-size:13px;line-height:1.5;background:rgba(255,255,255,.85);padding:4px 8px}
+#key i{display:inline-block;width:12px;height:12px;margin-right:5px;vertical-align:-1px}
 canvas{display:block}
 </style></head><body>
 <canvas id="c"></canvas>
 <div id="info"></div>
+<div id="key"><i style="background:#285ac8"></i>object<br><i style="background:#28aa46;opacity:.6"></i>shape estimate<br><i style="background:#6b6b6b"></i>arm<br><i style="background:#e07b00"></i>fingers<br><i style="background:#d01010;border-radius:6px"></i>touches used<br><span style="color:#666">drag: orbit, wheel: zoom</span></div>
 <div id="bar"><button id="play">pause</button><input id="slider" type="range" min="0" value="0"><span id="time"></span></div>
 <script id="data" type="application/json">__DATA__</script>
 <script>
@@ -151,6 +154,8 @@ function draw(){
   for (const p of polys){
     ctx.beginPath(); ctx.moveTo(p.pts[0][0], p.pts[0][1]); ctx.lineTo(p.pts[1][0], p.pts[1][1]); ctx.lineTo(p.pts[2][0], p.pts[2][1]); ctx.closePath();
     ctx.globalAlpha = p.alpha; ctx.fillStyle = shade(p.rgb, p.k); ctx.fill();
+    // opaque faces: an outline in their own colour closes the anti-aliasing seams between them
+    if (p.alpha === 1.0){ ctx.strokeStyle = ctx.fillStyle; ctx.lineWidth = 0.7; ctx.stroke(); }
   }
   ctx.globalAlpha = 1.0;
   D.chains.forEach((chain, ci) => {
@@ -161,7 +166,7 @@ function draw(){
   });
   ctx.fillStyle = "#d01010";
   for (const t of F.touches){ const p = project(V, t); ctx.beginPath(); ctx.arc(p[0], p[1], 4, 0, 2*Math.PI); ctx.fill(); }
-  info.textContent = D.title + "\\n" + "t = " + F.t.toFixed(2) + " s  (" + F.tag + ")" + (est ? "\\nGPIS estimate: " + est.label : "");
+  info.textContent = D.title + "\\n" + "t = " + F.t.toFixed(2) + " s  (" + F.tag + ")" + (est ? "\\nshape estimate: " + est.label : "");
   slider.value = frame; document.getElementById("time").textContent = F.t.toFixed(2) + " s";
 }
 let drag = null;

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from gpis_grasp.cli import main
+from gpis_grasp.demo import outcome_lines, write_outputs
 
 
 @pytest.fixture(scope="module")
@@ -39,6 +40,9 @@ def demo_dir(tmp_path_factory) -> Path:
 def test_demo_writes_summary_figures_and_replay(demo_dir: Path) -> None:
     s = json.loads((demo_dir / "summary.json").read_text())
     assert s["success"] is True
+    if "failure" in s:  # the reason a grasp failed; None on success
+        assert s["failure"] is None
+    assert outcome_lines(s)[0] == "SUCCESS"
     for key in ("time_to_grasp", "touches_used", "similarity_final", "drift", "lift_height"):
         assert key in s
     for name in ("scene", "potential", "precisions", "palm_speed", "pressure"):
@@ -94,3 +98,65 @@ def test_demo_with_bad_input_says_what_is_wrong(tmp_path: Path, capsys) -> None:
     err = capsys.readouterr().err
     assert "gpis-grasp demo: error: GraspConfig.placement must be finite" in err
     assert not any(tmp_path.iterdir())  # nothing half-written
+
+
+def test_a_failed_grasp_says_why_and_prints_no_nan(tmp_path: Path) -> None:
+    from gpis_grasp.grasp import GraspConfig, run_grasp
+
+    # 0.3 s of reach is too short for any grasp: the run ends in the timeout, never lifts.
+    cfg = GraspConfig(obj="ball", mode="primitive", seed=3, reach_timeout=0.3)
+    result = run_grasp(cfg)
+    s = result.summary
+    assert not s["success"] and not s["grasp_triggered"]
+    outcome, numbers = outcome_lines(s)
+    if "failure" in s:
+        assert s["failure"] == "timeout before the grasp formed"
+        assert outcome == "FAILED: timeout before the grasp formed"
+    else:
+        assert outcome == "FAILED"
+    assert "nan" not in numbers.lower()
+    assert "no grasp within 0.3 s" in numbers and "time to grasp" not in numbers
+    assert "lift" not in numbers and "drift" not in numbers  # never measured
+    files = write_outputs(result, tmp_path, f"failed: {outcome}")
+    written = json.loads(files["summary"].read_text())
+    assert written["success"] is False
+    if "failure" in s:
+        assert written["failure"] == s["failure"]
+    for name in ("scene", "potential", "precisions", "palm_speed", "pressure"):
+        assert files[name].stat().st_size > 10_000, name
+
+
+def test_a_failed_lift_shows_the_limit_it_missed() -> None:
+    # The numbers of a grasp that closed and lifted, then lost the object: the lift and the
+    # drift are shown against the limits of the config, the hold's share of the drift too.
+    from gpis_grasp.grasp import GraspConfig
+
+    cfg = GraspConfig().describe()
+    s = {
+        "success": False,
+        "failure": "dropped in the lift",
+        "grasp_triggered": True,
+        "time_to_grasp": 1.5,
+        "time_to_first_touch": 1.4,
+        "touches_used": 3,
+        "lift_height": 0.012,
+        "drift": 0.15,
+        "hold_drift": 0.001,
+        "similarity_perceived": 0.4,
+        "similarity_final": float("nan"),
+        "config": cfg,
+    }
+    outcome, numbers = outcome_lines(s)
+    assert outcome == "FAILED: dropped in the lift"
+    assert numbers == (
+        f"time to grasp 1.50 s, touches used 3, lift 0.012 m (needs >= {cfg['min_height']:g} m), "
+        f"drift 0.1500 m (at most {cfg['max_drift']:g} m), of it in the hold 0.0010 m"
+    )
+
+
+def test_demo_without_stereo_points_says_so(tmp_path: Path, capsys) -> None:
+    # 3 m out, the object is beyond the table and out of the camera's view: nothing to fit to
+    assert main(["demo", "--out", str(tmp_path), "--x", "3.0"]) == 2
+    err = capsys.readouterr().err
+    assert "gpis-grasp demo: error: stereo has no points" in err
+    assert not any(tmp_path.iterdir())

@@ -198,8 +198,33 @@ def test_3d_objects_run() -> None:
     )
     rows = shape.shape_task("object-0000", _params(cfg), cfg.seed)
     assert [r["count"] for r in rows] == list(range(1, 7))
-    assert all(r["dim"] == 3 and -50 < r["similarity"] <= 1.0 and 0 <= r["iou"] <= 1 for r in rows)
+    assert all(r["dim"] == 3 and 0 <= r["iou"] <= 1 for r in rows)
+    for r in rows:
+        # With a shared, b falsely estimated and c missed cells, similarity (a - b) / (a + c) is at
+        # most IoU a / (a + b + c) (cross-multiplied the difference is -b (b + c) <= 0), and at
+        # least 1 - 1 / volume fraction (every cell outside the object estimated inside).
+        assert 1.0 - 1.0 / r["volume_fraction"] <= r["similarity"] <= r["iou"] + 1e-12
     assert rows[-1]["iou"] > rows[0]["iou"]
+    # Known answer: the last row is the library's metric (gpis_grasp.metrics, written separately
+    # from the task's mask arithmetic) of a GPIS conditioned on the same six touches in one add.
+    # The task adds them one at a time, which changes the mean only by rounding; that flips no
+    # cell unless a grid point lies within rounding of the zero level. Exact, as a one-cell
+    # tolerance would pass a formula that forgets the one falsely estimated cell of this case.
+    bounds = cfg.bounds()
+    rng = rng_for(cfg.seed, "object", 3, 0)
+    lo, hi = cfg.length_scale_range
+    length_scale = float(np.exp(rng.uniform(np.log(lo), np.log(hi))))
+    assert length_scale == pytest.approx(rows[-1]["length_scale"], rel=0)
+    true, inside = shape.random_object(rng, length_scale, bounds, cfg.resolution)
+    pts, nrm = shape.surface_points(true, 6, rng_for(cfg.seed, "touches", 3, 0), bounds, 48)
+    est = gg.GPIS(gg.SquaredExponential(length_scale)).add(
+        pts, normals=nrm, value_noise=shape.VALUE_NOISE, gradient_noise=shape.GRADIENT_NOISE
+    )
+    assert np.count_nonzero(inside) == round(rows[-1]["volume_fraction"] * inside.size)
+    expected = gg.shape_similarity(true, est, bounds, cfg.resolution)
+    assert rows[-1]["similarity"] == pytest.approx(expected, rel=1e-12)
+    assert rows[-1]["iou"] == pytest.approx(gg.volume_iou(true, est, bounds, cfg.resolution))
+    assert rows[-1]["similarity"] < rows[-1]["iou"]  # this case has false volume: not vacuous
 
 
 def test_shape_experiment_command_writes_csv_png_svg(tmp_path: Path) -> None:

@@ -215,7 +215,9 @@ def fig5_snapshots(
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
-        "--which", default=",".join(FIGURES), help=f"comma-separated subset of {','.join(FIGURES)}"
+        "--which",
+        default=",".join(FIGURES),
+        help=f"comma-separated subset of {', '.join(FIGURES)} (default: all)",
     )
     p.add_argument("--out", type=Path, default=Path("out/figures"), help="output directory")
     p.add_argument("--seed", type=int, default=5, help="seed of the random objects and points")
@@ -225,7 +227,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=2,
         help="Dask LocalCluster workers for the mesh study (0: in this process)",
     )
-    p.add_argument("--scheduler", default=None, help="a running Dask scheduler for the mesh study")
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        help="address of a running Dask scheduler for the mesh study (default: a LocalCluster "
+        "of --workers processes)",
+    )
     p.add_argument(
         "--mesh-resolution",
         type=int,

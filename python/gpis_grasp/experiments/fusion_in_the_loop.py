@@ -27,7 +27,15 @@ import numpy as np
 from gpis_grasp.perception import TRUSTED_PERCEPTION
 from gpis_grasp.scene import OBJECTS, TABLE_TOP_Z, Placement
 
-__all__ = ["VARIANTS", "PLACEMENTS", "evaluate", "finger_touches", "main", "summarise"]
+__all__ = [
+    "VARIANTS",
+    "PLACEMENTS",
+    "build_parser",
+    "evaluate",
+    "finger_touches",
+    "main",
+    "summarise",
+]
 
 #: Placements: the grid's corners and centre, two with yaw.
 PLACEMENTS: tuple[Placement, ...] = (
@@ -194,24 +202,54 @@ def _print(name: str, summary: list[dict]) -> None:
         )
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--variants", default=",".join(VARIANTS))
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``python -m gpis_grasp.experiments.fusion_in_the_loop``."""
+    from gpis_grasp.cli import HelpFormatter
+    from gpis_grasp.demo import MODE_HELP, MODES
+
+    ap = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0], formatter_class=HelpFormatter
+    )
+    ap.add_argument(
+        "--variants",
+        default=",".join(VARIANTS),
+        help=f"comma-separated subset of {', '.join(VARIANTS)} (default: all)",
+    )
     ap.add_argument(
         "--set",
         action="append",
         default=[],
         metavar="NAME=PY",
-        help="an extra variant: name=dict literal of GraspConfig overrides",
+        help="an extra variant: name=dict literal of GraspConfig overrides (repeatable; "
+        "default: none)",
     )
-    ap.add_argument("--objects", default="ball,can,box")
-    ap.add_argument("--ks", default="0,3,6,12")
-    ap.add_argument("--placements", type=int, default=len(PLACEMENTS))
-    ap.add_argument("--mode", default="gpis")
+    ap.add_argument(
+        "--objects", default="ball,can,box", help="comma-separated subset of ball, can, box"
+    )
+    ap.add_argument(
+        "--ks", default="0,3,6,12", help="comma-separated touch counts k (0: stereo only)"
+    )
+    ap.add_argument(
+        "--placements",
+        type=int,
+        default=len(PLACEMENTS),
+        help="the first this many of the fixed placements",
+    )
+    ap.add_argument("--mode", default="gpis", choices=MODES, help=MODE_HELP)
     ap.add_argument(
         "--check", action="store_true", help="also f at 10 cm and volume below the table"
     )
-    ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="directory for rows.csv, every row of every variant (default: print only)",
+    )
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = build_parser()
     a = ap.parse_args(argv)
     variants = {n: VARIANTS[n] for n in a.variants.split(",") if n}
     for s in a.set:

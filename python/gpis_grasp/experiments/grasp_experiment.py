@@ -185,7 +185,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--objects",
         default=",".join(OBJECT_NAMES),
-        help=f"comma-separated objects, of {', '.join(OBJECT_NAMES)}",
+        help=f"comma-separated subset of {', '.join(OBJECT_NAMES)}",
     )
     p.add_argument(
         "--meshes",

@@ -451,7 +451,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--variants",
         default=",".join(VARIANTS),
-        help=f"comma-separated subset of {','.join(VARIANTS)}",
+        help=f"comma-separated subset of {', '.join(VARIANTS)} (default: all)",
     )
     p.add_argument(
         "--full",
@@ -469,7 +469,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--scheduler",
         default=None,
-        help="address of a running Dask scheduler, e.g. tcp://HOST:8786",
+        help="address of a running Dask scheduler, e.g. tcp://HOST:8786 (default: a "
+        "LocalCluster of --workers processes)",
     )
     p.add_argument(
         "--resume",

@@ -1,0 +1,89 @@
+"""The ``gpis-grasp`` command line as a new user meets it: every option explained, its default
+shown."""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+import pytest
+from gpis_grasp.cli import COMMANDS, build_parser, main
+from gpis_grasp.experiments import fusion_in_the_loop
+
+
+def _subparsers(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
+    (sub,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    return dict(sub.choices)
+
+
+def _parsers() -> list:
+    subs = _subparsers(build_parser(list(COMMANDS)))
+    assert sorted(subs) == sorted(COMMANDS)
+    pairs = [*subs.items(), ("fusion_in_the_loop", fusion_in_the_loop.build_parser())]
+    return [pytest.param(name, parser, id=name) for name, parser in pairs]
+
+
+@pytest.mark.parametrize(("name", "parser"), _parsers())
+def test_every_option_has_help_that_shows_its_default(
+    name: str, parser: argparse.ArgumentParser
+) -> None:
+    options = [a for a in parser._actions if a.option_strings and a.dest != "help"]
+    assert options, name
+    formatter = parser._get_formatter()
+    for action in options:
+        flag = action.option_strings[-1]
+        assert action.help and action.help.strip(), f"{name} {flag} has no help"
+        shown = formatter._expand_help(action)
+        if isinstance(action.default, bool):
+            continue  # a switch: off unless given
+        # A default the user cannot see is either printed by the formatter or, where it is None
+        # (decided later, e.g. "60; 300 with --full"), said in the help's own words.
+        assert "default" in shown, f"{name} {flag}: the help does not say its default"
+
+
+def test_help_of_every_command_prints_and_exits_zero(capsys) -> None:
+    for name in COMMANDS:
+        with pytest.raises(SystemExit) as stop:
+            main([name, "--help"])
+        assert stop.value.code == 0
+        out = capsys.readouterr().out
+        assert f"usage: gpis-grasp {name}" in out and "(default: " in out
+
+
+def test_demo_mode_help_describes_all_four_modes() -> None:
+    demo = _subparsers(build_parser(["demo"]))["demo"]
+    (mode,) = [a for a in demo._actions if "--mode" in a.option_strings]
+    assert tuple(mode.choices) == ("gpis", "primitive", "gpis+primitive", "true-shape")
+    text = " ".join(mode.help.split())
+    for what in (
+        "gpis: a GPIS from one stereo view",
+        "primitive: the paper's real-robot mode, a primitive",
+        "gpis+primitive: a GPIS whose prior mean is that primitive",
+        "true-shape: the exact shape, not perception",
+    ):
+        assert what in text
+
+
+def test_kinematic_grasp_table_explains_its_columns() -> None:
+    from gpis_grasp.experiments.kinematic_grasp import format_table, run_case
+    from gpis_grasp.robot import load_default_robot
+    from gpis_grasp.scene import DEFAULT_PLACEMENT
+
+    robot = load_default_robot()
+    rows = []
+    # 50 steps (0.5 s): too short to grasp, so the row shows a failure and an undefined t_grasp.
+    for model in ("analytic", "gpis"):
+        crit, _ = run_case(robot, "ball", DEFAULT_PLACEMENT, model, points=60, steps=50)
+        rows.append({"object": "ball", "placement": DEFAULT_PLACEMENT, "model": model, **crit})
+    assert not any(r["success"] for r in rows)
+    assert all(np.isnan(r["time_to_grasp"]) for r in rows)
+    text = format_table(rows)
+    header = text.splitlines()[0]
+    legend = text.split("\n\n", 1)[1]
+    for column in ("model", "x", "y", "ok", "max|f_tip|", "opposition", "tip d (mm)", "t_grasp"):
+        assert column in header
+    for entry in ("model:", "x, y:", "ok:", "max|f_tip|:", "opposition:", "tip d (mm):"):
+        assert entry in legend, entry
+    assert "t_grasp:" in legend and "notes:" in legend
+    assert "nan" not in text  # a rollout that never grasped shows "-", not nan
+    assert all(len(line) <= 100 for line in legend.splitlines())
