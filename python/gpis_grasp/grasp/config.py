@@ -68,7 +68,7 @@ MODE_PRESETS: dict[str, ModePreset] = {
             # one view's gradient faces the camera: tilt the approach towards from above
             "hand_axis_up": 3.0,
         },
-        description="a GPIS from one stereo view, refined by touch",
+        description="a GPIS from one stereo view, refined by every touch",
     ),
     "gpis+primitive": ModePreset(
         estimate="gpis+primitive",
@@ -81,13 +81,16 @@ MODE_PRESETS: dict[str, ModePreset] = {
         kernel_variance=1.0,
         # the fingertips wait for the palm (their precisions fade in as f(palm) falls below 0.4)
         controller_gains={**_PRESS, "tip_palm_near": 0.4},
-        description="the paper's real-robot mode: a primitive fitted to the stereo points",
+        description=(
+            "the paper's real-robot mode, a primitive (sphere, upright cylinder or box) fitted "
+            "to the stereo points"
+        ),
     ),
     "true-shape": ModePreset(
         estimate=None,
         kernel_variance=1.0,
         controller_gains={**_PRESS, "tip_palm_near": 0.4},
-        description="the exact shape (not perception: the upper bound)",
+        description="the exact shape, not perception (the upper bound)",
     ),
 }
 MODES: tuple[str, ...] = tuple(MODE_PRESETS)
