@@ -286,7 +286,8 @@ def _jsonable(x: Any) -> Any:
 
 
 def write_outputs(result: Any, out: Path, title: str) -> dict[str, Path]:
-    """summary.json, the PNG figures and replay.html of a grasp result into out."""
+    """summary.json, the PNG figures and replay.html of a grasp result into out (only
+    summary.json when the grasp never started: the camera saw nothing of the object)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -300,6 +301,8 @@ def write_outputs(result: Any, out: Path, title: str) -> dict[str, Path]:
     summary["metrics"] = result.log["metrics"]
     files["summary"] = out / "summary.json"
     files["summary"].write_text(json.dumps(_jsonable(summary), indent=2))
+    if not result.snapshots:
+        return files
     files["scene"] = out / "scene.png"
     _scene_figure(result, files["scene"], title)
     for p in _series_figures(result, out):
@@ -333,18 +336,18 @@ def outcome_lines(summary: Mapping[str, Any]) -> tuple[str, str]:
     parts = []
     if _finite(s.get("time_to_grasp")):
         parts.append(f"time to grasp {s['time_to_grasp']:.2f} s")
-    elif not s.get("grasp_triggered") and _finite(cfg.get("reach_timeout")):
-        parts.append(f"no grasp within {cfg['reach_timeout']:g} s")
+    elif not s.get("grasp_triggered") and _finite(cfg.get("reach", {}).get("timeout")):
+        parts.append(f"no grasp within {cfg['reach']['timeout']:g} s")
     if not ok and not s.get("grasp_triggered"):
         first = s.get("time_to_first_touch")
         parts.append(f"first touch at {first:.2f} s" if _finite(first) else "no touch")
     parts.append(f"touches used {s['touches_used']}")
     if _finite(s.get("lift_height")):
-        need = cfg.get("min_height")
+        need = cfg.get("lift", {}).get("min_height")
         limit = f" (needs >= {need:g} m)" if not ok and _finite(need) else ""
         parts.append(f"lift {s['lift_height']:.3f} m{limit}")
     if _finite(s.get("drift")):
-        most = cfg.get("max_drift")
+        most = cfg.get("lift", {}).get("max_drift")
         limit = f" (at most {most:g} m)" if not ok and _finite(most) else ""
         parts.append(f"drift {s['drift']:.4f} m{limit}")
         if not ok and _finite(s.get("hold_drift")):
@@ -381,5 +384,6 @@ def run(args: argparse.Namespace) -> int:
     print(f"  simulated {s['simulated_time']:.1f} s in {s['wall_time']:.1f} s wall")
     for name, path in files.items():
         print(f"  {name:11s} {path}")
-    print(f"open {files['replay'].resolve()} in a browser to watch the replay")
+    if "replay" in files:
+        print(f"open {files['replay'].resolve()} in a browser to watch the replay")
     return 1 if args.require_success and not s["success"] else 0

@@ -40,8 +40,7 @@ def demo_dir(tmp_path_factory) -> Path:
 def test_demo_writes_summary_figures_and_replay(demo_dir: Path) -> None:
     s = json.loads((demo_dir / "summary.json").read_text())
     assert s["success"] is True
-    if "failure" in s:  # the reason a grasp failed; None on success
-        assert s["failure"] is None
+    assert s["failure"] is None  # the reason a grasp failed; None on success
     assert outcome_lines(s)[0] == "SUCCESS"
     for key in ("time_to_grasp", "touches_used", "similarity_final", "drift", "lift_height"):
         assert key in s
@@ -101,27 +100,23 @@ def test_demo_with_bad_input_says_what_is_wrong(tmp_path: Path, capsys) -> None:
 
 
 def test_a_failed_grasp_says_why_and_prints_no_nan(tmp_path: Path) -> None:
-    from gpis_grasp.grasp import GraspConfig, run_grasp
+    from gpis_grasp.grasp import GraspConfig, ReachConfig, run_grasp
 
     # 0.3 s of reach is too short for any grasp: the run ends in the timeout, never lifts.
-    cfg = GraspConfig(obj="ball", mode="primitive", seed=3, reach_timeout=0.3)
+    cfg = GraspConfig(obj="ball", mode="primitive", seed=3, reach=ReachConfig(timeout=0.3))
     result = run_grasp(cfg)
     s = result.summary
     assert not s["success"] and not s["grasp_triggered"]
     outcome, numbers = outcome_lines(s)
-    if "failure" in s:
-        assert s["failure"] == "timeout before the grasp formed"
-        assert outcome == "FAILED: timeout before the grasp formed"
-    else:
-        assert outcome == "FAILED"
+    assert s["failure"] == "timeout before the grasp formed"
+    assert outcome == "FAILED: timeout before the grasp formed"
     assert "nan" not in numbers.lower()
     assert "no grasp within 0.3 s" in numbers and "time to grasp" not in numbers
     assert "lift" not in numbers and "drift" not in numbers  # never measured
     files = write_outputs(result, tmp_path, f"failed: {outcome}")
     written = json.loads(files["summary"].read_text())
     assert written["success"] is False
-    if "failure" in s:
-        assert written["failure"] == s["failure"]
+    assert written["failure"] == s["failure"]
     for name in ("scene", "potential", "precisions", "palm_speed", "pressure"):
         assert files[name].stat().st_size > 10_000, name
 
@@ -149,14 +144,19 @@ def test_a_failed_lift_shows_the_limit_it_missed() -> None:
     outcome, numbers = outcome_lines(s)
     assert outcome == "FAILED: dropped in the lift"
     assert numbers == (
-        f"time to grasp 1.50 s, touches used 3, lift 0.012 m (needs >= {cfg['min_height']:g} m), "
-        f"drift 0.1500 m (at most {cfg['max_drift']:g} m), of it in the hold 0.0010 m"
+        f"time to grasp 1.50 s, touches used 3, lift 0.012 m (needs >= {cfg['lift']['min_height']:g} m), "
+        f"drift 0.1500 m (at most {cfg['lift']['max_drift']:g} m), of it in the hold 0.0010 m"
     )
 
 
 def test_demo_without_stereo_points_says_so(tmp_path: Path, capsys) -> None:
-    # 3 m out, the object is beyond the table and out of the camera's view: nothing to fit to
-    assert main(["demo", "--out", str(tmp_path), "--x", "3.0"]) == 2
-    err = capsys.readouterr().err
-    assert "gpis-grasp demo: error: stereo has no points" in err
-    assert not any(tmp_path.iterdir())
+    # 3 m out, the object is beyond the table and out of the camera's view: nothing to fit to.
+    # The demo says so and writes the summary (nothing else exists to draw); exit 1 only when
+    # success is required.
+    assert main(["demo", "--out", str(tmp_path), "--x", "3.0"]) == 0
+    out = capsys.readouterr().out
+    assert "FAILED: no stereo points" in out and "nan" not in out.lower()
+    written = json.loads((tmp_path / "summary.json").read_text())
+    assert written["failure"] == "no stereo points" and written["success"] is False
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["summary.json"]
+    assert main(["demo", "--out", str(tmp_path), "--x", "3.0", "--require-success"]) == 1

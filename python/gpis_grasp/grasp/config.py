@@ -70,12 +70,6 @@ MODE_PRESETS: dict[str, ModePreset] = {
         },
         description="a GPIS from one stereo view, refined by every touch",
     ),
-    "gpis+primitive": ModePreset(
-        estimate="gpis+primitive",
-        kernel_variance=1e-3,  # the residual about a fitted shape is a few mm
-        controller_gains={**_PRESS, "tip_palm_near": 0.4, "hand_axis_up": 3.0},
-        description="a GPIS whose prior mean is the fitted primitive, refined by touch",
-    ),
     "primitive": ModePreset(
         estimate="primitive",
         kernel_variance=1.0,
@@ -85,6 +79,12 @@ MODE_PRESETS: dict[str, ModePreset] = {
             "the paper's real-robot mode, a primitive (sphere, upright cylinder or box) fitted "
             "to the stereo points"
         ),
+    ),
+    "gpis+primitive": ModePreset(
+        estimate="gpis+primitive",
+        kernel_variance=1e-3,  # the residual about a fitted shape is a few mm
+        controller_gains={**_PRESS, "tip_palm_near": 0.4, "hand_axis_up": 3.0},
+        description="a GPIS whose prior mean is the fitted primitive, refined by touch",
     ),
     "true-shape": ModePreset(
         estimate=None,
