@@ -1,15 +1,17 @@
-"""The reach-and-grasp controller: the step's contract, and the issue's proof that it grasps
-(kinematic closed-loop rollouts from the home posture, 6 s at 100 Hz)."""
+"""The reach-and-grasp controller: the step's contract, the issue's proof that it grasps
+(kinematic closed-loop rollouts from the home posture, 6 s at 100 Hz), and the palm lifter."""
 
 from __future__ import annotations
 
 import gpis_grasp
 import numpy as np
 import pytest
-from gpis_grasp.controller import PRESSURE_PADS, ReachGraspController, grasp_criteria, rollout
+from gpis_grasp.controller import PalmLifter, ReachGraspController, grasp_criteria, rollout
 from gpis_grasp.experiments.kinematic_grasp import run_case
-from gpis_grasp.scene import DEFAULT_PLACEMENT, OBJECTS, Placement, placement_grid
-from gpis_grasp.shapes import fitted_gpis, potential_for
+from gpis_grasp.objects import OBJECTS
+from gpis_grasp.robot import PAD_ORDER, PALM_CENTRE, start_posture
+from gpis_grasp.scene import DEFAULT_PLACEMENT, Placement, placement_grid
+from gpis_grasp.shapes import fitted_gpis
 
 
 @pytest.fixture(scope="module")
@@ -19,7 +21,7 @@ def robot() -> gpis_grasp.Robot:
 
 @pytest.fixture()
 def ball() -> gpis_grasp.SpherePotential:
-    return potential_for(OBJECTS["ball"], DEFAULT_PLACEMENT)
+    return OBJECTS["ball"].potential(DEFAULT_PLACEMENT)
 
 
 # ---- the proof: every analytic case of the 3 x 3 grid, the GPIS on the grid's middle row ----
@@ -106,8 +108,7 @@ def test_tasks_and_log_entry_cover_every_task(robot, ball) -> None:
 
 
 def test_pressure_as_dict_or_array_drives_the_tactile_task(robot) -> None:
-    spec = OBJECTS["ball"]
-    pot = potential_for(spec, DEFAULT_PLACEMENT)
+    pot = OBJECTS["ball"].potential(DEFAULT_PLACEMENT)
     log = rollout(robot, pot, steps=300)
     q = log["q"][-1]  # fingers on the surface: tactile precision active
     ctrl = ReachGraspController(robot, pot)
@@ -121,7 +122,10 @@ def test_pressure_as_dict_or_array_drives_the_tactile_task(robot) -> None:
     np.testing.assert_allclose(a, b, rtol=0, atol=0)
     c = ctrl.step(q, pressure=np.zeros(6))
     assert not np.allclose(b, c)  # too much pressure on the thumb tip moves it back
-    assert len(PRESSURE_PADS) == 6
+    # the array's order is the robot's pad order: the same reading as a dict
+    d = ctrl.step(q, pressure=dict(zip(PAD_ORDER, [0.0, 0.2, 0.0, 0.1, 0.0, 0.3])))
+    e = ctrl.step(q, pressure=np.array([0.0, 0.2, 0.0, 0.1, 0.0, 0.3]))
+    np.testing.assert_array_equal(d, e)
 
 
 def test_bad_input_raises_value_error(robot, ball) -> None:
@@ -147,7 +151,7 @@ def test_bad_input_raises_value_error(robot, ball) -> None:
 
 def test_gpis_mutated_in_place_is_seen_by_the_next_step(robot) -> None:
     spec, pl = OBJECTS["can"], DEFAULT_PLACEMENT
-    gp = fitted_gpis(spec, pl, count=20)
+    gp = fitted_gpis(spec, pl, count=20, rng=np.random.default_rng(1058390))
     ctrl = ReachGraspController(robot, gp)
     q = robot.home_posture()
     ctrl.step(q)
@@ -200,7 +204,7 @@ def test_cli_prints_the_success_table(capsys) -> None:
 
 
 def test_tip_press_moves_tip_targets_inside_until_pressure(robot) -> None:
-    pot = potential_for(OBJECTS["ball"], DEFAULT_PLACEMENT)
+    pot = OBJECTS["ball"].potential(DEFAULT_PLACEMENT)
     q = rollout(robot, pot, steps=300)["q"][-1]  # tips at the surface
     plain = ReachGraspController(robot, pot)
     plain.step(q, pressure=np.zeros(6))
@@ -214,7 +218,7 @@ def test_tip_press_moves_tip_targets_inside_until_pressure(robot) -> None:
 
 
 def test_palm_depth_and_tip_gate_reach_the_core(robot) -> None:
-    pot = potential_for(OBJECTS["ball"], DEFAULT_PLACEMENT)
+    pot = OBJECTS["ball"].potential(DEFAULT_PLACEMENT)
     q = robot.home_posture()
     ctrl = ReachGraspController(robot, pot, palm_depth=-0.2, tip_palm_near=2.0)
     ctrl.step(q)
@@ -228,7 +232,7 @@ def test_palm_depth_and_tip_gate_reach_the_core(robot) -> None:
 
 def test_thumb_opposition_reaches_the_core(robot) -> None:
     # The opposition value is |z_tip1 + z_tip2 + w z_thumb|^2 with the tips' z axes (their normals).
-    pot = potential_for(OBJECTS["box"], Placement(0.5, 0.0, 0.0))
+    pot = OBJECTS["box"].potential(Placement(0.5, 0.0, 0.0))
     q = robot.home_posture()
     tips = robot.frame_poses(q, ["finger_1_tip", "finger_2_tip", "thumb_tip"])[:, :3, 2]
     for w in (1.0, 2.0):
@@ -243,7 +247,7 @@ def test_thumb_opposition_reaches_the_core(robot) -> None:
 def test_hand_axis_up_reaches_the_core(robot) -> None:
     # A ball beside the palm: with the tilt, the hand axis value is <z_palm, m>, m = (n + up e_z)
     # normalised, so it differs from the paper's <z_palm, n>; the precision is the same.
-    pot = potential_for(OBJECTS["ball"], Placement(0.5, 0.25, 0.0))
+    pot = OBJECTS["ball"].potential(Placement(0.5, 0.25, 0.0))
     q = robot.home_posture()
     plain = ReachGraspController(robot, pot)
     up = ReachGraspController(robot, pot, hand_axis_up=3.0)
@@ -255,3 +259,44 @@ def test_hand_axis_up_reaches_the_core(robot) -> None:
     np.testing.assert_array_equal(plain.tasks["hand_axis"].rho, up.tasks["hand_axis"].rho)
     with pytest.raises(ValueError, match="hand_axis_up"):
         ReachGraspController(robot, pot, hand_axis_up=-1.0)
+
+
+# ---- the palm lifter ----
+def test_palm_lifter_raises_the_palm_keeping_its_orientation(robot) -> None:
+    # From where a grasp closed (a kinematic grasp of the ball), the lift's path: 0.15 m over
+    # 150 calls with a smooth start and stop, each call starting from the last one's targets.
+    q0 = rollout(robot, OBJECTS["ball"].potential(DEFAULT_PLACEMENT), steps=400)["q"][-1]
+    lifter = PalmLifter(robot, q0)
+    T0 = robot.frame_poses(q0, PALM_CENTRE)
+    q, steps, worst = q0.copy(), 150, 0.0
+    for k in range(steps):
+        s = (k + 1) / steps
+        dz = 0.15 * (3 * s**2 - 2 * s**3)
+        q_next = lifter.target(q, dz)
+        assert np.abs(q_next - q).max() <= lifter.max_step + 1e-12
+        q = q_next
+        p = robot.frame_positions(q, PALM_CENTRE)
+        worst = max(worst, float(np.linalg.norm(p - T0[:3, 3] - [0.0, 0.0, dz])))
+    # one damped Gauss-Newton step per call on a path of <= 1.5 mm per call: it lags by well
+    # under a millimetre (0.06 mm), and ends where asked
+    assert worst < 1e-3
+    T = robot.frame_poses(q, PALM_CENTRE)
+    np.testing.assert_allclose(T[:3, 3] - T0[:3, 3], [0.0, 0.0, 0.15], atol=1e-4)
+    turned = np.degrees(np.arccos(np.clip((np.trace(T0[:3, :3].T @ T[:3, :3]) - 1) / 2, -1, 1)))
+    assert turned < 0.1
+    np.testing.assert_array_equal(q[7:], q0[7:])  # the hand is not the lifter's
+
+
+def test_palm_lifter_keeps_the_arm_off_its_limits(robot) -> None:
+    # From the start posture the lift runs into the wrist's limit region: the arm stays within
+    # its limits minus the margin, trading orientation (weighted 0.1) for height.
+    q0 = start_posture(robot)
+    lifter = PalmLifter(robot, q0, limit_margin=0.05)
+    q = q0.copy()
+    for k in range(150):
+        s = (k + 1) / 150
+        q = lifter.target(q, 0.15 * (3 * s**2 - 2 * s**3))
+        assert np.all(q[:7] >= robot.lower_limits[:7] + 0.05 - 1e-12)
+        assert np.all(q[:7] <= robot.upper_limits[:7] - 0.05 + 1e-12)
+    rise = robot.frame_positions(q, PALM_CENTRE)[2] - robot.frame_positions(q0, PALM_CENTRE)[2]
+    assert 0.14 < rise < 0.15 + 1e-9

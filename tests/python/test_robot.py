@@ -15,13 +15,20 @@ import numpy as np
 import pytest
 from gpis_grasp import Robot, _core, load_default_robot
 from gpis_grasp.robot import (
+    DRAW_CHAINS,
     FINGER_ENDS,
+    FINGERS,
     FINGERTIP_PADS,
     FINGERTIPS,
+    HAND_FLEXION_JOINTS,
+    HAND_JOINTS,
+    PAD_ORDER,
     PALM_CENTRE,
     PROXIMAL_PADS,
+    START_ARM,
     default_urdf_path,
     load_tactile_pads,
+    start_posture,
 )
 
 HOT_FRAMES = [PALM_CENTRE, *FINGERTIP_PADS, *PROXIMAL_PADS, *FINGERTIPS]
@@ -359,6 +366,55 @@ def test_tactile_pad_layouts(robot: Robot) -> None:
     np.testing.assert_allclose(distal.normals[-1], [0.848, 0.0, 0.530], atol=1e-3)
     positions, normals = robot.texels(robot.home_posture(), distal)
     assert positions.shape == (84, 3) and normals.shape == (84, 3)
+
+
+# ---- the hand's facts ----
+def test_fingers_name_their_own_pads_and_joints(
+    robot: Robot, xml_joints: dict[str, XmlJoint]
+) -> None:
+    pads = load_tactile_pads()
+    assert PAD_ORDER == FINGERTIP_PADS + PROXIMAL_PADS and len(set(PAD_ORDER)) == 6
+    assert [f.name for f in FINGERS] == ["finger_1", "finger_2", "thumb"]
+    for k, finger in enumerate(FINGERS):
+        tip, proximal = finger.pad_indices
+        assert PAD_ORDER[tip] == finger.tip_pad == FINGERTIP_PADS[k]
+        assert PAD_ORDER[proximal] == finger.proximal_pad == PROXIMAL_PADS[k]
+        # the pads sit on the links the finger's joints move: proximal joint -> proximal link
+        by_joint = {j.name: j.child for j in xml_joints.values()}
+        assert pads[finger.proximal_pad].link == by_joint[finger.flexion_joints[0]]
+        assert pads[finger.tip_pad].link == by_joint[finger.flexion_joints[1]]
+    assert HAND_FLEXION_JOINTS == tuple(j for f in FINGERS for j in f.flexion_joints)
+    # the seven hand joints are the last seven of q, in q order
+    assert HAND_JOINTS == robot.joint_names[7:]
+
+
+def test_draw_chains_are_parent_to_child_links(xml_joints: dict[str, XmlJoint]) -> None:
+    for chain in DRAW_CHAINS:
+        for parent, child in zip(chain, chain[1:]):
+            assert xml_joints[child].parent == parent, (parent, child)
+    # the arm from the pedestal to the palm, then one chain per finger from the palm
+    assert DRAW_CHAINS[0][0] == "pedestal_link" and DRAW_CHAINS[0][-1] == "palm_link"
+    ends = {chain[-1] for chain in DRAW_CHAINS[1:]}
+    assert ends == set(FINGER_ENDS) and all(c[0] == "palm_link" for c in DRAW_CHAINS[1:])
+
+
+def test_start_posture_raises_the_home_posture_clear_of_the_objects(robot: Robot) -> None:
+    q = start_posture(robot)
+    home = robot.home_posture()
+    changed = {robot.joint_names[i] for i in np.flatnonzero(q != home)}
+    assert changed == set(START_ARM)
+    assert np.all(q >= robot.lower_limits) and np.all(q <= robot.upper_limits)
+    # palm centre about (0.40, 0, 0.98), 0.1 m above the home posture's, approach axis about
+    # 10 degrees from straight down (START_ARM's doc)
+    palm = robot.frame_positions(q, PALM_CENTRE)
+    np.testing.assert_allclose(palm, [0.40, 0.0, 0.98], atol=0.01)
+    np.testing.assert_allclose(palm[2] - robot.frame_positions(home, PALM_CENTRE)[2], 0.1, atol=0.01)
+    down = -robot.axis_directions(q, PALM_CENTRE)[2]
+    assert math.degrees(math.acos(down)) == pytest.approx(10.0, abs=2.0)
+    # the open fingers clear the tallest object (the can's top at 0.82 m)
+    lowest = robot.frame_positions(q, [c[-1] for c in DRAW_CHAINS[1:]])[:, 2].min()
+    assert lowest > 0.70 + 0.12 + 0.05
+    np.testing.assert_array_equal(start_posture(), q)  # the default robot's
 
 
 # ---- bad input ----

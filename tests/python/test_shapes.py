@@ -1,19 +1,21 @@
-"""Analytic shape potentials from Python: derivatives, zero set, potential_for, bad input."""
+"""Analytic shape potentials from Python (derivatives, bad input, as a GPIS prior mean) and
+fitted_gpis."""
 
 from __future__ import annotations
 
 import gpis_grasp
 import numpy as np
 import pytest
-from gpis_grasp.scene import OBJECTS, TABLE_TOP_Z, Placement
-from gpis_grasp.shapes import fitted_gpis, potential_for, sample_surface
+from gpis_grasp.objects import OBJECTS
+from gpis_grasp.scene import Placement
+from gpis_grasp.shapes import fitted_gpis
 
 RNG_SEED = 1058390
 
 
 @pytest.mark.parametrize("kind", ["ball", "can", "box"])
 def test_gradient_and_hessian_match_central_differences(kind: str) -> None:
-    pot = potential_for(OBJECTS[kind], Placement(0.5, 0.05, 0.3))
+    pot = OBJECTS[kind].potential(Placement(0.5, 0.05, 0.3))
     rng = np.random.default_rng(RNG_SEED)
     x = pot.centre + rng.uniform(-0.12, 0.12, size=(30, 3))
     v = pot.evaluate(x, True, True)
@@ -29,24 +31,6 @@ def test_gradient_and_hessian_match_central_differences(kind: str) -> None:
         )
 
 
-@pytest.mark.parametrize("kind", ["ball", "can", "box"])
-def test_zero_on_sampled_surface_negative_inside_one_far(kind: str) -> None:
-    spec, pl = OBJECTS[kind], Placement(0.45, -0.1, 0.5)
-    pot = potential_for(spec, pl)
-    pts, _ = sample_surface(spec, pl, 200, np.random.default_rng(RNG_SEED))
-    f = pot.evaluate(pts).value
-    # Exact on the sphere and on flat faces; corners are rounded by smoothing log 3 = 5.5 mm and
-    # the profile's slope is 1 / scale = 10, so |f| <= 0.055 anywhere on the true surface.
-    assert np.abs(f).max() < 0.06
-    assert np.median(np.abs(f)) < 0.01  # most samples lie within a few roundings of an edge
-    centre = pl.centre(spec)
-    inside = pot.evaluate(centre + 0.8 * (pts - centre)).value
-    assert (inside < 0).all()
-    assert pot.evaluate(pl.centre(spec)[None]).value[0] < -0.2
-    assert pot.evaluate(pl.centre(spec)[None] + 5.0).value[0] > 1 - 1e-9
-    assert np.all(pot.centre[2] > TABLE_TOP_Z)
-
-
 def test_bad_arguments_raise_value_error_naming_them() -> None:
     with pytest.raises(ValueError, match="radius"):
         gpis_grasp.SpherePotential(np.zeros(3), 0.0)
@@ -58,8 +42,6 @@ def test_bad_arguments_raise_value_error_naming_them() -> None:
         gpis_grasp.BoxPotential(np.zeros(3), np.array([0.1, 0.0, 0.1]))
     with pytest.raises(ValueError, match="world_R_box"):
         gpis_grasp.BoxPotential(np.zeros(3), np.ones(3), 2 * np.eye(3))
-    with pytest.raises(ValueError, match="kind"):
-        potential_for(gpis_grasp.scene.ObjectSpec("cone", (0.1,), 0.1), Placement(0.5, 0.0))
 
 
 def test_shape_is_a_potential_usable_as_gpis_prior_mean() -> None:
@@ -72,9 +54,13 @@ def test_shape_is_a_potential_usable_as_gpis_prior_mean() -> None:
 
 
 def test_fitted_gpis_is_near_zero_on_the_true_surface() -> None:
-    spec, pl = OBJECTS["can"], Placement(0.5, 0.0)
-    gp = fitted_gpis(spec, pl, count=100)
-    pts, _ = sample_surface(spec, pl, 50, np.random.default_rng(7))
+    obj, pl = OBJECTS["can"], Placement(0.5, 0.0)
+    gp = fitted_gpis(obj, pl, count=100, rng=np.random.default_rng(RNG_SEED))
+    assert gp.num_observations == 100
+    pts, _ = obj.sample_surface(pl, 50, np.random.default_rng(7))
     # 2 mm point noise at a surface slope of about 1: |f| of the order of the noise.
     assert np.abs(gp.predict(pts, variance=False).mean).max() < 0.02
-    assert gp.predict(pl.centre(spec)[None] + np.array([[0.0, 0.0, 0.3]])).mean[0] > 0.9
+    assert gp.predict(obj.centre(pl)[None] + np.array([[0.0, 0.0, 0.3]])).mean[0] > 0.9
+    # the default generator is seeded: the same fit twice
+    a, b = fitted_gpis(obj, pl, count=30), fitted_gpis(obj, pl, count=30)
+    np.testing.assert_array_equal(a.observations["points"], b.observations["points"])

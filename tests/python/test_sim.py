@@ -1,23 +1,16 @@
-"""The simulated world: physics against hand calculations, the KDL model, and the sensors against
-the true surfaces."""
+"""The simulated world: physics against hand calculations, the KDL model, the tactile pads, the
+scene."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 from gpis_grasp import load_default_robot
-from gpis_grasp.scene import OBJECTS, TABLE_TOP_Z, Placement
-from gpis_grasp.sim import (
-    PAD_ORDER,
-    LaserScanner,
-    MeshObject,
-    SimWorld,
-    build_scene,
-    look_at,
-    pose,
-    touch_observations,
-    true_potential,
-)
+from gpis_grasp.objects import OBJECTS, Box, MeshObject
+from gpis_grasp.robot import PAD_ORDER
+from gpis_grasp.scene import DEFAULT_CAMERA_EYE, TABLE_TOP_Z, Placement
+from gpis_grasp.sensors import StereoCamera, look_at, pose
+from gpis_grasp.sim import PhysicsConfig, SimWorld, build_scene
 
 G = 9.81
 
@@ -125,91 +118,6 @@ def test_same_seed_same_run_bit_for_bit(robot) -> None:
     np.testing.assert_array_equal(run(), run())
 
 
-@pytest.mark.parametrize("name", ["ball", "can", "box"])
-def test_stereo_points_lie_on_the_surface_within_their_noise(name: str) -> None:
-    sc = build_scene(name, Placement(0.5, -0.05, 0.3), settle_steps=50)
-    f = sc.true_shape
-    exact = sc.camera.observe(sc.sim, None, body=sc.body)
-    assert len(exact) > 100
-    # Without noise the hits are on the surface (faces: to 1e-4 m), except that Bullet rounds the
-    # edges by its collision margin (0.1 x the smallest half extent, <= 3.5 mm), which grazing rays
-    # at a rim see: a few per cent of the points, up to about the margin.
-    err = np.abs(f(exact.points))
-    assert np.median(err) < 1e-4
-    assert np.percentile(err, 95) < 1.5e-3
-    assert err.max() < 8e-3
-    rng = np.random.default_rng(1058390)
-    noisy = sc.camera.observe(sc.sim, rng, body=sc.body)
-    # The noise matches its stated covariance: d^T Sigma^-1 d is chi-squared with 3 dof.
-    d = noisy.points - exact.points
-    chi2 = np.einsum("ni,nij,nj->n", d, np.linalg.inv(noisy.covariance), d)
-    # 3 degrees of freedom: mean 3; with > 100 points the mean is within 3 +- 0.8 (about 5 sigma).
-    assert abs(chi2.mean() - 3.0) < 0.8
-    # Depth noise of a small-baseline rig at ~1 m: a few mm.
-    sigma = np.sqrt(np.linalg.eigvalsh(noisy.covariance)[:, -1])
-    assert 1e-3 < sigma.mean() < 1e-2
-    thinned = sc.camera.observe(sc.sim, rng, body=sc.body, max_points=60)
-    assert len(thinned) == 60
-
-
-def test_laser_points_lie_on_the_surface_within_a_millimetre() -> None:
-    sc = build_scene("box", Placement(0.5, 0.0, 0.4), settle_steps=50)
-    scanner = LaserScanner(look_at(np.array([0.5, -0.8, 1.1]), sc.placement.centre(sc.obj)))
-    rng = np.random.default_rng(3)
-    obs = scanner.observe(sc.sim, rng, body=sc.body)
-    assert len(obs) > 200
-    r = sc.true_shape(obs.points)
-    # RMS distance to the surface ~ 1 mm range noise (rays hit at an angle: <= 1 mm); the edge
-    # rounding adds a little at the edges.
-    assert 3e-4 < np.sqrt(np.mean(r**2)) < 1.3e-3
-    assert np.abs(r).max() < 6e-3
-
-
-def test_look_at_frames_the_target_and_rejects_degenerate_views() -> None:
-    eye, target = np.array([0.5, -0.8, 1.1]), np.array([0.5, 0.0, 0.75])
-    T = look_at(eye, target)
-    R = T[:3, :3]
-    np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
-    assert np.linalg.det(R) > 0.0
-    np.testing.assert_allclose(T[:3, 3], eye)
-    d = (target - eye) / np.linalg.norm(target - eye)
-    np.testing.assert_allclose(R[:, 2], d, atol=1e-12)  # z looks at the target
-    assert R[2, 1] < 0.0  # image y points down
-    with pytest.raises(ValueError, match="coincide"):
-        look_at(eye, eye)
-    with pytest.raises(ValueError, match="coincide"):
-        look_at(eye, np.array([np.nan, 0.0, 0.0]))
-    with pytest.raises(ValueError, match="collinear"):
-        look_at(eye, eye + np.array([0.0, 0.0, -1.0]))
-    with pytest.raises(ValueError, match="up holds NaN"):
-        look_at(eye, target, up=(0.0, float("nan"), 1.0))
-
-
-def test_touch_observations_give_surface_points_and_outward_normals(robot) -> None:
-    sim = SimWorld(gravity=0.0)
-    q = robot.home_posture()
-    sim.set_q(q)
-    T = sim.link_pose("thumb_2_link")
-    centre = T[:3, :3] @ np.array([0.0153 + 0.003 + 0.03, 0.0, 0.05]) + T[:3, 3]
-    ball = int(sim.world.add_sphere(0.03, pose(centre), 0.0, 0.8))
-    q[robot.joint_index("thumb_2")] += 0.4
-    sim.set_targets(q)
-    sim.step(400)
-    st = sim.tactile()
-    obs = touch_observations(st, None, body=ball)
-    assert len(obs) >= 1
-    f = true_potential_sphere(centre, 0.03)
-    np.testing.assert_allclose(f(obs.points), 0.0, atol=2e-4)  # contact points sit on the sphere
-    expected = (obs.points - centre) / np.linalg.norm(obs.points - centre, axis=1, keepdims=True)
-    np.testing.assert_allclose(obs.normals, expected, atol=1e-3)
-    noisy = touch_observations(st, np.random.default_rng(1), body=ball)
-    assert np.abs(f(noisy.points)).max() < 5 * 5e-4 * np.sqrt(3)
-
-
-def true_potential_sphere(c: np.ndarray, r: float):
-    return lambda p: np.linalg.norm(p - c, axis=1) - r
-
-
 def test_mesh_objects_rest_on_the_table_as_convex_hulls() -> None:
     trimesh = pytest.importorskip("trimesh")
     mesh = trimesh.creation.capsule(height=0.06, radius=0.03, count=[12, 12])
@@ -219,8 +127,8 @@ def test_mesh_objects_rest_on_the_table_as_convex_hulls() -> None:
     np.testing.assert_allclose(z, TABLE_TOP_Z - obj.bottom, atol=2e-3)  # stands on the table
     exact = sc.camera.observe(sc.sim, None, body=sc.body)
     assert len(exact) > 50
-    f = true_potential(obj, sc.placement)
-    assert np.abs(f(exact.points)).max() < 2e-3  # on the hull (0.5 mm margin, pose settling)
+    # on the hull (0.5 mm margin, pose settling)
+    assert np.abs(obj.signed_distance(exact.points, sc.placement)).max() < 2e-3
 
 
 def test_bad_input_raises_value_error() -> None:
@@ -239,4 +147,39 @@ def test_bad_input_raises_value_error() -> None:
         SimWorld(time_step=0.01)
     with pytest.raises(ValueError, match="rows"):
         sim.world.ray_cast(np.zeros((2, 3)), np.zeros((3, 3)))
-    assert OBJECTS["can"].kind == "can"
+    with pytest.raises(ValueError, match=r"ends has shape \(3,\)"):
+        sim.ray_cast(np.zeros(3), np.ones(3))
+    with pytest.raises(ValueError, match="unknown link 'no_link'"):
+        sim.link_pose("no_link")
+    with pytest.raises(ValueError, match="solver_iterations"):
+        SimWorld(pads=False, **PhysicsConfig(solver_iterations=0).world_options())
+
+
+def test_physics_config_sets_the_world() -> None:
+    cfg = PhysicsConfig(time_step=5e-4, solver_iterations=10)
+    sim = SimWorld(pads=False, **cfg.world_options())
+    assert sim.time_step == 5e-4
+    sim.step(20)
+    assert sim.time == pytest.approx(0.01, abs=1e-12)
+
+
+def test_scene_stands_the_object_at_its_placement() -> None:
+    box = Box((0.08, 0.04, 0.06))
+    pl = Placement(0.55, 0.05, 0.6)
+    sc = build_scene(box, pl, settle_steps=100)
+    assert sc.obj is box and sc.placement == pl
+    T = sc.object_pose()
+    # settled on the table where it was put (Bullet's contact slop: well under a millimetre)
+    np.testing.assert_allclose(T[:3, 3], box.centre(pl), atol=1e-3)
+    np.testing.assert_allclose(T[:3, :3], box.world_pose(pl)[:3, :3], atol=1e-3)
+    rng = np.random.default_rng(1058390)
+    p = rng.uniform(*sc.bounds(0.05), size=(50, 3))
+    np.testing.assert_array_equal(sc.true_shape(p), box.signed_distance(p, pl))
+    np.testing.assert_array_equal(sc.bounds(0.01), box.bounds(pl, 0.01))
+    # the robot starts at the grasp's start posture; the default camera at its default place
+    from gpis_grasp.robot import start_posture
+
+    np.testing.assert_allclose(sc.sim.q(), start_posture(), atol=2e-3)
+    np.testing.assert_array_equal(sc.camera.world_T_camera[:3, 3], DEFAULT_CAMERA_EYE)
+    camera = StereoCamera(look_at(np.array([0.5, -0.8, 1.1]), box.centre(pl)), width=40, height=30)
+    assert build_scene("ball", settle_steps=0, camera=camera).camera is camera

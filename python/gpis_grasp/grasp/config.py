@@ -84,7 +84,7 @@ MODE_PRESETS: dict[str, ModePreset] = {
         estimate="gpis+primitive",
         kernel_variance=1e-3,  # the residual about a fitted shape is a few mm
         controller_gains={**_PRESS, "tip_palm_near": 0.4, "hand_axis_up": 3.0},
-        description="a GPIS whose prior mean is the fitted primitive, refined by touch",
+        description="a GPIS whose prior mean is that primitive, refined by touch",
     ),
     "true-shape": ModePreset(
         estimate=None,
