@@ -288,15 +288,20 @@ def test_palm_lifter_raises_the_palm_keeping_its_orientation(robot) -> None:
 
 
 def test_palm_lifter_keeps_the_arm_off_its_limits(robot) -> None:
-    # From the start posture the lift runs into the wrist's limit region: the arm stays within
-    # its limits minus the margin, trading orientation (weighted 0.1) for height.
+    # From the start posture the lift drives the wrist (arm_6) towards its lower limit: the step
+    # cost rising within 0.15 rad of the limit minus the margin holds it off the clip, trading
+    # orientation (weighted 0.1) for a palm that still rises about as asked.
     q0 = start_posture(robot)
-    lifter = PalmLifter(robot, q0, limit_margin=0.05)
+    margin = 0.05
+    lifter = PalmLifter(robot, q0, limit_margin=margin)
+    lo, hi = robot.lower_limits[:7], robot.upper_limits[:7]
     q = q0.copy()
     for k in range(150):
         s = (k + 1) / 150
         q = lifter.target(q, 0.15 * (3 * s**2 - 2 * s**3))
-        assert np.all(q[:7] >= robot.lower_limits[:7] + 0.05 - 1e-12)
-        assert np.all(q[:7] <= robot.upper_limits[:7] - 0.05 + 1e-12)
+        assert np.all(q[:7] >= lo + margin - 1e-12) and np.all(q[:7] <= hi - margin + 1e-12)
+    wrist = robot.joint_index("arm_6")
+    room = q[wrist] - lo[wrist] - margin
+    assert 0.05 < room < 0.15  # in the cost band, not at the clip (there the palm overshoots)
     rise = robot.frame_positions(q, PALM_CENTRE)[2] - robot.frame_positions(q0, PALM_CENTRE)[2]
     assert 0.14 < rise < 0.15 + 1e-9

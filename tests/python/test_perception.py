@@ -1,30 +1,48 @@
-"""Perception: free space on the stereo rays, the table, the completion prior, touch fusion."""
+"""Perception: the shape estimate from one stereo view (free space on the stereo rays, the table,
+the completion prior, the sphere prior, primitive fits), touches as observations, and their
+fusion into the estimate."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
+import gpis_grasp as gg
 import numpy as np
 import pytest
-from gpis_grasp.grasp import GraspConfig, shape_metric
+from gpis_grasp.grasp import MODE_PRESETS, shape_metric
+from gpis_grasp.objects import OBJECTS
 from gpis_grasp.perception import (
     TRUSTED_PERCEPTION,
+    FusionConfig,
+    Observation,
+    PerceptionConfig,
+    TouchFusion,
+    estimate_shape,
+    fit_primitive,
     free_space_observations,
     fuse_touches,
-    initial_potential,
     select_new_touches,
     smooth_points,
     table_observations,
     touch_consistent,
+    touch_forces,
+    touch_observations,
 )
-from gpis_grasp.scene import TABLE_TOP_Z, Placement
-from gpis_grasp.sim import Observation, build_scene
+from gpis_grasp.robot import load_default_robot
+from gpis_grasp.scene import DEFAULT_CAMERA_EYE, TABLE_TOP_Z, Placement
+from gpis_grasp.sensors import RayReading, pose
+from gpis_grasp.sim import SimWorld, TactileState, build_scene
 
 PL = Placement(0.50, 0.0)
+#: the estimate that measures best offline (perception.TRUSTED_PERCEPTION), and its touch fusion
+TRUSTED = PerceptionConfig(**TRUSTED_PERCEPTION["perception"])
+TRUSTED_FUSION = FusionConfig(**TRUSTED_PERCEPTION["fusion"])
+NORMAL_SCALE = TRUSTED.normal_scale
 
 
-def _cfg(**kw: object) -> GraspConfig:
-    return replace(GraspConfig(obj="ball", placement=PL), **{**TRUSTED_PERCEPTION, **kw})
+def _estimate(stereo: RayReading, eye: np.ndarray, cfg: PerceptionConfig = TRUSTED, **kw):
+    return estimate_shape(stereo, eye, cfg, primitive="ball", **kw)
 
 
 @pytest.fixture(scope="module")
@@ -36,106 +54,291 @@ def ball_stereo():
     return scene, stereo, eye
 
 
+def _finger_touches(placement: Placement, count: int, seed: int) -> Observation:
+    from gpis_grasp.experiments.fusion_in_the_loop import finger_touches
+
+    return finger_touches("ball", placement, count, np.random.default_rng(seed))
+
+
+# ---- the estimate from one view ----
 def test_free_space_keeps_f_positive_on_the_camera_side(ball_stereo):
     scene, stereo, eye = ball_stereo
-    cfg = _cfg()
-    gp, info = initial_potential(cfg, stereo, eye)
+    gp, info = _estimate(stereo, eye)
     assert info["free_space_points"] > 0
     u = stereo.points - eye
     u /= np.linalg.norm(u, axis=1, keepdims=True)
     probe = stereo.points[::5] - 0.03 * u[::5]  # 3 cm in front of the hits, towards the camera
     assert np.all(gp.predict(probe, gradient=False).mean > 0.05)
-    # without free space (the old construction) the same probes are much less clearly outside
-    old, _ = initial_potential(
-        replace(cfg, stereo_free_space=False, stereo_interior=False, table_free_space=False),
-        stereo,
-        eye,
-    )
+    # without free space (the default estimate) the same probes are much less clearly outside
+    plain, _ = _estimate(stereo, eye, PerceptionConfig())
     assert np.median(gp.predict(probe, gradient=False).mean) > np.median(
-        old.predict(probe, gradient=False).mean
+        plain.predict(probe, gradient=False).mean
     )
-    p, v, n = free_space_observations(stereo, eye, cfg)
+    p, v, n = free_space_observations(stereo, eye, TRUSTED)
     assert len(p) == len(v) == len(n) and np.all(v > 0) and np.all(v < 1)
+    # every free_every-th ray, at every free distance, towards the camera
+    per_distance = len(range(0, len(stereo), TRUSTED.free_every))
+    assert len(p) == per_distance * len(TRUSTED.free_distances)
+    hits = stereo.points[:: TRUSTED.free_every]
+    for k, d in enumerate(TRUSTED.free_distances):
+        block = p[k * per_distance : (k + 1) * per_distance]
+        np.testing.assert_allclose(np.linalg.norm(hits - block, axis=1), d, rtol=1e-12)
+        assert np.all(np.linalg.norm(block - eye, axis=1) < np.linalg.norm(hits - eye, axis=1))
 
 
 def test_table_constraint_removes_volume_below_the_table(ball_stereo):
     scene, stereo, eye = ball_stereo
-    cfg = _cfg(stereo_interior=False)
+    cfg = replace(TRUSTED, interior=False)
     lo, hi = scene.bounds(0.04)
     xs, ys = np.linspace(lo[0], hi[0], 15), np.linspace(lo[1], hi[1], 15)
     X, Y = np.meshgrid(xs, ys)
     below = np.stack([X.ravel(), Y.ravel(), np.full(X.size, TABLE_TOP_Z - 0.015)], axis=1)
-    with_table, _ = initial_potential(cfg, stereo, eye)
-    without, _ = initial_potential(replace(cfg, table_free_space=False), stereo, eye)
+    with_table, info = _estimate(stereo, eye, cfg)
+    without, _ = _estimate(stereo, eye, replace(cfg, table_free_space=False))
     f_with = with_table.predict(below, gradient=False).mean
     f_without = without.predict(below, gradient=False).mean
     assert np.all(f_with > 0)  # no estimated volume below the table top
     # near the stereo points' footprint the layer holds f at about normal_scale * table_depth
     centre = np.abs(below[:, :2] - [PL.x, PL.y]).max(axis=1) < 0.03
-    assert np.all(np.abs(f_with[centre] - cfg.normal_scale * cfg.table_depth) < 0.15)
-    assert f_without.shape == f_with.shape
+    layer = cfg.normal_scale * cfg.table_depth
+    assert np.all(np.abs(f_with[centre] - layer) < 0.15)
+    # ... far more evenly than the estimate without the layer (whose f there is set by the ball's
+    # seen side alone: 0.13 to 0.34)
+    assert np.abs(f_with[centre] - layer).max() < 0.5 * np.abs(f_without[centre] - layer).max()
     pts, vals, _ = table_observations(stereo, cfg)
-    assert np.all(pts[:, 2] < TABLE_TOP_Z) and np.all(vals > 0)
+    assert info["table_points"] == len(pts)
+    np.testing.assert_allclose(pts[:, 2], TABLE_TOP_Z - cfg.table_depth)
+    np.testing.assert_allclose(vals, cfg.normal_scale * cfg.table_depth)
+    # the grid covers the footprint grown by the margin
+    lo_xy = stereo.points[:, :2].min(axis=0) - cfg.table_margin
+    hi_xy = stereo.points[:, :2].max(axis=0) + cfg.table_margin
+    assert np.all(pts[:, :2].min(axis=0) <= lo_xy + 1e-12)
+    assert np.all(pts[:, :2].max(axis=0) >= hi_xy - cfg.table_spacing)
+
+
+def test_interior_points_lie_inside_the_ball(ball_stereo):
+    scene, stereo, eye = ball_stereo
+    from gpis_grasp.perception import interior_observations
+
+    pts, vals, _ = interior_observations(stereo, eye, TRUSTED)
+    assert len(pts) >= 2 and np.all(vals < 0)
+    # on the guessed axis, inside the true ball (the silhouette's half-width behind the front)
+    assert np.all(scene.true_shape(pts) < 0)
+
+
+def test_sphere_prior_gives_the_far_field_a_slope(ball_stereo):
+    scene, stereo, eye = ball_stereo
+    flat, _ = _estimate(stereo, eye, replace(TRUSTED, prior_mean="constant"))
+    sphere, _ = _estimate(stereo, eye, replace(TRUSTED, prior_mean="sphere"))
+    far = np.array([[0.5, 0.35, TABLE_TOP_Z + 0.05]])  # 35 cm from the ball: beyond the data
+    g_flat = flat.evaluate(far, True, False).gradient[0]
+    g_sphere = sphere.evaluate(far, True, False).gradient[0]
+    # rising away from the ball, where the constant prior is flat
+    assert g_sphere[1] > 0.0 and np.linalg.norm(g_sphere) > 10 * np.linalg.norm(g_flat)
+
+
+def test_primitive_estimates_build(ball_stereo):
+    scene, stereo, eye = ball_stereo
+    prim, info = _estimate(stereo, eye, estimate="primitive")
+    assert info["primitive"]["kind"] == "ball"
+    assert not isinstance(prim, gg.GPIS)
+    kv = MODE_PRESETS["gpis+primitive"].kernel_variance
+    gp, _ = _estimate(stereo, eye, estimate="gpis+primitive", kernel_variance=kv)
+    assert isinstance(gp, gg.GPIS) and gp.kernel.variance == kv
+    assert shape_metric(gp, scene, 16)["similarity"] > 0.3
+    # the configuration's kernel variance wins over the argument
+    gp2, _ = _estimate(stereo, eye, replace(TRUSTED, kernel_variance=0.5), kernel_variance=kv)
+    assert gp2.kernel.variance == 0.5
+    with pytest.raises(ValueError, match="estimate is 'nope'"):
+        _estimate(stereo, eye, estimate="nope")
+
+
+def test_no_stereo_points_is_a_clear_error(ball_stereo):
+    scene, stereo, eye = ball_stereo
+    empty = stereo.subset(np.zeros(0, dtype=int))
+    with pytest.raises(ValueError, match="sees none of the object"):
+        _estimate(empty, eye)
+    with pytest.raises(ValueError, match="too few"):
+        _estimate(empty, eye, estimate="primitive")
+
+
+def test_smooth_points_removes_depth_scatter_and_keeps_a_plane():
+    rng = np.random.default_rng(3)
+    xy = rng.uniform(-0.05, 0.05, size=(300, 2))
+    flat = np.c_[xy, np.full(300, 0.8)]
+    cov = np.tile(np.eye(3) * 1e-6, (300, 1, 1))
+    exact = RayReading("stereo", flat, cov)
+    np.testing.assert_allclose(smooth_points(exact, 12).points, flat, atol=1e-12)
+    noisy = RayReading("stereo", flat + [0.0, 0.0, 1.0] * rng.normal(0, 0.003, (300, 1)), cov)
+    out = smooth_points(noisy, 12)
+    assert out.points.shape == flat.shape and out.covariance is noisy.covariance
+    before = np.std(noisy.points[:, 2] - 0.8)
+    after = np.std(out.points[:, 2] - 0.8)
+    assert after < 0.5 * before
+    assert smooth_points(noisy, 0) is noisy  # off
+
+
+@pytest.mark.parametrize("name", ["ball", "can", "box"])
+def test_primitive_fit_recovers_the_object(name: str) -> None:
+    obj = OBJECTS[name]
+    pl = Placement(0.52, -0.04, 0.3)
+    rng = np.random.default_rng(5)
+    pts, nrm = obj.sample_surface(pl, 600, rng)
+    pts = pts[np.einsum("ij,ij->i", nrm, DEFAULT_CAMERA_EYE - pts) > 0]  # the faces it sees
+    fit, fpl = fit_primitive(name, pts + rng.normal(scale=0.002, size=pts.shape))
+    assert fit.kind == name
+    # 2 mm noise on half the surface: centre and dimensions to a few millimetres.
+    np.testing.assert_allclose([fpl.x, fpl.y], [pl.x, pl.y], atol=6e-3)
+    np.testing.assert_allclose(fit.dims, obj.dims, atol=6e-3)
+    if name == "box":  # a box's yaw up to its quarter-turn symmetry
+        assert abs(math.remainder(fpl.yaw - pl.yaw, math.pi / 2)) < 0.05
+
+
+def test_primitive_fit_rejects_bad_input() -> None:
+    pts = np.random.default_rng(5).normal(size=(20, 3))
+    with pytest.raises(ValueError, match="kind is 'cone'"):
+        fit_primitive("cone", pts)
+    with pytest.raises(ValueError, match="points has 4 rows: too few to fit a can"):
+        fit_primitive("can", pts[:4])
+
+
+# ---- configurations ----
+@pytest.mark.parametrize(
+    "field, value, match",
+    [
+        ("length_scale", math.nan, "PerceptionConfig.length_scale is nan"),
+        ("free_distances", (0.02, math.nan), "PerceptionConfig.free_distances is nan"),
+        ("surface_offset", math.inf, "PerceptionConfig.surface_offset is inf"),
+        ("length_scale", 0.0, "PerceptionConfig.length_scale must be positive"),
+        ("normal_scale", -1.0, "PerceptionConfig.normal_scale must be positive"),
+        ("stereo_points", 0, "PerceptionConfig.stereo_points must be >= 1"),
+        ("prior_mean", "cone", "PerceptionConfig.prior_mean is 'cone'"),
+    ],
+)
+def test_perception_config_names_a_bad_field(field: str, value, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        PerceptionConfig(**{field: value})
+
+
+@pytest.mark.parametrize("field", ["point_sigma", "spacing", "gate", "free_distance"])
+def test_fusion_config_names_a_non_finite_field(field: str) -> None:
+    with pytest.raises(ValueError, match=f"FusionConfig.{field} is nan"):
+        FusionConfig(**{field: math.nan})
+
+
+# ---- touches ----
+def test_touch_observations_give_surface_points_and_outward_normals() -> None:
+    robot = load_default_robot()
+    sim = SimWorld(gravity=0.0)
+    q = robot.home_posture()
+    sim.set_q(q)
+    T = sim.link_pose("thumb_2_link")
+    centre = T[:3, :3] @ np.array([0.0153 + 0.003 + 0.03, 0.0, 0.05]) + T[:3, 3]
+    ball = int(sim.world.add_sphere(0.03, pose(centre), 0.0, 0.8))
+    q[robot.joint_index("thumb_2")] += 0.4
+    sim.set_targets(q)
+    sim.step(400)
+    st = sim.tactile()
+    obs = touch_observations(st, None, body=ball)
+    assert len(obs) >= 1 and obs.sensor == "touch"
+    np.testing.assert_array_equal(obs.body, ball)
+
+    def f(p: np.ndarray) -> np.ndarray:
+        return np.linalg.norm(p - centre, axis=1) - 0.03
+
+    np.testing.assert_allclose(f(obs.points), 0.0, atol=2e-4)  # contact points sit on the sphere
+    expected = (obs.points - centre) / np.linalg.norm(obs.points - centre, axis=1, keepdims=True)
+    np.testing.assert_allclose(obs.normals, expected, atol=1e-3)
+    noisy = touch_observations(st, np.random.default_rng(1), body=ball)
+    # 0.5 mm per axis: within 5 sd of the 3-d norm
+    assert np.abs(f(noisy.points)).max() < 5 * 5e-4 * np.sqrt(3)
+    np.testing.assert_allclose(np.linalg.norm(noisy.normals, axis=1), 1.0, atol=1e-12)
+    forces = touch_forces(st, ball)
+    assert forces.shape == (len(obs),) and np.all(forces >= 0.05)
+    assert len(touch_observations(st, None, body=ball + 100)) == 0
+
+
+def test_observation_from_a_reading_conditions_a_gpis(ball_stereo):
+    _, stereo, _ = ball_stereo
+    obs = Observation.from_reading(stereo)
+    assert obs.sensor == "stereo" and obs.normals is None and len(obs) == len(stereo)
+    np.testing.assert_array_equal(obs.body, stereo.body)
+    gp = gg.GPIS(gg.SquaredExponential(0.05), prior_mean=1.0)
+    assert obs.subset(np.zeros(0, dtype=int)).add_to(gp) is gp and gp.num_observations == 0
+    obs.subset(np.arange(20)).add_to(gp)
+    assert gp.num_observations == 20
+    # value-zero observations: the mean is about 0 at them (their depth noise is a few mm)
+    assert np.abs(gp.predict(stereo.points[:20], gradient=False).mean).max() < 0.05
 
 
 def test_touches_improve_the_metric_on_a_ball(ball_stereo):
-    from gpis_grasp.experiments.fusion_in_the_loop import finger_touches
-
     scene, stereo, eye = ball_stereo
-    cfg = _cfg()
-    gp, _ = initial_potential(cfg, stereo, eye)
+    gp, _ = _estimate(stereo, eye)
     m0 = shape_metric(gp, scene, 20)
-    touches = finger_touches("ball", PL, 8, np.random.default_rng(3))
-    added = sum(fuse_touches(gp, touches.subset(np.array([i])), cfg) for i in range(len(touches)))
+    touches = _finger_touches(PL, 8, 3)
+    added = sum(
+        fuse_touches(gp, touches.subset(np.array([i])), TRUSTED_FUSION, NORMAL_SCALE)
+        for i in range(len(touches))
+    )
     assert added == 8
     m1 = shape_metric(gp, scene, 20)
     assert m1["similarity"] > m0["similarity"] + 0.1
     assert m1["similarity"] > 0.7 and m1["iou"] > 0.7
 
 
-def test_old_construction_gets_worse_with_touches(ball_stereo):
-    """The regression this module fixes: value-only stereo + touch normals with their nominal
-    noise at normal_scale 10 lose similarity as touches come in."""
-    from gpis_grasp.experiments.fusion_in_the_loop import finger_touches
-
+def test_value_only_stereo_with_nominal_touch_noise_falls_behind_the_trusted_estimate(
+    ball_stereo,
+):
+    """Value-only stereo with touch normals at their nominal noise (the default estimate) at
+    normal_scale 10: touches cost it similarity; the trusted estimate gains it."""
     scene, stereo, eye = ball_stereo
-    cfg = GraspConfig(obj="ball", placement=PL)  # the default: the old construction
-    gp, _ = initial_potential(cfg, stereo, eye)
-    touches = finger_touches("ball", PL, 8, np.random.default_rng(3))
-    fuse_touches(gp, touches, cfg)
-    new_cfg = _cfg()
-    gp_new, _ = initial_potential(new_cfg, stereo, eye)
-    fuse_touches(gp_new, touches, new_cfg)
+    gp, _ = _estimate(stereo, eye, PerceptionConfig())
+    touches = _finger_touches(PL, 8, 3)
+    fuse_touches(gp, touches, FusionConfig(), PerceptionConfig().normal_scale)
+    gp_trusted, _ = _estimate(stereo, eye)
+    fuse_touches(gp_trusted, touches, TRUSTED_FUSION, NORMAL_SCALE)
     assert (
-        shape_metric(gp_new, scene, 20)["similarity"]
+        shape_metric(gp_trusted, scene, 20)["similarity"]
         > shape_metric(gp, scene, 20)["similarity"] + 0.3
     )
 
 
 def test_gate_rejects_touches_of_a_moved_object(ball_stereo):
-    from gpis_grasp.experiments.fusion_in_the_loop import finger_touches
-
     scene, stereo, eye = ball_stereo
-    cfg = _cfg()
-    gp, _ = initial_potential(cfg, stereo, eye)
-    to_cam = (eye - PL.centre(scene.obj))[:2]
+    gp, _ = _estimate(stereo, eye)
+    to_cam = (eye - scene.obj.centre(PL))[:2]
     to_cam /= np.linalg.norm(to_cam)
-    moved = Placement(
-        PL.x + 0.03 * to_cam[0], PL.y + 0.03 * to_cam[1]
-    )  # pushed 3 cm towards the camera
-    t = finger_touches("ball", moved, 40, np.random.default_rng(4))
+    moved = Placement(PL.x + 0.03 * to_cam[0], PL.y + 0.03 * to_cam[1])  # 3 cm towards the camera
+    t = _finger_touches(moved, 40, 4)
     seen = t.subset(np.flatnonzero(t.normals[:, :2] @ to_cam > 0.5))  # on the side the camera saw
     assert len(seen) >= 5
-    ok = touch_consistent(gp, seen, cfg)
+    ok = touch_consistent(gp, seen, TRUSTED_FUSION, NORMAL_SCALE)
     assert np.mean(ok) < 0.3
     # touches of the unmoved ball pass
-    good = finger_touches("ball", PL, 20, np.random.default_rng(5))
-    assert np.mean(touch_consistent(gp, good, cfg)) > 0.9
+    good = _finger_touches(PL, 20, 5)
+    assert np.mean(touch_consistent(gp, good, TRUSTED_FUSION, NORMAL_SCALE)) > 0.9
+    # the gate drops them in fuse_touches; without it they all come in
     n0 = gp.num_observations
-    assert (
-        fuse_touches(gp, seen, replace(cfg, touch_gate=None)) == len(seen)
-        and gp.num_observations > n0
-    )
+    assert fuse_touches(gp, seen, TRUSTED_FUSION, NORMAL_SCALE) == int(ok.sum())
+    n1 = gp.num_observations
+    ungated = replace(TRUSTED_FUSION, gate=None)
+    assert fuse_touches(gp, seen, ungated, NORMAL_SCALE) == len(seen)
+    assert (n1 - n0, gp.num_observations - n1) == (int(ok.sum()), len(seen))
+
+
+def test_fuse_touches_without_normals_and_with_free_space(ball_stereo):
+    _, stereo, eye = ball_stereo
+    touches = _finger_touches(PL, 5, 6)
+    gp, _ = _estimate(stereo, eye)
+    n0 = gp.num_unknowns
+    assert fuse_touches(gp, touches, FusionConfig(normals=False), NORMAL_SCALE) == 5
+    assert gp.num_unknowns - n0 == 5  # values only
+    n1 = gp.num_unknowns
+    assert fuse_touches(gp, touches, FusionConfig(free_space=True), NORMAL_SCALE) == 5
+    # a value and a 3-d gradient per touch, and a free-space value outside each
+    assert gp.num_unknowns - n1 == 5 * 4 + 5
+    ball = OBJECTS["ball"].potential(PL)
+    assert fuse_touches(ball, touches, FusionConfig(), NORMAL_SCALE) == 0  # not a GPIS
 
 
 def test_select_new_touches_spacing():
@@ -148,59 +351,69 @@ def test_select_new_touches_spacing():
     assert sub.points.tolist() == [pts[1].tolist(), pts[2].tolist()]
 
 
-def test_primitive_modes_still_build(ball_stereo):
-    scene, stereo, eye = ball_stereo
-    prim, info = initial_potential(_cfg(mode="primitive"), stereo, eye)
-    assert info["primitive"]["kind"] == "ball"
-    gp, _ = initial_potential(_cfg(mode="gpis+primitive"), stereo, eye)
-    assert shape_metric(gp, scene, 16)["similarity"] > 0.3
-    with pytest.raises(ValueError, match="mode"):
-        initial_potential(_cfg(mode="nope"), stereo, eye)
+# ---- touch fusion as the grasp runs it ----
+BODY = 7
 
 
-def test_sphere_prior_gives_the_far_field_a_slope(ball_stereo):
-    scene, stereo, eye = ball_stereo
-    flat, _ = initial_potential(_cfg(prior_mean="constant"), stereo, eye)
-    sphere, _ = initial_potential(_cfg(prior_mean="sphere"), stereo, eye)
-    far = np.array([[0.5, 0.35, TABLE_TOP_Z + 0.05]])  # 35 cm from the ball: beyond the data
-    g_flat = flat.evaluate(far, True, False).gradient[0]
-    g_sphere = sphere.evaluate(far, True, False).gradient[0]
-    # rising away from the ball, where the constant prior is flat
-    assert g_sphere[1] > 0.0 and np.linalg.norm(g_sphere) > 10 * np.linalg.norm(g_flat)
-    with pytest.raises(ValueError, match="prior_mean"):
-        initial_potential(_cfg(prior_mean="nope"), stereo, eye)
+def _tactile(points: np.ndarray, bodies: list[int] | None = None) -> TactileState:
+    """A tactile reading with a touch at each point, normal +x, force 1 N, on the first pad."""
+    points = np.asarray(points, dtype=float).reshape(-1, 3)
+    n = len(points)
+    return TactileState(
+        pressure=np.zeros((6, 84)),
+        force=np.zeros(6),
+        touch_points=points,
+        touch_normals=np.tile([1.0, 0.0, 0.0], (n, 1)),
+        touch_pads=np.zeros(n, dtype=int),
+        touch_bodies=np.array([BODY] * n if bodies is None else bodies),
+        touch_forces=np.ones(n),
+    )
 
 
-def test_true_shape_mode_is_the_exact_shape(ball_stereo):
-    scene, stereo, eye = ball_stereo
-    pot, _ = initial_potential(_cfg(mode="true-shape"), stereo, eye)
-    # the scene's own object at its own placement: similarity 1 up to the grid
-    assert shape_metric(pot, scene, 16)["similarity"] > 0.95
-    c = scene.placement.centre(scene.obj)
-    f = pot.evaluate(np.stack([c, c + [0.0, 0.0, 0.2]]), False).value
-    assert f[0] < 0.0 < f[1]
+def _gpis() -> gg.GPIS:
+    gp = gg.GPIS(gg.SquaredExponential(0.05), prior_mean=1.0, normal_scale=NORMAL_SCALE)
+    return gp.add(np.array([[0.5, 0.0, 0.8]]), value_noise=1e-4)
 
 
-def test_smooth_points_removes_depth_scatter_and_keeps_a_plane():
-    rng = np.random.default_rng(3)
-    xy = rng.uniform(-0.05, 0.05, size=(300, 2))
-    flat = np.c_[xy, np.full(300, 0.8)]
-    cov = np.tile(np.eye(3) * 1e-6, (300, 1, 1))
-    exact = Observation("stereo", flat, cov)
-    np.testing.assert_allclose(smooth_points(exact, 12).points, flat, atol=1e-12)
-    noisy = Observation("stereo", flat + [0.0, 0.0, 1.0] * rng.normal(0, 0.003, (300, 1)), cov)
-    out = smooth_points(noisy, 12)
-    assert out.points.shape == flat.shape and out.covariance is noisy.covariance
-    before = np.std(noisy.points[:, 2] - 0.8)
-    after = np.std(out.points[:, 2] - 0.8)
-    assert after < 0.5 * before
-    assert smooth_points(noisy, 0) is noisy  # off
+def test_touch_fusion_adds_only_touches_beyond_the_spacing():
+    gp = _gpis()
+    fusion = TouchFusion(gp, FusionConfig(spacing=0.008), NORMAL_SCALE, BODY, None)
+    a, b = [0.45, 0.0, 0.78], [0.45, 0.03, 0.78]
+    assert fusion.fuse(_tactile([a, b])) == 2
+    n = gp.num_observations
+    assert fusion.fuse(_tactile([a, b])) == 0  # the same touches again
+    near = [0.45, 0.005, 0.78]  # 5 mm from a used touch
+    assert fusion.fuse(_tactile([near])) == 0
+    assert gp.num_observations == n
+    far = [0.45, -0.02, 0.78]
+    assert fusion.fuse(_tactile([far, near])) == 1
+    np.testing.assert_array_equal(fusion.used, [a, b, far])
+    assert fusion.fuse(_tactile([[0.45, 0.06, 0.78]], bodies=[BODY + 1])) == 0  # another body
+    assert fusion.fuse(_tactile(np.zeros((0, 3)))) == 0
 
 
-def test_no_stereo_points_is_a_clear_error(ball_stereo):
-    scene, stereo, eye = ball_stereo
-    empty = stereo.subset(np.zeros(0, dtype=int))
-    with pytest.raises(ValueError, match="sees none of the object"):
-        initial_potential(_cfg(mode="gpis"), empty, eye)
-    with pytest.raises(ValueError, match="too few"):
-        initial_potential(_cfg(mode="primitive"), empty, eye)
+def test_touch_fusion_works_in_the_estimates_frame():
+    gp = _gpis()
+    offset = np.array([0.03, -0.01, 0.0])
+    fusion = TouchFusion(
+        gp, FusionConfig(), NORMAL_SCALE, BODY, None, to_estimate_frame=lambda p: p - offset
+    )
+    world = np.array([[0.48, 0.0, 0.78]])
+    assert fusion.fuse(_tactile(world)) == 1
+    np.testing.assert_allclose(fusion.used, world - offset)
+    # the GPIS has the touch where the object was perceived
+    assert abs(gp.predict(world - offset, gradient=False).mean[0]) < 1e-2
+
+
+def test_touch_fusion_of_a_non_gpis_takes_nothing_and_draws_nothing():
+    state = _tactile([[0.45, 0.0, 0.78]])
+    rng = np.random.default_rng(1058390)
+    before = rng.bit_generator.state
+    fusion = TouchFusion(OBJECTS["ball"].potential(PL), FusionConfig(), NORMAL_SCALE, BODY, rng)
+    assert fusion.fuse(state) == 0
+    assert rng.bit_generator.state == before
+    assert len(fusion.used) == 0
+    # a GPIS draws the touch's noise from the same generator
+    gp_fusion = TouchFusion(_gpis(), FusionConfig(), NORMAL_SCALE, BODY, rng)
+    assert gp_fusion.fuse(state) == 1
+    assert rng.bit_generator.state != before

@@ -408,7 +408,9 @@ def test_start_posture_raises_the_home_posture_clear_of_the_objects(robot: Robot
     # 10 degrees from straight down (START_ARM's doc)
     palm = robot.frame_positions(q, PALM_CENTRE)
     np.testing.assert_allclose(palm, [0.40, 0.0, 0.98], atol=0.01)
-    np.testing.assert_allclose(palm[2] - robot.frame_positions(home, PALM_CENTRE)[2], 0.1, atol=0.01)
+    np.testing.assert_allclose(
+        palm[2] - robot.frame_positions(home, PALM_CENTRE)[2], 0.1, atol=0.01
+    )
     down = -robot.axis_directions(q, PALM_CENTRE)[2]
     assert math.degrees(math.acos(down)) == pytest.approx(10.0, abs=2.0)
     # the open fingers clear the tallest object (the can's top at 0.82 m)

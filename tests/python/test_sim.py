@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from gpis_grasp import load_default_robot
-from gpis_grasp.objects import OBJECTS, Box, MeshObject
+from gpis_grasp.objects import Box, MeshObject
 from gpis_grasp.robot import PAD_ORDER
 from gpis_grasp.scene import DEFAULT_CAMERA_EYE, TABLE_TOP_Z, Placement
 from gpis_grasp.sensors import StereoCamera, look_at, pose

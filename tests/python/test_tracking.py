@@ -1,5 +1,5 @@
-"""Object tracking by re-perception: TranslatedPotential, the translation fit, the camera's region
-of interest, and the tracker following an object moved in the Bullet world."""
+"""Object tracking by re-perception: TranslatedPotential, the translation fit, the tracker following
+an object moved in the Bullet world, its configuration."""
 
 from __future__ import annotations
 
@@ -9,10 +9,11 @@ import gpis_grasp as gg
 import numpy as np
 import pytest
 from gpis_grasp import _core
-from gpis_grasp.grasp import GraspConfig, make_potential, run_grasp
+from gpis_grasp.perception import PerceptionConfig, estimate_shape
 from gpis_grasp.scene import Placement
-from gpis_grasp.sim import build_scene, pose
-from gpis_grasp.tracking import ObjectTracker, estimate_translation
+from gpis_grasp.sensors import pose
+from gpis_grasp.sim import build_scene
+from gpis_grasp.tracking import ObjectTracker, TrackerConfig, estimate_translation
 
 CENTRE = np.array([0.5, 0.0, 0.77])
 
@@ -88,22 +89,6 @@ def test_estimate_translation_rejects_bad_points():
         estimate_translation(est, np.full((4, 3), math.nan), np.zeros(2))
 
 
-def test_region_of_interest_sees_the_same_object_points():
-    scene = build_scene("can", Placement(0.5, 0.0), settle_steps=10)
-    cam = scene.camera
-    full = cam.observe(scene.sim, None, body=scene.body)
-    c = full.points.mean(axis=0)
-    pix = cam.pixels_near(c, float(np.linalg.norm(full.points - c, axis=1).max()) + 0.01)
-    assert 0 < len(pix) < 0.2 * cam.width * cam.height
-    roi = cam.observe(scene.sim, None, body=scene.body, pixels=pix)
-    assert len(roi) == len(full)
-    np.testing.assert_allclose(np.sort(roi.points, axis=0), np.sort(full.points, axis=0))
-    with pytest.raises(ValueError, match="pixels must be indices"):
-        cam.observe(scene.sim, None, pixels=np.array([-1]))
-    with pytest.raises(ValueError, match="radius positive"):
-        cam.pixels_near(c, 0.0)
-
-
 @pytest.mark.parametrize("mode", ["gpis", "primitive"])
 def test_tracker_follows_an_object_moved_in_the_world(mode):
     """Perceive the can, fit the estimate, move the can 3 cm in Bullet: the tracker's next look
@@ -113,8 +98,8 @@ def test_tracker_follows_an_object_moved_in_the_world(mode):
     rng = np.random.default_rng(4)
     cam = scene.camera
     stereo = cam.observe(scene.sim, rng, body=scene.body).thinned(250, rng)
-    cfg = GraspConfig(obj="can", placement=pl, mode=mode)
-    est, _ = make_potential(cfg, stereo, cam.world_T_camera[:3, 3])
+    eye = cam.world_T_camera[:3, 3]
+    est, _ = estimate_shape(stereo, eye, PerceptionConfig(), estimate=mode, primitive="can")
     tracker = ObjectTracker(est, cam, scene.body, stereo.points)
     assert not tracker.look(scene.sim, rng)  # nothing moved: noise stays inside the deadband
     np.testing.assert_array_equal(tracker.offset, np.zeros(3))
@@ -136,28 +121,39 @@ def test_tracker_follows_an_object_moved_in_the_world(mode):
     np.testing.assert_array_equal(tracker.offset, before)
 
 
-def test_grasp_logs_tracking_and_can_switch_it_off():
-    cfg = GraspConfig(
-        obj="ball", placement=Placement(0.5, 0.0), reach_timeout=0.3, metric_every=math.inf
-    )
-    on = run_grasp(cfg)
-    assert np.asarray(on.log["object_offset"]).shape == (len(on.log["t"]), 3)
-    assert "track_moves" in on.summary
-    off = run_grasp(GraspConfig(**{**cfg.__dict__, "track_every": math.inf}))
-    assert off.summary["track_moves"] == 0
-    np.testing.assert_array_equal(np.asarray(off.log["object_offset"]), 0.0)
-    # the ball was not touched in 0.3 s: both runs command the same joints
-    np.testing.assert_allclose(np.asarray(on.log["q_cmd"]), np.asarray(off.log["q_cmd"]))
+def test_tracker_counts_its_looks_and_moves():
+    scene = build_scene("ball", Placement(0.5, 0.0), settle_steps=10)
+    cam = scene.camera
+    stereo = cam.observe(scene.sim, None, body=scene.body)
+    est = _core.SpherePotential(scene.obj.centre(scene.placement), 0.045)
+    cfg = TrackerConfig(min_points=10_000)  # more than the camera can see of the ball
+    tracker = ObjectTracker(est, cam, scene.body, stereo.points, cfg)
+    T = scene.object_pose()
+    scene.sim.world.set_body_pose(scene.body, pose(T[:3, 3] + [0.03, 0.0, 0.0]))
+    assert not tracker.look(scene.sim, None)  # too few points: no update
+    assert tracker.looks == 1 and tracker.moves == 0
+    tracker.config = TrackerConfig()
+    assert tracker.look(scene.sim, None) and tracker.looks == 2 and tracker.moves == 1
+    with pytest.raises(ValueError, match=r"first_points must be \(N, 3\)"):
+        ObjectTracker(est, cam, scene.body, np.zeros((0, 3)))
 
 
 @pytest.mark.parametrize(
     "field, value, match",
     [
-        ("track_every", 0.0, "track_every must be positive"),
-        ("track_deadband", -0.01, "track_deadband finite and >= 0"),
-        ("track_points", 0, "track_points must be >= 1"),
+        ("every", 0.0, "TrackerConfig.every must be positive"),
+        ("every", math.nan, "TrackerConfig.every must be positive"),
+        ("deadband", -0.01, "TrackerConfig.deadband must be finite and >= 0"),
+        ("margin", math.nan, "TrackerConfig.margin must be finite and >= 0"),
+        ("points", 0, "TrackerConfig.points must be >= 1"),
+        ("min_points", -1, "min_points >= 0"),
     ],
 )
-def test_grasp_config_rejects_bad_tracking_settings(field, value, match):
+def test_tracker_config_rejects_bad_settings(field, value, match):
     with pytest.raises(ValueError, match=match):
-        GraspConfig(**{field: value})
+        TrackerConfig(**{field: value})
+
+
+def test_tracking_is_off_at_infinite_intervals():
+    assert TrackerConfig().enabled
+    assert not TrackerConfig(every=math.inf).enabled
