@@ -151,10 +151,10 @@ def _check_finite_fields(cfg: Any) -> None:
 
 
 #: Overrides (per configuration part) for the estimate that measures best in the offline harness
-#: (docs/experiments.md, "Perception in the grasp loop"): free space on the stereo rays, the table
-#: layer, the axis completion prior, touch normals with 5x their nominal noise, the touch gate. Not
-#: the default: the controller's gains are tuned on the default estimate, and with these the grasp
-#: succeeds less often (docs/experiments.md). Use ``cfg.with_parts(**TRUSTED_PERCEPTION)``.
+#: (docs/perception.md): free space on the stereo rays, the table layer, the axis completion
+#: prior, touch normals with 5x their nominal noise, the touch gate. Not the default: the
+#: controller's gains are tuned on the default estimate, and with these the grasp succeeds less
+#: often (docs/perception.md). Use ``cfg.with_parts(**TRUSTED_PERCEPTION)``.
 TRUSTED_PERCEPTION: dict[str, dict[str, Any]] = {
     "perception": dict(free_space=True, table_free_space=True, interior=True),
     "fusion": dict(normal_noise_factor=5.0, gate=2.0),
