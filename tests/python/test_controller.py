@@ -1,4 +1,4 @@
-"""The reach-and-grasp controller: the step's contract, the issue's proof that it grasps
+"""The reach-and-grasp controller: the step's contract, the proof that it grasps
 (kinematic closed-loop rollouts from the home posture, 6 s at 100 Hz), and the palm lifter."""
 
 from __future__ import annotations

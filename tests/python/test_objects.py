@@ -101,6 +101,17 @@ def test_box_signed_distance_with_yaw() -> None:
     np.testing.assert_allclose(
         box.signed_distance(p[:2], Placement(pl.x, pl.y)), [0.04, -0.02], atol=1e-15
     )
+    # a yaw without the quarter turn's symmetry: 6 cm along the box's x turned by 30 degrees is
+    # 1 cm out; with the box turned the other way the point is at 60 degrees in its frame:
+    # 3 cm along x (inside the slab), 5.2 cm along y (3.2 cm beyond the face)
+    a = math.pi / 6
+    pl = Placement(0.5, 0.1, a)
+    p = box.centre(pl) + 0.06 * np.array([[math.cos(a), math.sin(a), 0.0]])
+    np.testing.assert_allclose(box.signed_distance(p, pl), [0.01], atol=1e-15)
+    wrong_way = 0.06 * math.sin(2 * a) - 0.02
+    np.testing.assert_allclose(
+        box.signed_distance(p, Placement(0.5, 0.1, -a)), [wrong_way], atol=1e-15
+    )
 
 
 def test_mesh_signed_distance_is_the_box_distance_on_faces_and_a_bound_off_them() -> None:
