@@ -27,8 +27,8 @@ from gpis_grasp.controller import ReachGraspController, rollout  # noqa: E402
 from gpis_grasp.gpis import GPIS, sample_prior_shape  # noqa: E402
 from gpis_grasp.levelset import evaluate_grid, grid_points, zero_level_set  # noqa: E402
 from gpis_grasp.metrics import shape_similarity, volume_iou  # noqa: E402
-from gpis_grasp.robot import Robot, load_default_robot  # noqa: E402
 from gpis_grasp.objects import OBJECTS, Ball, Box, Can, MeshObject, Placement  # noqa: E402
+from gpis_grasp.robot import Robot, load_default_robot  # noqa: E402
 from gpis_grasp.shapes import BoxPotential, CylinderPotential, SpherePotential  # noqa: E402
 
 __all__ = [

@@ -84,8 +84,8 @@ def _scene_figure(result: Any, path: Path, title: str) -> None:
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
-    from gpis_grasp.robot import DRAW_CHAINS
     from gpis_grasp.replay import object_mesh
+    from gpis_grasp.robot import DRAW_CHAINS
 
     wanted = ["start", "first touch", "grasp", "timeout", "lifted", "held"]
     snaps = [s for w in wanted for s in result.snapshots if s["tag"] == w][:4]
@@ -291,8 +291,8 @@ def write_outputs(result: Any, out: Path, title: str) -> dict[str, Path]:
     import matplotlib
 
     matplotlib.use("Agg")
-    from gpis_grasp.robot import DRAW_CHAINS
     from gpis_grasp.replay import write_replay
+    from gpis_grasp.robot import DRAW_CHAINS
 
     out.mkdir(parents=True, exist_ok=True)
     files: dict[str, Path] = {}

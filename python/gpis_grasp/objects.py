@@ -11,6 +11,7 @@ where on the table it stands.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar, Union
@@ -49,7 +50,9 @@ def yaw_rotation(yaw: float) -> np.ndarray:
 
 def _check_positive(owner: str, **values: float) -> None:
     for name, v in values.items():
-        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+        if isinstance(v, bool) or not isinstance(v, numbers.Real):
+            raise ValueError(f"{owner}.{name} must be a number, got {v!r}")
+        if not (math.isfinite(v) and v > 0):
             raise ValueError(f"{owner}.{name} must be positive and finite, got {v!r}")
 
 
@@ -440,6 +443,14 @@ class MeshObject(SceneObject):
             )
         if not np.isfinite(self.vertices).all():
             raise ValueError("MeshObject.vertices has non-finite entries")
+        self.faces = np.asarray(self.faces, dtype=np.int64)
+        if self.faces.ndim != 2 or self.faces.shape[1] != 3 or not len(self.faces):
+            raise ValueError(f"MeshObject.faces must be (F, 3) with F >= 1, got {self.faces.shape}")
+        if self.faces.min() < 0 or self.faces.max() >= len(self.vertices):
+            raise ValueError(
+                f"MeshObject.faces index vertices outside [0, {len(self.vertices)}): "
+                f"{self.faces.min()}..{self.faces.max()}"
+            )
         _check_positive("MeshObject", mass=self.mass)
 
     @classmethod

@@ -116,10 +116,17 @@ class PerceptionConfig:
             raise ValueError(
                 f"PerceptionConfig.stereo_points must be >= 1, got {self.stereo_points!r}"
             )
-        for name in ("length_scale", "normal_scale"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"PerceptionConfig.{name} must be positive and finite, got {v!r}")
+        _check_range(self, positive=("length_scale", "normal_scale", "table_spacing"))
+        _check_range(self, non_negative=("smoothing", "table_depth", "table_margin", "table_sigma"))
+        _check_range(self, non_negative=("free_rel", "interior_sigma", "surface_offset"))
+        if self.free_every < 1:
+            raise ValueError(f"PerceptionConfig.free_every must be >= 1, got {self.free_every!r}")
+        lo, hi = self.length_scale_bounds
+        if not 0 < lo < hi:
+            raise ValueError(
+                "PerceptionConfig.length_scale_bounds must be (low, high) with 0 < low < high, got "
+                f"{self.length_scale_bounds!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -139,6 +146,27 @@ class FusionConfig:
 
     def __post_init__(self) -> None:
         _check_finite_fields(self)
+        _check_range(self, non_negative=("point_sigma", "normal_sigma", "spacing", "value_noise"))
+        _check_range(self, non_negative=("free_distance", "gate_floor"))
+        _check_range(self, positive=("normal_noise_factor",))
+        if self.gate is not None and not self.gate > 0:
+            raise ValueError(f"FusionConfig.gate must be positive or None, got {self.gate!r}")
+
+
+def _check_range(
+    cfg: Any, positive: tuple[str, ...] = (), non_negative: tuple[str, ...] = ()
+) -> None:
+    """Raise ValueError naming the first field out of its range."""
+    for name in positive:
+        if not getattr(cfg, name) > 0:
+            raise ValueError(
+                f"{type(cfg).__name__}.{name} must be positive, got {getattr(cfg, name)!r}"
+            )
+    for name in non_negative:
+        if not getattr(cfg, name) >= 0:
+            raise ValueError(
+                f"{type(cfg).__name__}.{name} must be >= 0, got {getattr(cfg, name)!r}"
+            )
 
 
 def _check_finite_fields(cfg: Any) -> None:
@@ -306,7 +334,9 @@ def free_space_observations(
     return np.vstack(pts), np.concatenate(vals), np.concatenate(noise)
 
 
-def table_observations(stereo: RayReading, cfg: PerceptionConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def table_observations(
+    stereo: RayReading, cfg: PerceptionConfig
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Free space below the table top: points (M, 3), values (M,), value noise (M,).
 
     A square grid with spacing cfg.table_spacing at z = TABLE_TOP_Z - cfg.table_depth over the
@@ -411,9 +441,7 @@ def fit_primitive(
 
     def residual(x: np.ndarray) -> np.ndarray:
         obj, pl = shape.from_fit(x)
-        return np.concatenate(
-            [obj.signed_distance(points, pl), weight * np.abs(x[2 : 2 + n_dims])]
-        )
+        return np.concatenate([obj.signed_distance(points, pl), weight * np.abs(x[2 : 2 + n_dims])])
 
     lo = np.r_[c[0] - 0.15, c[1] - 0.15, np.full(n_dims, 0.005)]
     hi = np.r_[c[0] + 0.15, c[1] + 0.15, np.full(n_dims, 0.4)]
@@ -563,13 +591,13 @@ def fuse_touches(
         return 0
     s = normal_scale
     if cfg.gate is not None and potential.num_observations:
-        touches = touches.subset(np.flatnonzero(touch_consistent(potential, touches, cfg, normal_scale)))
+        touches = touches.subset(
+            np.flatnonzero(touch_consistent(potential, touches, cfg, normal_scale))
+        )
         if len(touches) == 0:
             return 0
     if touches.normals is None or not cfg.normals:
-        potential.add(
-            touches.points, value_noise=cfg.value_noise + (s * cfg.point_sigma) ** 2
-        )
+        potential.add(touches.points, value_noise=cfg.value_noise + (s * cfg.point_sigma) ** 2)
     else:
         potential.add(
             touches.points,

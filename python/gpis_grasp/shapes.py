@@ -24,6 +24,7 @@ __all__ = [
     "fitted_gpis",
 ]
 
+
 def fitted_gpis(
     obj: SceneObject,
     placement: Placement,

@@ -9,6 +9,7 @@ stereo camera (:mod:`gpis_grasp.sensors`). The physics itself has no randomness.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
@@ -45,6 +46,22 @@ class PhysicsConfig:
     time_step: float = 1e-3  #: s per physics step (1 kHz)
     solver_iterations: int = 25
     setpoint_acceleration: float = 40.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.time_step) and 0 < self.time_step <= 0.01):
+            raise ValueError(
+                f"PhysicsConfig.time_step must be in (0, 0.01] s, got {self.time_step!r}"
+            )
+        if not (isinstance(self.solver_iterations, int) and self.solver_iterations >= 1):
+            raise ValueError(
+                "PhysicsConfig.solver_iterations must be an integer >= 1, got "
+                f"{self.solver_iterations!r}"
+            )
+        if not (math.isfinite(self.setpoint_acceleration) and self.setpoint_acceleration > 0):
+            raise ValueError(
+                "PhysicsConfig.setpoint_acceleration must be positive and finite, got "
+                f"{self.setpoint_acceleration!r}"
+            )
 
     def world_options(self) -> dict[str, Any]:
         return {

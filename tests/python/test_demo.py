@@ -144,7 +144,8 @@ def test_a_failed_lift_shows_the_limit_it_missed() -> None:
     outcome, numbers = outcome_lines(s)
     assert outcome == "FAILED: dropped in the lift"
     assert numbers == (
-        f"time to grasp 1.50 s, touches used 3, lift 0.012 m (needs >= {cfg['lift']['min_height']:g} m), "
+        f"time to grasp 1.50 s, touches used 3, "
+        f"lift 0.012 m (needs >= {cfg['lift']['min_height']:g} m), "
         f"drift 0.1500 m (at most {cfg['lift']['max_drift']:g} m), of it in the hold 0.0010 m"
     )
 

@@ -24,8 +24,8 @@ from typing import Any
 import numpy as np
 
 from gpis_grasp.controller import grasp_criteria, rollout
-from gpis_grasp.robot import Robot, load_default_robot
 from gpis_grasp.objects import OBJECTS
+from gpis_grasp.robot import Robot, load_default_robot
 from gpis_grasp.scene import DEFAULT_PLACEMENT, Placement, placement_grid
 from gpis_grasp.shapes import fitted_gpis
 

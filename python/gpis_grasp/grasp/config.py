@@ -1,18 +1,14 @@
 """The configuration of a simulated grasp: typed parts, each defined next to the code that reads
 it, and one preset per mode.
 
-========================  =========================================  ===========================
-part                      what it sets                               defined in
-========================  =========================================  ===========================
-``perception``            the stereo reading and the shape estimate  :mod:`gpis_grasp.perception`
-``fusion``                touches fused into the estimate            :mod:`gpis_grasp.perception`
-``tracking``              re-perception of a pushed object           :mod:`gpis_grasp.tracking`
-``reach``                 the closed loop until the grasp forms      :mod:`gpis_grasp.grasp.phases`
-``trigger``               when the grasp has formed                  :mod:`gpis_grasp.grasp.phases`
-``lift``                  squeeze, lift, hold, the success test      :mod:`gpis_grasp.grasp.phases`
-``physics``               Bullet's step and solver                   :mod:`gpis_grasp.sim`
-``record``                shape metrics, replay frames               :mod:`gpis_grasp.grasp.recorder`
-========================  =========================================  ===========================
+- ``perception``: the stereo reading and the shape estimate (:mod:`gpis_grasp.perception`);
+- ``fusion``: touches fused into the estimate (:mod:`gpis_grasp.perception`);
+- ``tracking``: re-perception of a pushed object (:mod:`gpis_grasp.tracking`);
+- ``reach``: the closed loop until the grasp forms (:mod:`gpis_grasp.grasp.phases`);
+- ``trigger``: when the grasp has formed (:mod:`gpis_grasp.grasp.phases`);
+- ``lift``: squeeze, lift, hold and the success test (:mod:`gpis_grasp.grasp.phases`);
+- ``physics``: Bullet's step and solver (:mod:`gpis_grasp.sim`);
+- ``record``: shape metrics and replay frames (:mod:`gpis_grasp.grasp.recorder`).
 
 Why each default is what it is: docs/grasp_loop.md.
 """
@@ -175,7 +171,9 @@ class GraspConfig:
             names = {f.name for f in fields(part)}
             bad = sorted(set(values) - names)
             if bad:
-                raise ValueError(f"{type(part).__name__} has no fields {bad}; fields: {sorted(names)}")
+                raise ValueError(
+                    f"{type(part).__name__} has no fields {bad}; fields: {sorted(names)}"
+                )
             new[name] = replace(part, **values)
         return replace(self, **new)
 
@@ -183,7 +181,7 @@ class GraspConfig:
         """JSON-ready: every part's fields, the object's description, the placement."""
         obj = self.obj
         d: dict[str, Any] = {
-            "obj": obj if isinstance(obj, str) else obj.name,
+            "obj": obj if isinstance(obj, str) else obj.describe(),
             "placement": {"x": self.placement.x, "y": self.placement.y, "yaw": self.placement.yaw},
             "mode": self.mode,
             "seed": self.seed,

@@ -169,9 +169,7 @@ class Episode:
 
     def note_first_touch(self, state: Any) -> None:
         """The first contact on a pad (a touch point, or pressure on a texel) is an event."""
-        if self.first_touch is None and (
-            len(state.touch_pads) or float(state.totals.sum()) > 0.0
-        ):
+        if self.first_touch is None and (len(state.touch_pads) or float(state.totals.sum()) > 0.0):
             self.first_touch = self.recorder.t
             self.recorder.event("first touch")
             self.recorder.snapshot("first touch")
@@ -311,4 +309,3 @@ def _no_stereo_result(ep: Episode, wall0: float, keep_scene: bool) -> GraspResul
         ep.scene if keep_scene else None,
         ep.obj,
     )
-

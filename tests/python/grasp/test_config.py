@@ -115,7 +115,7 @@ def test_the_gpis_presets_tilt_brings_the_approach_closer_to_straight_down(robot
             r"reach.control_dt \(0.0105\) must be a whole multiple of physics.time_step",
         ),
         (
-            dict(physics=PhysicsConfig(time_step=0.02)),
+            dict(physics=PhysicsConfig(time_step=0.004)),
             "must be a whole multiple of physics.time_step",
         ),
     ],
@@ -165,7 +165,9 @@ def test_describe_is_json_with_every_part() -> None:
         assert set(again[part]) == set(getattr(cfg, part).__dataclass_fields__), part
     assert again["perception"]["free_distances"] == list(cfg.perception.free_distances)
     # an object given as an object is described by its name
-    assert GraspConfig(obj=Box((0.05, 0.05, 0.1))).describe()["obj"] == "box"
+    # an object given as one is described with its dimensions (a custom box is not the default)
+    box = {"kind": "box", "dims": [0.05, 0.05, 0.1], "mass": 0.15}
+    assert GraspConfig(obj=Box((0.05, 0.05, 0.1))).describe()["obj"] == box
     # infinite settings (off) are JSON's Infinity
     off = GraspConfig().with_parts(tracking={"every": math.inf}).describe()
     assert json.loads(json.dumps(off))["tracking"]["every"] == math.inf
