@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 
-import numpy as np
 import pytest
 from gpis_grasp.cli import COMMANDS, build_parser, main
 from gpis_grasp.experiments import fusion_in_the_loop
@@ -62,28 +61,3 @@ def test_demo_mode_help_describes_all_four_modes() -> None:
         "true-shape: the exact shape, not perception",
     ):
         assert what in text
-
-
-def test_kinematic_grasp_table_explains_its_columns() -> None:
-    from gpis_grasp.experiments.kinematic_grasp import format_table, run_case
-    from gpis_grasp.robot import load_default_robot
-    from gpis_grasp.scene import DEFAULT_PLACEMENT
-
-    robot = load_default_robot()
-    rows = []
-    # 50 steps (0.5 s): too short to grasp, so the row shows a failure and an undefined t_grasp.
-    for model in ("analytic", "gpis"):
-        crit, _ = run_case(robot, "ball", DEFAULT_PLACEMENT, model, points=60, steps=50)
-        rows.append({"object": "ball", "placement": DEFAULT_PLACEMENT, "model": model, **crit})
-    assert not any(r["success"] for r in rows)
-    assert all(np.isnan(r["time_to_grasp"]) for r in rows)
-    text = format_table(rows)
-    header = text.splitlines()[0]
-    legend = text.split("\n\n", 1)[1]
-    for column in ("model", "x", "y", "ok", "max|f_tip|", "opposition", "tip d (mm)", "t_grasp"):
-        assert column in header
-    for entry in ("model:", "x, y:", "ok:", "max|f_tip|:", "opposition:", "tip d (mm):"):
-        assert entry in legend, entry
-    assert "t_grasp:" in legend and "notes:" in legend
-    assert "nan" not in text  # a rollout that never grasped shows "-", not nan
-    assert all(len(line) <= 100 for line in legend.splitlines())

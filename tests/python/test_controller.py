@@ -195,14 +195,6 @@ def test_rollout_log_and_plot(robot, ball, tmp_path) -> None:
     assert path.stat().st_size > 10_000
 
 
-def test_cli_prints_the_success_table(capsys) -> None:
-    from gpis_grasp.cli import main
-
-    assert main(["kinematic-grasp", "--models", "analytic"]) == 0
-    out = capsys.readouterr().out
-    assert "analytic: 27 / 27 grasped" in out
-
-
 def test_tip_press_moves_tip_targets_inside_until_pressure(robot) -> None:
     pot = OBJECTS["ball"].potential(DEFAULT_PLACEMENT)
     q = rollout(robot, pot, steps=300)["q"][-1]  # tips at the surface

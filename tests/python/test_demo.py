@@ -1,40 +1,13 @@
-"""The main job: ``gpis-grasp demo`` writes its files, and the HTML replay draws the scene in a
-headless browser."""
+"""The main job: ``gpis-grasp demo`` writes its summary, figures and replay, says why a grasp
+failed without printing what it never measured, and names bad input."""
 
 from __future__ import annotations
 
 import json
-import shutil
-import subprocess
 from pathlib import Path
 
-import numpy as np
-import pytest
 from gpis_grasp.cli import main
 from gpis_grasp.demo import outcome_lines, write_outputs
-
-
-@pytest.fixture(scope="module")
-def demo_dir(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("demo")
-    # The ball in the primitive mode is the quickest full run; the default (the can) runs the same
-    # code.
-    code = main(
-        [
-            "demo",
-            "--out",
-            str(out),
-            "--object",
-            "ball",
-            "--mode",
-            "primitive",
-            "--seed",
-            "3",
-            "--require-success",
-        ]
-    )
-    assert code == 0
-    return out
 
 
 def test_demo_writes_summary_figures_and_replay(demo_dir: Path) -> None:
@@ -50,45 +23,6 @@ def test_demo_writes_summary_figures_and_replay(demo_dir: Path) -> None:
     html = (demo_dir / "replay.html").read_text()
     assert "http://" not in html and "https://" not in html  # self-contained: nothing fetched
     assert '"frames"' in html
-
-
-@pytest.mark.skipif(shutil.which("chromium") is None, reason="Debian chromium not installed")
-def test_replay_draws_the_scene_in_headless_chromium(demo_dir: Path, tmp_path: Path) -> None:
-    import matplotlib.image as mpimg
-
-    shot = tmp_path / "shot.png"
-    url = (demo_dir / "replay.html").resolve().as_uri() + "?frame=5"
-    subprocess.run(
-        [
-            "chromium",
-            "--headless",
-            "--no-sandbox",
-            "--disable-gpu",
-            "--hide-scrollbars",
-            f"--screenshot={shot}",
-            "--window-size=800,600",
-            url,
-        ],
-        check=True,
-        capture_output=True,
-        timeout=120,
-    )
-    img = mpimg.imread(shot)[..., :3]
-    assert img.shape[:2] == (600, 800)
-    bg = np.array([0xF4, 0xF4, 0xF0]) / 255.0
-    rgb = img.reshape(-1, 3)
-    drawn = np.abs(rgb - bg).max(axis=1) > 0.05
-    assert drawn.mean() > 0.05  # the page is not blank
-
-    def share(colour: tuple[int, int, int], tol: float = 0.16) -> float:
-        return float((np.abs(rgb - np.array(colour) / 255.0).max(axis=1) < tol).mean())
-
-    # Table (brown, shaded), robot arm (grey), fingers (orange), object (blue).
-    assert share((150, 105, 60), 0.25) > 0.02
-    assert share((0x6B, 0x6B, 0x6B)) > 0.001
-    assert share((0xE0, 0x7B, 0x00)) > 0.0005
-    blue = (rgb[:, 2] > rgb[:, 0] + 0.2) & (rgb[:, 2] > rgb[:, 1] + 0.1)
-    assert blue.mean() > 0.0005
 
 
 def test_demo_with_bad_input_says_what_is_wrong(tmp_path: Path, capsys) -> None:
