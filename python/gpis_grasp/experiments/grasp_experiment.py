@@ -26,7 +26,9 @@ OBJECT_NAMES = ("box", "can", "ball")
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """95 % Wilson score interval of a binomial proportion."""
+    """95 % Wilson score interval of a binomial proportion (successes of n trials)."""
+    if not (0 <= successes <= n):
+        raise ValueError(f"successes must be in [0, n] and n >= 0, got {successes} of {n}")
     if n == 0:
         return 0.0, 1.0
     p = successes / n
@@ -162,13 +164,16 @@ def format_table(table: list[dict]) -> str:
         "| touches (median) | similarity (median) |",
         "|---|---|---|---|---|---|---|---|",
     ]
+    def num(x: float, fmt: str) -> str:  # a group without a success has no time to grasp
+        return format(x, fmt) if math.isfinite(x) else "-"
+
     for t in table:
         lines.append(
             f"| {t['mode']} | {t['object']} | {t['n']} "
             f"| {t['successes']}/{t['n']} ({100 * t['rate']:.0f}%) "
             f"| [{100 * t['wilson_lo']:.0f}%, {100 * t['wilson_hi']:.0f}%] "
-            f"| {t['time_to_grasp_median']:.2f} | "
-            f"{t['touches_median']:.0f} | {t['similarity_final_median']:.2f} |"
+            f"| {num(t['time_to_grasp_median'], '.2f')} | "
+            f"{num(t['touches_median'], '.0f')} | {num(t['similarity_final_median'], '.2f')} |"
         )
     return "\n".join(lines)
 

@@ -42,7 +42,8 @@ def run_case(
     seed: int = 1058390,
     **gains: Any,
 ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-    """One rollout: returns (criteria with 'tip_distance_mm' to the true surface, log)."""
+    """One rollout: returns (criteria with 'tip_distance_mm', the analytic potential's smooth
+    distance of each final tip to the true surface, within a few % of the Euclidean one, log)."""
     spec = OBJECTS[obj]
     truth = spec.potential(placement)
     if model == "analytic":
