@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <stdexcept>
 #include <utility>
 
@@ -24,10 +25,6 @@ constexpr double kJitterMax = 1e-4;
 // small loops gain, and idle team threads compete with OpenBLAS's own.
 constexpr Index kParallelPairs = 1 << 16;
 
-std::string shape(Index r, Index c) {
-  return "(" + std::to_string(r) + ", " + std::to_string(c) + ")";
-}
-
 /// Per-thread scratch for the streamed prediction, grown on demand and then reused, so the
 /// control loop's calls allocate nothing once warm.
 /// Per-thread scratch of `arrays` arrays of `stride(n)` doubles each, the first at a 64-byte
@@ -48,6 +45,13 @@ struct Workspace {
 Workspace& thread_workspace() {
   thread_local Workspace ws;
   return ws;
+}
+
+/// A value for a message, readable at any magnitude: "1e-10", "0.0001", "2.5".
+std::string readable(double x) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.3g", x);
+  return buf;
 }
 
 }  // namespace
@@ -276,36 +280,6 @@ bool pivots_ok(const Eigen::MatrixXd& L, Index u0, Index u1, const Eigen::Vector
   return true;
 }
 
-Observations concatenate(const Observations& a, const Observations& b) {
-  if (a.points.rows() == 0) return b;
-  Observations o;
-  auto vcat_rows = [](const RowMatrixXd& x, const RowMatrixXd& y) {
-    RowMatrixXd z(x.rows() + y.rows(), x.cols());
-    z << x, y;
-    return z;
-  };
-  auto vcat = [](const auto& x, const auto& y) {
-    std::decay_t<decltype(x)> z(x.size() + y.size());
-    z << x, y;
-    return z;
-  };
-  o.points = vcat_rows(a.points, b.points);
-  o.normals = vcat_rows(a.normals, b.normals);
-  o.gradient_noise = vcat_rows(a.gradient_noise, b.gradient_noise);
-  o.has_normal = vcat(a.has_normal, b.has_normal);
-  o.values = vcat(a.values, b.values);
-  o.value_noise = vcat(a.value_noise, b.value_noise);
-  o.input_noise = vcat(a.input_noise, b.input_noise);
-  return o;
-}
-
-void check_finite_nonnegative(const Eigen::Ref<const RowMatrixXd>& x, const char* name) {
-  if (!x.allFinite()) throw std::invalid_argument(std::string(name) + " holds NaN or inf");
-  if ((x.array() < 0.0).any()) {
-    throw std::invalid_argument(std::string(name) + " holds a negative variance");
-  }
-}
-
 }  // namespace
 
 Eigen::VectorXd Gpis::residuals(const Observations& obs, const std::vector<Index>& off,
@@ -353,7 +327,7 @@ void Gpis::refit(Observations obs, double start_jitter) {
     if (jitter > kJitterMax * 1.0001) {
       throw std::runtime_error(
           "the Gram matrix is not positive definite even with diagonal jitter " +
-          std::to_string(kJitterMax) +
+          readable(kJitterMax) +
           " x prior variance: look for duplicate points with conflicting values or normals and "
           "zero noise");
     }
@@ -362,7 +336,7 @@ void Gpis::refit(Observations obs, double start_jitter) {
     warnings_.push_back(
         "GPIS: the Gram matrix is near-singular (duplicate or near-duplicate "
         "observations with little noise); added diagonal jitter " +
-        std::to_string(jitter) + " x prior variance");
+        readable(jitter) + " x prior variance");
   }
   Eigen::VectorXd resid = residuals(obs, off, 0);
   Eigen::VectorXd w = resid;
@@ -452,74 +426,13 @@ void Gpis::add(const PointsRef& points, const std::optional<RowMatrixXd>& normal
                const std::optional<Eigen::VectorXd>& values, const Eigen::VectorXd& value_noise,
                const RowMatrixXd& gradient_noise,
                const std::optional<RowMatrixXd>& point_covariance) {
+  check_observation_points(points, dim_);
   const Index k = points.rows();
   const Index d = points.cols();
-  if (d < 1 || d > 3) {
-    throw std::invalid_argument("points has " + std::to_string(d) +
-                                " columns: expected points (N, d) with d in {1, 2, 3}");
-  }
-  if (dim_ != 0 && d != dim_) {
-    throw std::invalid_argument("points has dimension " + std::to_string(d) +
-                                ", but this GPIS holds points of dimension " +
-                                std::to_string(dim_));
-  }
-  check_points(points, static_cast<int>(d), "points");
   if (k == 0) return;
-
-  Observations o;
-  o.points = points;
-  o.normals.setZero(k, d);
-  o.has_normal.setZero(k);
-  if (normals) {
-    if (normals->rows() != k || normals->cols() != d) {
-      throw std::invalid_argument("normals has shape " + shape(normals->rows(), normals->cols()) +
-                                  ", points has shape " + shape(k, d));
-    }
-    for (Index i = 0; i < k; ++i) {
-      if (!normals->row(i).allFinite()) {
-        throw std::invalid_argument("normals row " + std::to_string(i) + " holds NaN or inf");
-      }
-      const double len = normals->row(i).norm();
-      if (!(len > 1e-12)) {
-        throw std::invalid_argument("normals row " + std::to_string(i) +
-                                    " has zero length: a normal needs a direction");
-      }
-      o.normals.row(i) = normals->row(i) / len;
-    }
-    o.has_normal.setOnes();
-  }
-  if (values) {
-    if (values->size() != k) {
-      throw std::invalid_argument("values has " + std::to_string(values->size()) +
-                                  " entries, points has " + std::to_string(k) + " rows");
-    }
-    if (!values->allFinite()) throw std::invalid_argument("values holds NaN or inf");
-    o.values = *values;
-  } else {
-    o.values.setZero(k);
-  }
-  if (value_noise.size() != k) {
-    throw std::invalid_argument("value_noise has " + std::to_string(value_noise.size()) +
-                                " entries, points has " + std::to_string(k) + " rows");
-  }
-  check_finite_nonnegative(value_noise.transpose(), "value_noise");
-  o.value_noise = value_noise;
-  if (gradient_noise.rows() != k || gradient_noise.cols() != d) {
-    throw std::invalid_argument("gradient_noise has shape " +
-                                shape(gradient_noise.rows(), gradient_noise.cols()) +
-                                ", expected " + shape(k, d));
-  }
-  check_finite_nonnegative(gradient_noise, "gradient_noise");
-  o.gradient_noise = gradient_noise;
-  o.input_noise.setZero(k);
+  Observations o = make_observations(points, normals, values, value_noise, gradient_noise);
   if (point_covariance) {
-    const RowMatrixXd& S = *point_covariance;
-    if (S.rows() != k || (S.cols() != d && S.cols() != d * d)) {
-      throw std::invalid_argument("point_covariance has " + shape(S.rows(), S.cols()) +
-                                  " entries per point layout, expected (N, d) = " + shape(k, d) +
-                                  " or (N, d*d) = " + shape(k, d * d));
-    }
-    if (!S.allFinite()) throw std::invalid_argument("point_covariance holds NaN or inf");
+    check_point_covariance(*point_covariance, k, d);
     // g: the observed normal, else the current posterior mean gradient (0 for an empty GP with a
     // constant prior, where the first-order input noise then vanishes).
     RowMatrixXd g = o.normals;
@@ -528,22 +441,7 @@ void Gpis::add(const PointsRef& points, const std::optional<RowMatrixXd>& normal
       const RowMatrixXd pts = o.points;
       evaluate_into(pts.data(), k, tmp.data(), g.data(), nullptr);
     }
-    for (Index i = 0; i < k; ++i) {
-      Eigen::MatrixXd Si = Eigen::MatrixXd::Zero(d, d);
-      if (S.cols() == d) {
-        Si.diagonal() = S.row(i).transpose();
-      } else {
-        for (Index a = 0; a < d; ++a)
-          for (Index b = 0; b < d; ++b) Si(a, b) = S(i, a * d + b);
-      }
-      if ((Si - Si.transpose()).cwiseAbs().maxCoeff() > 1e-12 * (1.0 + Si.cwiseAbs().maxCoeff()) ||
-          (Si.diagonal().array() < 0.0).any()) {
-        throw std::invalid_argument("point_covariance row " + std::to_string(i) +
-                                    " is not a symmetric covariance with a non-negative diagonal");
-      }
-      const Eigen::VectorXd gi = g.row(i).transpose();
-      o.input_noise(i) = std::max(0.0, gi.dot(Si * gi));
-    }
+    o.input_noise = input_noise_variance(*point_covariance, g);
   }
 
   condition(o);
@@ -560,35 +458,8 @@ void Gpis::condition(const Observations& o) {
 }
 
 void Gpis::add_observations(const Observations& o) {
-  const Index k = o.points.rows();
-  const Index d = o.points.cols();
-  if (d < 1 || d > 3 || (dim_ != 0 && d != dim_)) {
-    throw std::invalid_argument("observations have points of dimension " + std::to_string(d) +
-                                (dim_ ? ", this GPIS holds dimension " + std::to_string(dim_)
-                                      : std::string(", expected 1, 2 or 3")));
-  }
-  check_points(o.points, static_cast<int>(d), "points");
-  if (o.normals.rows() != k || o.normals.cols() != d || o.has_normal.size() != k ||
-      o.values.size() != k || o.value_noise.size() != k || o.gradient_noise.rows() != k ||
-      o.gradient_noise.cols() != d || o.input_noise.size() != k) {
-    throw std::invalid_argument("observations: every field needs one row per point (" +
-                                std::to_string(k) + ")");
-  }
-  if (!o.normals.allFinite() || !o.values.allFinite()) {
-    throw std::invalid_argument("observations: normals or values hold NaN or inf");
-  }
-  check_finite_nonnegative(o.value_noise.transpose(), "value_noise");
-  check_finite_nonnegative(o.gradient_noise, "gradient_noise");
-  check_finite_nonnegative(o.input_noise.transpose(), "input_noise");
-  for (Index i = 0; i < k; ++i) {
-    const double len = o.normals.row(i).norm();
-    if (o.has_normal(i) ? std::abs(len - 1.0) > 1e-9 : len != 0.0) {
-      throw std::invalid_argument(
-          "observations: normals row " + std::to_string(i) +
-          (o.has_normal(i) ? " is not a unit vector" : " must be zero without a normal"));
-    }
-  }
-  if (k == 0) return;
+  check_observations(o, dim_);
+  if (o.points.rows() == 0) return;
   condition(o);
 }
 

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "gpis/kernel.hpp"
+#include "gpis/observations.hpp"
 #include "gpis/potential.hpp"
 
 namespace gpis_grasp::gpis {
@@ -21,17 +22,6 @@ struct Prediction {
   RowMatrixXd gradient;  ///< grad of the mean, shape (M, d); -gradient is the implicit shape field
   RowMatrixXd hessian;   ///< Hessian of the mean, row-major d x d per row, shape (M, d*d)
   Eigen::VectorXd variance;  ///< Var[f(x_i)], shape (M,), clamped to [0, prior variance]
-};
-
-/// The observations as given (normals normalised), kept so that nothing the user gave is lost.
-struct Observations {
-  RowMatrixXd points;           ///< (n, d)
-  RowMatrixXd normals;          ///< (n, d); rows of observations without a normal are zero
-  Eigen::VectorXi has_normal;   ///< (n,) 1 where a normal (gradient observation) was given
-  Eigen::VectorXd values;       ///< (n,) observed f; 0 for surface points
-  Eigen::VectorXd value_noise;  ///< (n,) value noise variance as given
-  RowMatrixXd gradient_noise;   ///< (n, d) per-axis gradient noise variance as given
-  Eigen::VectorXd input_noise;  ///< (n,) first-order input-noise variance g^T Sigma_x g
 };
 
 /// Hyperparameters that fit_hyperparameters() tunes: the kernel's two, multipliers on the

@@ -14,7 +14,7 @@
 #include <Eigen/Core>
 #include <string>
 
-#include "gpis/types.hpp"
+#include "common/arrays.hpp"
 
 namespace gpis_grasp::gpis {
 

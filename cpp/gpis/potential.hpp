@@ -7,7 +7,7 @@
 
 #include <memory>
 
-#include "gpis/types.hpp"
+#include "common/arrays.hpp"
 
 namespace gpis_grasp::gpis {
 

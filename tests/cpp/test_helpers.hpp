@@ -1,10 +1,13 @@
 #pragma once
-// Shared gtest helpers: a matrix comparison that prints both sides and their difference.
+// Shared gtest helpers: a matrix comparison that prints both sides and their difference, seeded
+// generators, the project's robot description and its home posture.
 #include <gtest/gtest.h>
 
 #include <Eigen/Core>
+#include <cstdint>
 #include <random>
 #include <sstream>
+#include <string>
 
 namespace gpis_grasp::testing {
 
@@ -31,17 +34,32 @@ template <class A, class B>
   return ::testing::AssertionFailure() << os.str();
 }
 
-/// A fixed-seed generator: tests are never time-seeded.
-inline std::mt19937_64& rng() {
-  static std::mt19937_64 gen(1058390);
-  return gen;
-}
+/// The tests' fixed seed: never time-seeded.
+constexpr std::uint64_t kSeed = 1058390;
 
-inline Eigen::MatrixXd uniform(Eigen::Index r, Eigen::Index c, double lo, double hi) {
+/// A generator of the test's own, so that its inputs do not depend on which tests ran before it.
+inline std::mt19937_64 seeded_rng(std::uint64_t seed = kSeed) { return std::mt19937_64(seed); }
+
+/// An r x c matrix of independent uniform draws in [lo, hi).
+inline Eigen::MatrixXd uniform(std::mt19937_64& gen, Eigen::Index r, Eigen::Index c, double lo,
+                               double hi) {
   std::uniform_real_distribution<double> u(lo, hi);
   Eigen::MatrixXd m(r, c);
-  for (Eigen::Index i = 0; i < m.size(); ++i) m.data()[i] = u(rng());
+  for (Eigen::Index i = 0; i < m.size(); ++i) m.data()[i] = u(gen);
   return m;
+}
+
+/// The robot description the project writes itself (urdf/lwa3_sdh.urdf).
+inline std::string lwa3_sdh_urdf() { return std::string(GPIS_GRASP_URDF_DIR) + "/lwa3_sdh.urdf"; }
+
+/// The home posture of the Python layer (robot.HOME_POSTURE) in the LWA3 + SDH's q order: arm
+/// bent over the table, hand open in the tripod.
+inline Eigen::VectorXd lwa3_sdh_home() {
+  const double pi = 3.14159265358979323846;
+  Eigen::VectorXd q(14);
+  q << 0.0, -0.4, 0.0, -1.3, 0.0, -1.4, 0.0, pi / 3, -pi / 6, pi / 6, -pi / 6, pi / 6, -pi / 6,
+      pi / 6;
+  return q;
 }
 
 }  // namespace gpis_grasp::testing

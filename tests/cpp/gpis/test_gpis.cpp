@@ -3,12 +3,18 @@
 
 #include <Eigen/Dense>
 #include <cmath>
+#include <cstdio>
+#include <random>
+#include <string>
+#include <vector>
 
 #include "gpis/gpis.hpp"
 #include "test_helpers.hpp"
 
 using namespace gpis_grasp::gpis;
+using gpis_grasp::RowMatrixXd;
 using gpis_grasp::testing::matrices_near;
+using gpis_grasp::testing::seeded_rng;
 using gpis_grasp::testing::uniform;
 
 namespace {
@@ -19,9 +25,9 @@ struct Data {
 };
 
 // Random points on a sphere of radius 0.3 with outward normals; the first `with_normals` carry one.
-Data sphere_data(int n, int dim = 3, double radius = 0.3) {
+Data sphere_data(std::mt19937_64& gen, int n, int dim = 3, double radius = 0.3) {
   Data d;
-  RowMatrixXd p = uniform(n, dim, -1, 1);
+  RowMatrixXd p = uniform(gen, n, dim, -1, 1);
   for (int i = 0; i < n; ++i) p.row(i).normalize();
   d.normals = p;
   d.points = radius * p;
@@ -102,11 +108,12 @@ std::vector<Kernel> kernels() {
 }  // namespace
 
 TEST(Gpis, PredictionEqualsDenseReferenceSolve) {
+  auto gen = seeded_rng();
   for (const Kernel& k : kernels()) {
-    Data d = sphere_data(15);
+    Data d = sphere_data(gen, 15);
     Gpis gp = fitted(d, k);
     Dense ref(d, k, std::vector<bool>(15, true), 1.0);
-    const RowMatrixXd q = uniform(7, 3, -0.5, 0.5);
+    const RowMatrixXd q = uniform(gen, 7, 3, -0.5, 0.5);
     const Prediction p = gp.predict(q, true, false, true);
     for (int i = 0; i < 7; ++i) {
       const Eigen::VectorXd qi = q.row(i).transpose();
@@ -117,8 +124,9 @@ TEST(Gpis, PredictionEqualsDenseReferenceSolve) {
 }
 
 TEST(Gpis, MixedValueAndGradientObservationsMatchDenseReference) {
+  auto gen = seeded_rng();
   const Kernel k = SquaredExponential(0.25);
-  Data d = sphere_data(10);
+  Data d = sphere_data(gen, 10);
   Gpis gp(k, 1.0);
   gp.add(d.points.topRows(6), RowMatrixXd(d.normals.topRows(6)), Eigen::VectorXd(d.values.head(6)),
          Eigen::VectorXd(d.vnoise.head(6)), RowMatrixXd(d.gnoise.topRows(6)), std::nullopt);
@@ -127,7 +135,7 @@ TEST(Gpis, MixedValueAndGradientObservationsMatchDenseReference) {
   std::vector<bool> has(10, true);
   for (int i = 6; i < 10; ++i) has[i] = false;
   Dense ref(d, k, has, 1.0);
-  const RowMatrixXd q = uniform(5, 3, -0.5, 0.5);
+  const RowMatrixXd q = uniform(gen, 5, 3, -0.5, 0.5);
   const Prediction p = gp.predict(q, false, false, true);
   for (int i = 0; i < 5; ++i) {
     EXPECT_NEAR(p.mean(i), ref.mean(q.row(i).transpose(), 1.0), 1e-9);
@@ -136,12 +144,13 @@ TEST(Gpis, MixedValueAndGradientObservationsMatchDenseReference) {
 }
 
 TEST(Gpis, GradientAndHessianMatchCentralDifferences) {
+  auto gen = seeded_rng();
   // h = 1e-5 on a mean of size O(1) with curvature up to ~1/l^2 = 16: error ~1e-8.
   const double h = 1e-5;
   for (const Kernel& k : kernels()) {
-    Data d = sphere_data(20);
+    Data d = sphere_data(gen, 20);
     Gpis gp = fitted(d, k);
-    const RowMatrixXd q = uniform(6, 3, -0.5, 0.5);
+    const RowMatrixXd q = uniform(gen, 6, 3, -0.5, 0.5);
     const Prediction p = gp.predict(q, true, true, false);
     for (int i = 0; i < 6; ++i) {
       RowMatrixXd qp(6, 3), qm(6, 3);
@@ -168,8 +177,9 @@ TEST(Gpis, GradientAndHessianMatchCentralDifferences) {
 }
 
 TEST(Gpis, IncrementalAddEqualsRefit) {
+  auto gen = seeded_rng();
   for (const Kernel& k : kernels()) {
-    Data d = sphere_data(60);
+    Data d = sphere_data(gen, 60);
     Gpis once = fitted(d, k);
     Gpis inc(k, 1.0);
     int start = 0;
@@ -211,9 +221,10 @@ TEST(Gpis, PapersOneDimensionalSegment) {
 }
 
 TEST(Gpis, SphereReconstructionHasZeroMeanAndNormalGradientOnTheSurface) {
-  Data d = sphere_data(200);
+  auto gen = seeded_rng();
+  Data d = sphere_data(gen, 200);
   Gpis gp = fitted(d, SquaredExponential(0.3));
-  Data test = sphere_data(50);
+  Data test = sphere_data(gen, 50);
   const Prediction p = gp.predict(test.points, true, false, false);
   for (int i = 0; i < 50; ++i) {
     EXPECT_NEAR(p.mean(i), 0.0, 0.02);
@@ -228,8 +239,9 @@ TEST(Gpis, SphereReconstructionHasZeroMeanAndNormalGradientOnTheSurface) {
 }
 
 TEST(Gpis, QueryAtATrainingPointAndVeryCloseToIt) {
+  auto gen = seeded_rng();
   for (const Kernel& k : kernels()) {
-    Data d = sphere_data(10);
+    Data d = sphere_data(gen, 10);
     Gpis gp = fitted(d, k);
     RowMatrixXd q(2, 3);
     q.row(0) = d.points.row(3);
@@ -249,13 +261,22 @@ TEST(Gpis, DuplicatePointsWithZeroNoiseGetJitterNotNaN) {
          RowMatrixXd::Zero(3, 2), std::nullopt);
   EXPECT_GT(gp.jitter(), 0.0);
   EXPECT_LE(gp.jitter(), 1e-4);
-  EXPECT_EQ(gp.take_warnings().size(), 1u);
+  const std::vector<std::string> warnings = gp.take_warnings();
+  ASSERT_EQ(warnings.size(), 1u);
+  // The jitter printed as a number a reader can use (it is 1e-10 here, far below 1e-6).
+  char jitter[32];
+  std::snprintf(jitter, sizeof jitter, "%.3g", gp.jitter());
+  EXPECT_NE(warnings[0].find(std::string("jitter ") + jitter + " x prior variance"),
+            std::string::npos)
+      << warnings[0];
+  EXPECT_EQ(warnings[0].find("0.000000"), std::string::npos) << warnings[0];
   const Prediction p = gp.predict(pts, true, true, true);
   EXPECT_TRUE(p.mean.allFinite() && p.gradient.allFinite() && p.variance.allFinite());
 }
 
 TEST(Gpis, RejectedAddKeepsTheEarlierState) {
-  Data d = sphere_data(10);
+  auto gen = seeded_rng();
+  Data d = sphere_data(gen, 10);
   Gpis gp = fitted(d, SquaredExponential(0.3));
   const Eigen::VectorXd alpha = gp.alpha();
   RowMatrixXd bad = d.points.topRows(2);
@@ -278,8 +299,9 @@ TEST(Gpis, RejectedAddKeepsTheEarlierState) {
 }
 
 TEST(Gpis, LogMarginalLikelihoodGradientMatchesCentralDifferences) {
+  auto gen = seeded_rng();
   for (const Kernel& k : kernels()) {
-    Data d = sphere_data(12);
+    Data d = sphere_data(gen, 12);
     Gpis gp = fitted(d, k);
     const Eigen::Matrix<double, 5, 1> g = gp.log_marginal_likelihood_gradient();
     Hyperparameters h0 = gp.hyperparameters();
@@ -307,9 +329,10 @@ TEST(Gpis, LogMarginalLikelihoodGradientMatchesCentralDifferences) {
 }
 
 TEST(Gpis, ParallelAndSerialPredictionAgree) {
-  Data d = sphere_data(300);
+  auto gen = seeded_rng();
+  Data d = sphere_data(gen, 300);
   Gpis gp = fitted(d, SquaredExponential(0.3));
-  const RowMatrixXd q = uniform(400, 3, -0.5, 0.5);  // 400 x 300 pairs: the parallel path
+  const RowMatrixXd q = uniform(gen, 400, 3, -0.5, 0.5);  // 400 x 300 pairs: the parallel path
   const Prediction big = gp.predict(q, true, true, true);
   for (int i = 0; i < 400; i += 37) {
     const Prediction one = gp.predict(q.row(i), true, true, true);  // the serial path
@@ -334,7 +357,8 @@ TEST(Gpis, InputNoiseAddsFirstOrderValueNoise) {
 }
 
 TEST(Gpis, AddObservationsRestoresAGpisExactly) {
-  Data d = sphere_data(20);
+  auto gen = seeded_rng();
+  Data d = sphere_data(gen, 20);
   Gpis gp(Matern52(0.3), 1.0);
   gp.add(d.points.topRows(12), RowMatrixXd(d.normals.topRows(12)), std::nullopt,
          Eigen::VectorXd(d.vnoise.head(12)), RowMatrixXd(d.gnoise.topRows(12)), std::nullopt);

@@ -9,7 +9,9 @@
 #include "test_helpers.hpp"
 
 using namespace gpis_grasp::gpis;
+using gpis_grasp::RowMatrixXd;
 using gpis_grasp::testing::matrices_near;
+using gpis_grasp::testing::seeded_rng;
 using gpis_grasp::testing::uniform;
 
 namespace {
@@ -40,11 +42,12 @@ Eigen::Matrix3d third_phi_dot(const Kernel& k, const Eigen::Vector3d& d, const E
 }  // namespace
 
 TEST(Kernel, FirstDerivativeMatchesCentralDifferences) {
+  auto gen = seeded_rng();
   // Step 1e-6 on O(1) functions: truncation O(h^2) = 1e-12, rounding O(eps / h) = 1e-10.
   const double h = 1e-6;
   for (const Kernel& k : all_kernels()) {
     for (int t = 0; t < 20; ++t) {
-      const Eigen::Vector3d d = uniform(3, 1, -0.6, 0.6);
+      const Eigen::Vector3d d = uniform(gen, 3, 1, -0.6, 0.6);
       Eigen::Vector3d fd;
       for (int a = 0; a < 3; ++a) {
         Eigen::Vector3d e = Eigen::Vector3d::Unit(a) * h;
@@ -56,10 +59,11 @@ TEST(Kernel, FirstDerivativeMatchesCentralDifferences) {
 }
 
 TEST(Kernel, SecondDerivativeMatchesCentralDifferences) {
+  auto gen = seeded_rng();
   const double h = 1e-6;
   for (const Kernel& k : all_kernels()) {
     for (int t = 0; t < 20; ++t) {
-      const Eigen::Vector3d d = uniform(3, 1, -0.6, 0.6);
+      const Eigen::Vector3d d = uniform(gen, 3, 1, -0.6, 0.6);
       Eigen::Matrix3d fd;
       for (int a = 0; a < 3; ++a) {
         Eigen::Vector3d e = Eigen::Vector3d::Unit(a) * h;
@@ -72,11 +76,12 @@ TEST(Kernel, SecondDerivativeMatchesCentralDifferences) {
 }
 
 TEST(Kernel, ThirdDerivativeMatchesCentralDifferences) {
+  auto gen = seeded_rng();
   const double h = 1e-6;
   for (const Kernel& k : all_kernels()) {
     for (int t = 0; t < 20; ++t) {
-      const Eigen::Vector3d d = uniform(3, 1, -0.6, 0.6);
-      const Eigen::Vector3d v = uniform(3, 1, -1, 1);
+      const Eigen::Vector3d d = uniform(gen, 3, 1, -0.6, 0.6);
+      const Eigen::Vector3d v = uniform(gen, 3, 1, -1, 1);
       const Eigen::Matrix3d fd = (hess_phi(k, d + h * v) - hess_phi(k, d - h * v)) / (2 * h);
       // Third derivatives reach variance / l^3 ~ 60: allow 1e-6.
       EXPECT_TRUE(matrices_near(third_phi_dot(k, d, v), fd, 1e-6)) << k.name();
@@ -104,11 +109,12 @@ TEST(Kernel, SquaredExponentialMatchesThePapersCovariances) {
 }
 
 TEST(Kernel, LengthScaleDerivativeMatchesCentralDifferences) {
+  auto gen = seeded_rng();
   // d/dlog(l) of the value, value-gradient and gradient-gradient covariances.
   const double h = 1e-6;
   for (const Kernel& k : all_kernels()) {
     for (int t = 0; t < 10; ++t) {
-      const Eigen::Vector3d d = uniform(3, 1, -0.6, 0.6);
+      const Eigen::Vector3d d = uniform(gen, 3, 1, -0.6, 0.6);
       Eigen::Matrix4d analytic, plus, minus;
       covariance_block(k.radial_dlog_length_scale(d.squaredNorm()), d.data(), 3, true, true,
                        analytic.data(), 4);
@@ -123,8 +129,9 @@ TEST(Kernel, LengthScaleDerivativeMatchesCentralDifferences) {
 }
 
 TEST(Kernel, JointCovarianceIsSymmetricPositiveSemidefinite) {
+  auto gen = seeded_rng();
   for (const Kernel& k : all_kernels()) {
-    const Eigen::MatrixXd pts = uniform(12, 3, -0.5, 0.5);
+    const Eigen::MatrixXd pts = uniform(gen, 12, 3, -0.5, 0.5);
     const Eigen::MatrixXd K = k.joint_covariance(pts, true);
     EXPECT_TRUE(matrices_near(K, K.transpose(), 1e-12)) << k.name();
     Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(K);
@@ -133,8 +140,9 @@ TEST(Kernel, JointCovarianceIsSymmetricPositiveSemidefinite) {
 }
 
 TEST(Kernel, VectorisedRadialEqualsScalar) {
+  auto gen = seeded_rng();
   for (const Kernel& k : all_kernels()) {
-    Eigen::VectorXd r2 = uniform(33, 1, 0.0, 0.5);
+    Eigen::VectorXd r2 = uniform(gen, 33, 1, 0.0, 0.5);
     r2(0) = 0.0;
     r2(1) = 1e-20;
     Eigen::VectorXd g0(33), g1(33), g2(33), g3(33);

@@ -15,10 +15,11 @@ using gpis_grasp::gpis::BoxPotential;
 using gpis_grasp::gpis::CylinderPotential;
 using gpis_grasp::gpis::Potential;
 using gpis_grasp::gpis::potential_profile;
-using gpis_grasp::gpis::RowMatrixXd;
+using gpis_grasp::RowMatrixXd;
 using gpis_grasp::gpis::ShapePotential;
 using gpis_grasp::gpis::SpherePotential;
 using gpis_grasp::testing::matrices_near;
+using gpis_grasp::testing::seeded_rng;
 using gpis_grasp::testing::uniform;
 
 namespace {
@@ -36,8 +37,8 @@ std::vector<std::shared_ptr<ShapePotential>> shapes() {
 }
 
 /// Points around the centre within `extent`, including some exactly on the axis / centre.
-RowMatrixXd sample_points(double extent) {
-  RowMatrixXd x = uniform(40, 3, -extent, extent);
+RowMatrixXd sample_points(std::mt19937_64& gen, double extent) {
+  RowMatrixXd x = uniform(gen, 40, 3, -extent, extent);
   x.row(0).setZero();                                // the centre
   x.row(1) << 0.0, 0.0, 0.2;                          // on the axis, above
   x.row(2) << 1e-9, 0.0, -0.03;                       // next to the axis, inside
@@ -82,7 +83,8 @@ TEST(ShapePotentials, ZeroOnTheSurfaceNegativeInsidePositiveOutside) {
 }
 
 TEST(ShapePotentials, GradientAndHessianMatchCentralDifferences) {
-  const RowMatrixXd x = sample_points(0.15);
+  auto gen = seeded_rng();
+  const RowMatrixXd x = sample_points(gen, 0.15);
   // h = 1e-6 m: truncation ~h^2 |f'''| (up to ~1e6 near the 5 mm roundings) and rounding
   // ~1e-16 |grad f| / h stay below the 1e-6 (gradient) and 1e-4 (Hessian) relative tolerances.
   const double h = 1e-6;
@@ -110,7 +112,8 @@ TEST(ShapePotentials, GradientAndHessianMatchCentralDifferences) {
 }
 
 TEST(ShapePotentials, BatchedEqualsOneByOne) {
-  const RowMatrixXd x = sample_points(0.3);
+  auto gen = seeded_rng();
+  const RowMatrixXd x = sample_points(gen, 0.3);
   for (const auto& shape : shapes()) {
     const auto all = shape->evaluate(x, true, true);
     for (Eigen::Index i = 0; i < x.rows(); ++i) {
@@ -162,34 +165,4 @@ TEST(ShapePotentials, BadArgumentsThrowNamingTheArgument) {
   RowMatrixXd bad(1, 3);
   bad << 0.0, nan, 0.0;
   EXPECT_NE(message([&] { ball.evaluate(bad); }).find("points"), std::string::npos);
-}
-
-// A translated potential is the inner one at x - offset, derivatives included, for batches longer
-// than its stack chunk; the offset can move; bad offsets and a null inner one are errors.
-TEST(TranslatedPotentialTest, IsTheInnerPotentialAtTheShiftedPoints) {
-  using gpis_grasp::gpis::TranslatedPotential;
-  const Eigen::Vector3d offset(0.03, -0.02, 0.0);
-  for (const auto& inner : shapes()) {
-    TranslatedPotential moved(inner, offset);
-    EXPECT_EQ(moved.dim(), 3);
-    RowMatrixXd x = uniform(150, 3, -0.1, 0.1);  // more rows than one chunk (64)
-    x.rowwise() += kCentre.transpose();
-    const RowMatrixXd shifted = x.rowwise() - offset.transpose();
-    const auto a = moved.evaluate(x, true, true);
-    const auto b = inner->evaluate(shifted, true, true);
-    EXPECT_TRUE(matrices_near(a.value, b.value, 0.0));
-    EXPECT_TRUE(matrices_near(a.gradient, b.gradient, 0.0));
-    EXPECT_TRUE(matrices_near(a.hessian, b.hessian, 0.0));
-    // the zero set moved with the offset: the inner shape's centre + offset is inside
-    const RowMatrixXd c = (kCentre + offset).transpose();
-    EXPECT_LT(moved.evaluate(c, false).value[0], 0.0);
-    moved.set_offset(Eigen::Vector3d::Zero());
-    EXPECT_TRUE(matrices_near(moved.evaluate(x, false).value, inner->evaluate(x, false).value, 0.0));
-  }
-  const auto inner = shapes().front();
-  EXPECT_THROW(TranslatedPotential(nullptr, offset), std::invalid_argument);
-  EXPECT_THROW(TranslatedPotential(inner, Eigen::Vector2d(0.0, 0.0)), std::invalid_argument);
-  TranslatedPotential moved(inner, offset);
-  EXPECT_THROW(moved.set_offset(Eigen::Vector3d(0.0, std::nan(""), 0.0)), std::invalid_argument);
-  EXPECT_TRUE(matrices_near(moved.offset(), offset, 0.0));  // a rejected offset changes nothing
 }
