@@ -38,7 +38,7 @@ double us_per_call(F&& call, int iterations, int repeats = 7) {
 
 std::shared_ptr<gpis::Gpis> ball_gpis(const Eigen::Vector3d& c, double r, int count) {
   auto g = std::make_shared<gpis::Gpis>(gpis::SquaredExponential(0.1, 1.0), 1.0);
-  gpis::RowMatrixXd pts(count, 3), nrm(count, 3);
+  RowMatrixXd pts(count, 3), nrm(count, 3);
   const double golden = 3.14159265358979323846 * (3.0 - std::sqrt(5.0));
   for (int i = 0; i < count; ++i) {
     const double z = 1.0 - 2.0 * (i + 0.5) / count, rr = std::sqrt(1.0 - z * z);
@@ -47,7 +47,7 @@ std::shared_ptr<gpis::Gpis> ball_gpis(const Eigen::Vector3d& c, double r, int co
     pts.row(i) = (c + r * n).transpose();
   }
   g->add(pts, nrm, std::nullopt, Eigen::VectorXd::Constant(count, 1e-4),
-         gpis::RowMatrixXd::Constant(count, 3, 1e-2), std::nullopt);
+         RowMatrixXd::Constant(count, 3, 1e-2), std::nullopt);
   return g;
 }
 
@@ -96,10 +96,10 @@ int main(int argc, char** argv) {
     sink += q_next[0];
   }, iters);
   // The potential calls of one step alone (7 points with Hessians, 11 with gradients).
-  gpis::RowMatrixXd pts = gpis::RowMatrixXd::Constant(18, 3, 0.0);
+  RowMatrixXd pts = RowMatrixXd::Constant(18, 3, 0.0);
   for (int i = 0; i < 18; ++i) pts.row(i) = (c + Eigen::Vector3d(0.01 * i, 0.05, 0.1)).transpose();
   Eigen::VectorXd val(18);
-  gpis::RowMatrixXd grad(18, 3), hess(18, 9);
+  RowMatrixXd grad(18, 3), hess(18, 9);
   const double t_gp_eval = us_per_call([&](int) {
     gp->evaluate_into(pts.data(), 7, val.data(), grad.data(), hess.data());
     gp->evaluate_into(pts.row(7).data(), 11, val.data() + 7, grad.row(7).data(), nullptr);

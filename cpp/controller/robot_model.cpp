@@ -1,53 +1,45 @@
 #include "controller/robot_model.hpp"
 
 #include <algorithm>
-#include <cctype>
 #include <cmath>
-#include <fstream>
-#include <functional>
 #include <kdl/frames.hpp>
 #include <kdl/joint.hpp>
 #include <kdl/segment.hpp>
 #include <limits>
-#include <set>
-#include <sstream>
-#include <urdf_parser/urdf_parser.h>
 
 namespace gpis_grasp::controller {
 namespace {
 
-KDL::Frame to_kdl(const urdf::Pose& pose) {
-  const auto& r = pose.rotation;
-  const auto& p = pose.position;
-  return KDL::Frame(KDL::Rotation::Quaternion(r.x, r.y, r.z, r.w), KDL::Vector(p.x, p.y, p.z));
+KDL::Frame to_kdl(const robot::Pose& pose) {
+  const Eigen::Quaterniond& r = pose.rotation;
+  const Eigen::Vector3d& p = pose.position;
+  return KDL::Frame(KDL::Rotation::Quaternion(r.x(), r.y(), r.z(), r.w()),
+                    KDL::Vector(p.x(), p.y(), p.z()));
 }
 
-KDL::Vector to_kdl(const urdf::Vector3& v) { return KDL::Vector(v.x, v.y, v.z); }
+KDL::Vector to_kdl(const Eigen::Vector3d& v) { return KDL::Vector(v.x(), v.y(), v.z()); }
 
 /// KDL joint for a URDF joint: origin and axis expressed in the parent link frame.
-KDL::Joint to_kdl_joint(const urdf::Joint& joint) {
-  const KDL::Frame parent_T_origin = to_kdl(joint.parent_to_joint_origin_transform);
+KDL::Joint to_kdl_joint(const robot::Joint& joint) {
+  const KDL::Frame parent_T_origin = to_kdl(joint.origin);
   switch (joint.type) {
-    case urdf::Joint::FIXED:
+    case robot::JointType::Fixed:
       return KDL::Joint(joint.name, KDL::Joint::Fixed);
-    case urdf::Joint::REVOLUTE:
-    case urdf::Joint::CONTINUOUS:
+    case robot::JointType::Revolute:
+    case robot::JointType::Continuous:
       return KDL::Joint(joint.name, parent_T_origin.p, parent_T_origin.M * to_kdl(joint.axis),
                         KDL::Joint::RotAxis);
-    case urdf::Joint::PRISMATIC:
-      return KDL::Joint(joint.name, parent_T_origin.p, parent_T_origin.M * to_kdl(joint.axis),
-                        KDL::Joint::TransAxis);
-    default:
-      throw std::invalid_argument("joint '" + joint.name +
-                                  "' is floating or planar; the kinematic model supports fixed, "
-                                  "revolute, continuous and prismatic joints");
+    case robot::JointType::Prismatic:
+      break;
   }
+  return KDL::Joint(joint.name, parent_T_origin.p, parent_T_origin.M * to_kdl(joint.axis),
+                    KDL::Joint::TransAxis);
 }
 
 /// Inertia of a URDF link about its origin-located centre of mass, expressed in the link frame.
-KDL::RigidBodyInertia to_kdl_inertia(const urdf::Link& link) {
+KDL::RigidBodyInertia to_kdl_inertia(const robot::Link& link) {
   if (!link.inertial) return KDL::RigidBodyInertia::Zero();
-  const urdf::Inertial& in = *link.inertial;
+  const robot::Inertial& in = *link.inertial;
   const KDL::Frame link_T_com = to_kdl(in.origin);
   const KDL::RotationalInertia com_I(in.ixx, in.iyy, in.izz, in.ixy, in.ixz, in.iyz);
   // Rotate the inertia from the inertial frame into the link frame, about the centre of mass.
@@ -56,75 +48,23 @@ KDL::RigidBodyInertia to_kdl_inertia(const urdf::Link& link) {
   return KDL::RigidBodyInertia(in.mass, link_T_com.p, in_link.getRotationalInertia());
 }
 
-void add_children(const urdf::Link& link, KDL::Tree& tree) {
-  for (const auto& child : link.child_links) {
-    const urdf::JointConstSharedPtr joint = child->parent_joint;
-    const KDL::Segment segment(child->name, to_kdl_joint(*joint),
-                               to_kdl(joint->parent_to_joint_origin_transform),
-                               to_kdl_inertia(*child));
+/// Adds the subtree below `link` depth first. Children in joint-name order (urdfdom's): it fixes
+/// the order of frame_names() and KDL's joint numbers, which callers may have stored.
+void add_children(const robot::Description& d, const robot::Link& link, KDL::Tree& tree) {
+  std::vector<int> children = link.child_joints;
+  std::sort(children.begin(), children.end(),
+            [&](int a, int b) { return d.joints[a].name < d.joints[b].name; });
+  for (int j : children) {
+    const robot::Joint& joint = d.joints[static_cast<std::size_t>(j)];
+    const robot::Link& child = d.links[static_cast<std::size_t>(joint.child_link)];
+    const KDL::Segment segment(child.name, to_kdl_joint(joint), to_kdl(joint.origin),
+                               to_kdl_inertia(child));
     if (!tree.addSegment(segment, link.name)) {
-      throw std::invalid_argument("KDL refused segment '" + child->name + "' under '" + link.name +
+      throw std::invalid_argument("KDL refused segment '" + child.name + "' under '" + link.name +
                                   "'");
     }
-    add_children(*child, tree);
+    add_children(d, child, tree);
   }
-}
-
-urdf::ModelInterfaceSharedPtr parse(const std::string& urdf_xml) {
-  if (urdf_xml.find_first_not_of(" \t\r\n") == std::string::npos) {
-    throw std::invalid_argument("URDF text is empty");
-  }
-  urdf::ModelInterfaceSharedPtr model = urdf::parseURDF(urdf_xml);
-  if (!model) {
-    throw std::invalid_argument(
-        "not a valid URDF: urdfdom could not parse it (its reason is printed on stderr)");
-  }
-  if (!model->getRoot()) throw std::invalid_argument("URDF has no root link");
-  return model;
-}
-
-/// Names of the <joint> elements in document order (comments skipped), so that the actuated joints
-/// keep the order a reader sees in the file; urdfdom keeps joints in a name-sorted map.
-std::vector<std::string> joint_document_order(const std::string& xml) {
-  std::string text;
-  text.reserve(xml.size());
-  for (std::size_t i = 0; i < xml.size();) {
-    if (xml.compare(i, 4, "<!--") == 0) {
-      const std::size_t end = xml.find("-->", i + 4);
-      if (end == std::string::npos) break;
-      i = end + 3;
-    } else {
-      text.push_back(xml[i++]);
-    }
-  }
-  std::vector<std::string> names;
-  std::set<std::string> seen;
-  for (std::size_t i = text.find("<joint"); i != std::string::npos; i = text.find("<joint", i + 6)) {
-    const char next = i + 6 < text.size() ? text[i + 6] : '\0';
-    if (!std::isspace(static_cast<unsigned char>(next))) continue;
-    const std::size_t tag_end = text.find('>', i);
-    const std::string tag = text.substr(i, tag_end == std::string::npos ? std::string::npos : tag_end - i);
-    std::size_t at = tag.find("name");
-    while (at != std::string::npos && at > 0 && !std::isspace(static_cast<unsigned char>(tag[at - 1]))) {
-      at = tag.find("name", at + 4);
-    }
-    if (at == std::string::npos) continue;
-    const std::size_t quote = tag.find_first_of("\"'", at);
-    if (quote == std::string::npos) continue;
-    const std::size_t close = tag.find(tag[quote], quote + 1);
-    if (close == std::string::npos) continue;
-    std::string name = tag.substr(quote + 1, close - quote - 1);
-    if (seen.insert(name).second) names.push_back(std::move(name));
-  }
-  return names;
-}
-
-std::string read_file(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw FileNotFound("URDF file not found or not readable: '" + path + "'");
-  std::ostringstream out;
-  out << in.rdbuf();
-  return out.str();
 }
 
 std::string shape(Eigen::Index rows, Eigen::Index cols) {
@@ -133,85 +73,47 @@ std::string shape(Eigen::Index rows, Eigen::Index cols) {
 
 }  // namespace
 
-KDL::Tree kdl_tree_from_urdf_string(const std::string& urdf_xml) {
-  const urdf::ModelInterfaceSharedPtr model = parse(urdf_xml);
-  KDL::Tree tree(model->getRoot()->name);
-  add_children(*model->getRoot(), tree);
+KDL::Tree kdl_tree(const robot::Description& description) {
+  KDL::Tree tree(description.root().name);
+  add_children(description, description.root(), tree);
   return tree;
 }
 
 RobotModel RobotModel::from_urdf_file(const std::string& path) {
-  return from_urdf_string(read_file(path));
+  return from_description(robot::parse_urdf_file(path));
 }
 
 RobotModel RobotModel::from_urdf_string(const std::string& urdf_xml) {
-  const urdf::ModelInterfaceSharedPtr model = parse(urdf_xml);
-  RobotModel m;
-  m.name_ = model->getName();
-  m.tree_ = KDL::Tree(model->getRoot()->name);
-  add_children(*model->getRoot(), m.tree_);
+  return from_description(robot::parse_urdf(urdf_xml));
+}
 
-  // ---- actuated joints: movable, not mimic, in document order ----
-  std::vector<std::string> order = joint_document_order(urdf_xml);
-  for (const auto& [name, joint] : model->joints_) {
-    (void)joint;
-    if (std::find(order.begin(), order.end(), name) == order.end()) order.push_back(name);
+RobotModel RobotModel::from_description(const robot::Description& d) {
+  RobotModel m;
+  m.name_ = d.name;
+  m.tree_ = kdl_tree(d);
+
+  // ---- actuated joints: the description's q order ----
+  for (const robot::Joint& j : d.joints) {
+    if (j.movable() && j.mimic) m.mimic_of_[j.name] = j.mimic->joint;
   }
-  std::vector<urdf::JointConstSharedPtr> actuated;
-  for (const std::string& name : order) {
-    const auto it = model->joints_.find(name);
-    if (it == model->joints_.end()) continue;  // a <joint> inside <transmission>, or similar
-    const urdf::Joint& j = *it->second;
-    if (j.type == urdf::Joint::FIXED) continue;
-    if (j.mimic) {
-      m.mimic_of_[name] = j.mimic->joint_name;
-      continue;
-    }
-    actuated.push_back(it->second);
-  }
-  const int n = static_cast<int>(actuated.size());
+  const int n = d.num_actuated();
   m.lower_.resize(n);
   m.upper_.resize(n);
   m.velocity_.resize(n);
   m.effort_.resize(n);
   const double inf = std::numeric_limits<double>::infinity();
   for (int i = 0; i < n; ++i) {
-    const urdf::Joint& j = *actuated[i];
+    const robot::Joint& j = d.joints[static_cast<std::size_t>(d.actuated[i])];
     m.joint_names_.push_back(j.name);
     m.joint_index_[j.name] = i;
-    const bool bounded = j.type != urdf::Joint::CONTINUOUS && j.limits;
+    const bool bounded = j.type != robot::JointType::Continuous && j.limits;
     m.lower_[i] = bounded ? j.limits->lower : -inf;
     m.upper_[i] = bounded ? j.limits->upper : inf;
     m.velocity_[i] = j.limits ? j.limits->velocity : inf;
     m.effort_[i] = j.limits ? j.limits->effort : inf;
   }
-
-  // ---- resolve mimic chains to (actuated index, multiplier, offset) ----
-  std::function<void(const std::string&, int&, double&, double&, int)> resolve =
-      [&](const std::string& name, int& act, double& mult, double& off, int depth) {
-        if (depth > static_cast<int>(model->joints_.size())) {
-          throw std::invalid_argument("mimic joints form a cycle through '" + name + "'");
-        }
-        const auto ai = m.joint_index_.find(name);
-        if (ai != m.joint_index_.end()) {
-          act = ai->second;
-          mult = 1.0;
-          off = 0.0;
-          return;
-        }
-        const auto mi = m.mimic_of_.find(name);
-        if (mi == m.mimic_of_.end()) {
-          throw std::invalid_argument("mimic joint refers to '" + name +
-                                      "', which is not a movable joint of the URDF");
-        }
-        const urdf::JointMimic& mim = *model->joints_.at(name)->mimic;
-        int a = -1;
-        double m2 = 0.0, o2 = 0.0;
-        resolve(mi->second, a, m2, o2, depth + 1);
-        act = a;
-        mult = mim.multiplier * m2;
-        off = mim.multiplier * o2 + mim.offset;
-      };
+  std::map<std::string, const robot::Joint*> joint_of;
+  for (const robot::Joint& j : d.joints) joint_of[j.name] = &j;
 
   // ---- flatten the KDL tree, parent before child ----
   const int n_tree = static_cast<int>(m.tree_.getNrOfJoints());
@@ -252,7 +154,10 @@ RobotModel RobotModel::from_urdf_string(const std::string& urdf_xml) {
         const bool revolute = joint.getType() <= KDL::Joint::RotZ;
         body.kind = revolute ? JointKind::Revolute : JointKind::Prismatic;
         body.tree_q = static_cast<int>(GetTreeElementQNr(element->second));
-        resolve(joint.getName(), body.actuated, body.multiplier, body.offset, 0);
+        const robot::Joint& coupled = *joint_of.at(joint.getName());
+        body.actuated = coupled.actuated;
+        body.multiplier = coupled.multiplier;
+        body.offset = coupled.offset;
         m.tree_joint_index_[joint.getName()] = body.tree_q;
         m.coupling_(body.tree_q, body.actuated) = body.multiplier;
         m.tree_offset_[body.tree_q] = body.offset;

@@ -1,7 +1,9 @@
 #pragma once
-/// @file Kinematic model of a robot from its URDF: urdfdom parses, KDL represents, a flat pass evaluates.
+/// @file Kinematic model of a robot from its URDF: the robot description parses, KDL represents, a
+/// flat pass evaluates.
 ///
-/// The URDF is parsed with urdfdom and converted to a `KDL::Tree` by this project's own converter.
+/// The URDF is parsed once into a robot::Description (urdfdom underneath), which this project's own
+/// converter turns into a `KDL::Tree`.
 /// The model then flattens the tree into parent-before-child bodies so that forward kinematics and
 /// Jacobians of a few frames cost one pass over the tree and no allocation. Mimic joints (which KDL
 /// ignores) are folded in by a coupling q_tree = C q + c0, so the public API speaks only of the
@@ -23,24 +25,18 @@
 #include <string>
 #include <vector>
 
+#include "common/arrays.hpp"
+#include "robot/description.hpp"
+
 namespace gpis_grasp::controller {
 
-/// Points or directions, one per row: maps a C-contiguous numpy (N, 3) array without a copy.
-using Points = Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>;
-/// Row-major dynamic matrix, for stacked Jacobians (3 F, n) that numpy sees without a copy.
-using RowMatrixXd = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-
 /// A URDF file that does not exist or cannot be read (Python: FileNotFoundError).
-class FileNotFound : public std::runtime_error {
- public:
-  using std::runtime_error::runtime_error;
-};
+using robot::FileNotFound;
 
-/// Converts a urdfdom model to a KDL tree: one segment per link (root segment named after the root
-/// link), joint origin -> `KDL::Frame`, joint axis rotated into the parent frame, inertia at the link
-/// origin. Mimic tags are not represented (KDL has none). Throws std::invalid_argument for joint
-/// types KDL cannot hold here (floating, planar).
-KDL::Tree kdl_tree_from_urdf_string(const std::string& urdf_xml);
+/// Converts a robot description to a KDL tree: one segment per link (root segment named after the
+/// root link), joint origin -> `KDL::Frame`, joint axis rotated into the parent frame, inertia at
+/// the link origin. Mimic tags are not represented (KDL has none).
+KDL::Tree kdl_tree(const robot::Description& description);
 
 /// Pose and joint data of every body after one forward pass; owned by the caller, reused per step.
 /// Create with `RobotModel::make_workspace()`; sized once, never resized by the hot-path calls.
@@ -60,6 +56,8 @@ class RobotModel {
   static RobotModel from_urdf_file(const std::string& path);
   /// Loads from URDF text; throws std::invalid_argument when it is not a valid URDF.
   static RobotModel from_urdf_string(const std::string& urdf_xml);
+  /// Builds the model of a parsed description (q in the description's order).
+  static RobotModel from_description(const robot::Description& description);
 
   // ---- description ----
   const std::string& name() const { return name_; }

@@ -1,43 +1,26 @@
-// GCC 12 flags free() in the replaced operator delete below as mismatched once it inlines the
-// replaced operator new (which calls malloc); the pair is matched, so the warning is off here.
-#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
-// GCC 12 with -march=native (AVX-512) reports Eigen's masked 512-bit loads of 3-vectors as
-// out-of-bounds reads: a known false positive of -Warray-bounds.
-#pragma GCC diagnostic ignored "-Warray-bounds"
-
 #include "controller/robot_model.hpp"
 
 #include <gtest/gtest.h>
 
-#include <atomic>
 #include <cmath>
-#include <cstdlib>
 #include <fstream>
 #include <kdl/chain.hpp>
 #include <kdl/chainfksolverpos_recursive.hpp>
 #include <kdl/chainjnttojacsolver.hpp>
 #include <kdl/treefksolverpos_recursive.hpp>
-#include <new>
 #include <random>
 #include <string>
 
-// ---- allocation counter: the hot path must not touch the heap ----
-namespace {
-std::atomic<long> g_allocations{0};
-}  // namespace
-
-void* operator new(std::size_t size) {
-  ++g_allocations;
-  if (void* p = std::malloc(size == 0 ? 1 : size)) return p;
-  throw std::bad_alloc();
-}
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+#include "allocation_counter.hpp"
+#include "test_helpers.hpp"
 
 namespace gpis_grasp::controller {
 namespace {
 
-const std::string kUrdf = std::string(GPIS_GRASP_URDF_DIR) + "/lwa3_sdh.urdf";
+using gpis_grasp::testing::allocation_count;
+using gpis_grasp::testing::matrices_near;
+
+const std::string kUrdf = gpis_grasp::testing::lwa3_sdh_urdf();
 
 // KDL's JntArray and Jacobian hold Eigen objects allocated by the Debian library, which is built
 // without -march=native (16-byte alignment); Eigen expressions on them in this -march=native
@@ -50,21 +33,6 @@ Eigen::MatrixXd jacobian_rows(const KDL::Jacobian& jac, int row0, int rows) {
     for (unsigned c = 0; c < jac.columns(); ++c) out(r, c) = jac(row0 + r, c);
   }
   return out;
-}
-
-/// Compares two matrices; on failure prints both sides and their difference.
-::testing::AssertionResult matrices_near(const Eigen::MatrixXd& actual, const Eigen::MatrixXd& expected,
-                                         double tol) {
-  if (actual.rows() != expected.rows() || actual.cols() != expected.cols()) {
-    return ::testing::AssertionFailure() << "shapes differ: " << actual.rows() << "x" << actual.cols()
-                                         << " vs " << expected.rows() << "x" << expected.cols();
-  }
-  const double err = (actual - expected).cwiseAbs().maxCoeff();
-  if (err <= tol) return ::testing::AssertionSuccess();
-  return ::testing::AssertionFailure() << "max |difference| " << err << " > " << tol << "\nactual:\n"
-                                       << actual << "\nexpected:\n"
-                                       << expected << "\ndifference:\n"
-                                       << actual - expected;
 }
 
 class RobotModelTest : public ::testing::Test {
@@ -284,7 +252,7 @@ TEST_F(RobotModelTest, HotPathAllocatesNothing) {
   Eigen::Matrix<double, 3, Eigen::Dynamic> J(3, 14);
   std::vector<int> frames = model_->frame_indices(kHotFrames);
   const Eigen::VectorXd q = random_q();
-  const long before = g_allocations.load();
+  const long before = allocation_count();
   double sink = 0.0;
   for (int rep = 0; rep < 10; ++rep) {
     model_->update(q, ws);
@@ -295,7 +263,7 @@ TEST_F(RobotModelTest, HotPathAllocatesNothing) {
       sink += J(0, 0);
     }
   }
-  EXPECT_EQ(g_allocations.load() - before, 0);
+  EXPECT_EQ(allocation_count() - before, 0);
   EXPECT_TRUE(std::isfinite(sink));
 }
 

@@ -1,93 +1,30 @@
 // Task variables of the reach-and-grasp controller: every Jacobian against central differences of
-// its y(q), with an analytic shape and with a GPIS; the tactile model Jacobian; no allocation per
-// step for the task update and for the whole controller step.
+// its y(q), with an analytic shape and with a GPIS; the tactile model Jacobian; no allocation in
+// the task update.
 #include <gtest/gtest.h>
 
-#include <atomic>
 #include <cmath>
-#include <cstdlib>
 #include <limits>
 #include <memory>
-#include <new>
 #include <string>
 
-#include "controller/reach_grasp.hpp"
+#include "allocation_counter.hpp"
+#include "controller/fixtures.hpp"
 #include "controller/tasks.hpp"
-#include "gpis/gpis.hpp"
-#include "gpis/kernel.hpp"
 #include "gpis/shapes.hpp"
 #include "test_helpers.hpp"
-
-// ---- allocation counter over the whole process: Eigen's aligned allocations call malloc, not
-// operator new, so malloc itself is interposed (glibc: forwarding to __libc_*). ----
-extern "C" {
-void* __libc_malloc(std::size_t);
-void* __libc_calloc(std::size_t, std::size_t);
-void* __libc_realloc(void*, std::size_t);
-void* __libc_memalign(std::size_t, std::size_t);
-void __libc_free(void*);
-}
-namespace {
-std::atomic<long> g_allocations{0};
-}  // namespace
-extern "C" {
-void* malloc(std::size_t size) {
-  g_allocations.fetch_add(1, std::memory_order_relaxed);
-  return __libc_malloc(size);
-}
-void* calloc(std::size_t n, std::size_t size) {
-  g_allocations.fetch_add(1, std::memory_order_relaxed);
-  return __libc_calloc(n, size);
-}
-void* realloc(void* p, std::size_t size) {
-  g_allocations.fetch_add(1, std::memory_order_relaxed);
-  return __libc_realloc(p, size);
-}
-void* memalign(std::size_t alignment, std::size_t size) {
-  g_allocations.fetch_add(1, std::memory_order_relaxed);
-  return __libc_memalign(alignment, size);
-}
-void* aligned_alloc(std::size_t alignment, std::size_t size) { return memalign(alignment, size); }
-int posix_memalign(void** out, std::size_t alignment, std::size_t size) {
-  *out = memalign(alignment, size);
-  return *out ? 0 : 12;  // ENOMEM
-}
-void free(void* p) { __libc_free(p); }
-}
 
 namespace gpis_grasp::controller {
 
 namespace {
 
-/// The number of heap allocations so far.
-long allocation_count() { return g_allocations.load(); }
-
+using gpis_grasp::testing::allocation_count;
+using gpis_grasp::testing::ball_gpis;
 using gpis_grasp::testing::matrices_near;
 
-const std::string kUrdf = std::string(GPIS_GRASP_URDF_DIR) + "/lwa3_sdh.urdf";
+const std::string kUrdf = gpis_grasp::testing::lwa3_sdh_urdf();
 
-Eigen::VectorXd home_q() {
-  Eigen::VectorXd q(14);
-  const double pi = 3.14159265358979323846;
-  q << 0.0, -0.4, 0.0, -1.3, 0.0, -1.4, 0.0, pi / 3, -pi / 6, pi / 6, -pi / 6, pi / 6, -pi / 6, pi / 6;
-  return q;
-}
-
-/// A GPIS of a ball (radius r at c) from `count` surface points with normals.
-std::shared_ptr<gpis::Gpis> ball_gpis(const Eigen::Vector3d& c, double r, int count) {
-  auto g = std::make_shared<gpis::Gpis>(gpis::SquaredExponential(0.1, 1.0), 1.0);
-  gpis::RowMatrixXd pts(count, 3), nrm(count, 3);
-  const double golden = 3.14159265358979323846 * (3.0 - std::sqrt(5.0));
-  for (int i = 0; i < count; ++i) {  // Fibonacci sphere
-    const double z = 1.0 - 2.0 * (i + 0.5) / count, rr = std::sqrt(1.0 - z * z);
-    const Eigen::Vector3d n(rr * std::cos(golden * i), rr * std::sin(golden * i), z);
-    nrm.row(i) = n.transpose();
-    pts.row(i) = (c + r * n).transpose();
-  }
-  g->add(pts, nrm, std::nullopt, Eigen::VectorXd::Constant(count, 1e-4),
-         gpis::RowMatrixXd::Constant(count, 3, 1e-2), std::nullopt);
-  return g;
-}
+Eigen::VectorXd home_q() { return gpis_grasp::testing::lwa3_sdh_home(); }
 
 class TasksTest : public ::testing::Test {
  protected:
@@ -140,7 +77,7 @@ class TasksTest : public ::testing::Test {
   }
 
   std::unique_ptr<RobotModel> model_;
-  int i_probe_ = 0;
+  int i_probe_ = 0;  // a size the compiler cannot see, so the probe allocation stays
 };
 
 }  // namespace
@@ -325,32 +262,24 @@ TEST_F(TasksTest, BadInputThrowsNamingIt) {
   EXPECT_THROW(GraspTasks(*model_, frames), std::invalid_argument);
 }
 
-TEST_F(TasksTest, UpdateAndControllerStepAllocateNothing) {
+TEST_F(TasksTest, UpdateAllocatesNothing) {
   const Eigen::VectorXd q = home_q();
   const Eigen::Vector3d c = frame_at(q, "palm_centre") + Eigen::Vector3d(0.05, 0.0, -0.1);
-  std::shared_ptr<const gpis::Potential> ball = std::make_shared<gpis::SpherePotential>(c, 0.045);
-  std::shared_ptr<const gpis::Potential> g = ball_gpis(c, 0.045, 100);
-  for (bool dynamic : {false, true}) {
-    for (const auto& potential : {ball, g}) {
-      ReachGraspGains gains;
-      gains.dynamic = dynamic;
-      ReachGraspController ctrl(*model_, potential, 0.7, gains);
-      Eigen::VectorXd q_next(14), cur = q;
-      const Eigen::VectorXd dq = Eigen::VectorXd::Zero(14), pressure = Eigen::VectorXd::Zero(6);
-      ctrl.step_into(cur, dq, pressure, q_next);  // warm-up (the GPIS's per-thread buffers)
-      const long before = allocation_count();
-      for (int i = 0; i < 20; ++i) {
-        ctrl.step_into(cur, dq, pressure, q_next);
-        cur = q_next;
-      }
-      const long after = allocation_count();
-      EXPECT_EQ(after - before, 0) << (dynamic ? "dynamic" : "kinematic");
-      // The counter does see Eigen's heap (which calls malloc, not operator new).
-      const Eigen::VectorXd probe = Eigen::VectorXd::Ones(64 + i_probe_);
-      EXPECT_GT(allocation_count(), after);
-      EXPECT_GT(probe.sum(), 0.0);
-      EXPECT_TRUE(cur.allFinite());
-    }
+  const gpis::SpherePotential ball(c, 0.045);
+  const auto g = ball_gpis(c, 0.045, 100);
+  const Eigen::VectorXd pressure = Eigen::VectorXd::Zero(6);
+  for (const gpis::Potential* f : {static_cast<const gpis::Potential*>(&ball),
+                                   static_cast<const gpis::Potential*>(g.get())}) {
+    GraspTasks tasks(*model_);
+    tasks.update(q, *f, 0.7, pressure);  // warm-up (the GPIS's per-thread buffers)
+    const long before = allocation_count();
+    for (int i = 0; i < 20; ++i) tasks.update(q, *f, 0.7, pressure);
+    const long after = allocation_count();
+    EXPECT_EQ(after - before, 0);
+    // The counter does see Eigen's heap (which calls malloc, not operator new).
+    const Eigen::VectorXd probe = Eigen::VectorXd::Ones(64 + i_probe_);
+    EXPECT_GT(allocation_count(), after);
+    EXPECT_GT(probe.sum(), 0.0);
   }
 }
 

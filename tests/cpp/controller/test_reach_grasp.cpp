@@ -1,0 +1,300 @@
+// The reach-and-grasp policy (Algorithm 1): the precisions and targets it blends from f, the
+// gains that switch its variants, the closed loop on analytic shapes, no allocation per step.
+#include "controller/reach_grasp.hpp"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <iterator>
+#include <limits>
+#include <memory>
+#include <set>
+#include <string>
+
+#include "allocation_counter.hpp"
+#include "controller/fixtures.hpp"
+#include "gpis/shapes.hpp"
+#include "test_helpers.hpp"
+
+namespace gpis_grasp::controller {
+namespace {
+
+using gpis_grasp::testing::allocation_count;
+using gpis_grasp::testing::ball_gpis;
+
+const std::string kUrdf = gpis_grasp::testing::lwa3_sdh_urdf();
+
+/// q after `steps` closed-loop kinematic steps of ctrl (q <- q_next) from the given q.
+Eigen::VectorXd roll_out(ReachGraspController& ctrl, Eigen::VectorXd q, int steps) {
+  for (int i = 0; i < steps; ++i) q = ctrl.step(q);
+  return q;
+}
+
+
+class ControllerTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    model_ = std::make_unique<RobotModel>(RobotModel::from_urdf_file(kUrdf));
+    q_ = gpis_grasp::testing::lwa3_sdh_home();
+  }
+
+  /// The world position of a frame at q.
+  Eigen::Vector3d frame_at(const Eigen::VectorXd& q, const std::string& frame) const {
+    RobotWorkspace ws = model_->make_workspace();
+    model_->update(q, ws);
+    return model_->world_p_frame(ws, model_->frame_index(frame));
+  }
+
+  std::unique_ptr<RobotModel> model_;
+  Eigen::VectorXd q_;
+  int i_probe_ = 0;  // a size the compiler cannot see, so the probe allocation stays
+};
+
+TEST_F(ControllerTest, PrecisionsAreBlendedByTheAlgorithmOnesRules) {
+  auto ball = std::make_shared<gpis::SpherePotential>(Eigen::Vector3d(0.5, 0.0, 0.745), 0.045);
+  ReachGraspGains gains;
+  ReachGraspController ctrl(*model_, ball, 0.7, gains);
+  ctrl.step(q_);
+  const auto& t = ctrl.tasks();
+  const double f_palm = ctrl.palm_f();
+  ASSERT_GT(f_palm, 0.2);
+  ASSERT_LT(f_palm, 1.0);
+  EXPECT_NEAR(t[kPalmPosition].rho[0], 1e3 * f_palm, 1e-9);
+  EXPECT_NEAR(t[kHandAxis].rho[0], 1e2 * f_palm, 1e-9);
+  EXPECT_NEAR(t[kOpposition].rho[0], 1e1 * f_palm + 300.0, 1e-9);
+  for (int k = 0; k < 3; ++k) {
+    const double f_pad = ctrl.grasp_tasks().state().f[GraspTasks::kProximal0 + k];
+    EXPECT_NEAR(t[kProximalAlignment].rho[k], std::max(10.0 * std::sin(3.14159265358979 * f_pad), 0.0), 1e-9);
+  }
+  for (int k = 0; k < 3; ++k) {
+    EXPECT_NEAR(t[kTipSurface].rho[k], 4e2 * (1.0 - ctrl.tip_f()[k]), 1e-9);
+    EXPECT_NEAR(t[kTipAlignment].rho[k], 1e3 * (1.0 - ctrl.tip_f()[k]), 1e-9);
+  }
+  // The palm target is 5 cm along -grad f.
+  const Eigen::Vector3d step = t[kPalmPosition].y_target - t[kPalmPosition].y;
+  EXPECT_NEAR(step.norm(), 0.05, 1e-12);
+  EXPECT_GT(step.dot(Eigen::Vector3d(0.5, 0.0, 0.745) - t[kPalmPosition].y), 0.0);
+  EXPECT_TRUE(t[kTactile].rho.isZero());  // no pressure given
+  ctrl.step(q_, Eigen::VectorXd(), Eigen::VectorXd::Zero(6));
+  const auto& f = ctrl.grasp_tasks().state().f;
+  for (int k = 0; k < 6; ++k) {
+    const int i = k < 3 ? GraspTasks::kTipPad0 + k : GraspTasks::kProximal0 + k - 3;
+    EXPECT_NEAR(t[kTactile].rho[k], 1e3 * std::clamp(1.0 - f[i] / 0.1, 0.0, 1.0), 1e-9);
+  }
+}
+
+TEST_F(ControllerTest, TipPressMovesTipTargetsInsideUntilTheFingerFeelsPressure) {
+  auto ball = std::make_shared<gpis::SpherePotential>(Eigen::Vector3d(0.5, 0.0, 0.745), 0.045);
+  ReachGraspGains gains;
+  ReachGraspController plain(*model_, ball, 0.7, gains);
+  plain.step(q_, Eigen::VectorXd(), Eigen::VectorXd::Zero(6));
+  EXPECT_TRUE(plain.tasks()[kTipSurface].y_target.isZero());  // default: on the surface
+  gains.tip_press = 0.1;
+  gains.tip_press_near = 1e9;  // the press as if every tip were at the surface
+  ReachGraspController ctrl(*model_, ball, 0.7, gains);
+  ctrl.step(q_);
+  EXPECT_TRUE(ctrl.tasks()[kTipSurface].y_target.isZero());  // no pressure given
+  Eigen::VectorXd p = Eigen::VectorXd::Zero(6);
+  p[1] = 0.005;  // finger 2's tip pad: a quarter of tactile_target
+  p[5] = 0.05;   // the thumb's proximal pad: past it
+  ctrl.step(q_, Eigen::VectorXd(), p);
+  const Eigen::VectorXd& y = ctrl.tasks()[kTipSurface].y_target;
+  EXPECT_NEAR(y[0], -0.1, 1e-9);
+  EXPECT_NEAR(y[1], -0.1 * 0.75, 1e-9);
+  EXPECT_NEAR(y[2], 0.0, 1e-12);
+  // The press waits for the farthest tip: with it beyond tip_press_near there is none.
+  gains.tip_press_near = 0.5 * ctrl.tip_f().maxCoeff();
+  ReachGraspController waiting(*model_, ball, 0.7, gains);
+  waiting.step(q_, Eigen::VectorXd(), p);
+  EXPECT_TRUE(waiting.tasks()[kTipSurface].y_target.isZero());
+  gains.tip_press = -0.1;
+  EXPECT_THROW(ReachGraspController(*model_, ball, 0.7, gains), std::invalid_argument);
+}
+
+TEST_F(ControllerTest, PalmDepthGradientRefAndTipGateFollowTheirRules) {
+  auto ball = std::make_shared<gpis::SpherePotential>(Eigen::Vector3d(0.5, 0.0, 0.745), 0.045);
+  ReachGraspGains gains;
+  gains.palm_depth = -0.2;
+  gains.palm_gradient_ref = 1e3;  // far above |grad f| here: the step shrinks in proportion
+  gains.tip_palm_near = 2.0;
+  ReachGraspController ctrl(*model_, ball, 0.7, gains);
+  ctrl.step(q_);
+  const auto& t = ctrl.tasks();
+  const double f_palm = ctrl.palm_f();
+  ASSERT_GT(f_palm, 0.2);
+  EXPECT_NEAR(t[kPalmPosition].rho[0], 1e3 * (f_palm + 0.2), 1e-9);
+  const double gn = ctrl.grasp_tasks().state().grad_f.row(GraspTasks::kPalm).norm();
+  ASSERT_LT(gn, 1e3);
+  const Eigen::Vector3d step = t[kPalmPosition].y_target - t[kPalmPosition].y;
+  EXPECT_NEAR(step.norm(), 0.05 * gn / 1e3, 1e-12);
+  const double gate = 1.0 - f_palm / 2.0;
+  for (int k = 0; k < 3; ++k) {
+    EXPECT_NEAR(t[kTipSurface].rho[k], 4e2 * gate * (1.0 - ctrl.tip_f()[k]), 1e-9);
+    EXPECT_NEAR(t[kTipAlignment].rho[k], 1e3 * gate * (1.0 - ctrl.tip_f()[k]), 1e-9);
+  }
+  // A palm beyond tip_palm_near: the tips wait.
+  gains.tip_palm_near = 0.5 * f_palm;
+  ReachGraspController waiting(*model_, ball, 0.7, gains);
+  waiting.step(q_);
+  EXPECT_TRUE(waiting.tasks()[kTipSurface].rho.isZero());
+  EXPECT_TRUE(waiting.tasks()[kTipAlignment].rho.isZero());
+  gains.palm_depth = 0.1;
+  EXPECT_THROW(ReachGraspController(*model_, ball, 0.7, gains), std::invalid_argument);
+  gains.palm_depth = 0.0;
+  gains.tip_palm_near = -1.0;
+  EXPECT_THROW(ReachGraspController(*model_, ball, 0.7, gains), std::invalid_argument);
+}
+
+TEST_F(ControllerTest, HandAxisUpTiltsTheHandAxisTargetTowardsApproachingFromAbove) {
+  // A ball beside the palm: its normal at the palm is nearly horizontal.
+  auto ball = std::make_shared<gpis::SpherePotential>(Eigen::Vector3d(0.5, 0.25, 0.9), 0.045);
+  TaskParameters params;
+  ReachGraspController plain(*model_, ball, 0.7);
+  plain.step(q_);
+  params.hand_axis_up = 3.0;
+  ReachGraspController up(*model_, ball, 0.7, ReachGraspGains{}, GraspFrames{}, params);
+  up.step(q_);
+  const GraspState& s = up.grasp_tasks().state();
+  const Eigen::Vector3d n = s.grad_f.row(GraspTasks::kPalm).normalized().transpose();
+  const Eigen::Vector3d z = s.world_z.row(GraspTasks::kPalm).transpose();
+  const Eigen::Vector3d m = (n + Eigen::Vector3d(0.0, 0.0, 3.0)).normalized();
+  EXPECT_NEAR(up.tasks()[kHandAxis].y[0], m.dot(z), 1e-12);
+  EXPECT_NEAR(plain.tasks()[kHandAxis].y[0], n.dot(z), 1e-12);
+  EXPECT_EQ(up.tasks()[kHandAxis].rho[0], plain.tasks()[kHandAxis].rho[0]);
+  // Many steps: the palm's z axis ends nearer to -e_z than without the tilt.
+  ReachGraspController a(*model_, ball, 0.7);
+  ReachGraspController b(*model_, ball, 0.7, ReachGraspGains{}, GraspFrames{}, params);
+  const Eigen::VectorXd qa = roll_out(a, q_, 150), qb = roll_out(b, q_, 150);
+  a.step(qa);
+  b.step(qb);
+  const double za = a.grasp_tasks().state().world_z(GraspTasks::kPalm, 2);
+  const double zb = b.grasp_tasks().state().world_z(GraspTasks::kPalm, 2);
+  EXPECT_LT(zb, za - 0.1) << "palm z . e_z without " << za << ", with hand_axis_up " << zb;
+  for (const double bad : {-1.0, std::nan(""), std::numeric_limits<double>::infinity()}) {
+    params.hand_axis_up = bad;
+    EXPECT_THROW(ReachGraspController(*model_, ball, 0.7, ReachGraspGains{}, GraspFrames{}, params),
+                 std::invalid_argument)
+        << bad;
+  }
+}
+
+TEST_F(ControllerTest, ThumbOppositionTwoOpensTheKnuckleTowardsTheParallelGrasp) {
+  // A box below the palm; the same gains and posture, only the thumb's weight in the opposition
+  // differs: with 2 the fingers turn side by side against the thumb (knuckle towards 0).
+  auto box = std::make_shared<gpis::BoxPotential>(Eigen::Vector3d(0.5, 0.0, 0.755),
+                                                  Eigen::Vector3d(0.06, 0.06, 0.11),
+                                                  Eigen::Matrix3d::Identity());
+  TaskParameters params;
+  params.thumb_opposition = 2.0;
+  ReachGraspController tripod(*model_, box, 0.7);
+  ReachGraspController parallel(*model_, box, 0.7, ReachGraspGains{}, GraspFrames{}, params);
+  const Eigen::VectorXd qa = roll_out(tripod, q_, 200), qb = roll_out(parallel, q_, 200);
+  const int knuckle = model_->joint_index("knuckle");
+  EXPECT_LT(qb[knuckle], qa[knuckle] - 0.2)
+      << "knuckle with w = 1: " << qa[knuckle] << ", with w = 2: " << qb[knuckle];
+}
+
+TEST_F(ControllerTest, StepIsClampedAndWithinJointLimits) {
+  auto ball = std::make_shared<gpis::SpherePotential>(Eigen::Vector3d(0.5, 0.1, 0.745), 0.045);
+  for (bool dynamic : {false, true}) {
+    ReachGraspGains gains;
+    gains.dynamic = dynamic;
+    ReachGraspController ctrl(*model_, ball, 0.7, gains);
+    Eigen::VectorXd q = q_;
+    for (int i = 0; i < 50; ++i) {
+      const Eigen::VectorXd next = ctrl.step(q);
+      EXPECT_LE((next - q).cwiseAbs().maxCoeff(), 0.01 + 1e-15);
+      EXPECT_TRUE((next.array() >= model_->lower_limits().array()).all());
+      EXPECT_TRUE((next.array() <= model_->upper_limits().array()).all());
+      q = next;
+    }
+  }
+}
+
+TEST_F(ControllerTest, ClosedLoopBringsTheTipsTowardsTheSurface) {
+  auto ball = std::make_shared<gpis::SpherePotential>(Eigen::Vector3d(0.5, 0.0, 0.745), 0.045);
+  ReachGraspController ctrl(*model_, ball, 0.7);
+  Eigen::VectorXd q = q_;
+  q = ctrl.step(q);
+  const double start = ctrl.tip_f().cwiseAbs().maxCoeff();
+  for (int i = 0; i < 300; ++i) q = ctrl.step(q);
+  EXPECT_LT(ctrl.tip_f().cwiseAbs().maxCoeff(), 0.5 * start);
+}
+
+TEST_F(ControllerTest, BadArgumentsThrow) {
+  auto ball = std::make_shared<gpis::SpherePotential>(Eigen::Vector3d(0.5, 0.0, 0.745), 0.045);
+  EXPECT_THROW(ReachGraspController(*model_, nullptr, 0.7), std::invalid_argument);
+  ReachGraspGains bad;
+  bad.palm_position = -1.0;
+  EXPECT_THROW(ReachGraspController(*model_, ball, 0.7, bad), std::invalid_argument);
+  bad = ReachGraspGains();
+  bad.W = Eigen::VectorXd::Ones(3);
+  EXPECT_THROW(ReachGraspController(*model_, ball, 0.7, bad), std::invalid_argument);
+  ReachGraspController ctrl(*model_, ball, 0.7);
+  EXPECT_THROW(ctrl.step(q_, Eigen::VectorXd::Zero(3)), std::invalid_argument);
+  EXPECT_THROW(ctrl.set_potential(std::make_shared<gpis::ConstantPotential>(2, 1.0)),
+               std::invalid_argument);
+}
+
+TEST_F(ControllerTest, StepAllocatesNothing) {
+  const Eigen::VectorXd q = q_;
+  const Eigen::Vector3d c = frame_at(q, "palm_centre") + Eigen::Vector3d(0.05, 0.0, -0.1);
+  std::shared_ptr<const gpis::Potential> ball = std::make_shared<gpis::SpherePotential>(c, 0.045);
+  std::shared_ptr<const gpis::Potential> g = ball_gpis(c, 0.045, 100);
+  for (bool dynamic : {false, true}) {
+    for (const auto& potential : {ball, g}) {
+      ReachGraspGains gains;
+      gains.dynamic = dynamic;
+      ReachGraspController ctrl(*model_, potential, 0.7, gains);
+      Eigen::VectorXd q_next(14), cur = q;
+      const Eigen::VectorXd dq = Eigen::VectorXd::Zero(14), pressure = Eigen::VectorXd::Zero(6);
+      ctrl.step_into(cur, dq, pressure, q_next);  // warm-up (the GPIS's per-thread buffers)
+      const long before = allocation_count();
+      for (int i = 0; i < 20; ++i) {
+        ctrl.step_into(cur, dq, pressure, q_next);
+        cur = q_next;
+      }
+      const long after = allocation_count();
+      EXPECT_EQ(after - before, 0) << (dynamic ? "dynamic" : "kinematic");
+      // The counter does see Eigen's heap (which calls malloc, not operator new).
+      const Eigen::VectorXd probe = Eigen::VectorXd::Ones(64 + i_probe_);
+      EXPECT_GT(allocation_count(), after);
+      EXPECT_GT(probe.sum(), 0.0);
+      EXPECT_TRUE(cur.allFinite());
+    }
+  }
+}
+
+TEST(ReachGraspGains, NamesListEveryFieldOnceInDeclarationOrder) {
+  const std::set<std::string> unique(std::begin(kReachGraspGainNames),
+                                     std::end(kReachGraspGainNames));
+  EXPECT_EQ(unique.size(), std::size(kReachGraspGainNames));
+  EXPECT_EQ(std::size(kReachGraspGainNames), 26u);
+  EXPECT_EQ(std::string(kReachGraspGainNames[0]), "dt");
+  EXPECT_EQ(std::string(std::end(kReachGraspGainNames)[-1]), "W");
+  EXPECT_EQ(std::size(kTaskParameterNames), 8u);
+  EXPECT_EQ(std::string(kTaskParameterNames[0]), "joint_limit_margin");
+  EXPECT_EQ(std::string(std::end(kTaskParameterNames)[-1]), "posture_target");
+}
+
+TEST(ReachGraspGains, DefaultsAreThePapersKinematicController) {
+  const ReachGraspGains g;
+  EXPECT_EQ(g.dt, 0.01);
+  EXPECT_EQ(g.palm_position, 1e3);
+  EXPECT_EQ(g.palm_step, 0.05);
+  EXPECT_EQ(g.tip_surface, 4e2);
+  EXPECT_EQ(g.tip_alignment, 1e3);
+  EXPECT_EQ(g.opposition, 1e1);
+  EXPECT_EQ(g.palm_depth, 0.0);
+  EXPECT_EQ(g.tip_press, 0.0);
+  EXPECT_FALSE(g.dynamic);
+  EXPECT_EQ(g.W.size(), 0);
+  const TaskParameters p;
+  EXPECT_EQ(p.hand_axis_up, 0.0);
+  EXPECT_EQ(p.thumb_opposition, 1.0);
+  EXPECT_EQ(p.posture_target.size(), 0);
+}
+
+}  // namespace
+}  // namespace gpis_grasp::controller
