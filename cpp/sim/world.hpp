@@ -1,6 +1,11 @@
 #pragma once
-/// @file The simulated world: the robot as a Bullet btMultiBody built from its URDF (urdfdom), a
-/// table and objects as rigid bodies, joint motors, tactile pads and batched ray casts.
+/// @file The simulated world: the robot as a Bullet btMultiBody built from its robot description
+/// (cpp/robot), a table and objects as rigid bodies, joint motors, tactile pads and batched ray
+/// casts.
+///
+/// Units: world.cpp (the world and its bodies, stepping), multibody.cpp (the robot from the
+/// description), motors.cpp (joint motors and commands), contacts.cpp (contacts, tactile pads),
+/// rays.cpp (ray casts); world_impl.hpp holds what they share.
 ///
 /// Bullet runs in double precision (every translation unit including Bullet headers sees
 /// BT_USE_DOUBLE_PRECISION, carried by the bullet-float64 pkg-config target). This header includes
@@ -20,24 +25,23 @@
 #include <string>
 #include <vector>
 
+#include "common/arrays.hpp"
+#include "robot/description.hpp"
+#include "sim/contacts.hpp"
+#include "sim/rays.hpp"
+
 namespace gpis_grasp::sim {
 
-/// Points or directions, one per row: maps a C-contiguous numpy (N, 3) array without a copy.
-using Points = Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>;
-/// Row-major dynamic matrix (numpy sees it without a copy).
-using RowMatrixXd = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-
 /// A URDF file that does not exist or cannot be read (Python: FileNotFoundError).
-class FileNotFound : public std::runtime_error {
- public:
-  using std::runtime_error::runtime_error;
-};
+using robot::FileNotFound;
 
 /// Construction options of a World.
 struct WorldOptions {
   double time_step = 1e-3;        ///< fixed physics step (s); must be in (0, 1e-3]
   double gravity = 9.81;          ///< magnitude of gravity along -z (m/s^2)
-  int solver_iterations = 50;     ///< sequential-impulse iterations per step
+  /// Sequential-impulse iterations per step. 25: what the grasps run with; a resting box's contact
+  /// forces then balance its weight to 0.1 %.
+  int solver_iterations = 25;
   double motor_position_gain = 0.2;  ///< btMultiBodyJointMotor kp (fraction of the error per step)
   double motor_velocity_gain = 1.0;  ///< btMultiBodyJointMotor kd
   double link_friction = 1.0;     ///< friction coefficient of the robot's links (pads are rubber)
@@ -48,59 +52,8 @@ struct WorldOptions {
   double link_spinning_friction = 0.005;
   /// Acceleration limit (rad/s^2) of the motors' set-point profile: the set point moves towards
   /// the target with a trapezoidal velocity profile bounded by this and the URDF velocity limit.
-  double setpoint_acceleration = 10.0;
-};
-
-/// One tactile pad: texels fixed in a URDF link frame.
-struct TactilePadSpec {
-  std::string name;  ///< e.g. "finger_12_pad"
-  std::string link;  ///< URDF link the texels are fixed in, e.g. "finger_12_link"
-  Points positions;  ///< texel centres in the link frame, shape (T, 3)
-  Points normals;    ///< unit outward texel normals in the link frame, shape (T, 3)
-  Eigen::VectorXd active;  ///< 1 for texels that report, 0 otherwise, shape (T,)
-  double texel_area = 3.4e-3 * 3.4e-3;  ///< m^2, area each texel integrates over
-  double full_scale = 1.925e6;  ///< pressure (Pa) that reads 1.0 (the SDH's 4095 steps x 470 Pa)
-  double spread = 2.0e-3;       ///< std. deviation (m) of the Gaussian that bins a contact onto texels
-  double reach = 6.0e-3;        ///< contacts farther than this from every active texel do not register
-};
-
-/// A contact point between two bodies at the end of the last physics step.
-struct ContactPoint {
-  int body_a = -1;  ///< object id of A, -1 if A is a robot link
-  int link_a = -1;  ///< robot link index of A (into World::link_names()), -1 if A is an object
-  int body_b = -1;
-  int link_b = -1;
-  Eigen::Vector3d world_p_a;  ///< contact point on A
-  Eigen::Vector3d world_p_b;  ///< contact point on B
-  Eigen::Vector3d world_n_b;  ///< unit contact normal on B, pointing from B towards A
-  double normal_force = 0.0;  ///< N, >= 0: applied impulse / time step of the last step
-  double distance = 0.0;      ///< signed separation (negative: penetration), m
-};
-
-/// One touch seen by a pad: where the object was touched and the object's outward normal there.
-struct Touch {
-  int pad = -1;    ///< index into the pads given to set_tactile_pads
-  int body = -1;   ///< object id touched (-1 for none of the objects, e.g. another robot link)
-  Eigen::Vector3d world_p;  ///< contact point on the object's surface
-  Eigen::Vector3d world_n;  ///< unit outward normal of the object there
-  double normal_force = 0.0;  ///< N
-};
-
-/// Tactile state: the mean over the physics steps of the last World::step call.
-struct TactileReading {
-  RowMatrixXd pressure;     ///< (P, T) texel readings in [0, 1] (fraction of full scale)
-  Eigen::VectorXd force;    ///< (P,) normal force registered by each pad (N), texel-binned
-  std::vector<Touch> touches;  ///< touches of the last physics step, one per contact point on a pad
-};
-
-/// Results of N ray casts.
-struct RayHits {
-  Eigen::VectorXd hit;   ///< (N,) 1 when the ray hit something, else 0
-  Points world_p;        ///< (N, 3) hit points (ray end when no hit)
-  Points world_n;        ///< (N, 3) surface normals at the hits (zero when no hit)
-  Eigen::VectorXi body;  ///< (N,) object id hit, -1 for a robot link or no hit
-  Eigen::VectorXi link;  ///< (N,) robot link index hit, -1 otherwise
-  Eigen::VectorXd fraction;  ///< (N,) hit fraction along the ray in [0, 1] (1 when no hit)
+  /// 40: the grasps' (a joint reaches its velocity limit, 1.5 rad/s for the hand, in 0.04 s).
+  double setpoint_acceleration = 40.0;
 };
 
 /// Kind of a rigid body added to the world.
@@ -112,6 +65,8 @@ class World {
   /// Builds the world from URDF text: the robot's fixed base is the URDF root; no table, no floor.
   /// Throws std::invalid_argument for an invalid URDF or options.
   World(const std::string& urdf_xml, const WorldOptions& options = WorldOptions());
+  /// Builds the world from a parsed robot description (q in the description's order).
+  World(const robot::Description& description, const WorldOptions& options = WorldOptions());
   /// Loads a URDF file: FileNotFound when it cannot be read.
   static std::unique_ptr<World> from_urdf_file(const std::string& path,
                                                const WorldOptions& options = WorldOptions());
