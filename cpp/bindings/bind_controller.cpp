@@ -1,13 +1,14 @@
-// Bindings of cpp/controller: the robot model (URDF -> KDL -> flat kinematics).
+// Bindings of cpp/controller: the robot model (URDF -> KDL -> flat kinematics), the task
+// variables' parameters, the gains and the reach-and-grasp controller.
 #include <pybind11/eigen.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
-#include <string>
-#include <vector>
-
+#include <cstddef>
 #include <memory>
 #include <optional>
+#include <string>
+#include <vector>
 
 #include "controller/reach_grasp.hpp"
 #include "controller/robot_model.hpp"
@@ -16,10 +17,9 @@
 
 namespace py = pybind11;
 using namespace py::literals;
-using gpis_grasp::controller::FileNotFound;
-using gpis_grasp::controller::Points;
+using gpis_grasp::Points;
+using gpis_grasp::RowMatrixXd;
 using gpis_grasp::controller::RobotModel;
-using gpis_grasp::controller::RowMatrixXd;
 using gpis_grasp::controller::ReachGraspController;
 using gpis_grasp::controller::ReachGraspGains;
 using gpis_grasp::controller::TaskParameters;
@@ -28,19 +28,19 @@ using gpis_grasp::controller::TaskVariable;
 namespace {
 
 using QsRef = Eigen::Ref<const RowMatrixXd>;
-using PointsRef = Eigen::Ref<const Points>;
+using PointsRef = gpis_grasp::Points3Ref;
+
+/// A Python tuple of the names in a C array of strings.
+template <std::size_t N>
+py::tuple names_tuple(const char* const (&names)[N]) {
+  py::tuple out(N);
+  for (std::size_t i = 0; i < N; ++i) out[i] = py::str(names[i]);
+  return out;
+}
 
 }  // namespace
 
 void bind_controller(py::module_& m) {
-  py::register_exception_translator([](std::exception_ptr p) {
-    try {
-      if (p) std::rethrow_exception(p);
-    } catch (const FileNotFound& e) {
-      PyErr_SetString(PyExc_FileNotFoundError, e.what());
-    }
-  });
-
   py::class_<RobotModel>(m, "RobotModel",
                          "Immutable kinematic model from a URDF (urdfdom -> KDL tree -> flat pass). "
                          "q always has num_joints actuated entries; mimic joints follow them.")
@@ -126,44 +126,21 @@ void bind_controller(py::module_& m) {
 
   py::class_<ReachGraspGains> gains(m, "ReachGraspGains",
                                     "Precisions and step parameters of the reach-grasp controller.");
-  gains.def(py::init<>())
-      .def_readwrite("dt", &ReachGraspGains::dt)
-      .def_readwrite("palm_position", &ReachGraspGains::palm_position)
-      .def_readwrite("palm_step", &ReachGraspGains::palm_step)
-      .def_readwrite("hand_axis", &ReachGraspGains::hand_axis)
-      .def_readwrite("tip_surface", &ReachGraspGains::tip_surface)
-      .def_readwrite("opposition", &ReachGraspGains::opposition)
-      .def_readwrite("opposition_floor", &ReachGraspGains::opposition_floor)
-      .def_readwrite("tip_alignment", &ReachGraspGains::tip_alignment)
-      .def_readwrite("proximal_alignment", &ReachGraspGains::proximal_alignment)
-      .def_readwrite("joint_limits", &ReachGraspGains::joint_limits)
-      .def_readwrite("table_collision", &ReachGraspGains::table_collision)
-      .def_readwrite("object_collision", &ReachGraspGains::object_collision)
-      .def_readwrite("finger_collision", &ReachGraspGains::finger_collision)
-      .def_readwrite("posture", &ReachGraspGains::posture)
-      .def_readwrite("tactile", &ReachGraspGains::tactile)
-      .def_readwrite("tactile_target", &ReachGraspGains::tactile_target)
-      .def_readwrite("tactile_near", &ReachGraspGains::tactile_near)
-      .def_readwrite("palm_depth", &ReachGraspGains::palm_depth)
-      .def_readwrite("palm_gradient_ref", &ReachGraspGains::palm_gradient_ref)
-      .def_readwrite("tip_palm_near", &ReachGraspGains::tip_palm_near)
-      .def_readwrite("tip_press", &ReachGraspGains::tip_press)
-      .def_readwrite("tip_press_near", &ReachGraspGains::tip_press_near)
-      .def_readwrite("max_step", &ReachGraspGains::max_step)
-      .def_readwrite("dynamic", &ReachGraspGains::dynamic)
-      .def_readwrite("acceleration_weight", &ReachGraspGains::acceleration_weight)
-      .def_readwrite("W", &ReachGraspGains::W, "(n,) step penalty; empty = the original's.");
+  gains.def(py::init<>());
+#define GPIS_GRASP_BIND_FIELD(type, name, value, doc) \
+  gains.def_readwrite(#name, &ReachGraspGains::name, doc);
+  GPIS_GRASP_REACH_GRASP_GAINS(GPIS_GRASP_BIND_FIELD)
+#undef GPIS_GRASP_BIND_FIELD
+  m.attr("REACH_GRASP_GAIN_NAMES") = names_tuple(gpis_grasp::controller::kReachGraspGainNames);
 
-  py::class_<TaskParameters>(m, "TaskParameters", "Geometric parameters of the task variables.")
-      .def(py::init<>())
-      .def_readwrite("joint_limit_margin", &TaskParameters::joint_limit_margin)
-      .def_readwrite("table_margin", &TaskParameters::table_margin)
-      .def_readwrite("object_margin", &TaskParameters::object_margin)
-      .def_readwrite("finger_distance", &TaskParameters::finger_distance)
-      .def_readwrite("tactile_stiffness", &TaskParameters::tactile_stiffness)
-      .def_readwrite("hand_axis_up", &TaskParameters::hand_axis_up)
-      .def_readwrite("thumb_opposition", &TaskParameters::thumb_opposition)
-      .def_readwrite("posture_target", &TaskParameters::posture_target);
+  py::class_<TaskParameters> parameters(m, "TaskParameters",
+                                        "Geometric parameters of the task variables.");
+  parameters.def(py::init<>());
+#define GPIS_GRASP_BIND_FIELD(type, name, value, doc) \
+  parameters.def_readwrite(#name, &TaskParameters::name, doc);
+  GPIS_GRASP_TASK_PARAMETERS(GPIS_GRASP_BIND_FIELD)
+#undef GPIS_GRASP_BIND_FIELD
+  m.attr("TASK_PARAMETER_NAMES") = names_tuple(gpis_grasp::controller::kTaskParameterNames);
 
   py::class_<ReachGraspController>(m, "ReachGraspController",
                                    "Algorithm 1 (C++). Use gpis_grasp.ReachGraspController.")

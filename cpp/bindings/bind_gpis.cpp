@@ -17,6 +17,8 @@ namespace py = pybind11;
 using namespace py::literals;
 using gpis_grasp::bindings::to_numpy;
 using namespace gpis_grasp::gpis;
+using gpis_grasp::PointsRef;
+using gpis_grasp::RowMatrixXd;
 
 namespace {
 

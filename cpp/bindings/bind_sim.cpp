@@ -11,7 +11,7 @@
 namespace py = pybind11;
 using namespace py::literals;
 using gpis_grasp::sim::ContactPoint;
-using gpis_grasp::sim::Points;
+using gpis_grasp::Points;
 using gpis_grasp::sim::RayHits;
 using gpis_grasp::sim::ShapeKind;
 using gpis_grasp::sim::TactilePadSpec;
@@ -21,7 +21,7 @@ using gpis_grasp::sim::WorldOptions;
 
 namespace {
 
-using PointsRef = Eigen::Ref<const Points>;
+using PointsRef = gpis_grasp::Points3Ref;
 
 /// A 4x4 homogeneous matrix -> isometry; ValueError (naming the argument) if it is not one.
 Eigen::Isometry3d isometry(const Eigen::Matrix4d& T, const char* name) {
@@ -103,14 +103,6 @@ py::dict rays_dict(const RayHits& h) {
 }  // namespace
 
 void bind_sim(py::module_& m) {
-  py::register_exception_translator([](std::exception_ptr p) {
-    try {
-      if (p) std::rethrow_exception(p);
-    } catch (const gpis_grasp::sim::FileNotFound& e) {
-      PyErr_SetString(PyExc_FileNotFoundError, e.what());
-    }
-  });
-
   py::enum_<ShapeKind>(m, "ShapeKind")
       .value("Box", ShapeKind::Box)
       .value("Cylinder", ShapeKind::Cylinder)
@@ -119,6 +111,7 @@ void bind_sim(py::module_& m) {
       .value("Compound", ShapeKind::Compound)
       .value("Plane", ShapeKind::Plane);
 
+  const WorldOptions kDefaults;
   py::class_<WorldOptions>(m, "WorldOptions", "Construction options of a simulation World.")
       .def(py::init([](double time_step, double gravity, int solver_iterations,
                        double motor_position_gain, double motor_velocity_gain, double link_friction,
@@ -134,9 +127,14 @@ void bind_sim(py::module_& m) {
              o.link_spinning_friction = link_spinning_friction;
              return o;
            }),
-           "time_step"_a = 1e-3, "gravity"_a = 9.81, "solver_iterations"_a = 50,
-           "motor_position_gain"_a = 0.2, "motor_velocity_gain"_a = 1.0, "link_friction"_a = 1.0,
-           "setpoint_acceleration"_a = 10.0, "link_spinning_friction"_a = 0.005)
+           "time_step"_a = kDefaults.time_step, "gravity"_a = kDefaults.gravity,
+           "solver_iterations"_a = kDefaults.solver_iterations,
+           "motor_position_gain"_a = kDefaults.motor_position_gain,
+           "motor_velocity_gain"_a = kDefaults.motor_velocity_gain,
+           "link_friction"_a = kDefaults.link_friction,
+           "setpoint_acceleration"_a = kDefaults.setpoint_acceleration,
+           "link_spinning_friction"_a = kDefaults.link_spinning_friction,
+           "Defaults: the C++ WorldOptions' (the grasps' physics).")
       .def_readwrite("time_step", &WorldOptions::time_step, "fixed physics step (s), in (0, 1e-3]")
       .def_readwrite("gravity", &WorldOptions::gravity, "along -z (m/s^2)")
       .def_readwrite("solver_iterations", &WorldOptions::solver_iterations)
