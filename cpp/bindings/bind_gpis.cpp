@@ -4,7 +4,9 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <cstdio>
 #include <stdexcept>
+#include <string>
 
 #include "bindings/numpy_views.hpp"
 #include "gpis/gpis.hpp"
@@ -21,6 +23,13 @@ using gpis_grasp::PointsRef;
 using gpis_grasp::RowMatrixXd;
 
 namespace {
+
+/// A hyperparameter for people: 4 significant digits, 0.05 rather than 0.050000.
+std::string readable(double x) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.4g", x);
+  return buf;
+}
 
 /// Lets Python classes implement Potential (kept alive by the C++ holders that share it): they
 /// define dim() and evaluate_batch(points (n, d), gradient: bool, hessian: bool) -> (value,
@@ -104,8 +113,10 @@ void bind_gpis(py::module_& m) {
            "Prior joint covariance of [f, grad f] per point, shape (N (1+d), N (1+d)).")
       .def("__repr__",
            [](const Kernel& k) {
-             return k.name() + "(length_scale=" + std::to_string(k.length_scale()) +
-                    ", variance=" + std::to_string(k.variance()) + ")";
+             // Named as the constructor names them: a thin plate has a radius.
+             const char* scale = k.type() == Kernel::Type::ThinPlate ? "radius" : "length_scale";
+             return k.name() + "(" + scale + "=" + readable(k.length_scale()) +
+                    ", variance=" + readable(k.variance()) + ")";
            })
       // Pickles as the concrete class and its two hyperparameters (for Dask workers,
       // multiprocessing).
@@ -182,11 +193,11 @@ void bind_gpis(py::module_& m) {
       .def_readwrite("gradient_noise_scale", &Hyperparameters::gradient_noise_scale)
       .def_readwrite("normal_scale", &Hyperparameters::normal_scale)
       .def("__repr__", [](const Hyperparameters& h) {
-        return "Hyperparameters(length_scale=" + std::to_string(h.length_scale) +
-               ", variance=" + std::to_string(h.variance) +
-               ", value_noise_scale=" + std::to_string(h.value_noise_scale) +
-               ", gradient_noise_scale=" + std::to_string(h.gradient_noise_scale) +
-               ", normal_scale=" + std::to_string(h.normal_scale) + ")";
+        return "Hyperparameters(length_scale=" + readable(h.length_scale) +
+               ", variance=" + readable(h.variance) +
+               ", value_noise_scale=" + readable(h.value_noise_scale) +
+               ", gradient_noise_scale=" + readable(h.gradient_noise_scale) +
+               ", normal_scale=" + readable(h.normal_scale) + ")";
       });
 
   py::class_<Gpis, Potential, py::smart_holder>(

@@ -178,8 +178,9 @@ void bind_sim(py::module_& m) {
                     "Bullet world (double precision): the robot as a btMultiBody from its URDF, "
                     "bodies, joint motors, tactile pads, batched ray casts. Frames: URDF world.")
       .def(py::init<const std::string&, const WorldOptions&>(), "urdf_xml"_a,
-           "options"_a = WorldOptions())
-      .def_static("from_urdf_file", &World::from_urdf_file, "path"_a, "options"_a = WorldOptions())
+           py::arg_v("options", WorldOptions(), "WorldOptions()"))
+      .def_static("from_urdf_file", &World::from_urdf_file, "path"_a,
+                  py::arg_v("options", WorldOptions(), "WorldOptions()"))
       .def_property_readonly("time_step", &World::time_step)
       .def_property_readonly("time", &World::time, "simulated time (s)")
       .def_property_readonly("steps", &World::steps)

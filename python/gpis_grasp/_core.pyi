@@ -6,14 +6,18 @@ import collections.abc
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['BoxPotential', 'ConstantPotential', 'CylinderPotential', 'GPIS', 'Hyperparameters', 'Kernel', 'Matern52', 'Potential', 'PotentialValues', 'ReachGraspController', 'ReachGraspGains', 'RobotModel', 'ShapeKind', 'ShapePotential', 'SpherePotential', 'SquaredExponential', 'TactilePadSpec', 'TaskParameters', 'TaskVariable', 'ThinPlate', 'TranslatedPotential', 'World', 'WorldOptions', 'potential_profile']
+__all__: list[str] = ['BoxPotential', 'ConstantPotential', 'CylinderPotential', 'GPIS', 'Hyperparameters', 'Kernel', 'Matern52', 'Potential', 'PotentialValues', 'REACH_GRASP_GAIN_NAMES', 'ReachGraspController', 'ReachGraspGains', 'RobotModel', 'ShapeKind', 'ShapePotential', 'SpherePotential', 'SquaredExponential', 'TASK_PARAMETER_NAMES', 'TactilePadSpec', 'TaskParameters', 'TaskVariable', 'ThinPlate', 'TranslatedPotential', 'World', 'WorldOptions', 'potential_profile']
 class Kernel:
     """
     A stationary isotropic covariance k(x, x') = variance * psi(|x - x'| / length_scale), with the derivatives gradient observations need.
     """
+    @staticmethod
+    def __repr__(kernel: _core.Kernel) -> str:
+        """
+        ``SquaredExponential(length_scale=0.05, variance=1)``: the kernel's class and
+            hyperparameters, named as its constructor names them (a thin plate has a radius).
+        """
     def __reduce__(self) -> tuple:
-        ...
-    def __repr__(self) -> str:
         ...
     def covariance(self, a: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], b: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
         """
@@ -114,9 +118,12 @@ class TranslatedPotential(Potential):
     def offset(self, arg1: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"]) -> None:
         ...
 class Hyperparameters:
+    @staticmethod
+    def __repr__(h: _core.Hyperparameters) -> str:
+        """
+        ``Hyperparameters(length_scale=0.05, variance=1, ...)`` with readable numbers.
+        """
     def __init__(self, length_scale: typing.SupportsFloat | typing.SupportsIndex, variance: typing.SupportsFloat | typing.SupportsIndex, value_noise_scale: typing.SupportsFloat | typing.SupportsIndex = 1.0, gradient_noise_scale: typing.SupportsFloat | typing.SupportsIndex = 1.0, normal_scale: typing.SupportsFloat | typing.SupportsIndex = 1.0) -> None:
-        ...
-    def __repr__(self) -> str:
         ...
     @property
     def gradient_noise_scale(self) -> float:
@@ -386,158 +393,213 @@ class ReachGraspGains:
     """
     Precisions and step parameters of the reach-grasp controller.
     """
-    dynamic: bool
     def __init__(self) -> None:
         ...
     @property
     def W(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
         """
-        (n,) step penalty; empty = the original's.
+        step penalty W (n,); empty = the original's diag(0.1 0.1 0.2 0.2 0.2 1 1 | 0.1 x 7) for 14 joints
         """
     @W.setter
     def W(self, arg0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"]) -> None:
         ...
     @property
     def acceleration_weight(self) -> float:
-        ...
+        """
+        H = acceleration_weight * W
+        """
     @acceleration_weight.setter
     def acceleration_weight(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
     def dt(self) -> float:
-        ...
+        """
+        control period, s
+        """
     @dt.setter
     def dt(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
-    def finger_collision(self) -> float:
+    def dynamic(self) -> bool:
+        """
+        the dynamic form: penalise a = delta - delta_prev with H
+        """
+    @dynamic.setter
+    def dynamic(self, arg0: bool) -> None:
         ...
+    @property
+    def finger_collision(self) -> float:
+        """
+        per metre
+        """
     @finger_collision.setter
     def finger_collision(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
     def hand_axis(self) -> float:
-        ...
+        """
+        precision of the hand axis; not in the original's table, Algorithm 1 makes it prop. to f(palm)
+        """
     @hand_axis.setter
     def hand_axis(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
     def joint_limits(self) -> float:
-        ...
+        """
+        precision of the joint-limit hinges
+        """
     @joint_limits.setter
     def joint_limits(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
     def max_step(self) -> float:
-        ...
+        """
+        rad per step, uniform scaling of the joint step
+        """
     @max_step.setter
     def max_step(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
     def object_collision(self) -> float:
-        ...
+        """
+        per unit of f
+        """
     @object_collision.setter
     def object_collision(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
     def opposition(self) -> float:
-        ...
+        """
+        precision of the opposition, times max(f_palm, 0)
+        """
     @opposition.setter
     def opposition(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
     def opposition_floor(self) -> float:
-        ...
+        """
+        precision of the opposition that does not fade with f(palm) (the original's table has a constant 1e1; Algorithm 1 prop. to f(palm)): rho = opposition max(f_palm, 0) + opposition_floor. Tuned: 0 leaves the tips above a ball's equator
+        """
     @opposition_floor.setter
     def opposition_floor(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
     def palm_depth(self) -> float:
-        ...
+        """
+        f value the palm centre is driven to: the palm precision is palm_position max(f_palm - palm_depth, 0). 0 (the paper): the palm centre stops on the estimated surface; < 0: it goes on into the estimate (towards the object's middle), held off by the palm-face collision points
+        """
     @palm_depth.setter
     def palm_depth(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
     def palm_gradient_ref(self) -> float:
-        ...
+        """
+        |grad f| at or above which the palm target takes the full palm_step; below it the step shrinks in proportion, so the palm settles where f has its minimum instead of hopping across it. 0 (the paper): always the full step along the normalised gradient
+        """
     @palm_gradient_ref.setter
     def palm_gradient_ref(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
     def palm_position(self) -> float:
-        ...
+        """
+        precision of the palm-centre position
+        """
     @palm_position.setter
     def palm_position(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
     def palm_step(self) -> float:
-        ...
+        """
+        m along -n(palm) per step in the palm target
+        """
     @palm_step.setter
     def palm_step(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
     def posture(self) -> float:
-        ...
+        """
+        precision of the hand home posture
+        """
     @posture.setter
     def posture(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
     def proximal_alignment(self) -> float:
-        ...
+        """
+        precision of the proximal pads' alignment; tuned, the original's 1e3 pulls into a power grasp
+        """
     @proximal_alignment.setter
     def proximal_alignment(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
     def table_collision(self) -> float:
-        ...
+        """
+        per metre^2 of hinge; the original's 0.1 let fingers under the table
+        """
     @table_collision.setter
     def table_collision(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
     def tactile(self) -> float:
-        ...
+        """
+        precision of the tactile task
+        """
     @tactile.setter
     def tactile(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
     def tactile_near(self) -> float:
-        ...
+        """
+        f at a pad below which its tactile precision ramps up
+        """
     @tactile_near.setter
     def tactile_near(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
     def tactile_target(self) -> float:
-        ...
+        """
+        pad pressure the tactile task drives to
+        """
     @tactile_target.setter
     def tactile_target(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
     def tip_alignment(self) -> float:
-        ...
+        """
+        precision of the tip normals against the surface normal
+        """
     @tip_alignment.setter
     def tip_alignment(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
     def tip_palm_near(self) -> float:
-        ...
+        """
+        the fingertips wait for the palm: their surface and alignment precisions are scaled by clip(1 - max(f_palm, 0) / tip_palm_near, 0, 1), so a finger does not reach the object (and push it) while the palm is still far. 0 (the paper): no gating
+        """
     @tip_palm_near.setter
     def tip_palm_near(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
     def tip_press(self) -> float:
-        ...
+        """
+        depth (in f) inside the estimated surface of the tip targets while a finger's pads read less than tactile_target (paper: "at the surface close the fingers until the pressure sensors indicate the desired contact"); fades linearly to 0 as the pressure reaches tactile_target. 0 (default): the tips stop on the estimated surface
+        """
     @tip_press.setter
     def tip_press(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
     def tip_press_near(self) -> float:
-        ...
+        """
+        the press starts as the farthest tip comes within this f of the surface (the fingers close together: one finger pressing alone pushes the object away)
+        """
     @tip_press_near.setter
     def tip_press_near(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
     def tip_surface(self) -> float:
-        ...
+        """
+        precision of the fingertips on the surface
+        """
     @tip_surface.setter
     def tip_surface(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
@@ -549,49 +611,65 @@ class TaskParameters:
         ...
     @property
     def finger_distance(self) -> float:
-        ...
+        """
+        m, minimum distance between tips / ends of different fingers
+        """
     @finger_distance.setter
     def finger_distance(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
     def hand_axis_up(self) -> float:
-        ...
+        """
+        the hand axis task measures <z_palm, m>, m = (n + hand_axis_up e_z) / |n + hand_axis_up e_z|, instead of <z_palm, n>: driven to -1, the palm tilts towards approaching from above. 0 (the paper): the surface normal
+        """
     @hand_axis_up.setter
     def hand_axis_up(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
     def joint_limit_margin(self) -> float:
-        ...
+        """
+        fraction of each joint's range kept as a margin
+        """
     @joint_limit_margin.setter
     def joint_limit_margin(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
     def object_margin(self) -> float:
-        ...
+        """
+        f value below which object-collision points are pushed out
+        """
     @object_margin.setter
     def object_margin(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
     def posture_target(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
-        ...
+        """
+        (posture_joints,) hand home posture; empty = zeros
+        """
     @posture_target.setter
     def posture_target(self, arg0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"]) -> None:
         ...
     @property
     def table_margin(self) -> float:
-        ...
+        """
+        m above the table top (original 0.03: fingers then cannot reach a ball's equator)
+        """
     @table_margin.setter
     def table_margin(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
     def tactile_stiffness(self) -> float:
-        ...
+        """
+        pressure per metre of pad motion along its normal (1 / 5 mm)
+        """
     @tactile_stiffness.setter
     def tactile_stiffness(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
     def thumb_opposition(self) -> float:
-        ...
+        """
+        weight w of the thumb in the opposition task, y = |z_tip1 + z_tip2 + w z_thumb|^2. 1 (the paper): three equal normals cancel at 120 degrees, the tripod (knuckle near pi/3); 2: the two fingers side by side against the thumb cancel it, the parallel grasp (knuckle near 0)
+        """
     @thumb_opposition.setter
     def thumb_opposition(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
@@ -708,8 +786,10 @@ class WorldOptions:
     """
     Construction options of a simulation World.
     """
-    def __init__(self, time_step: typing.SupportsFloat | typing.SupportsIndex = 0.001, gravity: typing.SupportsFloat | typing.SupportsIndex = 9.81, solver_iterations: typing.SupportsInt | typing.SupportsIndex = 50, motor_position_gain: typing.SupportsFloat | typing.SupportsIndex = 0.2, motor_velocity_gain: typing.SupportsFloat | typing.SupportsIndex = 1.0, link_friction: typing.SupportsFloat | typing.SupportsIndex = 1.0, setpoint_acceleration: typing.SupportsFloat | typing.SupportsIndex = 10.0, link_spinning_friction: typing.SupportsFloat | typing.SupportsIndex = 0.005) -> None:
-        ...
+    def __init__(self, time_step: typing.SupportsFloat | typing.SupportsIndex = 0.001, gravity: typing.SupportsFloat | typing.SupportsIndex = 9.81, solver_iterations: typing.SupportsInt | typing.SupportsIndex = 25, motor_position_gain: typing.SupportsFloat | typing.SupportsIndex = 0.2, motor_velocity_gain: typing.SupportsFloat | typing.SupportsIndex = 1.0, link_friction: typing.SupportsFloat | typing.SupportsIndex = 1.0, setpoint_acceleration: typing.SupportsFloat | typing.SupportsIndex = 40.0, link_spinning_friction: typing.SupportsFloat | typing.SupportsIndex = 0.005) -> None:
+        """
+        Defaults: the C++ WorldOptions' (the grasps' physics).
+        """
     @property
     def gravity(self) -> float:
         """
@@ -933,3 +1013,5 @@ def potential_profile(u: typing.SupportsFloat | typing.SupportsIndex) -> tuple[f
     """
     (phi, dphi/du, d2phi/du2) of phi(u) = 1 - exp(0.5 - 0.5 (u + 1)^2).
     """
+REACH_GRASP_GAIN_NAMES: tuple = ('dt', 'palm_position', 'palm_step', 'palm_depth', 'palm_gradient_ref', 'hand_axis', 'tip_surface', 'tip_palm_near', 'opposition', 'opposition_floor', 'tip_alignment', 'proximal_alignment', 'joint_limits', 'table_collision', 'object_collision', 'finger_collision', 'posture', 'tactile', 'tactile_target', 'tactile_near', 'tip_press', 'tip_press_near', 'max_step', 'dynamic', 'acceleration_weight', 'W')
+TASK_PARAMETER_NAMES: tuple = ('joint_limit_margin', 'table_margin', 'object_margin', 'finger_distance', 'tactile_stiffness', 'hand_axis_up', 'thumb_opposition', 'posture_target')

@@ -35,46 +35,11 @@ __all__ = [
 #: Order of the tactile task's rows and of a (6,) pressure array.
 PRESSURE_PADS: tuple[str, ...] = tuple(FINGERTIP_PADS) + tuple(PROXIMAL_PADS)
 
-#: Keyword gains of ReachGraspController that set precisions and step parameters.
-GAIN_NAMES: tuple[str, ...] = (
-    "dt",
-    "palm_position",
-    "palm_step",
-    "palm_depth",
-    "palm_gradient_ref",
-    "hand_axis",
-    "tip_surface",
-    "tip_palm_near",
-    "opposition",
-    "opposition_floor",
-    "tip_alignment",
-    "proximal_alignment",
-    "joint_limits",
-    "table_collision",
-    "object_collision",
-    "finger_collision",
-    "posture",
-    "tactile",
-    "tactile_target",
-    "tactile_near",
-    "tip_press",
-    "tip_press_near",
-    "max_step",
-    "dynamic",
-    "acceleration_weight",
-    "W",
-)
-#: Keyword gains that set the geometry of the task variables.
-PARAMETER_NAMES: tuple[str, ...] = (
-    "joint_limit_margin",
-    "table_margin",
-    "object_margin",
-    "finger_distance",
-    "tactile_stiffness",
-    "hand_axis_up",
-    "thumb_opposition",
-    "posture_target",
-)
+#: Keyword gains of ReachGraspController that set precisions and step parameters (the fields of
+#: the C++ ReachGraspGains, in declaration order).
+GAIN_NAMES: tuple[str, ...] = tuple(_core.REACH_GRASP_GAIN_NAMES)
+#: Keyword gains that set the geometry of the task variables (the fields of TaskParameters).
+PARAMETER_NAMES: tuple[str, ...] = tuple(_core.TASK_PARAMETER_NAMES)
 
 Pressure = Union[Mapping[str, float], Sequence[float], np.ndarray, None]
 

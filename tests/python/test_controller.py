@@ -6,7 +6,15 @@ from __future__ import annotations
 import gpis_grasp
 import numpy as np
 import pytest
-from gpis_grasp.controller import PRESSURE_PADS, ReachGraspController, grasp_criteria, rollout
+from gpis_grasp import _core
+from gpis_grasp.controller import (
+    GAIN_NAMES,
+    PARAMETER_NAMES,
+    PRESSURE_PADS,
+    ReachGraspController,
+    grasp_criteria,
+    rollout,
+)
 from gpis_grasp.experiments.kinematic_grasp import run_case
 from gpis_grasp.scene import DEFAULT_PLACEMENT, OBJECTS, Placement, placement_grid
 from gpis_grasp.shapes import fitted_gpis, potential_for
@@ -143,6 +151,21 @@ def test_bad_input_raises_value_error(robot, ball) -> None:
         ReachGraspController(robot, ball, palm_position=-1.0)
     with pytest.raises(ValueError, match="potential"):
         ReachGraspController(robot, "ball")
+
+
+def test_gain_names_are_the_cores_fields_and_each_is_accepted(robot, ball) -> None:
+    def fields(cls: type) -> tuple[str, ...]:
+        return tuple(n for n, v in vars(cls).items() if isinstance(v, property))
+
+    assert GAIN_NAMES == fields(_core.ReachGraspGains)
+    assert PARAMETER_NAMES == fields(_core.TaskParameters)
+    hand = robot.home_posture()[7:]
+    special = {"palm_depth": -0.05, "dynamic": True, "W": np.full(14, 0.5), "posture_target": hand}
+    for name in GAIN_NAMES + PARAMETER_NAMES:
+        core = _core.ReachGraspGains() if name in GAIN_NAMES else _core.TaskParameters()
+        default = getattr(core, name)
+        value = special.get(name, 0.5 * default if np.ndim(default) == 0 and default else 0.05)
+        ReachGraspController(robot, ball, **{name: value}).step(robot.home_posture())
 
 
 def test_gpis_mutated_in_place_is_seen_by_the_next_step(robot) -> None:
