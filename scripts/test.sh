@@ -1,5 +1,11 @@
 #!/usr/bin/env bash
-# Sets up (unless GPIS_GRASP_SKIP_SETUP=1), then runs the C++ tests (ctest) and the Python tests (pytest).
+# Sets up (scripts/setup.sh: quick when nothing changed), then runs the C++ tests (ctest, on a
+# plain CMake build of the gtest binaries in build/cpp-tests) and the Python tests (pytest, on the
+# package installed in .venv).
+#
+# Usage: scripts/test.sh [PYTEST ARGS...]   e.g. scripts/test.sh -k gpis -x
+# Environment: GPIS_GRASP_SKIP_SETUP=1 skips the setup step (the tests then run against whatever
+# .venv holds).
 set -euo pipefail
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$here"
@@ -9,9 +15,8 @@ py=.venv/bin/python
 jobs=$(nproc 2>/dev/null || echo 2)
 
 # C++: a plain CMake build of the gtest binaries from the same CMakeLists.txt.
-pybind11_dir=$($py -c "import pybind11; print(pybind11.get_cmake_dir())" 2>/dev/null || true)
 cmake -S . -B build/cpp-tests -G Ninja -DCMAKE_BUILD_TYPE=Release \
-  -DGPIS_GRASP_BUILD_TESTS=ON -DGPIS_GRASP_BUILD_PYTHON=OFF -Dpybind11_DIR="$pybind11_dir" >/dev/null
+  -DGPIS_GRASP_BUILD_TESTS=ON -DGPIS_GRASP_BUILD_PYTHON=OFF >/dev/null
 cmake --build build/cpp-tests -j "$jobs"
 cpp_status=0
 ctest --test-dir build/cpp-tests --output-on-failure -j "$jobs" || cpp_status=$?
