@@ -37,8 +37,8 @@ namespace gpis_grasp::controller {
 /// (robot.md), except where noted.
 #define GPIS_GRASP_REACH_GRASP_GAINS(X)                                                            \
   X(double, dt, 0.01, "control period, s")                                                         \
-  X(double, palm_position, 1e3, "precision of the palm-centre position")                          \
-  X(double, palm_step, 0.05, "m along -n(palm) per step in the palm target")                      \
+  X(double, palm_position, 1e3, "precision of the palm-centre position")                           \
+  X(double, palm_step, 0.05, "m along -n(palm) per step in the palm target")                       \
   X(double, palm_depth, 0.0,                                                                       \
     "f value the palm centre is driven to: the palm precision is palm_position max(f_palm - "      \
     "palm_depth, 0). 0 (the paper): the palm centre stops on the estimated surface; < 0: it goes " \
@@ -47,46 +47,46 @@ namespace gpis_grasp::controller {
   X(double, palm_gradient_ref, 0.0,                                                                \
     "|grad f| at or above which the palm target takes the full palm_step; below it the step "      \
     "shrinks in proportion, so the palm settles where f has its minimum instead of hopping "       \
-    "across it. 0 (the paper): always the full step along the normalised gradient")               \
+    "across it. 0 (the paper): always the full step along the normalised gradient")                \
   X(double, hand_axis, 1e2,                                                                        \
     "precision of the hand axis; not in the original's table, Algorithm 1 makes it prop. to "      \
     "f(palm)")                                                                                     \
-  X(double, tip_surface, 4e2, "precision of the fingertips on the surface")                       \
+  X(double, tip_surface, 4e2, "precision of the fingertips on the surface")                        \
   X(double, tip_palm_near, 0.0,                                                                    \
     "the fingertips wait for the palm: their surface and alignment precisions are scaled by "      \
     "clip(1 - max(f_palm, 0) / tip_palm_near, 0, 1), so a finger does not reach the object (and "  \
-    "push it) while the palm is still far. 0 (the paper): no gating")                             \
-  X(double, opposition, 1e1, "precision of the opposition, times max(f_palm, 0)")                 \
+    "push it) while the palm is still far. 0 (the paper): no gating")                              \
+  X(double, opposition, 1e1, "precision of the opposition, times max(f_palm, 0)")                  \
   X(double, opposition_floor, 300.0,                                                               \
     "precision of the opposition that does not fade with f(palm) (the original's table has a "     \
-    "constant 1e1; Algorithm 1 prop. to f(palm)): rho = opposition max(f_palm, 0) + "             \
-    "opposition_floor. Tuned: 0 leaves the tips above a ball's equator")                          \
-  X(double, tip_alignment, 1e3, "precision of the tip normals against the surface normal")        \
+    "constant 1e1; Algorithm 1 prop. to f(palm)): rho = opposition max(f_palm, 0) + "              \
+    "opposition_floor. Tuned: 0 leaves the tips above a ball's equator")                           \
+  X(double, tip_alignment, 1e3, "precision of the tip normals against the surface normal")         \
   X(double, proximal_alignment, 10.0,                                                              \
     "precision of the proximal pads' alignment; tuned, the original's 1e3 pulls into a power "     \
     "grasp")                                                                                       \
-  X(double, joint_limits, 1e3, "precision of the joint-limit hinges")                             \
+  X(double, joint_limits, 1e3, "precision of the joint-limit hinges")                              \
   X(double, table_collision, 1e5,                                                                  \
-    "per metre^2 of hinge; the original's 0.1 let fingers under the table")                       \
-  X(double, object_collision, 1e3, "per unit of f")                                               \
-  X(double, finger_collision, 1e3, "per metre")                                                   \
-  X(double, posture, 0.1, "precision of the hand home posture")                                   \
-  X(double, tactile, 1e3, "precision of the tactile task")                                        \
-  X(double, tactile_target, 0.02, "pad pressure the tactile task drives to")                      \
-  X(double, tactile_near, 0.1, "f at a pad below which its tactile precision ramps up")           \
+    "per metre^2 of hinge; the original's 0.1 let fingers under the table")                        \
+  X(double, object_collision, 1e3, "per unit of f")                                                \
+  X(double, finger_collision, 1e3, "per metre")                                                    \
+  X(double, posture, 0.1, "precision of the hand home posture")                                    \
+  X(double, tactile, 1e3, "precision of the tactile task")                                         \
+  X(double, tactile_target, 0.02, "pad pressure the tactile task drives to")                       \
+  X(double, tactile_near, 0.1, "f at a pad below which its tactile precision ramps up")            \
   X(double, tip_press, 0.0,                                                                        \
     "depth (in f) inside the estimated surface of the tip targets while a finger's pads read "     \
     "less than tactile_target (paper: \"at the surface close the fingers until the pressure "      \
     "sensors indicate the desired contact\"); fades linearly to 0 as the pressure reaches "        \
-    "tactile_target. 0 (default): the tips stop on the estimated surface")                        \
+    "tactile_target. 0 (default): the tips stop on the estimated surface")                         \
   X(double, tip_press_near, 0.1,                                                                   \
     "the press starts as the farthest tip comes within this f of the surface (the fingers close "  \
-    "together: one finger pressing alone pushes the object away)")                                \
-  X(double, max_step, 0.01, "rad per step, uniform scaling of the joint step")                    \
-  X(bool, dynamic, false, "the dynamic form: penalise a = delta - delta_prev with H")             \
-  X(double, acceleration_weight, 1e-2, "H = acceleration_weight * W")                             \
+    "together: one finger pressing alone pushes the object away)")                                 \
+  X(double, max_step, 0.01, "rad per step, uniform scaling of the joint step")                     \
+  X(bool, dynamic, false, "the dynamic form: penalise a = delta - delta_prev with H")              \
+  X(double, acceleration_weight, 1e-2, "H = acceleration_weight * W")                              \
   X(Eigen::VectorXd, W, Eigen::VectorXd(),                                                         \
-    "step penalty W (n,); empty = the original's diag(0.1 0.1 0.2 0.2 0.2 1 1 | 0.1 x 7) for 14 " \
+    "step penalty W (n,); empty = the original's diag(0.1 0.1 0.2 0.2 0.2 1 1 | 0.1 x 7) for 14 "  \
     "joints")
 
 /// Precisions and step parameters of the controller (GPIS_GRASP_REACH_GRASP_GAINS).

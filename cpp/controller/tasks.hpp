@@ -86,21 +86,21 @@ struct GraspFrames {
 /// X(type, name, default, doc). The TaskParameters struct, its Python binding and the name tuple
 /// gpis_grasp._core exports (TASK_PARAMETER_NAMES) are all generated from this list.
 #define GPIS_GRASP_TASK_PARAMETERS(X)                                                              \
-  X(double, joint_limit_margin, 0.1, "fraction of each joint's range kept as a margin")           \
+  X(double, joint_limit_margin, 0.1, "fraction of each joint's range kept as a margin")            \
   X(double, table_margin, 0.015,                                                                   \
-    "m above the table top (original 0.03: fingers then cannot reach a ball's equator)")          \
-  X(double, object_margin, 0.05, "f value below which object-collision points are pushed out")    \
+    "m above the table top (original 0.03: fingers then cannot reach a ball's equator)")           \
+  X(double, object_margin, 0.05, "f value below which object-collision points are pushed out")     \
   X(double, finger_distance, 0.03, "m, minimum distance between tips / ends of different fingers") \
   X(double, tactile_stiffness, 200.0,                                                              \
-    "pressure per metre of pad motion along its normal (1 / 5 mm)")                               \
+    "pressure per metre of pad motion along its normal (1 / 5 mm)")                                \
   X(double, hand_axis_up, 0.0,                                                                     \
     "the hand axis task measures <z_palm, m>, m = (n + hand_axis_up e_z) / |n + hand_axis_up "     \
-    "e_z|, instead of <z_palm, n>: driven to -1, the palm tilts towards approaching from above. "   \
-    "0 (the paper): the surface normal")                                                          \
+    "e_z|, instead of <z_palm, n>: driven to -1, the palm tilts towards approaching from above. "  \
+    "0 (the paper): the surface normal")                                                           \
   X(double, thumb_opposition, 1.0,                                                                 \
     "weight w of the thumb in the opposition task, y = |z_tip1 + z_tip2 + w z_thumb|^2. 1 (the "   \
     "paper): three equal normals cancel at 120 degrees, the tripod (knuckle near pi/3); 2: the "   \
-    "two fingers side by side against the thumb cancel it, the parallel grasp (knuckle near 0)")  \
+    "two fingers side by side against the thumb cancel it, the parallel grasp (knuckle near 0)")   \
   X(Eigen::VectorXd, posture_target, Eigen::VectorXd(),                                            \
     "(posture_joints,) hand home posture; empty = zeros")
 

@@ -34,8 +34,7 @@ void check_observation_points(const PointsRef& points, int dim) {
   }
   if (dim != 0 && d != dim) {
     throw std::invalid_argument("points has dimension " + std::to_string(d) +
-                                ", but this GPIS holds points of dimension " +
-                                std::to_string(dim));
+                                ", but this GPIS holds points of dimension " + std::to_string(dim));
   }
   check_points(points, static_cast<int>(d), "points");
 }

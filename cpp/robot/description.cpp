@@ -1,12 +1,13 @@
 #include "robot/description.hpp"
 
+#include <urdf_parser/urdf_parser.h>
+
 #include <algorithm>
 #include <cctype>
 #include <fstream>
 #include <map>
 #include <set>
 #include <sstream>
-#include <urdf_parser/urdf_parser.h>
 
 namespace gpis_grasp::robot {
 namespace {
@@ -89,7 +90,8 @@ void resolve_couplings(Description& d) {
   std::map<std::string, int> index;
   for (std::size_t i = 0; i < d.joints.size(); ++i) index[d.joints[i].name] = static_cast<int>(i);
   std::vector<int> actuated_of(d.joints.size(), -1);
-  for (std::size_t k = 0; k < d.actuated.size(); ++k) actuated_of[d.actuated[k]] = static_cast<int>(k);
+  for (std::size_t k = 0; k < d.actuated.size(); ++k)
+    actuated_of[d.actuated[k]] = static_cast<int>(k);
   for (Joint& joint : d.joints) {
     if (!joint.movable()) continue;
     // Walk the chain of mimics: q_joint = mult * q_next + off, until an actuated joint.
@@ -135,7 +137,8 @@ std::vector<std::string> joint_names_in_document_order(const std::string& xml) {
   }
   std::vector<std::string> names;
   std::set<std::string> seen;
-  for (std::size_t i = text.find("<joint"); i != std::string::npos; i = text.find("<joint", i + 6)) {
+  for (std::size_t i = text.find("<joint"); i != std::string::npos;
+       i = text.find("<joint", i + 6)) {
     const char next = i + 6 < text.size() ? text[i + 6] : '\0';
     if (!std::isspace(static_cast<unsigned char>(next))) continue;  // <joint_...>, <joint/>
     const std::size_t tag_end = text.find('>', i);
@@ -182,8 +185,8 @@ Description parse_urdf(const std::string& urdf_xml) {
       throw std::invalid_argument("joint '" + j.name + "' has a zero axis");
     }
     if (j.limits) {
-      out.limits = JointLimits{j.limits->lower, j.limits->upper, j.limits->effort,
-                               j.limits->velocity};
+      out.limits =
+          JointLimits{j.limits->lower, j.limits->upper, j.limits->effort, j.limits->velocity};
     }
     if (j.mimic) out.mimic = JointMimic{j.mimic->joint_name, j.mimic->multiplier, j.mimic->offset};
     if (out.movable() && !out.mimic) d.actuated.push_back(static_cast<int>(d.joints.size()));
@@ -204,11 +207,12 @@ Description parse_urdf(const std::string& urdf_xml) {
     out.parent_joint = parent_joint;
     if (link->inertial) {
       const urdf::Inertial& in = *link->inertial;
-      out.inertial = Inertial{pose_of(in.origin), in.mass, in.ixx, in.ixy, in.ixz, in.iyy, in.iyz,
-                              in.izz};
+      out.inertial =
+          Inertial{pose_of(in.origin), in.mass, in.ixx, in.ixy, in.ixz, in.iyy, in.iyz, in.izz};
     }
     for (const auto& c : link->collision_array) {
-      if (c && c->geometry) out.collisions.push_back({pose_of(c->origin), geometry_of(*c->geometry)});
+      if (c && c->geometry)
+        out.collisions.push_back({pose_of(c->origin), geometry_of(*c->geometry)});
     }
     for (const auto& j : link->child_joints) out.child_joints.push_back(joint_index.at(j->name));
     std::sort(out.child_joints.begin(), out.child_joints.end());

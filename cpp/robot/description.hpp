@@ -41,10 +41,10 @@ enum class GeometryType { Box, Cylinder, Sphere, Mesh };
 /// A URDF <geometry>. Only the members of its type are meaningful.
 struct Geometry {
   GeometryType type = GeometryType::Box;
-  Eigen::Vector3d box_size = Eigen::Vector3d::Zero();  ///< full edge lengths (Box)
-  double radius = 0.0;                                 ///< Cylinder, Sphere
-  double length = 0.0;                                 ///< Cylinder, along the geometry's z
-  std::string mesh_filename;                           ///< Mesh
+  Eigen::Vector3d box_size = Eigen::Vector3d::Zero();    ///< full edge lengths (Box)
+  double radius = 0.0;                                   ///< Cylinder, Sphere
+  double length = 0.0;                                   ///< Cylinder, along the geometry's z
+  std::string mesh_filename;                             ///< Mesh
   Eigen::Vector3d mesh_scale = Eigen::Vector3d::Ones();  ///< Mesh
 };
 
@@ -90,12 +90,12 @@ struct JointMimic {
 struct Joint {
   std::string name;
   JointType type = JointType::Fixed;
-  int parent_link = -1;                ///< index into Description::links
-  int child_link = -1;                 ///< index into Description::links
-  Pose origin;                         ///< parent_link_T_joint (= the child link's frame at q = 0)
+  int parent_link = -1;  ///< index into Description::links
+  int child_link = -1;   ///< index into Description::links
+  Pose origin;           ///< parent_link_T_joint (= the child link's frame at q = 0)
   Eigen::Vector3d axis = Eigen::Vector3d::UnitX();  ///< in the joint frame, as written (not unit)
-  std::optional<JointLimits> limits;   ///< absent for fixed joints and unlimited continuous ones
-  std::optional<JointMimic> mimic;     ///< as written
+  std::optional<JointLimits> limits;  ///< absent for fixed joints and unlimited continuous ones
+  std::optional<JointMimic> mimic;    ///< as written
 
   /// For movable joints: the coupling to the actuated joints, q_this = multiplier * q[actuated] +
   /// offset (mimic chains resolved; 1 and 0 for an actuated joint). -1 and 0 for fixed joints.
@@ -108,9 +108,9 @@ struct Joint {
 
 /// A parsed robot description. Plain data: copy it, keep it, build models from it.
 struct Description {
-  std::string name;          ///< the <robot>'s name
-  std::vector<Link> links;   ///< every link, parent before child (depth first, children in q order)
-  std::vector<Joint> joints; ///< every joint, in document order (the q order)
+  std::string name;         ///< the <robot>'s name
+  std::vector<Link> links;  ///< every link, parent before child (depth first, children in q order)
+  std::vector<Joint> joints;  ///< every joint, in document order (the q order)
   /// Actuated joints (movable, not mimic), indices into joints, in document order: the order of q.
   std::vector<int> actuated;
 

@@ -55,12 +55,14 @@ void World::set_tactile_pads(const std::vector<TactilePadSpec>& pads) {
     const TactilePadSpec& s = pads[p];
     const std::string which = "pads[" + std::to_string(p) + "] ('" + s.name + "')";
     const auto it = m.link_index.find(s.link);
-    if (it == m.link_index.end()) throw std::invalid_argument(which + ".link '" + s.link + "' is not a URDF link");
+    if (it == m.link_index.end())
+      throw std::invalid_argument(which + ".link '" + s.link + "' is not a URDF link");
     if (s.positions.rows() == 0 || s.normals.rows() != s.positions.rows() ||
         s.active.size() != s.positions.rows())
       throw std::invalid_argument(which + ": positions has " + std::to_string(s.positions.rows()) +
-                                  " rows, normals " + std::to_string(s.normals.rows()) + ", active " +
-                                  std::to_string(s.active.size()) + " (must agree, > 0)");
+                                  " rows, normals " + std::to_string(s.normals.rows()) +
+                                  ", active " + std::to_string(s.active.size()) +
+                                  " (must agree, > 0)");
     if (texels >= 0 && s.positions.rows() != texels)
       throw std::invalid_argument(which + " has " + std::to_string(s.positions.rows()) +
                                   " texels, the first pad " + std::to_string(texels));
@@ -77,7 +79,8 @@ void World::set_tactile_pads(const std::vector<TactilePadSpec>& pads) {
   for (auto& s : m.pads) s.normals.rowwise().normalize();
   m.pad_body = body;
   m.pad_body_T_link = offsets;
-  m.pressure_sum = RowMatrixXd::Zero(static_cast<Eigen::Index>(pads.size()), std::max<Eigen::Index>(texels, 0));
+  m.pressure_sum =
+      RowMatrixXd::Zero(static_cast<Eigen::Index>(pads.size()), std::max<Eigen::Index>(texels, 0));
   m.force_sum = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(pads.size()));
   m.tactile_samples = 0;
   m.last_touches.clear();
@@ -110,14 +113,18 @@ void World::Impl::sense_tactile(double dt, bool keep_touches) {
         const double f = pt.getAppliedImpulse() / dt;
         if (!(f > 0.0)) continue;
         // Object's outward normal: the normal on B points from B to A.
-        const Eigen::Vector3d n_obj = robot_a ? eig(pt.m_normalWorldOnB) : Eigen::Vector3d(-eig(pt.m_normalWorldOnB));
-        const Eigen::Vector3d world_p_robot = eig(robot_a ? pt.getPositionWorldOnA() : pt.getPositionWorldOnB());
-        const Eigen::Vector3d world_p_obj = eig(robot_a ? pt.getPositionWorldOnB() : pt.getPositionWorldOnA());
+        const Eigen::Vector3d n_obj =
+            robot_a ? eig(pt.m_normalWorldOnB) : Eigen::Vector3d(-eig(pt.m_normalWorldOnB));
+        const Eigen::Vector3d world_p_robot =
+            eig(robot_a ? pt.getPositionWorldOnA() : pt.getPositionWorldOnB());
+        const Eigen::Vector3d world_p_obj =
+            eig(robot_a ? pt.getPositionWorldOnB() : pt.getPositionWorldOnA());
         const Eigen::Vector3d p_link = link_T_world * world_p_robot;
         const Eigen::Vector3d n_link = link_T_world.linear() * n_obj;
         // Bin the contact onto the texels with a Gaussian of the contact patch's size, weights
         // summing to one, each texel reading the force's component along its normal.
-        const Eigen::VectorXd d2 = (s.positions.rowwise() - p_link.transpose()).rowwise().squaredNorm();
+        const Eigen::VectorXd d2 =
+            (s.positions.rowwise() - p_link.transpose()).rowwise().squaredNorm();
         double nearest = INFINITY;
         for (Eigen::Index t = 0; t < d2.size(); ++t)
           if (s.active[t] > 0.5) nearest = std::min(nearest, d2[t]);

@@ -14,15 +14,15 @@ namespace gpis_grasp::sim {
 
 /// One tactile pad: texels fixed in a URDF link frame.
 struct TactilePadSpec {
-  std::string name;  ///< e.g. "finger_12_pad"
-  std::string link;  ///< URDF link the texels are fixed in, e.g. "finger_12_link"
-  Points positions;  ///< texel centres in the link frame, shape (T, 3)
-  Points normals;    ///< unit outward texel normals in the link frame, shape (T, 3)
+  std::string name;        ///< e.g. "finger_12_pad"
+  std::string link;        ///< URDF link the texels are fixed in, e.g. "finger_12_link"
+  Points positions;        ///< texel centres in the link frame, shape (T, 3)
+  Points normals;          ///< unit outward texel normals in the link frame, shape (T, 3)
   Eigen::VectorXd active;  ///< 1 for texels that report, 0 otherwise, shape (T,)
   double texel_area = 3.4e-3 * 3.4e-3;  ///< m^2, area each texel integrates over
   double full_scale = 1.925e6;  ///< pressure (Pa) that reads 1.0 (the SDH's 4095 steps x 470 Pa)
-  double spread = 2.0e-3;       ///< std. deviation (m) of the Gaussian that bins a contact onto texels
-  double reach = 6.0e-3;        ///< contacts farther than this from every active texel do not register
+  double spread = 2.0e-3;  ///< std. deviation (m) of the Gaussian that bins a contact onto texels
+  double reach = 6.0e-3;   ///< contacts farther than this from every active texel do not register
 };
 
 /// A contact point between two bodies at the end of the last physics step.
@@ -42,17 +42,17 @@ struct ContactPoint {
 
 /// One touch seen by a pad: where the object was touched and the object's outward normal there.
 struct Touch {
-  int pad = -1;    ///< index into the pads given to set_tactile_pads
-  int body = -1;   ///< object id touched (-1 for none of the objects, e.g. another robot link)
-  Eigen::Vector3d world_p;  ///< contact point on the object's surface
-  Eigen::Vector3d world_n;  ///< unit outward normal of the object there
+  int pad = -1;   ///< index into the pads given to set_tactile_pads
+  int body = -1;  ///< object id touched (-1 for none of the objects, e.g. another robot link)
+  Eigen::Vector3d world_p;    ///< contact point on the object's surface
+  Eigen::Vector3d world_n;    ///< unit outward normal of the object there
   double normal_force = 0.0;  ///< N
 };
 
 /// Tactile state: the mean over the physics steps of the last World::step call.
 struct TactileReading {
-  RowMatrixXd pressure;     ///< (P, T) texel readings in [0, 1] (fraction of full scale)
-  Eigen::VectorXd force;    ///< (P,) normal force registered by each pad (N), texel-binned
+  RowMatrixXd pressure;        ///< (P, T) texel readings in [0, 1] (fraction of full scale)
+  Eigen::VectorXd force;       ///< (P,) normal force registered by each pad (N), texel-binned
   std::vector<Touch> touches;  ///< touches of the last physics step, one per contact point on a pad
 };
 

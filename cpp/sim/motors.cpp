@@ -20,7 +20,8 @@ void add_motors(World::Impl& m, double time_step) {
     m.world->addMultiBodyConstraint(motor.get());
     m.motors.push_back(std::move(motor));
     if (std::isfinite(b.lower) && std::isfinite(b.upper)) {
-      m.limits.push_back(std::make_unique<btMultiBodyJointLimitConstraint>(m.mb.get(), i, b.lower, b.upper));
+      m.limits.push_back(
+          std::make_unique<btMultiBodyJointLimitConstraint>(m.mb.get(), i, b.lower, b.upper));
     } else {
       m.limits.push_back(nullptr);
     }
@@ -68,7 +69,8 @@ void World::Impl::update_limits() {
     const bool near = q < b.lower + kLimitBand || q > b.upper - kLimitBand;
     char& active = limit_active[static_cast<std::size_t>(i)];
     if (near && !active) world->addMultiBodyConstraint(limits[static_cast<std::size_t>(i)].get());
-    if (!near && active) world->removeMultiBodyConstraint(limits[static_cast<std::size_t>(i)].get());
+    if (!near && active)
+      world->removeMultiBodyConstraint(limits[static_cast<std::size_t>(i)].get());
     active = near;
   }
 }
@@ -111,7 +113,8 @@ Eigen::VectorXd World::joint_positions() const {
   Eigen::VectorXd q(num_joints());
   for (int i = 0; i < m.mb->getNumLinks(); ++i) {
     const BodyInfo& b = m.bodies[i + 1];
-    if (b.actuated >= 0 && b.joint == m.joint_names[b.actuated]) q[b.actuated] = m.mb->getJointPos(i);
+    if (b.actuated >= 0 && b.joint == m.joint_names[b.actuated])
+      q[b.actuated] = m.mb->getJointPos(i);
   }
   return q;
 }
@@ -121,7 +124,8 @@ Eigen::VectorXd World::joint_velocities() const {
   Eigen::VectorXd v(num_joints());
   for (int i = 0; i < m.mb->getNumLinks(); ++i) {
     const BodyInfo& b = m.bodies[i + 1];
-    if (b.actuated >= 0 && b.joint == m.joint_names[b.actuated]) v[b.actuated] = m.mb->getJointVel(i);
+    if (b.actuated >= 0 && b.joint == m.joint_names[b.actuated])
+      v[b.actuated] = m.mb->getJointVel(i);
   }
   return v;
 }

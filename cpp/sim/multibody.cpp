@@ -134,8 +134,8 @@ MultibodyLayout multibody_layout(const robot::Description& d) {
       nb.multiplier = j.multiplier;
       nb.offset = j.offset;
       m.bodies.push_back(nb);
-      stack.push_back({j.child_link, static_cast<int>(m.bodies.size()) - 2,
-                       Eigen::Isometry3d::Identity()});
+      stack.push_back(
+          {j.child_link, static_cast<int>(m.bodies.size()) - 2, Eigen::Isometry3d::Identity()});
     }
   }
   for (std::size_t i = 0; i < m.bodies.size(); ++i) finish_inertial(m.bodies[i], i == 0);

@@ -29,16 +29,16 @@ struct LinkInfo {
 
 /// One btMultiBody link: a movable URDF joint and everything rigidly attached to its child.
 struct BodyInfo {
-  std::string joint;        ///< movable URDF joint (empty for the base)
-  std::string primary;      ///< URDF child link of the joint (the root link for the base)
-  int parent = -1;          ///< parent multibody link (-1: the base)
+  std::string joint;    ///< movable URDF joint (empty for the base)
+  std::string primary;  ///< URDF child link of the joint (the root link for the base)
+  int parent = -1;      ///< parent multibody link (-1: the base)
   double mass = 0.0;
-  Eigen::Vector3d com = Eigen::Vector3d::Zero();       ///< centre of mass in the body frame
-  Eigen::Matrix3d inertia = Eigen::Matrix3d::Zero();   ///< about the com, body axes
-  Eigen::Isometry3d body_T_com = Eigen::Isometry3d::Identity();  ///< principal inertial frame
-  Eigen::Vector3d principal = Eigen::Vector3d::Zero();  ///< principal moments (kg m^2)
+  Eigen::Vector3d com = Eigen::Vector3d::Zero();      ///< centre of mass in the body frame
+  Eigen::Matrix3d inertia = Eigen::Matrix3d::Zero();  ///< about the com, body axes
+  Eigen::Isometry3d body_T_com = Eigen::Isometry3d::Identity();      ///< principal inertial frame
+  Eigen::Vector3d principal = Eigen::Vector3d::Zero();               ///< principal moments (kg m^2)
   Eigen::Isometry3d parent_T_joint = Eigen::Isometry3d::Identity();  ///< in the parent body frame
-  Eigen::Vector3d axis = Eigen::Vector3d::UnitZ();     ///< joint axis in the joint (= body) frame
+  Eigen::Vector3d axis = Eigen::Vector3d::UnitZ();  ///< joint axis in the joint (= body) frame
   bool prismatic = false;
   int actuated = -1;        ///< index into q of the joint driving this one
   double multiplier = 1.0;  ///< q_body = multiplier * q[actuated] + offset

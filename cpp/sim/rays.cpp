@@ -7,11 +7,13 @@
 
 namespace gpis_grasp::sim {
 
-RayHits World::ray_cast(const Eigen::Ref<const Points>& from, const Eigen::Ref<const Points>& to) const {
+RayHits World::ray_cast(const Eigen::Ref<const Points>& from,
+                        const Eigen::Ref<const Points>& to) const {
   if (from.rows() != to.rows())
     throw std::invalid_argument("from has " + std::to_string(from.rows()) + " rows, to has " +
                                 std::to_string(to.rows()));
-  if (!from.allFinite() || !to.allFinite()) throw std::invalid_argument("from or to has non-finite entries");
+  if (!from.allFinite() || !to.allFinite())
+    throw std::invalid_argument("from or to has non-finite entries");
   const Impl& m = *impl_;
   const Eigen::Index n = from.rows();
   RayHits h;

@@ -3,13 +3,13 @@
 /// contacts.cpp, rays.cpp): the Bullet objects, collision groups, conversions. Not installed, not
 /// included outside cpp/sim.
 
-#include <btBulletDynamicsCommon.h>
 #include <BulletDynamics/Featherstone/btMultiBody.h>
 #include <BulletDynamics/Featherstone/btMultiBodyConstraintSolver.h>
 #include <BulletDynamics/Featherstone/btMultiBodyDynamicsWorld.h>
 #include <BulletDynamics/Featherstone/btMultiBodyJointLimitConstraint.h>
 #include <BulletDynamics/Featherstone/btMultiBodyJointMotor.h>
 #include <BulletDynamics/Featherstone/btMultiBodyLinkCollider.h>
+#include <btBulletDynamicsCommon.h>
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
@@ -22,18 +22,17 @@
 #include "sim/world.hpp"
 
 #ifndef BT_USE_DOUBLE_PRECISION
-#error "the sim library must be built with BT_USE_DOUBLE_PRECISION (link PkgConfig::BULLET from bullet-float64)"
+#error "sim needs BT_USE_DOUBLE_PRECISION: link PkgConfig::BULLET (bullet-float64)"
 #endif
 
 namespace gpis_grasp::sim {
 
-
 // Collision groups: the robot touches objects and static bodies, never itself (the controller
 // keeps the fingers apart; Bullet self-collision between adjacent finger links would only jam).
-constexpr int kGroupObject = 1;   // dynamic objects (Bullet's DefaultFilter, so rays hit them)
-constexpr int kGroupStatic = 2;   // table, floor
-constexpr int kGroupRobot = 64;   // moving robot links
-constexpr int kGroupBase = 128;   // the robot's fixed base (pedestal)
+constexpr int kGroupObject = 1;  // dynamic objects (Bullet's DefaultFilter, so rays hit them)
+constexpr int kGroupStatic = 2;  // table, floor
+constexpr int kGroupRobot = 64;  // moving robot links
+constexpr int kGroupBase = 128;  // the robot's fixed base (pedestal)
 // userIndex2 tags what a collision object is; userIndex carries its index.
 constexpr int kTagRobot = 1;
 constexpr int kTagBody = 2;
@@ -83,7 +82,6 @@ inline Side identify(const btCollisionObject* o) {
 
 /// The world's state. The robot's layout (joints, links, bodies) is the MultibodyLayout base.
 struct World::Impl : MultibodyLayout {
-
   // ---- Bullet ----
   std::unique_ptr<btDefaultCollisionConfiguration> config;
   std::unique_ptr<btCollisionDispatcher> dispatcher;
@@ -93,7 +91,7 @@ struct World::Impl : MultibodyLayout {
   std::unique_ptr<btMultiBody> mb;
   std::vector<std::unique_ptr<btCollisionShape>> robot_shapes;
   std::vector<std::unique_ptr<btMultiBodyLinkCollider>> colliders;
-  std::vector<std::unique_ptr<btMultiBodyJointMotor>> motors;  // one per multibody link
+  std::vector<std::unique_ptr<btMultiBodyJointMotor>> motors;            // one per multibody link
   std::vector<std::unique_ptr<btMultiBodyJointLimitConstraint>> limits;  // per link, may be null
   std::vector<char> limit_active;  // limit constraint currently in the world
   std::vector<ObjectBody> objects;
@@ -103,7 +101,7 @@ struct World::Impl : MultibodyLayout {
 
   // ---- tactile ----
   std::vector<TactilePadSpec> pads;
-  std::vector<int> pad_body;               // multibody link of each pad (-1 base)
+  std::vector<int> pad_body;  // multibody link of each pad (-1 base)
   std::vector<Eigen::Isometry3d> pad_body_T_link;
   RowMatrixXd pressure_sum;
   Eigen::VectorXd force_sum;
@@ -147,7 +145,6 @@ struct World::Impl : MultibodyLayout {
 
   double kp = 0.2, kd = 1.0;
 };
-
 
 /// Creates the Bullet world (dispatcher, broadphase, solver) with the options' gravity and solver
 /// iterations, deterministic constraint order (world.cpp).

@@ -1,7 +1,5 @@
 // The reach-and-grasp policy (Algorithm 1): the precisions and targets it blends from f, the
 // gains that switch its variants, the closed loop on analytic shapes, no allocation per step.
-#include "controller/reach_grasp.hpp"
-
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -14,6 +12,7 @@
 
 #include "allocation_counter.hpp"
 #include "controller/fixtures.hpp"
+#include "controller/reach_grasp.hpp"
 #include "gpis/shapes.hpp"
 #include "test_helpers.hpp"
 
@@ -30,7 +29,6 @@ Eigen::VectorXd roll_out(ReachGraspController& ctrl, Eigen::VectorXd q, int step
   for (int i = 0; i < steps; ++i) q = ctrl.step(q);
   return q;
 }
-
 
 class ControllerTest : public ::testing::Test {
  protected:
@@ -65,7 +63,8 @@ TEST_F(ControllerTest, PrecisionsAreBlendedByTheAlgorithmOnesRules) {
   EXPECT_NEAR(t[kOpposition].rho[0], 1e1 * f_palm + 300.0, 1e-9);
   for (int k = 0; k < 3; ++k) {
     const double f_pad = ctrl.grasp_tasks().state().f[GraspTasks::kProximal0 + k];
-    EXPECT_NEAR(t[kProximalAlignment].rho[k], std::max(10.0 * std::sin(3.14159265358979 * f_pad), 0.0), 1e-9);
+    EXPECT_NEAR(t[kProximalAlignment].rho[k],
+                std::max(10.0 * std::sin(3.14159265358979 * f_pad), 0.0), 1e-9);
   }
   for (int k = 0; k < 3; ++k) {
     EXPECT_NEAR(t[kTipSurface].rho[k], 4e2 * (1.0 - ctrl.tip_f()[k]), 1e-9);

@@ -1,11 +1,10 @@
 // The BLAS/LAPACK wrappers against Eigen's dense reference on the same matrices, on blocks of a
 // larger storage (leading dimension above the row count), with one and several right-hand sides.
-#include "gpis/linalg.hpp"
-
 #include <gtest/gtest.h>
 
 #include <Eigen/Dense>
 
+#include "gpis/linalg.hpp"
 #include "test_helpers.hpp"
 
 namespace gpis_grasp::gpis::linalg {

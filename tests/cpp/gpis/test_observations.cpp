@@ -1,7 +1,5 @@
 // Observations as the GP takes them: normals normalised, defaults filled in, first-order input
 // noise g^T Sigma g against its closed form, and every bad argument named in the error.
-#include "gpis/observations.hpp"
-
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -10,6 +8,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "gpis/observations.hpp"
 #include "test_helpers.hpp"
 
 namespace gpis_grasp::gpis {

@@ -1,7 +1,5 @@
 // The potential interface: the checked evaluate() over evaluate_into, the constant potential, and
 // the translated potential against its inner one.
-#include "gpis/potential.hpp"
-
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -12,6 +10,7 @@
 #include <utility>
 #include <vector>
 
+#include "gpis/potential.hpp"
 #include "gpis/shapes.hpp"
 #include "test_helpers.hpp"
 
@@ -148,7 +147,8 @@ TEST(TranslatedPotential, IsTheInnerPotentialAtTheShiftedPoints) {
     const RowMatrixXd c = (centre + offset).transpose();
     EXPECT_LT(moved.evaluate(c, false).value[0], 0.0);
     moved.set_offset(Eigen::Vector3d::Zero());
-    EXPECT_TRUE(matrices_near(moved.evaluate(x, false).value, inner->evaluate(x, false).value, 0.0));
+    EXPECT_TRUE(
+        matrices_near(moved.evaluate(x, false).value, inner->evaluate(x, false).value, 0.0));
   }
   const auto inner = shapes(centre).front();
   EXPECT_THROW(TranslatedPotential(nullptr, offset), std::invalid_argument);

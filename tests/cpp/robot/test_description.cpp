@@ -1,7 +1,5 @@
 // The robot description: the q order (document order, each joint once), links parent first,
 // numbers as written, mimic chains resolved, and a clear error for every malformed URDF.
-#include "robot/description.hpp"
-
 #include <gtest/gtest.h>
 
 #include <functional>
@@ -9,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "robot/description.hpp"
 #include "test_helpers.hpp"
 
 namespace gpis_grasp::robot {
@@ -40,20 +39,20 @@ std::string chain(const std::string& j1, const std::string& j2, const std::strin
   };
   return "<robot name='chain'><link name='base'/><link name='l1'/><link name='l2'/>"
          "<link name='l3'/>" +
-         joint("j1", "base", "l1", j1) + joint("j2", "l1", "l2", j2) +
-         joint("j3", "l2", "l3", j3) + "</robot>";
+         joint("j1", "base", "l1", j1) + joint("j2", "l1", "l2", j2) + joint("j3", "l2", "l3", j3) +
+         "</robot>";
 }
 
-const std::string kRevolute = "type='revolute'><axis xyz='0 0 1'/>"
-                              "<limit lower='-1' upper='1' effort='2' velocity='3'/>";
+const std::string kRevolute =
+    "type='revolute'><axis xyz='0 0 1'/>"
+    "<limit lower='-1' upper='1' effort='2' velocity='3'/>";
 
 TEST(Description, TheProjectsRobotHasFourteenActuatedJointsInDocumentOrder) {
   const Description d = parse_urdf_file(gpis_grasp::testing::lwa3_sdh_urdf());
   EXPECT_EQ(d.name, "lwa3_sdh");
-  const std::vector<std::string> q = {"arm_1",     "arm_2",     "arm_3",     "arm_4",  "arm_5",
-                                      "arm_6",     "arm_7",     "knuckle",   "finger_12",
-                                      "finger_13", "finger_22", "finger_23", "thumb_2",
-                                      "thumb_3"};
+  const std::vector<std::string> q = {"arm_1",     "arm_2",     "arm_3",   "arm_4",     "arm_5",
+                                      "arm_6",     "arm_7",     "knuckle", "finger_12", "finger_13",
+                                      "finger_22", "finger_23", "thumb_2", "thumb_3"};
   EXPECT_EQ(d.actuated_names(), q);
   EXPECT_EQ(d.root().name, "world");
   // Parent before child: every link's parent joint's parent link comes earlier.
@@ -158,17 +157,15 @@ TEST(Description, MalformedUrdfsGetClearErrors) {
       [] { parse_urdf(chain("type='continuous'><axis xyz='0 0 0'/>", kRevolute, kRevolute)); },
       "joint 'j1' has a zero axis");
   expect_invalid(
-      [] {
-        parse_urdf(chain(kRevolute, kRevolute + "<mimic joint='nope'/>", "type='fixed'>"));
-      },
+      [] { parse_urdf(chain(kRevolute, kRevolute + "<mimic joint='nope'/>", "type='fixed'>")); },
       "mimic joint 'j2' follows 'nope', which is not a movable joint");
   expect_invalid(
       [] { parse_urdf(chain("type='fixed'>", kRevolute + "<mimic joint='j1'/>", kRevolute)); },
       "mimic joint 'j2' follows 'j1', which is not a movable joint");
   expect_invalid(
       [] {
-        parse_urdf(chain(kRevolute, kRevolute + "<mimic joint='j3'/>",
-                         kRevolute + "<mimic joint='j2'/>"));
+        parse_urdf(
+            chain(kRevolute, kRevolute + "<mimic joint='j3'/>", kRevolute + "<mimic joint='j2'/>"));
       },
       "mimic joints form a cycle");
 }

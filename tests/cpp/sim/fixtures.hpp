@@ -20,11 +20,11 @@ inline Eigen::Isometry3d at(double x, double y, double z) {
 /// The home posture of the Python layer (robot.HOME_POSTURE), looked up by joint name in w's q.
 inline Eigen::VectorXd home(const sim::World& w) {
   Eigen::VectorXd q = Eigen::VectorXd::Zero(w.num_joints());
-  const std::map<std::string, double> h = {{"arm_2", -0.4}, {"arm_4", -1.3}, {"arm_6", -1.4},
-                                           {"knuckle", M_PI / 3}, {"finger_12", -M_PI / 6},
-                                           {"finger_13", M_PI / 6}, {"finger_22", -M_PI / 6},
-                                           {"finger_23", M_PI / 6}, {"thumb_2", -M_PI / 6},
-                                           {"thumb_3", M_PI / 6}};
+  const std::map<std::string, double> h = {{"arm_2", -0.4},          {"arm_4", -1.3},
+                                           {"arm_6", -1.4},          {"knuckle", M_PI / 3},
+                                           {"finger_12", -M_PI / 6}, {"finger_13", M_PI / 6},
+                                           {"finger_22", -M_PI / 6}, {"finger_23", M_PI / 6},
+                                           {"thumb_2", -M_PI / 6},   {"thumb_3", M_PI / 6}};
   for (int i = 0; i < w.num_joints(); ++i) {
     const auto it = h.find(w.joint_names()[i]);
     if (it != h.end()) q[i] = it->second;

@@ -1,12 +1,11 @@
 // Contacts and tactile pads against hand calculations: forces that balance a weight, a motor's
 // torque read on the pad that touches, the soft-finger torsional friction.
-#include "sim/contacts.hpp"
-
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <string>
 
+#include "sim/contacts.hpp"
 #include "sim/fixtures.hpp"
 #include "test_helpers.hpp"
 
@@ -27,7 +26,8 @@ TEST(World, RestingBoxContactForcesSumToItsWeight) {
   const double top = 0.70;
   w->add_box(Eigen::Vector3d(0.8, 1.2, 0.04), at(0.7, 0.0, top - 0.02), 0.0, 0.8);
   const double m = 1.0;
-  const int box = w->add_box(Eigen::Vector3d(0.1, 0.08, 0.06), at(0.6, 0.1, top + 0.03 + 0.001), m, 0.8);
+  const int box =
+      w->add_box(Eigen::Vector3d(0.1, 0.08, 0.06), at(0.6, 0.1, top + 0.03 + 0.001), m, 0.8);
   w->step(1000);  // 1 s: drops 1 mm and settles
   double total = 0.0;
   for (const ContactPoint& c : w->contacts())
@@ -123,10 +123,10 @@ TEST(World, SpinningFrictionTwistsAPointContactAsTheHandCalculationSays) {
     return w.body_angular_velocity(ball).z();
   };
   const double alpha = s * mu * g / (0.4 * r * r);  // 39 rad/s^2
-  const double t = 0.012;                            // well before the ball reaches 1 rad/s
+  const double t = 0.012;                           // well before the ball reaches 1 rad/s
   EXPECT_NEAR(spin_after(s, t), alpha * t, 0.02 * alpha * t);  // measured: equal to 5 digits
-  EXPECT_NEAR(spin_after(s, 1.0), 1.0, 0.05);      // then it turns with the plate
-  EXPECT_NEAR(spin_after(0.0, 1.0), 0.0, 0.05);    // point contacts: it does not
+  EXPECT_NEAR(spin_after(s, 1.0), 1.0, 0.05);                  // then it turns with the plate
+  EXPECT_NEAR(spin_after(0.0, 1.0), 0.0, 0.05);                // point contacts: it does not
 }
 
 }  // namespace

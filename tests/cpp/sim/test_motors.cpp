@@ -1,6 +1,4 @@
 // Joint motors: the set-point profile, tracking within the URDF limits, mimic joints.
-#include "sim/world.hpp"
-
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -8,6 +6,7 @@
 #include <string>
 
 #include "sim/fixtures.hpp"
+#include "sim/world.hpp"
 #include "test_helpers.hpp"
 
 namespace gpis_grasp::sim {
@@ -25,8 +24,8 @@ TEST(World, MotorsTrackTargetsWithinVelocityEffortAndPositionLimits) {
   w->set_joint_positions(home(*w));
   const int f12 = joint(*w, "finger_12"), a4 = joint(*w, "arm_4");
   Eigen::VectorXd target = home(*w);
-  target[f12] = 3.0;   // beyond the upper limit pi/2
-  target[a4] = -0.3;   // a 1 rad step
+  target[f12] = 3.0;  // beyond the upper limit pi/2
+  target[a4] = -0.3;  // a 1 rad step
   w->set_joint_targets(target);
   const Eigen::VectorXd vmax = w->velocity_limits(), emax = w->effort_limits();
   double peak_ratio = 0.0, torque_ratio = 0.0;

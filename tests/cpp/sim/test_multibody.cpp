@@ -1,7 +1,5 @@
 // The robot as a btMultiBody from its description: joints, links, merged bodies, link poses against
 // the kinematic model.
-#include "sim/multibody.hpp"
-
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -12,6 +10,7 @@
 
 #include "controller/robot_model.hpp"
 #include "sim/fixtures.hpp"
+#include "sim/multibody.hpp"
 #include "test_helpers.hpp"
 
 namespace gpis_grasp::sim {
@@ -145,7 +144,8 @@ TEST(World, LinkPosesEqualKdlForwardKinematicsForRandomQ) {
   for (int trial = 0; trial < 20; ++trial) {
     Eigen::VectorXd q(14);
     for (int i = 0; i < 14; ++i) {
-      const double lo = std::max(model.lower_limits()[i], -M_PI), hi = std::min(model.upper_limits()[i], M_PI);
+      const double lo = std::max(model.lower_limits()[i], -M_PI),
+                   hi = std::min(model.upper_limits()[i], M_PI);
       q[i] = std::uniform_real_distribution<double>(lo, hi)(gen);
     }
     w->set_joint_positions(q);

@@ -1,12 +1,11 @@
 // Ray casts: hits on an analytic sphere, misses, robot links, bad input.
-#include "sim/rays.hpp"
-
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <string>
 
 #include "sim/fixtures.hpp"
+#include "sim/rays.hpp"
 #include "test_helpers.hpp"
 
 namespace gpis_grasp::sim {

@@ -1,6 +1,4 @@
 // The world core: options, bodies, stepping, determinism.
-#include "sim/world.hpp"
-
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -8,6 +6,7 @@
 #include <string>
 
 #include "sim/fixtures.hpp"
+#include "sim/world.hpp"
 #include "test_helpers.hpp"
 
 namespace gpis_grasp::sim {
@@ -53,17 +52,20 @@ TEST(World, BadOptionsAndUrdfsAreNamed) {
             std::string::npos);
   EXPECT_NE(bad([](WorldOptions& o) { o.solver_iterations = 0; }).find("solver_iterations"),
             std::string::npos);
-  EXPECT_NE(bad([](WorldOptions& o) { o.setpoint_acceleration = 0.0; }).find("setpoint_acceleration"),
-            std::string::npos);
+  EXPECT_NE(
+      bad([](WorldOptions& o) { o.setpoint_acceleration = 0.0; }).find("setpoint_acceleration"),
+      std::string::npos);
   EXPECT_NE(bad([](WorldOptions& o) { o.motor_position_gain = 1.5; }).find("motor_position_gain"),
             std::string::npos);
   EXPECT_NE(bad([](WorldOptions& o) { o.link_friction = -1.0; }).find("link_friction"),
             std::string::npos);
-  EXPECT_NE(bad([](WorldOptions& o) { o.link_spinning_friction = -0.001; })
-                .find("link_spinning_friction"),
+  EXPECT_NE(bad([](WorldOptions& o) {
+              o.link_spinning_friction = -0.001;
+            }).find("link_spinning_friction"),
             std::string::npos);
-  EXPECT_NE(bad([](WorldOptions& o) { o.link_spinning_friction = std::nan(""); })
-                .find("link_spinning_friction"),
+  EXPECT_NE(bad([](WorldOptions& o) {
+              o.link_spinning_friction = std::nan("");
+            }).find("link_spinning_friction"),
             std::string::npos);
 }
 
@@ -99,8 +101,9 @@ TEST(World, BodiesKeepTheirKindMassAndPose) {
 
 TEST(World, BadBodiesAreNamed) {
   auto w = World::from_urdf_file(kUrdf);
-  EXPECT_NE(message([&] { w->add_box(Eigen::Vector3d(0.1, -0.1, 0.1), at(0, 0, 0), 1.0, 0.5); })
-                .find("size"),
+  EXPECT_NE(message([&] {
+              w->add_box(Eigen::Vector3d(0.1, -0.1, 0.1), at(0, 0, 0), 1.0, 0.5);
+            }).find("size"),
             std::string::npos);
   EXPECT_NE(message([&] { w->add_sphere(0.1, at(0, 0, 0), -1.0, 0.5); }).find("mass"),
             std::string::npos);
@@ -110,8 +113,9 @@ TEST(World, BadBodiesAreNamed) {
   skew.linear()(0, 1) = 0.5;
   EXPECT_NE(message([&] { w->add_sphere(0.1, skew, 1.0, 0.5); }).find("world_T_body"),
             std::string::npos);
-  EXPECT_NE(message([&] { w->add_convex_hull(Points::Zero(3, 3), at(0, 0, 0), 1.0, 0.5); })
-                .find("at least 4"),
+  EXPECT_NE(message([&] {
+              w->add_convex_hull(Points::Zero(3, 3), at(0, 0, 0), 1.0, 0.5);
+            }).find("at least 4"),
             std::string::npos);
   EXPECT_NE(message([&] { w->body_pose(3); }).find("body 3 out of range"), std::string::npos);
   EXPECT_NE(message([&] { w->step(0); }).find("n must be >= 1"), std::string::npos);
