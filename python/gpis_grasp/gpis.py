@@ -10,7 +10,7 @@ from numpy.typing import ArrayLike
 
 from gpis_grasp import _core
 
-__all__ = ["GPIS", "GPISWarning", "hyperparameters_repr", "kernel_repr", "sample_prior_shape"]
+__all__ = ["GPIS", "GPISWarning", "sample_prior_shape"]
 
 #: The order of log_marginal_likelihood_gradient()'s entries (derivatives in the logs of these).
 ALL_HYPERPARAMETERS = (
@@ -179,7 +179,7 @@ class GPIS(_core.GPIS):
             if getattr(h, k) != 1.0
         )
         return (
-            f"{type(self).__name__}({kernel_repr(self.kernel)}, "
+            f"{type(self).__name__}({self.kernel!r}, "
             f"prior_mean={_prior_mean_repr(self.prior_mean)}{scales}, {size}, {dim})"
         )
 
@@ -304,19 +304,6 @@ def _fmt(x: float) -> str:
     return f"{x:.4g}"
 
 
-def kernel_repr(kernel: _core.Kernel) -> str:
-    """``SquaredExponential(length_scale=0.05, variance=1)``: the kernel's class and
-    hyperparameters, named as its constructor names them (a thin plate has a radius)."""
-    scale = "radius" if kernel.name == "ThinPlate" else "length_scale"
-    return f"{kernel.name}({scale}={_fmt(kernel.length_scale)}, variance={_fmt(kernel.variance)})"
-
-
-def hyperparameters_repr(h: _core.Hyperparameters) -> str:
-    """``Hyperparameters(length_scale=0.05, variance=1, ...)`` with readable numbers."""
-    names = ("length_scale", "variance") + ALL_HYPERPARAMETERS[2:]
-    return "Hyperparameters(" + ", ".join(f"{k}={_fmt(getattr(h, k))}" for k in names) + ")"
-
-
 def _prior_mean_repr(prior_mean: Any) -> str:
     if isinstance(prior_mean, float):
         return repr(prior_mean)
@@ -325,11 +312,6 @@ def _prior_mean_repr(prior_mean: Any) -> str:
     r = repr(prior_mean)
     # A bound class without a repr of its own shows an address: its class name says more.
     return type(prior_mean).__name__ if r.startswith("<") else r
-
-
-# The bindings print these with std::to_string's six fixed decimals (0.050000); people read %g.
-_core.Kernel.__repr__ = kernel_repr  # type: ignore[method-assign,assignment]
-_core.Hyperparameters.__repr__ = hyperparameters_repr  # type: ignore[method-assign,assignment]
 
 
 def _restore_gpis(

@@ -39,13 +39,17 @@ __all__ = [
 ]
 
 
+#: The C++ world's defaults (``_core.WorldOptions``): the one place the physics defaults live.
+_WORLD = _core.WorldOptions()
+
+
 @dataclass(frozen=True)
 class PhysicsConfig:
     """The physics of a simulated grasp (Bullet's solver; passed to :class:`SimWorld`)."""
 
-    time_step: float = 1e-3  #: s per physics step (1 kHz)
-    solver_iterations: int = 25
-    setpoint_acceleration: float = 40.0
+    time_step: float = _WORLD.time_step  #: s per physics step (1 kHz)
+    solver_iterations: int = _WORLD.solver_iterations
+    setpoint_acceleration: float = _WORLD.setpoint_acceleration  #: rad/s^2 of the joint motors
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.time_step) and 0 < self.time_step <= 0.01):
@@ -95,17 +99,15 @@ class SimWorld:
     def __init__(
         self,
         urdf_path: str | Path | None = None,
-        time_step: float = 1e-3,
-        solver_iterations: int = 50,
         pads: bool = True,
         **options: float,
     ) -> None:
+        """options: fields of ``_core.WorldOptions`` (time_step, solver_iterations, gravity, ...);
+        what is not given keeps the world's default (:class:`PhysicsConfig`'s)."""
         path = Path(urdf_path) if urdf_path is not None else default_urdf_path()
         if not path.is_file():
             raise FileNotFoundError(f"URDF file not found: {path}")
-        opts = _core.WorldOptions(
-            time_step=time_step, solver_iterations=solver_iterations, **options
-        )
+        opts = _core.WorldOptions(**options)
         self.world = _core.World.from_urdf_file(str(path), opts)
         self.joint_names: tuple[str, ...] = tuple(self.world.joint_names)
         self.pads = load_tactile_pads(path.parent / "sdh_tactile_pads.json") if pads else {}
