@@ -11,13 +11,9 @@ class Kernel:
     """
     A stationary isotropic covariance k(x, x') = variance * psi(|x - x'| / length_scale), with the derivatives gradient observations need.
     """
-    @staticmethod
-    def __repr__(kernel: _core.Kernel) -> str:
-        """
-        ``SquaredExponential(length_scale=0.05, variance=1)``: the kernel's class and
-            hyperparameters, named as its constructor names them (a thin plate has a radius).
-        """
     def __reduce__(self) -> tuple:
+        ...
+    def __repr__(self) -> str:
         ...
     def covariance(self, a: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], b: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
         """
@@ -118,12 +114,9 @@ class TranslatedPotential(Potential):
     def offset(self, arg1: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"]) -> None:
         ...
 class Hyperparameters:
-    @staticmethod
-    def __repr__(h: _core.Hyperparameters) -> str:
-        """
-        ``Hyperparameters(length_scale=0.05, variance=1, ...)`` with readable numbers.
-        """
     def __init__(self, length_scale: typing.SupportsFloat | typing.SupportsIndex, variance: typing.SupportsFloat | typing.SupportsIndex, value_noise_scale: typing.SupportsFloat | typing.SupportsIndex = 1.0, gradient_noise_scale: typing.SupportsFloat | typing.SupportsIndex = 1.0, normal_scale: typing.SupportsFloat | typing.SupportsIndex = 1.0) -> None:
+        ...
+    def __repr__(self) -> str:
         ...
     @property
     def gradient_noise_scale(self) -> float:
