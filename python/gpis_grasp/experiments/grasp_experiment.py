@@ -164,6 +164,7 @@ def format_table(table: list[dict]) -> str:
         "| touches (median) | similarity (median) |",
         "|---|---|---|---|---|---|---|---|",
     ]
+
     def num(x: float, fmt: str) -> str:  # a group without a success has no time to grasp
         return format(x, fmt) if math.isfinite(x) else "-"
 
