@@ -5,7 +5,9 @@ a mode, a table placement and a sensor-noise seed drawn from one fixed seed (``-
 prints the resident set size and the grasps per minute every ``--every`` grasps. Memory is
 expected to rise while the first grasps warm caches and allocator pools and to stay flat after:
 the run exits with status 1 when the resident set at any later report exceeds the one after
-``--warmup`` grasps (default 20) by more than ``--tolerance`` (default 5%).
+``--warmup`` grasps (default 20) by more than ``--tolerance`` (default 5%). Before each reading
+the garbage collector runs and, on glibc, malloc_trim(0) hands freed heap pages back, so the
+check reads memory in use rather than the allocator's high-water mark; both are printed.
 
 Run: ``python bench/soak.py`` (about 4-5 minutes on one core), ``python bench/soak.py --grasps 50``.
 """
@@ -13,12 +15,15 @@ Run: ``python bench/soak.py`` (about 4-5 minutes on one core), ``python bench/so
 from __future__ import annotations
 
 import argparse
+import ctypes
+import ctypes.util
 import gc
 import math
 import os
 import resource
 import sys
 import time
+from typing import Callable
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
@@ -42,6 +47,16 @@ def resident_bytes() -> int:
             return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
     except OSError:
         return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+
+
+def _malloc_trim() -> Callable[[], None] | None:
+    """glibc's malloc_trim(0), or None elsewhere."""
+    name = ctypes.util.find_library("c")
+    try:
+        trim = ctypes.CDLL(name).malloc_trim if name else None
+    except (OSError, AttributeError):
+        return None
+    return None if trim is None else lambda: trim(0)
 
 
 def grasp_configs(count: int, seed: int) -> list[GraspConfig]:
@@ -81,39 +96,57 @@ def main(argv: list[str] | None = None) -> int:
         help="allowed growth of resident memory over the reference (default 0.05: 5%%)",
     )
     args = p.parse_args(argv)
-    if args.grasps < 1 or args.every < 1 or args.warmup < 0:
-        p.error("--grasps and --every must be >= 1 and --warmup >= 0")
+    if args.grasps < 1 or args.every < 1 or args.warmup < 1:
+        p.error("--grasps, --every and --warmup must be >= 1")
     if not (math.isfinite(args.tolerance) and args.tolerance >= 0):
         p.error("--tolerance must be finite and >= 0")
 
     configs = grasp_configs(args.grasps, args.seed)
+    trim = _malloc_trim()
     mb = 1.0 / (1 << 20)
-    rss0 = resident_bytes()
-    print(f"soak: {args.grasps} grasps, seed {args.seed}; resident memory at start {rss0 * mb:.1f} MB")
-    print(f"{'grasps':>7} {'RSS MB':>8} {'grasps/min':>11} {'(last)':>8} {'successes':>10}")
-    reference: int | None = rss0 if args.warmup == 0 else None
+    print(
+        f"soak: {args.grasps} grasps, seed {args.seed}; resident memory at start "
+        f"{resident_bytes() * mb:.1f} MB"
+    )
+    # Freed heap pages stay resident until the allocator returns them (glibc keeps the peak of
+    # the largest Gram matrix so far): with malloc_trim the check reads the memory still in use.
+    checked = "after trim" if trim else "RSS"
+    print(
+        f"{'grasps':>7} {'RSS MB':>8} {'trimmed':>8} {'grasps/min':>11} {'(last)':>8} "
+        f"{'successes':>10} {'largest GPIS':>13}"
+    )
+    reference: int | None = None
     worst = 0
     successes = 0
+    largest_gp = 0  # observations in the largest GPIS so far
     t0 = time.perf_counter()
-    t_last = t0
+    t_last, i_last = t0, 0
     for i, cfg in enumerate(configs, start=1):
-        successes += bool(run_grasp(cfg).summary["success"])
+        summary = run_grasp(cfg).summary
+        successes += bool(summary["success"])
+        largest_gp = max(largest_gp, int(summary.get("gpis_size") or 0))
         report = i % args.every == 0 or i == args.grasps
         if not (report or i == args.warmup):
             continue
         gc.collect()
         rss = resident_bytes()
+        if trim:
+            trim()
+        live = resident_bytes()
         if i == args.warmup:
-            reference = rss
-        elif reference is not None and i > args.warmup:
-            worst = max(worst, rss)
+            reference = live
+        elif i > args.warmup:
+            worst = max(worst, live)
         if report:
             now = time.perf_counter()
-            done = i - (i - 1) // args.every * args.every if i == args.grasps else args.every
             rate = 60.0 * i / (now - t0)
-            last = 60.0 * done / (now - t_last)
-            t_last = now
-            print(f"{i:7d} {rss * mb:8.1f} {rate:11.1f} {last:8.1f} {successes:10d}")
+            last = 60.0 * (i - i_last) / (now - t_last)
+            t_last, i_last = now, i
+            trimmed = f"{live * mb:8.1f}" if trim else f"{'-':>8}"
+            print(
+                f"{i:7d} {rss * mb:8.1f} {trimmed} {rate:11.1f} {last:8.1f} {successes:10d} "
+                f"{largest_gp:13d}"
+            )
     elapsed = time.perf_counter() - t0
     print(
         f"{args.grasps} grasps in {elapsed / 60:.1f} min ({60 * args.grasps / elapsed:.1f} "
@@ -125,11 +158,10 @@ def main(argv: list[str] | None = None) -> int:
     growth = worst / reference - 1.0
     verdict = "ok" if growth <= args.tolerance else "FAIL"
     print(
-        f"memory after {args.warmup} grasps {reference * mb:.1f} MB, largest later "
+        f"memory ({checked}) after {args.warmup} grasps {reference * mb:.1f} MB, largest later "
         f"{worst * mb:.1f} MB: {100 * growth:+.1f}% (limit {100 * args.tolerance:.0f}%) {verdict}"
     )
     return 0 if growth <= args.tolerance else 1
-
 
 if __name__ == "__main__":
     sys.exit(main())
