@@ -19,6 +19,7 @@ from typing import Any, Union
 import numpy as np
 
 from gpis_grasp import _core
+from gpis_grasp._arrays import real_array, real_scalar
 from gpis_grasp.robot import HAND_JOINTS, PAD_ORDER, Robot
 from gpis_grasp.scene import TABLE_TOP_Z
 
@@ -81,15 +82,17 @@ class ReachGraspController:
         for name, value in gains.items():
             target = g if name in GAIN_NAMES else p
             if name in ("W", "posture_target"):
-                value = np.asarray(value, dtype=float)
+                value = real_array(name, value)
             elif name == "dynamic":
                 value = bool(value)
             else:
-                value = float(value)
+                value = real_scalar(name, value)
             setattr(target, name, value)
         self._robot = robot
         self._potential = potential
-        self._core = _core.ReachGraspController(robot.model, potential, float(table_z), g, p)
+        self._core = _core.ReachGraspController(
+            robot.model, potential, real_scalar("table_z", table_z), g, p
+        )
         self._names = [t.name for t in self._core.tasks]
 
     # ---- the control step ----
@@ -182,7 +185,7 @@ class ReachGraspController:
 
     # ---- argument handling ----
     def _vector(self, v: np.ndarray, name: str) -> np.ndarray:
-        a = np.asarray(v, dtype=float)
+        a = real_array(name, v)
         n = self._robot.num_joints
         if a.shape != (n,):
             raise ValueError(f"{name} has shape {a.shape}, expected ({n},)")
@@ -198,9 +201,11 @@ class ReachGraspController:
             unknown = sorted(set(pressure) - set(PAD_ORDER))
             if unknown:
                 raise ValueError(f"pressure names unknown pads {unknown}; pads: {PAD_ORDER}")
-            a = np.array([float(pressure.get(name, 0.0)) for name in PAD_ORDER])
+            a = np.array(
+                [real_scalar(f"pressure['{name}']", pressure.get(name, 0.0)) for name in PAD_ORDER]
+            )
         else:
-            a = np.asarray(pressure, dtype=float)
+            a = real_array("pressure", pressure)
             if a.shape != (6,):
                 raise ValueError(
                     f"pressure has shape {a.shape}, expected (6,) in the order {PAD_ORDER}"
@@ -232,7 +237,7 @@ def rollout(
     if steps < 1:
         raise ValueError(f"steps must be >= 1, got {steps}")
     ctrl = ReachGraspController(robot, potential, table_z, **gains)
-    q = robot.home_posture() if q0 is None else np.asarray(q0, dtype=float).copy()
+    q = robot.home_posture() if q0 is None else real_array("q0", q0).copy()
     qs = [q]
     entries: list[dict[str, np.ndarray]] = []
     points = []

@@ -9,6 +9,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from gpis_grasp import _core
+from gpis_grasp._arrays import real_array, real_scalar
 
 __all__ = ["GPIS", "GPISWarning", "sample_prior_shape"]
 
@@ -30,7 +31,7 @@ def _as_2d(name: str, x: ArrayLike, dim: int | None) -> np.ndarray:
     """x as (N, d), one point per row. A flat array is one point of a GP of known dimension d > 1
     and N points of a 1D GP; on an empty GP (dim None) its meaning is ambiguous unless it holds a
     single number, so it is refused."""
-    a = np.asarray(x, dtype=np.float64)
+    a = real_array(name, x)
     if a.ndim == 1:
         if dim == 1 or (dim is None and a.size == 1):
             a = a.reshape(-1, 1)
@@ -53,7 +54,7 @@ def _as_2d(name: str, x: ArrayLike, dim: int | None) -> np.ndarray:
 
 
 def _per_point(name: str, x: ArrayLike, n: int) -> np.ndarray:
-    a = np.asarray(x, dtype=np.float64)
+    a = real_array(name, x)
     if a.ndim == 0:
         return np.full(n, float(a))
     if a.shape != (n,):
@@ -62,7 +63,7 @@ def _per_point(name: str, x: ArrayLike, n: int) -> np.ndarray:
 
 
 def _per_axis(name: str, x: ArrayLike, n: int, d: int) -> np.ndarray:
-    a = np.asarray(x, dtype=np.float64)
+    a = real_array(name, x)
     if a.ndim == 0:
         return np.full((n, d), float(a))
     if a.shape == (n,):
@@ -95,7 +96,8 @@ class GPIS(_core.GPIS):
         if isinstance(prior_mean, _core.Potential):
             super().__init__(kernel, prior_mean)
         else:
-            super().__init__(kernel, float(prior_mean))
+            super().__init__(kernel, real_scalar("prior_mean", prior_mean))
+        normal_scale = real_scalar("normal_scale", normal_scale)
         if normal_scale != 1.0:
             self.set_hyperparameters(
                 _core.Hyperparameters(kernel.length_scale, kernel.variance, 1.0, 1.0, normal_scale)
@@ -133,7 +135,7 @@ class GPIS(_core.GPIS):
         gn = _per_axis("gradient_noise", gradient_noise, n, d)
         cov = None
         if point_covariance is not None:
-            c = np.asarray(point_covariance, dtype=np.float64)
+            c = real_array("point_covariance", point_covariance)
             if n == 1 and c.shape in ((d,), (d, d)):  # a single point's covariance
                 c = c[None]
             if c.shape == (n, d):
@@ -160,7 +162,7 @@ class GPIS(_core.GPIS):
         """Posterior at queries (M, d) (a single query as (d,)): ``.mean`` (M,), ``.gradient``
         (M, d), ``.hessian`` (M, d, d), ``.variance`` (M,); what was not asked for is None."""
         q = queries
-        if not (isinstance(q, np.ndarray) and q.ndim == 2):
+        if not (isinstance(q, np.ndarray) and q.ndim == 2 and q.dtype == np.float64):
             q = _as_2d("queries", q, self.dim or None)
         return super().predict(q, gradient, hessian, variance)
 
@@ -241,6 +243,16 @@ class GPIS(_core.GPIS):
         (tests/python/test_gpis.py checks it)."""
         from scipy.optimize import minimize
 
+        if isinstance(maxiter, bool) or not isinstance(maxiter, (int, np.integer)) or maxiter < 1:
+            raise ValueError(f"maxiter must be an integer >= 1, got {maxiter!r}")
+        for name, b in (
+            ("length_scale_bounds", length_scale_bounds),
+            ("variance_bounds", variance_bounds),
+            ("noise_scale_bounds", noise_scale_bounds),
+            ("normal_scale_bounds", normal_scale_bounds),
+        ):
+            if b is not None:
+                _check_log_bounds(name, b)
         if self.num_observations == 0:
             raise ValueError("fit_hyperparameters needs observations: call add() first")
         h0 = self.hyperparameters
@@ -299,6 +311,19 @@ class GPIS(_core.GPIS):
         return result
 
 
+def _check_log_bounds(name: str, bounds: Any) -> None:
+    """Optimiser bounds (lo, hi) searched in log space: finite with 0 < lo <= hi."""
+    b = real_array(name, bounds)
+    if b.shape != (2,):
+        raise ValueError(f"{name} has shape {b.shape}: expected (lo, hi)")
+    lo, hi = float(b[0]), float(b[1])
+    if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo <= hi):
+        raise ValueError(
+            f"{name} is ({lo!r}, {hi!r}): expected finite bounds with 0 < lo <= hi "
+            "(they are searched in log space)"
+        )
+
+
 def _fmt(x: float) -> str:
     """A hyperparameter for people: 4 significant digits, 0.05 rather than 0.050000."""
     return f"{x:.4g}"
@@ -348,7 +373,7 @@ def sample_prior_shape(
     is one exact sample of the prior at those points; the returned GPIS's mean is the random
     potential, its zero level set the random shape (possibly empty or touching the box).
     """
-    b = np.asarray(bounds, dtype=np.float64)
+    b = real_array("bounds", bounds)
     if b.ndim != 2 or b.shape[0] != 2 or b.shape[1] not in (1, 2, 3):
         raise ValueError(f"bounds has shape {b.shape}: expected (2, d) with d in {{1, 2, 3}}")
     if not np.all(b[1] > b[0]):

@@ -7,11 +7,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from gpis_grasp._arrays import real_array
+
 __all__ = ["evaluate_grid", "grid_points", "zero_level_set", "potential_values"]
 
 
 def _bounds(bounds: ArrayLike) -> np.ndarray:
-    b = np.asarray(bounds, dtype=np.float64)
+    b = real_array("bounds", bounds)
     if b.ndim != 2 or b.shape[0] != 2 or b.shape[1] not in (1, 2, 3):
         raise ValueError(f"bounds has shape {b.shape}: expected (2, d) with d in {{1, 2, 3}}")
     if not np.all(np.isfinite(b)) or not np.all(b[1] > b[0]):
@@ -20,7 +22,12 @@ def _bounds(bounds: ArrayLike) -> np.ndarray:
 
 
 def _resolution(resolution: int | ArrayLike, d: int) -> np.ndarray:
-    r = np.broadcast_to(np.asarray(resolution, dtype=np.int64), (d,)).copy()
+    a = real_array("resolution", resolution)
+    if not (np.all(a == np.round(a)) and np.all(np.abs(a) < 2**31)):
+        raise ValueError(f"resolution must be whole numbers of grid points, got {resolution!r}")
+    if a.shape not in ((), (d,)):
+        raise ValueError(f"resolution has shape {a.shape}: expected a number or ({d},)")
+    r = np.broadcast_to(a.astype(np.int64), (d,)).copy()
     if np.any(r < 2):
         raise ValueError(f"resolution must be at least 2 per axis, got {resolution}")
     return r

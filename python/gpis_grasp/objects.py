@@ -19,6 +19,7 @@ from typing import Any, ClassVar, Union
 import numpy as np
 
 from gpis_grasp import _core
+from gpis_grasp._arrays import real_array
 from gpis_grasp.scene import TABLE_TOP_Z, Placement
 
 __all__ = [
@@ -40,6 +41,9 @@ __all__ = [
 #: Length (m) mapping distance to the analytic potential's profile: f = 0.82 at 0.1 m, 0.39 at
 #: 0.03 m from the surface.
 DEFAULT_SCALE = 0.1
+#: Largest coordinate magnitude (m) a signed distance accepts: squared distances stay finite (the
+#: GP's observations have the same bound).
+MAX_COORDINATE = 1e150
 
 
 def yaw_rotation(yaw: float) -> np.ndarray:
@@ -86,9 +90,17 @@ class SceneObject:
 
     def _local(self, points: np.ndarray, placement: Placement) -> np.ndarray:
         """World points (N, 3) in the object frame at the placement."""
-        return (np.asarray(points, dtype=float) - self.centre(placement)) @ yaw_rotation(
-            placement.yaw
-        )
+        p = real_array("points", points)
+        if p.ndim != 2 or p.shape[1] != 3:
+            raise ValueError(f"points has shape {p.shape}, expected (N, 3)")
+        if not np.isfinite(p).all():
+            raise ValueError("points has non-finite entries")
+        if p.size and np.abs(p).max() > MAX_COORDINATE:
+            raise ValueError(
+                f"points holds a coordinate of magnitude {np.abs(p).max():.3g}, above "
+                f"{MAX_COORDINATE:g} m (distances would overflow)"
+            )
+        return (p - self.centre(placement)) @ yaw_rotation(placement.yaw)
 
     def signed_distance(self, points: np.ndarray, placement: Placement) -> np.ndarray:
         """Exact signed distance (N,) in m of world points (N, 3), < 0 inside."""
@@ -541,6 +553,8 @@ class MeshObject(SceneObject):
 
 
 def _check_count(count: int) -> None:
+    if isinstance(count, bool) or not isinstance(count, (int, np.integer)):
+        raise ValueError(f"count must be an integer, got {count!r}")
     if count < 1:
         raise ValueError(f"count must be >= 1, got {count}")
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Union
@@ -25,6 +25,7 @@ from typing import Union
 import numpy as np
 
 from gpis_grasp import _core
+from gpis_grasp._arrays import real_array
 
 DEFAULT_URDF = "lwa3_sdh.urdf"
 DEFAULT_PADS = "sdh_tactile_pads.json"
@@ -318,7 +319,7 @@ class Robot:
 
     # ---- argument handling ----
     def _qs(self, q: np.ndarray) -> tuple[np.ndarray, bool]:
-        arr = np.asarray(q, dtype=float)
+        arr = real_array("q", q)
         if arr.ndim not in (1, 2) or arr.shape[-1] != self._n:
             raise ValueError(
                 f"q has shape {arr.shape}, expected ({self._n},) or (B, {self._n}) for the "
@@ -335,15 +336,23 @@ class Robot:
 
     def _frames(self, frames: Frames) -> tuple[list[str], bool]:
         single = isinstance(frames, str)
-        names = [frames] if single else [str(f) for f in frames]
+        if not single and (
+            frames is None or isinstance(frames, bytes) or not isinstance(frames, Iterable)
+        ):
+            raise ValueError(
+                f"frames is {frames!r}: expected a frame name or a sequence of frame names"
+            )
+        names = [frames] if single else list(frames)
         for f in names:
+            if not isinstance(f, str):
+                raise ValueError(f"frames holds {f!r}: frame names are strings")
             if f not in self._frame_set:
                 raise ValueError(f"unknown frame '{f}' (not a link of robot '{self.name}')")
-        return names, single
+        return [str(f) for f in names], single
 
     @staticmethod
     def _vectors(values: np.ndarray, count: int, what: str) -> np.ndarray:
-        arr = np.asarray(values, dtype=float)
+        arr = real_array(what, values)
         if arr.shape == (3,):
             arr = np.broadcast_to(arr, (count, 3))
         if arr.shape != (count, 3):

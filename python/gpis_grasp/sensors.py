@@ -21,6 +21,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from gpis_grasp._arrays import real_array
+
 if TYPE_CHECKING:
     from gpis_grasp.sim import SimWorld
 
@@ -32,7 +34,7 @@ def pose(position: np.ndarray | tuple[float, float, float], yaw: float = 0.0) ->
     T = np.eye(4)
     c, s = math.cos(yaw), math.sin(yaw)
     T[:2, :2] = [[c, -s], [s, c]]
-    T[:3, 3] = np.asarray(position, dtype=float)
+    T[:3, 3] = real_array("position", position)
     return T
 
 
@@ -40,12 +42,12 @@ def look_at(
     eye: np.ndarray, target: np.ndarray, up: tuple[float, float, float] = (0.0, 0.0, 1.0)
 ) -> np.ndarray:
     """world_T_camera (4, 4), camera z along the view direction, x to the right, y down."""
-    eye = np.asarray(eye, dtype=float)
-    z = np.asarray(target, dtype=float) - eye
+    eye = real_array("eye", eye)
+    z = real_array("target", target) - eye
     if not np.linalg.norm(z) > 1e-12:
         raise ValueError(f"eye and target coincide (or hold NaN): {eye}, {target}")
     z /= np.linalg.norm(z)
-    x = np.cross(z, np.asarray(up, dtype=float))
+    x = np.cross(z, real_array("up", up))
     if not np.linalg.norm(x) > 1e-9:
         raise ValueError(f"eye, target and up are collinear (or up holds NaN): up {up}")
     x /= np.linalg.norm(x)
@@ -135,7 +137,7 @@ class StereoCamera:
     def pixels_near(self, centre: np.ndarray, radius: float) -> np.ndarray:
         """Indices of the pixels whose rays pass within radius of centre (3,) in front of the
         camera: the region of interest around an object (cheap re-perception)."""
-        c = np.asarray(centre, dtype=float).reshape(3)
+        c = real_array("centre", centre).reshape(3)
         if not np.all(np.isfinite(c)) or not (radius > 0):
             raise ValueError(f"centre must be finite and radius positive, got {c}, {radius}")
         origin, d = self.rays()

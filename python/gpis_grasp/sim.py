@@ -17,6 +17,7 @@ from typing import Any, Callable
 import numpy as np
 
 from gpis_grasp import _core
+from gpis_grasp._arrays import real_array
 from gpis_grasp.objects import DEFAULT_OBJECT, ObjectLike, SceneObject, resolve_object
 from gpis_grasp.robot import PAD_ORDER, default_urdf_path, load_tactile_pads, start_posture
 from gpis_grasp.scene import (
@@ -145,10 +146,10 @@ class SimWorld:
         return np.asarray(self.world.joint_velocities())
 
     def set_q(self, q: np.ndarray) -> None:
-        self.world.set_joint_positions(np.asarray(q, dtype=float))
+        self.world.set_joint_positions(real_array("q", q))
 
     def set_targets(self, q: np.ndarray) -> None:
-        self.world.set_joint_targets(np.asarray(q, dtype=float))
+        self.world.set_joint_targets(real_array("q", q))
 
     def step(self, n: int = 1) -> None:
         self.world.step(int(n))
@@ -197,10 +198,16 @@ class SimWorld:
     def ray_cast(self, origins: np.ndarray, ends: np.ndarray) -> dict[str, np.ndarray]:
         """Closest hits of N rays, batched in C++: hit, fraction, body, link (N,), world_p,
         world_n (N, 3)."""
-        o = np.ascontiguousarray(np.broadcast_to(np.asarray(origins, dtype=float), np.shape(ends)))
-        e = np.ascontiguousarray(np.asarray(ends, dtype=float))
+        e = np.ascontiguousarray(real_array("ends", ends))
         if e.ndim != 2 or e.shape[1] != 3:
             raise ValueError(f"ends has shape {e.shape}, expected (N, 3)")
+        o = real_array("origins", origins)
+        try:
+            o = np.ascontiguousarray(np.broadcast_to(o, e.shape))
+        except ValueError:
+            raise ValueError(
+                f"origins has shape {o.shape}, expected (3,) or ends' shape {e.shape}"
+            ) from None
         return {k: np.asarray(v) for k, v in self.world.ray_cast(o, e).items()}
 
 

@@ -320,3 +320,41 @@ def test_palm_lifter_keeps_the_arm_off_its_limits(robot) -> None:
     assert 0.05 < room < 0.15  # in the cost band, not at the clip (there the palm overshoots)
     rise = robot.frame_positions(q, PALM_CENTRE)[2] - robot.frame_positions(q0, PALM_CENTRE)[2]
     assert 0.14 < rise < 0.15 + 1e-9
+
+
+# ---- arguments refused by name ----
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"q": "complex"}, "q holds complex numbers"),
+        ({"q": None}, "q is None"),
+        ({"dq": np.zeros(14, complex)}, "dq holds complex numbers"),
+        ({"pressure": np.ones(6) * 1j}, "pressure holds complex numbers"),
+        ({"pressure": {"finger_13_pad": 1j}}, r"pressure\['finger_13_pad'\] holds complex"),
+        ({"pressure": {"finger_13_pad": None}}, r"pressure\['finger_13_pad'\] is None"),
+    ],
+)
+def test_step_refuses_complex_and_missing_input(robot, ball, kwargs, match) -> None:
+    q = robot.home_posture()
+    reference = ReachGraspController(robot, ball)
+    reference.step(q)
+    ctrl = ReachGraspController(robot, ball)
+    ctrl.step(q)
+    args = {"q": q, **kwargs}
+    if isinstance(args["q"], str):
+        args["q"] = q.astype(complex)
+    with pytest.raises(ValueError, match=match):
+        ctrl.step(**args)
+    # the refused call left no trace: the next step is the one of a controller never refused
+    np.testing.assert_array_equal(ctrl.step(q), reference.step(q))
+
+
+def test_gains_must_be_real_numbers(robot, ball) -> None:
+    with pytest.raises(ValueError, match="dt holds complex"):
+        ReachGraspController(robot, ball, dt=0.01 + 0j)
+    with pytest.raises(ValueError, match="posture_target holds complex"):
+        ReachGraspController(robot, ball, posture_target=np.zeros(7, complex))
+    with pytest.raises(ValueError, match="table_z is None"):
+        ReachGraspController(robot, ball, table_z=None)
+    with pytest.raises(ValueError, match="q0 holds complex"):
+        rollout(robot, ball, q0=robot.home_posture().astype(complex), steps=1)

@@ -478,3 +478,69 @@ def test_evaluation_does_not_depend_on_where_the_scratch_lands() -> None:
         np.testing.assert_array_equal(again.value, ref.value)
         np.testing.assert_array_equal(again.gradient, ref.gradient)
         np.testing.assert_array_equal(again.hessian, ref.hessian)
+
+
+# ---- input the GP refuses at the Python edge ----
+@pytest.mark.parametrize(
+    ("argument", "call"),
+    [
+        ("points", lambda gp: gp.add(np.ones((2, 3)) + 0.5j)),
+        ("normals", lambda gp: gp.add(np.ones((1, 3)), normals=np.ones((1, 3), complex))),
+        ("values", lambda gp: gp.add(np.ones((2, 3)), values=np.ones(2, complex))),
+        ("value_noise", lambda gp: gp.add(np.ones((1, 3)), value_noise=1e-4 + 0j)),
+        ("gradient_noise", lambda gp: gp.add(np.ones((1, 3)), gradient_noise=[1j, 1, 1])),
+        ("point_covariance", lambda gp: gp.add(np.ones((1, 3)), point_covariance=np.eye(3) * 1j)),
+        ("queries", lambda gp: gp.predict(np.zeros((2, 3), complex))),
+        ("queries", lambda gp: gp.predict([[0.0, 0.0, 1j]])),
+    ],
+)
+def test_complex_input_is_refused_and_keeps_the_gp(argument, call) -> None:
+    gp = gg.GPIS(gg.SquaredExponential(0.3)).add(*sphere(6, np.random.default_rng(1058390)))
+    before = gp.predict(np.zeros((1, 3))).mean.copy()
+    with pytest.raises(ValueError, match=f"{argument} holds complex numbers"):
+        call(gp)
+    assert gp.num_observations == 6
+    np.testing.assert_array_equal(gp.predict(np.zeros((1, 3))).mean, before)
+
+
+@pytest.mark.parametrize("argument", ["points", "queries"])
+def test_none_and_text_are_refused_by_name(argument) -> None:
+    gp = gg.GPIS(gg.SquaredExponential(0.3)).add(np.zeros((1, 3)))
+    call = gp.add if argument == "points" else gp.predict
+    with pytest.raises(ValueError, match=f"{argument} is None"):
+        call(None)
+    with pytest.raises(ValueError, match=f"{argument} must hold real numbers"):
+        call([["a", "b", "c"]])
+
+
+def test_prior_mean_and_normal_scale_must_be_real_numbers() -> None:
+    with pytest.raises(ValueError, match="prior_mean holds complex"):
+        gg.GPIS(gg.SquaredExponential(0.3), prior_mean=1 + 1j)
+    with pytest.raises(ValueError, match="prior_mean is None"):
+        gg.GPIS(gg.SquaredExponential(0.3), prior_mean=None)
+    with pytest.raises(ValueError, match="normal_scale has shape"):
+        gg.GPIS(gg.SquaredExponential(0.3), normal_scale=[1.0, 2.0])
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"length_scale_bounds": (-1, 1)}, r"length_scale_bounds is \(-1.0, 1.0\)"),
+        ({"length_scale_bounds": (0.5, 0.1)}, "0 < lo <= hi"),
+        ({"length_scale_bounds": (0.1, np.inf)}, "finite"),
+        ({"length_scale_bounds": (0.1, 0.2, 0.3)}, r"shape \(3,\)"),
+        ({"variance_bounds": (0.0, 1.0)}, "variance_bounds"),
+        ({"noise_scale_bounds": (np.nan, 1.0)}, "noise_scale_bounds"),
+        ({"normal_scale_bounds": (1j, 2.0)}, "normal_scale_bounds holds complex"),
+        ({"maxiter": -1}, "maxiter must be an integer >= 1, got -1"),
+        ({"maxiter": 0}, "maxiter"),
+        ({"maxiter": 2.5}, "maxiter"),
+        ({"maxiter": True}, "maxiter"),
+    ],
+)
+def test_fit_hyperparameters_refuses_bad_bounds_and_iterations(kwargs, match) -> None:
+    gp = gg.GPIS(gg.SquaredExponential(0.3)).add(*sphere(8, np.random.default_rng(1058390)))
+    h = gp.hyperparameters
+    with pytest.raises(ValueError, match=match):
+        gp.fit_hyperparameters(**kwargs)
+    assert gp.hyperparameters.length_scale == h.length_scale  # nothing was tried

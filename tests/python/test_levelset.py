@@ -86,3 +86,21 @@ def test_bad_bounds_shape_and_bad_potentials_are_named():
         gg.evaluate_grid(lambda x: np.zeros(1), BOX, 2)
     with pytest.raises(TypeError, match="potential must be"):
         potential_values(0.5, np.zeros((2, 2)))
+
+
+# ---- grids refused by name ----
+@pytest.mark.parametrize(
+    ("bounds", "resolution", "match"),
+    [
+        (np.array(BOX) * 1j, 8, "bounds holds complex numbers"),
+        (None, 8, "bounds is None"),
+        (BOX, None, "resolution is None"),
+        (BOX, 2.5, "resolution must be whole numbers"),
+        (BOX, np.nan, "resolution must be whole numbers"),
+        (BOX, (3, 4, 5), r"resolution has shape \(3,\): expected a number or \(2,\)"),
+        (BOX, 3 + 0j, "resolution holds complex numbers"),
+    ],
+)
+def test_grid_points_refuse_bad_bounds_and_resolutions(bounds, resolution, match) -> None:
+    with pytest.raises(ValueError, match=match):
+        gg.grid_points(bounds, resolution)

@@ -311,3 +311,33 @@ def test_resolve_object() -> None:
         resolve_object(3)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="unknown object"):
         resolve_object(Box)  # type: ignore[arg-type]  # the type, not an object
+
+
+# ---- points refused by name ----
+@pytest.mark.parametrize("name", sorted(OBJECTS))
+@pytest.mark.parametrize(
+    ("points", "match"),
+    [
+        (None, "points is None"),
+        (np.zeros((2, 3), complex), "points holds complex numbers"),
+        (np.zeros(3), r"points has shape \(3,\), expected \(N, 3\)"),
+        (np.zeros((2, 2)), r"points has shape \(2, 2\)"),
+        (np.array([[0.0, np.nan, 0.0]]), "non-finite"),
+        (np.array([[1e151, 0.0, 0.0]]), "above 1e\\+150 m"),
+    ],
+)
+def test_signed_distance_refuses_bad_points(name, points, match) -> None:
+    with pytest.raises(ValueError, match=match):
+        OBJECTS[name].signed_distance(points, YAWED)
+
+
+def test_signed_distance_far_away_is_finite() -> None:
+    # 1e150 m: the squared distance (1e300) is still a double
+    d = OBJECTS["box"].signed_distance(np.array([[1e150, 0.0, 0.0], [0.0, 0.0, 0.0]]), YAWED)
+    assert np.isfinite(d).all() and d[0] == pytest.approx(1e150, rel=1e-12)
+
+
+@pytest.mark.parametrize("count", [2.5, None, True, "3"])
+def test_sample_surface_refuses_a_count_that_is_not_an_integer(count) -> None:
+    with pytest.raises(ValueError, match="count must be an integer"):
+        OBJECTS["ball"].sample_surface(YAWED, count, np.random.default_rng(1058390))

@@ -463,3 +463,35 @@ def test_bad_q_raises_value_error(robot: Robot) -> None:
         robot.point_positions(np.zeros(14), [PALM_CENTRE, "thumb_tip"], np.zeros((3, 3)))
     with pytest.raises(ValueError, match="points has 3 rows"):
         robot.model.point_positions(np.zeros((1, 14)), [PALM_CENTRE, "thumb_tip"], np.zeros((3, 3)))
+
+
+# ---- arguments refused by name ----
+@pytest.mark.parametrize(
+    ("frames", "match"),
+    [
+        (None, "frames is None: expected a frame name or a sequence of frame names"),
+        (3, "frames is 3"),
+        (b"palm_link", "frames is b'palm_link'"),
+        ([None], "frames holds None: frame names are strings"),
+        (["palm_centre", 1.0], "frames holds 1.0"),
+    ],
+)
+def test_frames_that_are_not_names_are_refused(robot, frames, match) -> None:
+    with pytest.raises(ValueError, match=match):
+        robot.frame_positions(robot.home_posture(), frames)
+
+
+@pytest.mark.parametrize(
+    ("call", "argument"),
+    [
+        (lambda r, q: r.frame_poses(q.astype(complex), "palm_centre"), "q"),
+        (lambda r, q: r.frame_positions(None, "palm_centre"), "q"),
+        (lambda r, q: r.point_positions(q, "palm_centre", np.zeros(3, complex)), "points"),
+        (lambda r, q: r.point_jacobians(q, ["palm_centre"], [[0, 0, 1j]]), "points"),
+        (lambda r, q: r.axis_directions(q, "palm_centre", np.ones(3) * 1j), "axes"),
+        (lambda r, q: r.axis_jacobians(q, "palm_centre", [1j, 0, 0]), "axes"),
+    ],
+)
+def test_complex_or_missing_arrays_are_refused_by_name(robot, call, argument) -> None:
+    with pytest.raises(ValueError, match=rf"^{argument} (holds complex numbers|is None)"):
+        call(robot, robot.home_posture())

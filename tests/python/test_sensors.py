@@ -178,3 +178,18 @@ def test_pose_turns_about_z_and_places_the_origin() -> None:
     np.testing.assert_allclose(T[:3, :3] @ [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], atol=1e-15)
     np.testing.assert_allclose(T[:3, 3], [0.1, 0.2, 0.3])
     np.testing.assert_array_equal(T[3], [0.0, 0.0, 0.0, 1.0])
+
+
+# ---- arguments refused by name ----
+def test_poses_refuse_complex_and_missing_positions() -> None:
+    with pytest.raises(ValueError, match="position holds complex numbers"):
+        pose(np.ones(3) * 1j)
+    with pytest.raises(ValueError, match="eye holds complex numbers"):
+        look_at(np.ones(3, complex), np.zeros(3))
+    with pytest.raises(ValueError, match="target is None"):
+        look_at(np.ones(3), None)
+    with pytest.raises(ValueError, match="up holds complex numbers"):
+        look_at(np.ones(3), np.zeros(3), up=(0, 0, 1j))
+    cam = StereoCamera(look_at(np.ones(3), np.zeros(3)))
+    with pytest.raises(ValueError, match="centre holds complex numbers"):
+        cam.pixels_near(np.zeros(3, complex), 0.1)

@@ -183,3 +183,20 @@ def test_scene_stands_the_object_at_its_placement() -> None:
     np.testing.assert_array_equal(sc.camera.world_T_camera[:3, 3], DEFAULT_CAMERA_EYE)
     camera = StereoCamera(look_at(np.array([0.5, -0.8, 1.1]), box.centre(pl)), width=40, height=30)
     assert build_scene("ball", settle_steps=0, camera=camera).camera is camera
+
+
+# ---- arguments refused by name ----
+def test_joint_arrays_and_rays_refuse_complex_and_missing_input() -> None:
+    sim = SimWorld(pads=False)
+    q = sim.q()
+    with pytest.raises(ValueError, match="q holds complex numbers"):
+        sim.set_q(q.astype(complex))
+    with pytest.raises(ValueError, match="q is None"):
+        sim.set_targets(None)
+    with pytest.raises(ValueError, match="ends holds complex numbers"):
+        sim.ray_cast(np.zeros(3), np.ones((2, 3)) * 1j)
+    with pytest.raises(ValueError, match="origins holds complex numbers"):
+        sim.ray_cast(np.zeros(3, complex), np.ones((2, 3)))
+    with pytest.raises(ValueError, match="origins has shape"):
+        sim.ray_cast(np.zeros(2), np.ones((2, 3)))
+    np.testing.assert_array_equal(sim.q(), q)
