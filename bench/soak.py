@@ -1,15 +1,23 @@
-"""Soak: many simulated grasps in one process, watching resident memory and throughput.
+"""Soak: many simulated grasps in one process, watching memory and throughput.
 
 Runs ``--grasps`` grasps (default 200) one after another in this process, each with an object,
 a mode, a table placement and a sensor-noise seed drawn from one fixed seed (``--seed``), and
-prints the resident set size and the grasps per minute every ``--every`` grasps. Memory is
-expected to rise while the first grasps warm caches and allocator pools and to stay flat after:
-the run exits with status 1 when the resident set at any later report exceeds the one after
-``--warmup`` grasps (default 20) by more than ``--tolerance`` (default 5%). Before each reading
-the garbage collector runs and, on glibc, malloc_trim(0) hands freed heap pages back, so the
-check reads memory in use rather than the allocator's high-water mark; both are printed.
+every ``--every`` grasps prints, after a garbage collection:
 
-Run: ``python bench/soak.py`` (about 4-5 minutes on one core), ``python bench/soak.py --grasps 50``.
+- the resident set size, and the same after glibc's malloc_trim(0) has handed free heap pages back;
+- the C/C++ heap in use (glibc's mallinfo2: bytes allocated by malloc, numpy's arrays, Bullet,
+  the GP's matrices) and the number of live Python memory blocks (sys.getallocatedblocks());
+- grasps per minute, overall and over the last reports' grasps, the successes, the largest GPIS.
+
+The run exits with status 1 when, at any report after the first ``--warmup`` grasps (default 20),
+memory exceeds its value after those grasps by more than ``--tolerance`` (default 5%). What counts
+as memory is ``--check``: ``heap`` (the default where glibc provides mallinfo2) checks the heap in
+use and the Python blocks, the memory a leak would grow; ``rss`` checks the trimmed resident set,
+which also keeps the high-water mark of the longest grasp (the allocators hold on to freed pages
+that are fragmented), so it steps up once when a long grasp first comes along.
+
+Run: ``python bench/soak.py`` (about 8 minutes on one loaded core), ``python bench/soak.py
+--grasps 50 --every 5``.
 """
 
 from __future__ import annotations
@@ -23,13 +31,12 @@ import os
 import resource
 import sys
 import time
-from typing import Callable
+from typing import Any
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
-
 from gpis_grasp.grasp import MODES, GraspConfig, RecordConfig, run_grasp  # noqa: E402
 from gpis_grasp.objects import OBJECTS  # noqa: E402
 from gpis_grasp.scene import Placement  # noqa: E402
@@ -37,6 +44,7 @@ from gpis_grasp.scene import Placement  # noqa: E402
 #: The placement ranges of experiment B's grid (gpis_grasp.scene.placement_grid), yaw in [0, pi/2).
 X_RANGE = (0.42, 0.58)
 Y_RANGE = (-0.12, 0.12)
+MB = 1.0 / (1 << 20)
 
 
 def resident_bytes() -> int:
@@ -49,14 +57,56 @@ def resident_bytes() -> int:
         return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 
 
-def _malloc_trim() -> Callable[[], None] | None:
-    """glibc's malloc_trim(0), or None elsewhere."""
+class _MallInfo2(ctypes.Structure):
+    _fields_ = [
+        (name, ctypes.c_size_t)
+        for name in (
+            "arena",
+            "ordblks",
+            "smblks",
+            "hblks",
+            "hblkhd",
+            "usmblks",
+            "fsmblks",
+            "uordblks",
+            "fordblks",
+            "keepcost",
+        )
+    ]
+
+
+def _glibc() -> Any | None:
     name = ctypes.util.find_library("c")
     try:
-        trim = ctypes.CDLL(name).malloc_trim if name else None
-    except (OSError, AttributeError):
+        libc = ctypes.CDLL(name) if name else None
+        if libc is None or not hasattr(libc, "malloc_trim") or not hasattr(libc, "mallinfo2"):
+            return None
+    except OSError:
         return None
-    return None if trim is None else lambda: trim(0)
+    libc.mallinfo2.restype = _MallInfo2
+    return libc
+
+
+class MemoryProbe:
+    """Readings of this process's memory; heap figures where glibc (>= 2.33) provides them."""
+
+    def __init__(self) -> None:
+        self._libc = _glibc()
+
+    @property
+    def has_heap(self) -> bool:
+        return self._libc is not None
+
+    def read(self) -> dict[str, float]:
+        """rss and trimmed (MB), heap (MB in use by malloc) and blocks (live Python blocks)."""
+        gc.collect()
+        out = {"rss": resident_bytes() * MB, "blocks": float(sys.getallocatedblocks())}
+        if self._libc is not None:
+            self._libc.malloc_trim(0)
+            m = self._libc.mallinfo2()
+            out["heap"] = (m.uordblks + m.hblkhd) * MB
+        out["trimmed"] = resident_bytes() * MB
+        return out
 
 
 def grasp_configs(count: int, seed: int) -> list[GraspConfig]:
@@ -75,7 +125,8 @@ def grasp_configs(count: int, seed: int) -> list[GraspConfig]:
                 ),
                 mode=MODES[int(rng.integers(len(MODES)))],
                 seed=int(rng.integers(2**31)),
-                record=RecordConfig(metric_every=1e9),  # as experiment B: no shape metric in the loop
+                # as experiment B: no shape metric while the grasp runs
+                record=RecordConfig(metric_every=1e9),
             )
         )
     return configs
@@ -93,30 +144,36 @@ def main(argv: list[str] | None = None) -> int:
         "--tolerance",
         type=float,
         default=0.05,
-        help="allowed growth of resident memory over the reference (default 0.05: 5%%)",
+        help="allowed growth of memory over the reference (default 0.05: 5%%)",
+    )
+    p.add_argument(
+        "--check",
+        choices=("heap", "rss"),
+        default=None,
+        help="memory checked: heap in use and Python blocks (default with glibc), or trimmed RSS",
     )
     args = p.parse_args(argv)
     if args.grasps < 1 or args.every < 1 or args.warmup < 1:
         p.error("--grasps, --every and --warmup must be >= 1")
     if not (math.isfinite(args.tolerance) and args.tolerance >= 0):
         p.error("--tolerance must be finite and >= 0")
+    probe = MemoryProbe()
+    check = args.check or ("heap" if probe.has_heap else "rss")
+    if check == "heap" and not probe.has_heap:
+        p.error("--check heap needs glibc's mallinfo2 and malloc_trim")
+    keys = ("heap", "blocks") if check == "heap" else ("trimmed",)
 
     configs = grasp_configs(args.grasps, args.seed)
-    trim = _malloc_trim()
-    mb = 1.0 / (1 << 20)
     print(
         f"soak: {args.grasps} grasps, seed {args.seed}; resident memory at start "
-        f"{resident_bytes() * mb:.1f} MB"
+        f"{resident_bytes() * MB:.1f} MB; checking {', '.join(keys)}"
     )
-    # Freed heap pages stay resident until the allocator returns them (glibc keeps the peak of
-    # the largest Gram matrix so far): with malloc_trim the check reads the memory still in use.
-    checked = "after trim" if trim else "RSS"
     print(
-        f"{'grasps':>7} {'RSS MB':>8} {'trimmed':>8} {'grasps/min':>11} {'(last)':>8} "
-        f"{'successes':>10} {'largest GPIS':>13}"
+        f"{'grasps':>7} {'RSS MB':>8} {'trimmed':>8} {'heap MB':>8} {'Py blocks':>10} "
+        f"{'grasps/min':>11} {'(last)':>8} {'successes':>10} {'largest GPIS':>13}"
     )
-    reference: int | None = None
-    worst = 0
+    reference: dict[str, float] = {}
+    worst: dict[str, float] = {}
     successes = 0
     largest_gp = 0  # observations in the largest GPIS so far
     t0 = time.perf_counter()
@@ -128,40 +185,47 @@ def main(argv: list[str] | None = None) -> int:
         report = i % args.every == 0 or i == args.grasps
         if not (report or i == args.warmup):
             continue
-        gc.collect()
-        rss = resident_bytes()
-        if trim:
-            trim()
-        live = resident_bytes()
+        m = probe.read()
         if i == args.warmup:
-            reference = live
+            reference = m
         elif i > args.warmup:
-            worst = max(worst, live)
+            worst = {k: max(worst.get(k, 0.0), v) for k, v in m.items()}
         if report:
             now = time.perf_counter()
             rate = 60.0 * i / (now - t0)
             last = 60.0 * (i - i_last) / (now - t_last)
             t_last, i_last = now, i
-            trimmed = f"{live * mb:8.1f}" if trim else f"{'-':>8}"
+            heap = f"{m['heap']:8.1f}" if "heap" in m else f"{'-':>8}"
             print(
-                f"{i:7d} {rss * mb:8.1f} {trimmed} {rate:11.1f} {last:8.1f} {successes:10d} "
-                f"{largest_gp:13d}"
+                f"{i:7d} {m['rss']:8.1f} {m['trimmed']:8.1f} {heap} {int(m['blocks']):10d} "
+                f"{rate:11.1f} {last:8.1f} {successes:10d} {largest_gp:13d}",
+                flush=True,
             )
     elapsed = time.perf_counter() - t0
     print(
         f"{args.grasps} grasps in {elapsed / 60:.1f} min ({60 * args.grasps / elapsed:.1f} "
         f"grasps/min), {successes} successes"
     )
-    if reference is None or worst == 0:
+    if not reference or not worst:
         print(f"fewer than {args.warmup + 1} grasps: no memory check")
         return 0
-    growth = worst / reference - 1.0
-    verdict = "ok" if growth <= args.tolerance else "FAIL"
-    print(
-        f"memory ({checked}) after {args.warmup} grasps {reference * mb:.1f} MB, largest later "
-        f"{worst * mb:.1f} MB: {100 * growth:+.1f}% (limit {100 * args.tolerance:.0f}%) {verdict}"
-    )
-    return 0 if growth <= args.tolerance else 1
+    failed = False
+    for k in ("rss", "trimmed", "heap", "blocks"):
+        if k not in reference:
+            continue
+        growth = worst[k] / reference[k] - 1.0
+        checked = k in keys
+        bad = checked and growth > args.tolerance
+        failed |= bad
+        unit = "" if k == "blocks" else " MB"
+        verdict = ("FAIL" if bad else "ok") if checked else "(not checked)"
+        print(
+            f"{k:>8}: after {args.warmup} grasps {reference[k]:.1f}{unit}, largest later "
+            f"{worst[k]:.1f}{unit}: {100 * growth:+.1f}% (limit {100 * args.tolerance:.0f}%) "
+            f"{verdict}"
+        )
+    return 1 if failed else 0
+
 
 if __name__ == "__main__":
     sys.exit(main())
