@@ -232,7 +232,8 @@ class GPIS(_core.GPIS):
         L-BFGS-B in log space with the analytic gradient. Starts from the current
         hyperparameters, keeps the best point found and returns scipy's OptimizeResult
         (``.hyperparameters`` holds the result). length_scale_bounds default to
-        [extent / 100, 10 extent] of the observed points' bounding box.
+        [extent / 100, 10 extent] of the observed points' bounding box. Every bounds pair must be
+        finite with 0 < lo <= hi and maxiter an integer >= 1 (ValueError otherwise).
 
         By default only the length scale is fitted. Surface data say nothing about f far from the
         object, and the likelihood, free to trade the variance, the noise and the normal scale
