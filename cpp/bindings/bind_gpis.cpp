@@ -4,6 +4,7 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <cmath>
 #include <cstdio>
 #include <stdexcept>
 #include <string>
@@ -79,6 +80,20 @@ py::object matrix_view(RowMatrixXd&& g) {
   return to_numpy(std::move(g), {r, c});
 }
 
+/// radial() takes a finite squared distance r2 >= 0, within the kernel's range (the thin plate's
+/// r^3 overflows beyond Kernel::max_coordinate()).
+void check_squared_distance(const Kernel& k, double r2) {
+  if (!(r2 >= 0.0) || !std::isfinite(r2)) {
+    throw std::invalid_argument("r2 must be a finite squared distance >= 0, got " + readable(r2));
+  }
+  const double limit = k.max_coordinate();
+  if (std::isfinite(limit) && r2 > limit * limit) {
+    throw std::invalid_argument("r2 " + readable(r2) +
+                                " is beyond (1e49 x the radius)^2, where the " + k.name() +
+                                " kernel's r^3 overflows");
+  }
+}
+
 }  // namespace
 
 void bind_gpis(py::module_& m) {
@@ -94,6 +109,7 @@ void bind_gpis(py::module_& m) {
       .def(
           "radial",
           [](const Kernel& k, double r2) {
+            check_squared_distance(k, r2);
             const Radial g = k.radial(r2);
             return py::make_tuple(g.g0, g.g1, g.g2, g.g3);
           },
@@ -103,6 +119,7 @@ void bind_gpis(py::module_& m) {
       .def(
           "radial_dlog_length_scale",
           [](const Kernel& k, double r2) {
+            check_squared_distance(k, r2);
             const Radial g = k.radial_dlog_length_scale(r2);
             return py::make_tuple(g.g0, g.g1, g.g2);
           },

@@ -54,11 +54,36 @@ std::string readable(double x) {
   return buf;
 }
 
+/// Throws unless every coordinate of points is within the kernel's range (Kernel::max_coordinate).
+void check_kernel_range(const Kernel& kernel, const PointsRef& points, const char* name) {
+  const double limit = kernel.max_coordinate();
+  if (points.size() == 0 || std::isinf(limit)) return;
+  const double largest = points.cwiseAbs().maxCoeff();
+  if (largest > limit) {
+    throw std::invalid_argument(
+        std::string(name) + " holds a coordinate of magnitude " + readable(largest) + ", beyond " +
+        readable(limit) + " (1e49 x the " + kernel.name() + " radius): its r^3 would overflow");
+  }
+}
+
+/// The weights are finite for observations in range; anything else is reported, not kept.
+void check_weights(const Eigen::VectorXd& alpha) {
+  if (!alpha.allFinite()) {
+    throw std::runtime_error(
+        "the GP's weights overflow: the observations' values (or the prior mean at them) are too "
+        "large for the kernel and noise");
+  }
+}
+
 }  // namespace
 
 Gpis::Gpis(const Kernel& kernel, double bias, std::shared_ptr<const Potential> prior_mean)
     : kernel_(kernel), bias_(bias), prior_(std::move(prior_mean)) {
   if (!std::isfinite(bias)) throw std::invalid_argument("prior_mean (bias) must be finite");
+  if (std::abs(bias) > kMaxMagnitude) {
+    throw std::invalid_argument("prior_mean (bias) " + readable(bias) +
+                                " is beyond +-1e150: the GP's weights would overflow");
+  }
   if (prior_) {
     dim_ = prior_->dim();
     if (dim_ < 1 || dim_ > 3) {
@@ -110,6 +135,7 @@ void Gpis::data_term(const double* x, Index m, double* value, double* gradient,
   const bool need_derivs = gradient != nullptr || hessian != nullptr;
   const bool need_g3 = hessian != nullptr;
   const Index ns = Workspace::stride(n);
+  const double far_r2 = kernel_.far_squared_distance();
   using Arr = Eigen::Map<Eigen::ArrayXd>;
   using CArr = Eigen::Map<const Eigen::ArrayXd>;
 
@@ -127,6 +153,9 @@ void Gpis::data_term(const double* x, Index m, double* value, double* gradient,
       r2 += D.square();
       s += alpha_grad_.col(c).array() * D;
     }
+    // Far from every observation the data term is exactly 0; computing it would multiply those
+    // zeros by s, which may overflow there (0 * inf).
+    if (r2.minCoeff() > far_r2) return;
     kernel_.radial(r2.data(), n, g0.data(), g1.data(), g2.data(), need_g3 ? g3.data() : nullptr);
     const CArr av(alpha_value_.data(), n);
     value[i] += (g0 * av - g1 * s).sum();
@@ -179,6 +208,7 @@ Prediction Gpis::predict(const PointsRef& queries, bool gradient, bool hessian,
         "add observations first");
   }
   check_points(queries, dim_, "queries");
+  check_kernel_range(kernel_, queries, "queries");
   const Index m = queries.rows();
   const int d = dim_;
   RowMatrixXd storage;
@@ -332,18 +362,22 @@ void Gpis::refit(Observations obs, double start_jitter) {
           "zero noise");
     }
   }
-  if (jitter > start_jitter) {
-    warnings_.push_back(
-        "GPIS: the Gram matrix is near-singular (duplicate or near-duplicate "
-        "observations with little noise); added diagonal jitter " +
-        readable(jitter) + " x prior variance");
-  }
   Eigen::VectorXd resid = residuals(obs, off, 0);
   Eigen::VectorXd w = resid;
   const linalg::Block Lb{L.data(), int(nu), int(nu), int(cap)};
   linalg::solve_lower(Lb, {w.data(), int(nu), 1, int(std::max<Index>(nu, 1))}, false);
   Eigen::VectorXd alpha = w;
   linalg::solve_lower(Lb, {alpha.data(), int(nu), 1, int(std::max<Index>(nu, 1))}, true);
+  check_weights(alpha);
+
+  // An incremental add that fell back to a refit starts above the jitter the GP had: that rise is
+  // reported too.
+  if (jitter > start_jitter || jitter > jitter_) {
+    warnings_.push_back(
+        "GPIS: the Gram matrix is near-singular (duplicate or near-duplicate "
+        "observations with little noise); added diagonal jitter " +
+        readable(jitter) + " x prior variance");
+  }
 
   dim_ = static_cast<int>(obs.points.cols());
   obs_ = std::move(obs);
@@ -397,6 +431,7 @@ bool Gpis::try_incremental(Observations& obs, Index obs_begin) {
   linalg::solve_lower({L22, int(m), int(m), ld}, {w.data() + n0, int(m), 1, int(m)}, false);
   Eigen::VectorXd alpha = w;
   linalg::solve_lower({L11, int(nu), int(nu), ld}, {alpha.data(), int(nu), 1, int(nu)}, true);
+  check_weights(alpha);
 
   obs_ = std::move(obs);
   offset_ = off;
@@ -427,6 +462,7 @@ void Gpis::add(const PointsRef& points, const std::optional<RowMatrixXd>& normal
                const RowMatrixXd& gradient_noise,
                const std::optional<RowMatrixXd>& point_covariance) {
   check_observation_points(points, dim_);
+  check_kernel_range(kernel_, points, "points");
   const Index k = points.rows();
   const Index d = points.cols();
   if (k == 0) return;
@@ -447,18 +483,67 @@ void Gpis::add(const PointsRef& points, const std::optional<RowMatrixXd>& normal
   condition(o);
 }
 
+std::string Gpis::conflict_warning(const Observations& all, Index obs_begin) const {
+  const Index n = all.points.rows();
+  const int d = static_cast<int>(all.points.cols());
+  // Points this close (relative to the length scale) are one point to the GP.
+  const double tol = 1e-9 * kernel_.length_scale();
+  std::vector<Index> order(n);
+  for (Index i = 0; i < n; ++i) order[i] = i;
+  std::sort(order.begin(), order.end(),
+            [&](Index a, Index b) { return all.points(a, 0) < all.points(b, 0); });
+  std::vector<double> sorted_x(n);
+  for (Index i = 0; i < n; ++i) sorted_x[i] = all.points(order[i], 0);
+  double worst = 0.0;
+  Index worst_point = -1, worst_count = 0;
+  double worst_lo = 0.0, worst_hi = 0.0, worst_noise = 0.0;
+  for (Index i = obs_begin; i < n; ++i) {
+    const double x = all.points(i, 0);
+    const auto first = std::lower_bound(sorted_x.begin(), sorted_x.end(), x - tol);
+    double lo = all.values(i), hi = lo, noise = diag_noise(all, i, 0);
+    Index count = 0;
+    for (auto it = first; it != sorted_x.end() && *it <= x + tol; ++it) {
+      const Index j = order[it - sorted_x.begin()];
+      if ((all.points.row(j) - all.points.row(i)).norm() > tol) continue;
+      ++count;
+      lo = std::min(lo, all.values(j));
+      hi = std::max(hi, all.values(j));
+      noise = std::max(noise, diag_noise(all, j, 0));
+    }
+    // Values further apart than three standard deviations of their noise contradict each other.
+    if (hi - lo > 3.0 * std::sqrt(2.0 * noise) && hi - lo > worst) {
+      worst = hi - lo;
+      worst_point = i;
+      worst_count = count;
+      worst_lo = lo;
+      worst_hi = hi;
+      worst_noise = noise;
+    }
+  }
+  if (worst_point < 0) return {};
+  std::string at = "(";
+  for (int c = 0; c < d; ++c) at += (c ? ", " : "") + readable(all.points(worst_point, c));
+  return "GPIS: " + std::to_string(worst_count) + " observations at " + at + ") have values from " +
+         readable(worst_lo) + " to " + readable(worst_hi) + " (" + readable(worst_hi - worst_lo) +
+         " apart, value noise s.d. at most " + readable(std::sqrt(worst_noise)) +
+         "): they contradict each other, and the posterior mean there lies between them";
+}
+
 void Gpis::condition(const Observations& o) {
   const Index n_old = num_observations();
   Observations all = concatenate(obs_, o);
+  std::string conflict = conflict_warning(all, n_old);
   if (n_old == 0) {
     refit(std::move(all), jitter_);
   } else if (!try_incremental(all, n_old)) {
     refit(std::move(all), jitter_ == 0.0 ? kJitterStart : jitter_ * 10.0);
   }
+  if (!conflict.empty()) warnings_.push_back(std::move(conflict));
 }
 
 void Gpis::add_observations(const Observations& o) {
   check_observations(o, dim_);
+  check_kernel_range(kernel_, o.points, "points");
   if (o.points.rows() == 0) return;
   condition(o);
 }
@@ -531,6 +616,7 @@ void Gpis::set_hyperparameters(const Hyperparameters& h) {
     throw std::invalid_argument("normal_scale must be positive and finite");
   }
   const Kernel new_kernel = kernel_.with_parameters(h.length_scale, h.variance);
+  check_kernel_range(new_kernel, obs_.points, "the observations' points");
   const Hyperparameters old = hyperparameters();
   kernel_ = new_kernel;
   value_noise_scale_ = h.value_noise_scale;

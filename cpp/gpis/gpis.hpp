@@ -95,7 +95,8 @@ class Gpis : public Potential {
   Eigen::VectorXd alpha() const { return alpha_.head(n_u_); }
   /// The lower Cholesky factor of the noisy Gram matrix, (num_unknowns, num_unknowns).
   Eigen::MatrixXd cholesky_factor() const;
-  /// Warnings raised since the last call (jitter escalations), for the bindings to re-emit.
+  /// Warnings raised since the last call (jitter escalations, contradicting values at one point),
+  /// for the bindings to re-emit.
   std::vector<std::string> take_warnings() const;
 
  private:
@@ -109,6 +110,10 @@ class Gpis : public Potential {
   bool try_incremental(Observations& obs, Eigen::Index obs_begin);
   void rebuild_prediction_arrays();
   void condition(const Observations& o);
+  /// A warning when observations [obs_begin, n) of `all` share a point (within 1e-9 length
+  /// scales) with observations whose values differ by more than their value noise explains; empty
+  /// otherwise.
+  std::string conflict_warning(const Observations& all, Eigen::Index obs_begin) const;
   double diag_noise(const Observations& o, Eigen::Index i, int component) const;
   double prior_diag(int component) const;
 

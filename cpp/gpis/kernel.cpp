@@ -1,6 +1,7 @@
 #include "gpis/kernel.hpp"
 
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 
 #include "gpis/potential.hpp"
@@ -12,6 +13,11 @@ constexpr double kSqrt5 = 2.23606797749978969640917366873128;
 // Below this distance the singular radial functions (thin plate g2, g3; Matern g3) are replaced by
 // their vanishing products with powers of d: the terms they multiply are O(r) or smaller there.
 constexpr double kTinyDistance = 1e-150;
+// Eigen's vectorised exp clamps its argument here: below it, it returns about 5.6e-309 instead of
+// underflowing to 0, which the powers of d multiplying the derivatives then blow up far away.
+constexpr double kVectorExpMin = -709.784;
+// The thin plate's polynomial grows as r^3: within this many radii (r / R)^3 stays below 1e150.
+constexpr double kThinPlateMaxRadii = 1e49;
 
 }  // namespace
 
@@ -37,6 +43,25 @@ std::string Kernel::name() const {
       return "Matern52";
   }
   return "Kernel";
+}
+
+double Kernel::max_coordinate() const {
+  if (type_ == Type::ThinPlate) return kThinPlateMaxRadii * length_scale_;
+  return std::numeric_limits<double>::infinity();
+}
+
+double Kernel::far_squared_distance() const {
+  switch (type_) {
+    case Type::SquaredExponential:
+      return 1.001 * (-2.0 * kVectorExpMin) * length_scale_ * length_scale_;
+    case Type::Matern52: {
+      const double r = -kVectorExpMin * length_scale_ / kSqrt5;
+      return 1.001 * r * r;
+    }
+    case Type::ThinPlate:
+      break;
+  }
+  return std::numeric_limits<double>::infinity();
 }
 
 Kernel Kernel::with_parameters(double length_scale, double variance) const {
@@ -66,6 +91,9 @@ Radial Kernel::radial(double r2) const {
       const double r = std::sqrt(r2);
       const double a = kSqrt5 / l;
       const double e = std::exp(-a * r);
+      // Far enough for exp to underflow the polynomial may overflow (inf * 0): the products are
+      // the zeros (with their signs) that finite polynomials give.
+      if (e == 0.0) return {0.0, -0.0, 0.0, -0.0};
       const double a2 = a * a;
       const double g0 = s2 * (1.0 + a * r + a2 * r2 / 3.0) * e;
       const double g1 = -s2 * a2 / 3.0 * (1.0 + a * r) * e;
@@ -89,6 +117,12 @@ void Kernel::radial(const double* r2_ptr, Eigen::Index n, double* g0_ptr, double
     case Type::SquaredExponential: {
       const double il2 = 1.0 / (l * l);
       g0 = s2 * (-0.5 * il2 * r2).exp();
+      // Far away (a separate pass: the vectorised exp above must stay as it is) exp underflows.
+      if (r2.maxCoeff() > 0.999 * (-2.0 * kVectorExpMin) * l * l) {
+        for (Eigen::Index i = 0; i < n; ++i) {
+          if (-0.5 * il2 * r2[i] < kVectorExpMin) g0[i] = 0.0;
+        }
+      }
       g1 = -il2 * g0;
       g2 = (il2 * il2) * g0;
       if (g3_ptr) Map(g3_ptr, n) = -(il2 * il2 * il2) * g0;
@@ -119,6 +153,15 @@ void Kernel::radial(const double* r2_ptr, Eigen::Index n, double* g0_ptr, double
       }
       g1 = (-s2 * a2 / 3.0) * (1.0 + a * g1) * g2;
       g2 = (s2 * a2 * a2 / 3.0) * g2;
+      // Far away exp underflows (and the polynomial may overflow): the radial functions are 0.
+      if (r2.maxCoeff() > 0.999 * (kVectorExpMin / a) * (kVectorExpMin / a)) {
+        for (Eigen::Index i = 0; i < n; ++i) {
+          if (-a * std::sqrt(r2[i]) < kVectorExpMin) {
+            g0[i] = g1[i] = g2[i] = 0.0;
+            if (g3_ptr) g3_ptr[i] = 0.0;
+          }
+        }
+      }
       return;
     }
   }
@@ -131,6 +174,8 @@ Radial Kernel::radial_dlog_length_scale(double r2) const {
     case Type::SquaredExponential: {
       const double il2 = 1.0 / (l * l);
       const double phi = s2 * std::exp(-0.5 * r2 * il2);
+      // Where exp underflows the powers of r may overflow (inf * 0): those products are 0.
+      if (phi == 0.0) return {0.0, -0.0, 0.0, 0.0};
       return {phi * r2 * il2, phi * (2.0 * il2 - r2 * il2 * il2),
               phi * (-4.0 * il2 * il2 + r2 * il2 * il2 * il2), 0.0};
     }
@@ -149,6 +194,7 @@ Radial Kernel::radial_dlog_length_scale(double r2) const {
       const double a = kSqrt5 / l;
       const double a2 = a * a;
       const double e = std::exp(-a * r);
+      if (e == 0.0) return {0.0, -0.0, 0.0, 0.0};  // as for the squared exponential
       return {s2 * a2 * r2 / 3.0 * (1.0 + a * r) * e,
               s2 * a2 / 3.0 * e * (2.0 * (1.0 + a * r) - a2 * r2),
               -s2 * a2 * a2 / 3.0 * e * (4.0 - a * r), 0.0};

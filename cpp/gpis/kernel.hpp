@@ -42,11 +42,21 @@ class Kernel {
   double variance() const { return variance_; }
   std::string name() const;
 
+  /// The largest coordinate magnitude of points and queries for which the posterior stays finite:
+  /// unbounded for the squared exponential and Matern 5/2 (their far field underflows to 0),
+  /// 1e49 R for the thin plate, whose polynomial grows as r^3.
+  double max_coordinate() const;
+
+  /// Beyond this squared distance the vectorised radial() gives exact zeros: infinite for the thin
+  /// plate.
+  double far_squared_distance() const;
+
   /// A copy with other hyperparameters.
   Kernel with_parameters(double length_scale, double variance) const;
 
-  /// phi and its radial derivative functions at squared distance r2 >= 0. Where a g is singular at
-  /// r = 0 but its product with the matching power of d vanishes there, it is returned as 0.
+  /// phi and its radial derivative functions at squared distance r2 >= 0 (unchecked: the caller
+  /// holds finite distances). Where a g is singular at r = 0 but its product with the matching
+  /// power of d vanishes there, it is returned as 0. Far away, where exp underflows, all are 0.
   Radial radial(double r2) const;
 
   /// Vectorised radial(): fills g0, g1, g2 (and g3 when not null) for n squared distances.

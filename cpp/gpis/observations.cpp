@@ -1,7 +1,9 @@
 #include "gpis/observations.hpp"
 
+#include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <stdexcept>
 #include <string>
 #include <type_traits>
@@ -24,6 +26,20 @@ void check_finite_nonnegative(const Eigen::Ref<const RowMatrixXd>& x, const char
   }
 }
 
+std::string readable(double x) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.3g", x);
+  return buf;
+}
+
+void check_magnitude(const Eigen::Ref<const RowMatrixXd>& x, const char* name) {
+  if (x.size() > 0 && !(x.cwiseAbs().maxCoeff() <= kMaxMagnitude)) {
+    throw std::invalid_argument(std::string(name) + " holds a magnitude above 1e150 (largest " +
+                                readable(x.cwiseAbs().maxCoeff()) +
+                                "): the GP's squared distances and weights would overflow");
+  }
+}
+
 }  // namespace
 
 void check_observation_points(const PointsRef& points, int dim) {
@@ -37,6 +53,7 @@ void check_observation_points(const PointsRef& points, int dim) {
                                 ", but this GPIS holds points of dimension " + std::to_string(dim));
   }
   check_points(points, static_cast<int>(d), "points");
+  check_magnitude(points, "points");
 }
 
 Observations make_observations(const PointsRef& points, const std::optional<RowMatrixXd>& normals,
@@ -73,6 +90,7 @@ Observations make_observations(const PointsRef& points, const std::optional<RowM
                                   " entries, points has " + std::to_string(k) + " rows");
     }
     if (!values->allFinite()) throw std::invalid_argument("values holds NaN or inf");
+    check_magnitude(values->transpose(), "values");
     o.values = *values;
   } else {
     o.values.setZero(k);
@@ -120,6 +138,17 @@ Eigen::VectorXd input_noise_variance(const RowMatrixXd& S, const RowMatrixXd& g)
       throw std::invalid_argument("point_covariance row " + std::to_string(i) +
                                   " is not a symmetric covariance with a non-negative diagonal");
     }
+    if (S.cols() != d) {
+      // A covariance is positive semi-definite: its smallest eigenvalue may be negative only by
+      // rounding, relative to its largest.
+      const Eigen::VectorXd eig =
+          Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(Si, Eigen::EigenvaluesOnly).eigenvalues();
+      if (eig(0) < -1e-12 * std::max(1e-300, eig.cwiseAbs().maxCoeff())) {
+        throw std::invalid_argument("point_covariance row " + std::to_string(i) +
+                                    " is not positive semi-definite (smallest eigenvalue " +
+                                    readable(eig(0)) + ")");
+      }
+    }
     const Eigen::VectorXd gi = g.row(i).transpose();
     out(i) = std::max(0.0, gi.dot(Si * gi));
   }
@@ -135,6 +164,7 @@ void check_observations(const Observations& o, int dim) {
                                      : std::string(", expected 1, 2 or 3")));
   }
   check_points(o.points, static_cast<int>(d), "points");
+  check_magnitude(o.points, "points");
   if (o.normals.rows() != k || o.normals.cols() != d || o.has_normal.size() != k ||
       o.values.size() != k || o.value_noise.size() != k || o.gradient_noise.rows() != k ||
       o.gradient_noise.cols() != d || o.input_noise.size() != k) {
@@ -144,6 +174,7 @@ void check_observations(const Observations& o, int dim) {
   if (!o.normals.allFinite() || !o.values.allFinite()) {
     throw std::invalid_argument("observations: normals or values hold NaN or inf");
   }
+  check_magnitude(o.values.transpose(), "values");
   check_finite_nonnegative(o.value_noise.transpose(), "value_noise");
   check_finite_nonnegative(o.gradient_noise, "gradient_noise");
   check_finite_nonnegative(o.input_noise.transpose(), "input_noise");

@@ -23,8 +23,12 @@ struct Observations {
   Eigen::VectorXd input_noise;  ///< (n,) first-order input-noise variance g^T Sigma_x g
 };
 
+/// The largest magnitude of an observation's coordinates and values: squared distances between
+/// points stay finite, and so do the GP's weights for any noise the jitter allows.
+constexpr double kMaxMagnitude = 1e150;
+
 /// Checks that points (k, d) have d in {1, 2, 3}, the GP's dimension `dim` when it has one
-/// (dim > 0), and finite entries.
+/// (dim > 0), and finite entries of magnitude at most kMaxMagnitude.
 void check_observation_points(const PointsRef& points, int dim);
 
 /// Observations from the arguments of Gpis::add (see there), checked, normals normalised, input
@@ -40,7 +44,8 @@ void check_point_covariance(const RowMatrixXd& point_covariance, Eigen::Index k,
 
 /// First-order input-noise variance max(0, g_i^T Sigma_i g_i) per point, Sigma_i row i of a checked
 /// point_covariance, g (k, d) the gradients (McHutchon & Rasmussen 2011, paper ref. [5]). Throws
-/// std::invalid_argument when a Sigma_i is not symmetric with a non-negative diagonal.
+/// std::invalid_argument when a Sigma_i is not symmetric with a non-negative diagonal, or (full
+/// layout) not positive semi-definite.
 Eigen::VectorXd input_noise_variance(const RowMatrixXd& point_covariance, const RowMatrixXd& g);
 
 /// Checks observations as another GPIS holds them (Gpis::observations()) for a GP of dimension

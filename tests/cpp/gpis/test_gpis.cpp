@@ -262,7 +262,11 @@ TEST(Gpis, DuplicatePointsWithZeroNoiseGetJitterNotNaN) {
   EXPECT_GT(gp.jitter(), 0.0);
   EXPECT_LE(gp.jitter(), 1e-4);
   const std::vector<std::string> warnings = gp.take_warnings();
-  ASSERT_EQ(warnings.size(), 1u);
+  // The jitter, then the two values at (0.1, 0) that contradict each other.
+  ASSERT_EQ(warnings.size(), 2u);
+  EXPECT_NE(warnings[1].find("2 observations at (0.1, 0) have values from 0 to 0.5"),
+            std::string::npos)
+      << warnings[1];
   // The jitter printed as a number a reader can use (it is 1e-10 here, far below 1e-6).
   char jitter[32];
   std::snprintf(jitter, sizeof jitter, "%.3g", gp.jitter());
@@ -373,4 +377,152 @@ TEST(Gpis, AddObservationsRestoresAGpisExactly) {
   Gpis other(Matern52(0.3), 1.0);
   EXPECT_THROW(other.add_observations(bad), std::invalid_argument);
   EXPECT_EQ(other.num_observations(), 0);
+}
+
+namespace {
+
+// n zero-noise value observations at `pts` (the GP's dimension), values `values`.
+void add_values(Gpis& gp, const RowMatrixXd& pts, const Eigen::VectorXd& values) {
+  const Eigen::Index n = pts.rows();
+  gp.add(pts, std::nullopt, values, Eigen::VectorXd::Zero(n), RowMatrixXd::Zero(n, pts.cols()),
+         std::nullopt);
+}
+
+std::string joined(const std::vector<std::string>& w) {
+  std::string s;
+  for (const std::string& x : w) s += x + "\n";
+  return s;
+}
+
+}  // namespace
+
+TEST(Gpis, FarQueriesGiveThePriorWithZeroDerivatives) {
+  // Far from every observation the data term underflows: the posterior is the prior, exactly, with
+  // zero gradient and Hessian (not the overflow of exp's smallest value times powers of d).
+  auto gen = seeded_rng();
+  const Data d = sphere_data(gen, 20);
+  for (const Kernel& k : {Kernel(SquaredExponential(0.25, 1.0)), Kernel(Matern52(0.3, 1.0))}) {
+    const Gpis gp = fitted(d, k);
+    for (double far : {1e3, 1e10, 1e153, 1e154, 1e200, 1e300, -1e300, 1.7e308}) {
+      RowMatrixXd q(2, 3);
+      q << far, 0.0, 0.0, 0.1, far, -far;
+      const Prediction p = gp.predict(q, true, true, true);
+      EXPECT_TRUE(matrices_near(p.mean, Eigen::VectorXd::Ones(2), 0.0)) << k.name() << " " << far;
+      EXPECT_TRUE(matrices_near(p.gradient, RowMatrixXd::Zero(2, 3), 0.0)) << k.name() << far;
+      EXPECT_TRUE(matrices_near(p.hessian, RowMatrixXd::Zero(2, 9), 0.0)) << k.name() << far;
+      EXPECT_TRUE(matrices_near(p.variance, Eigen::VectorXd::Ones(2), 0.0)) << k.name() << far;
+    }
+  }
+}
+
+TEST(Gpis, ThinPlateRefusesCoordinatesBeyondItsRange) {
+  auto gen = seeded_rng();
+  const Data d = sphere_data(gen, 20);
+  Gpis gp = fitted(d, ThinPlate(1.5, 1.0));
+  RowMatrixXd q(1, 3);
+  q << 1e40, 0.0, 0.0;  // within 1e49 R: huge but finite
+  const Prediction p = gp.predict(q, true, true, true);
+  EXPECT_TRUE(p.mean.allFinite() && p.gradient.allFinite() && p.hessian.allFinite() &&
+              p.variance.allFinite());
+  q(0, 0) = 1e300;
+  try {
+    gp.predict(q);
+    FAIL() << "a query at 1e300 was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("queries holds a coordinate of magnitude 1e+300"),
+              std::string::npos)
+        << e.what();
+  }
+  EXPECT_THROW(add_values(gp, q, Eigen::VectorXd::Zero(1)), std::invalid_argument);
+  EXPECT_EQ(gp.num_observations(), 20);
+}
+
+TEST(Gpis, RefusesObservationsAndBiasBeyondTheDocumentedRange) {
+  auto gen = seeded_rng();
+  const Data d = sphere_data(gen, 10);
+  Gpis gp = fitted(d, SquaredExponential(0.25));
+  const Eigen::VectorXd alpha = gp.alpha();
+  auto message = [](auto f) {
+    try {
+      f();
+    } catch (const std::invalid_argument& e) {
+      return std::string(e.what());
+    }
+    return std::string("no std::invalid_argument");
+  };
+  const RowMatrixXd far = d.points.topRows(3) * 1e300;
+  EXPECT_NE(message([&] {
+              add_values(gp, far, Eigen::VectorXd::Zero(3));
+            }).find("points holds a magnitude above 1e150 (largest"),
+            std::string::npos);
+  EXPECT_NE(message([&] {
+              add_values(gp, d.points.topRows(1) * 0.5, Eigen::VectorXd::Constant(1, 1e200));
+            }).find("values holds a magnitude above 1e150"),
+            std::string::npos);
+  EXPECT_EQ(gp.num_observations(), 10);
+  EXPECT_TRUE(matrices_near(gp.alpha(), alpha, 0.0));
+  EXPECT_NE(message([] { Gpis(SquaredExponential(0.25), 1e308); }).find("beyond +-1e150"),
+            std::string::npos);
+  // At the edge of the range everything stays finite.
+  Gpis edge(SquaredExponential(0.25), 1e150);
+  add_values(edge, d.points, Eigen::VectorXd::Constant(10, -1e150));
+  RowMatrixXd q = d.points.topRows(2) * 1.1;
+  const Prediction p = edge.predict(q, true, true, true);
+  EXPECT_TRUE(p.mean.allFinite() && p.gradient.allFinite() && p.hessian.allFinite());
+}
+
+TEST(Gpis, IncrementalAddsThatRaiseTheJitterWarn) {
+  // Zero-noise copies of existing points, one per call: the first copy needs jitter, which the
+  // refit behind the failed incremental update reports.
+  Gpis gp(SquaredExponential(0.2), 1.0);
+  auto gen = seeded_rng();
+  const RowMatrixXd pts = uniform(gen, 10, 3, -0.3, 0.3);
+  add_values(gp, pts, Eigen::VectorXd::Zero(10));
+  EXPECT_EQ(gp.jitter(), 0.0);
+  EXPECT_TRUE(gp.take_warnings().empty());
+  std::vector<std::string> warnings;
+  for (int i = 0; i < 100; ++i) {
+    const double before = gp.jitter();
+    add_values(gp, pts.row(i % 10), Eigen::VectorXd::Zero(1));
+    const std::vector<std::string> w = gp.take_warnings();
+    if (gp.jitter() > before) {
+      EXPECT_EQ(w.size(), 1u) << "copy " << i << ": " << joined(w);
+    } else {
+      EXPECT_TRUE(w.empty()) << "copy " << i << ": " << joined(w);
+    }
+    warnings.insert(warnings.end(), w.begin(), w.end());
+  }
+  EXPECT_GT(gp.jitter(), 0.0);
+  ASSERT_FALSE(warnings.empty());
+  EXPECT_NE(warnings[0].find("added diagonal jitter 1e-10 x prior variance"), std::string::npos)
+      << warnings[0];
+}
+
+TEST(Gpis, ContradictingValuesAtOnePointAreReportedWithTheirSpread) {
+  Gpis gp(SquaredExponential(0.2), 1.0);
+  RowMatrixXd pts = RowMatrixXd::Zero(50, 3);
+  pts.rowwise() += Eigen::RowVector3d(0.1, -0.2, 0.3);
+  Eigen::VectorXd values(50);
+  for (int i = 0; i < 50; ++i) values[i] = i;
+  gp.add(pts, std::nullopt, values, Eigen::VectorXd::Constant(50, 1e-4), RowMatrixXd::Zero(50, 3),
+         std::nullopt);
+  const std::string w = joined(gp.take_warnings());
+  EXPECT_NE(w.find("50 observations at (0.1, -0.2, 0.3) have values from 0 to 49 (49 apart, "
+                   "value noise s.d. at most 0.01)"),
+            std::string::npos)
+      << w;
+  // Copies that agree within their noise, and distinct points, are not a contradiction.
+  Gpis agree(SquaredExponential(0.2), 1.0);
+  agree.add(pts, std::nullopt, values * 1e-3, Eigen::VectorXd::Constant(50, 1e-2),
+            RowMatrixXd::Zero(50, 3), std::nullopt);
+  EXPECT_EQ(joined(agree.take_warnings()).find("observations at"), std::string::npos);
+  auto gen = seeded_rng();
+  Gpis spread(SquaredExponential(0.2), 1.0);
+  add_values(spread, uniform(gen, 50, 3, -0.3, 0.3), values);
+  EXPECT_EQ(joined(spread.take_warnings()).find("observations at"), std::string::npos);
+  // A later add that contradicts an earlier one is reported too.
+  Gpis later(SquaredExponential(0.2), 1.0);
+  add_values(later, pts.topRows(1), Eigen::VectorXd::Zero(1));
+  add_values(later, pts.topRows(1), Eigen::VectorXd::Constant(1, 2.0));
+  EXPECT_NE(joined(later.take_warnings()).find("have values from 0 to 2"), std::string::npos);
 }

@@ -162,3 +162,45 @@ TEST(Kernel, RejectsNonPositiveHyperparameters) {
   EXPECT_THROW(Matern52(-1.0), std::invalid_argument);
   EXPECT_THROW(ThinPlate(1.0, std::nan("")), std::invalid_argument);
 }
+
+TEST(Kernel, FarFieldUnderflowsToZeroInsteadOfOverflowing) {
+  // Beyond where exp underflows every radial function is 0, scalar and vectorised alike (Eigen's
+  // vectorised exp alone would give about 5.6e-309 there, which powers of d then blow up).
+  for (const Kernel& k : {Kernel(SquaredExponential(0.3, 1.7)), Kernel(Matern52(0.4, 1.3))}) {
+    const std::vector<double> r2{1e6, 1e100, 1e200, 1e306, 1e308, 1.7e308};
+    const Eigen::Index n = static_cast<Eigen::Index>(r2.size());
+    Eigen::ArrayXd g0(n), g1(n), g2(n), g3(n);
+    k.radial(r2.data(), n, g0.data(), g1.data(), g2.data(), g3.data());
+    for (Eigen::Index i = 0; i < n; ++i) {
+      const Radial g = k.radial(r2[static_cast<std::size_t>(i)]);
+      const Radial h = k.radial_dlog_length_scale(r2[static_cast<std::size_t>(i)]);
+      for (double v : {g.g0, g.g1, g.g2, g.g3, h.g0, h.g1, h.g2, g0[i], g1[i], g2[i], g3[i]}) {
+        EXPECT_EQ(v, 0.0) << k.name() << " at r2 = " << r2[static_cast<std::size_t>(i)];
+      }
+    }
+  }
+  // Just inside the vectorised exp's range the values are what they always were.
+  const Kernel se = SquaredExponential(1.0);
+  const double r2 = 2.0 * 709.0;
+  double g0, g1, g2;
+  se.radial(&r2, 1, &g0, &g1, &g2, nullptr);
+  EXPECT_GT(g0, 0.0);
+  EXPECT_NEAR(g0 / se.radial(r2).g0, 1.0, 1e-12);
+}
+
+TEST(Kernel, ThinPlateRangeIsRelativeToItsRadius) {
+  EXPECT_EQ(ThinPlate(2.0).max_coordinate(), 2e49);
+  EXPECT_TRUE(std::isinf(SquaredExponential(0.3).max_coordinate()));
+  EXPECT_TRUE(std::isinf(Matern52(0.3).max_coordinate()));
+  EXPECT_TRUE(std::isinf(ThinPlate(2.0).far_squared_distance()));
+  // Beyond the far distance the vectorised radial functions are exact zeros.
+  for (const Kernel& k : {Kernel(SquaredExponential(0.3)), Kernel(Matern52(0.4))}) {
+    const double r2 = k.far_squared_distance();
+    double g0, g1, g2, g3;
+    k.radial(&r2, 1, &g0, &g1, &g2, &g3);
+    EXPECT_EQ(g0, 0.0) << k.name();
+    EXPECT_EQ(g1, 0.0) << k.name();
+    EXPECT_EQ(g2, 0.0) << k.name();
+    EXPECT_EQ(g3, 0.0) << k.name();
+  }
+}

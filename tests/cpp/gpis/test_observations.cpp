@@ -167,5 +167,35 @@ TEST(Observations, ConcatenateKeepsTheOrderOfEveryField) {
   EXPECT_TRUE(matrices_near(only_b.points, b.points, 0.0));
 }
 
+TEST(Observations, RefusesNonPositiveSemidefiniteCovariancesAndHugeMagnitudes) {
+  RowMatrixXd g(2, 2);
+  g << 1.0, 0.0, 0.0, 1.0;
+  RowMatrixXd S(2, 4);
+  S << 1.0, 0.5, 0.5, 1.0,  // PSD
+      1.0, 2.0, 2.0, 1.0;   // symmetric, positive diagonal, eigenvalues 3 and -1
+  try {
+    input_noise_variance(S, g);
+    FAIL() << "a covariance with eigenvalue -1 was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("point_covariance row 1 is not positive semi-definite "
+                                         "(smallest eigenvalue -1)"),
+              std::string::npos)
+        << e.what();
+  }
+  S.row(1) << 1.0, 1.0, 1.0, 1.0;  // singular, PSD: accepted
+  const Eigen::VectorXd v = input_noise_variance(S, g);
+  EXPECT_DOUBLE_EQ(v[1], 1.0);
+
+  RowMatrixXd pts(1, 3);
+  pts << 1e151, 0.0, 0.0;
+  EXPECT_THROW(check_observation_points(pts, 3), std::invalid_argument);
+  pts(0, 0) = 1e150;
+  EXPECT_NO_THROW(check_observation_points(pts, 3));
+  Observations o = make_observations(pts, std::nullopt, std::nullopt, Eigen::VectorXd::Zero(1),
+                                     RowMatrixXd::Zero(1, 3));
+  o.values[0] = -1e151;
+  EXPECT_THROW(check_observations(o, 3), std::invalid_argument);
+}
+
 }  // namespace
 }  // namespace gpis_grasp::gpis
