@@ -160,6 +160,11 @@ void ReachGraspController::step_into(const Eigen::Ref<const Eigen::VectorXd>& q,
                                                          : Eigen::Ref<const Eigen::VectorXd>(empty_),
                 delta_prev_, delta_);
   clamp_scale_ = StepSolver::clamp_step(delta_, gains_.max_step);
+  if (!delta_.allFinite()) {
+    throw std::runtime_error(
+        "the controller's step is not finite for this q (the tasks' errors or Jacobians "
+        "overflowed); q_next is left as it was");
+  }
   q_next = q + delta_;
   StepSolver::clamp_to_limits(q_next, tasks_.model().lower_limits(), tasks_.model().upper_limits());
   // Without a measured velocity the dynamic form assumes the last step was executed.

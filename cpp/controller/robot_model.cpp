@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <kdl/frames.hpp>
 #include <kdl/joint.hpp>
 #include <kdl/segment.hpp>
@@ -238,6 +239,12 @@ void RobotModel::check_q(const Eigen::Ref<const Eigen::VectorXd>& q) const {
     if (!std::isfinite(q[i])) {
       throw std::invalid_argument("q[" + std::to_string(i) + "] (joint '" + joint_names_[i] +
                                   "') is not finite");
+    }
+    if (std::abs(q[i]) > kMaxJointPosition) {
+      char value[32];
+      std::snprintf(value, sizeof value, "%.3g", q[i]);
+      throw std::invalid_argument("q[" + std::to_string(i) + "] (joint '" + joint_names_[i] +
+                                  "') is " + value + ", beyond +-1e6 (rad or m)");
     }
   }
 }

@@ -96,8 +96,13 @@ class RobotModel {
   // ---- hot path: no allocation ----
   /// A workspace sized for this model.
   RobotWorkspace make_workspace() const;
+  /// Largest joint position magnitude q accepts (rad or m): far beyond any joint's range, and
+  /// small enough that the controller's squared errors and sin/cos stay meaningful.
+  static constexpr double kMaxJointPosition = 1e6;
+
   /// Forward pass for q, shape (n,): fills ws. Throws std::invalid_argument when q has the wrong
-  /// length or a non-finite entry (checked every call; the check allocates only when throwing).
+  /// length, a non-finite entry or one beyond kMaxJointPosition (checked every call; the check
+  /// allocates only when throwing).
   void update(const Eigen::Ref<const Eigen::VectorXd>& q, RobotWorkspace& ws) const;
   /// world_T_frame after update().
   Eigen::Isometry3d world_T_frame(const RobotWorkspace& ws, int frame) const;

@@ -1,6 +1,7 @@
 #include "controller/tasks.hpp"
 
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <stdexcept>
 
@@ -184,6 +185,28 @@ void GraspTasks::alignment_row(int i, double& y, Eigen::Ref<Eigen::RowVectorXd> 
   J.noalias() += m.transpose() * state_.J_z[i];
 }
 
+void GraspTasks::check_potential_output() const {
+  const GraspState& s = state_;
+  auto fail = [&](const char* quantity, int i, double value) {
+    char buf[160];
+    std::snprintf(buf, sizeof buf, "potential returned a non-finite %s (%g) at (%.6g, %.6g, %.6g)",
+                  quantity, value, s.world_p(i, 0), s.world_p(i, 1), s.world_p(i, 2));
+    throw std::runtime_error(std::string(buf) + ", a point of frame '" +
+                             model_.frame_names()[point_frame_[i]] + "'");
+  };
+  for (int i = 0; i < num_f_points_; ++i) {
+    if (!std::isfinite(s.f[i])) fail("value", i, s.f[i]);
+    for (int c = 0; c < 3; ++c) {
+      if (!std::isfinite(s.grad_f(i, c))) fail("gradient", i, s.grad_f(i, c));
+    }
+    if (i < kHessianPoints) {
+      for (int c = 0; c < 9; ++c) {
+        if (!std::isfinite(s.hess_f(i, c))) fail("Hessian", i, s.hess_f(i, c));
+      }
+    }
+  }
+}
+
 void GraspTasks::update(const Eigen::Ref<const Eigen::VectorXd>& q, const gpis::Potential& potential,
                         double table_z, const Eigen::Ref<const Eigen::VectorXd>& pressure) {
   if (potential.dim() != 3) {
@@ -216,6 +239,7 @@ void GraspTasks::update(const Eigen::Ref<const Eigen::VectorXd>& q, const gpis::
                           s.hess_f.data());
   potential.evaluate_into(s.world_p.row(kHessianPoints).data(), num_f_points_ - kHessianPoints,
                           s.f.data() + kHessianPoints, s.grad_f.row(kHessianPoints).data(), nullptr);
+  check_potential_output();
 
   // palm position
   {

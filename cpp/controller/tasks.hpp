@@ -165,6 +165,9 @@ class GraspTasks {
 
  private:
   void add_task(TaskId id, int dim);
+  /// Throws std::runtime_error naming the quantity and the point when the potential returned a
+  /// non-finite value, gradient or Hessian.
+  void check_potential_output() const;
   /// z_tip1 + z_tip2 + w z_thumb at the current state.
   Eigen::Vector3d opposition_sum() const;
   /// y = <m, z_i> with m = (n(x_i) + bias) / |n(x_i) + bias| and its Jacobian row, for oriented

@@ -4,11 +4,14 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <iterator>
 #include <limits>
 #include <memory>
 #include <set>
+#include <stdexcept>
 #include <string>
+#include <utility>
 
 #include "allocation_counter.hpp"
 #include "controller/fixtures.hpp"
@@ -263,6 +266,84 @@ TEST_F(ControllerTest, StepAllocatesNothing) {
       EXPECT_TRUE(cur.allFinite());
     }
   }
+}
+
+/// A ball whose value, gradient or Hessian turns non-finite at one point count of the batch.
+class BrokenBall final : public gpis::Potential {
+ public:
+  enum class Broken { Value, Gradient, Hessian };
+  BrokenBall(Broken what, double bad) : what_(what), bad_(bad) {}
+  int dim() const override { return 3; }
+  void evaluate_into(const double* x, Eigen::Index n, double* value, double* gradient,
+                     double* hessian) const override {
+    ball_.evaluate_into(x, n, value, gradient, hessian);
+    if (what_ == Broken::Value) value[n - 1] = bad_;
+    if (what_ == Broken::Gradient && gradient) gradient[1] = bad_;
+    if (what_ == Broken::Hessian && hessian) hessian[4] = bad_;
+  }
+
+ private:
+  gpis::SpherePotential ball_{Eigen::Vector3d(0.5, 0.0, 0.745), 0.045};
+  Broken what_;
+  double bad_;
+};
+
+std::string runtime_message(ReachGraspController& ctrl, const Eigen::VectorXd& q) {
+  try {
+    ctrl.step(q);
+  } catch (const std::runtime_error& e) {
+    return e.what();
+  }
+  return "no std::runtime_error";
+}
+
+TEST_F(ControllerTest, NonFinitePotentialOutputIsReportedWithTheQuantityAndThePoint) {
+  using Broken = BrokenBall::Broken;
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  const double inf = std::numeric_limits<double>::infinity();
+  for (auto [what, name] :
+       {std::pair{Broken::Value, "value"}, std::pair{Broken::Gradient, "gradient"},
+        std::pair{Broken::Hessian, "Hessian"}}) {
+    for (double bad : {nan, inf, -inf}) {
+      ReachGraspController ctrl(*model_, std::make_shared<BrokenBall>(what, bad), 0.7);
+      const std::string m = runtime_message(ctrl, q_);
+      EXPECT_NE(m.find(std::string("potential returned a non-finite ") + name), std::string::npos)
+          << m;
+      EXPECT_NE(m.find(" at ("), std::string::npos) << m;
+      EXPECT_NE(m.find("a point of frame '"), std::string::npos) << m;
+    }
+  }
+  // The first point of the batch is the palm's, at the palm frame's origin.
+  ReachGraspController ctrl(*model_, std::make_shared<BrokenBall>(Broken::Gradient, nan), 0.7);
+  const Eigen::Vector3d palm = frame_at(q_, "palm_centre");
+  char at[128];
+  std::snprintf(at, sizeof at,
+                "gradient (nan) at (%.6g, %.6g, %.6g), a point of frame 'palm_centre'", palm.x(),
+                palm.y(), palm.z());
+  EXPECT_EQ(runtime_message(ctrl, q_), std::string("potential returned a non-finite ") + at);
+}
+
+TEST_F(ControllerTest, AbsurdJointPositionsAreRefusedNamingTheJoint) {
+  auto ball = std::make_shared<gpis::SpherePotential>(Eigen::Vector3d(0.5, 0.0, 0.745), 0.045);
+  ReachGraspController ctrl(*model_, ball, 0.7);
+  for (double absurd : {1e308, -1e7, 1.0000001e6}) {
+    Eigen::VectorXd q = q_;
+    q[0] = absurd;
+    try {
+      ctrl.step(q);
+      ADD_FAILURE() << "q[0] = " << absurd << " was accepted";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find("q[0] (joint 'arm_1') is "), std::string::npos)
+          << e.what();
+      EXPECT_NE(std::string(e.what()).find("beyond +-1e6"), std::string::npos) << e.what();
+    }
+  }
+  // Far outside the joint limits but within the range: finite targets, clamped to the limits.
+  Eigen::VectorXd q = q_;
+  q[0] = 1e5;
+  const Eigen::VectorXd next = ctrl.step(q);
+  EXPECT_TRUE(next.allFinite());
+  EXPECT_LE(next[0], model_->upper_limits()[0]);
 }
 
 TEST(ReachGraspGains, NamesListEveryFieldOnceInDeclarationOrder) {
