@@ -202,6 +202,11 @@ Description parse_urdf(const std::string& urdf_xml) {
     const int parent_joint = stack_joint.back();
     stack.pop_back();
     stack_joint.pop_back();
+    if (link->name.empty()) {
+      throw std::invalid_argument("robot '" + d.name + "' has a link without a name (link " +
+                                  std::to_string(d.links.size()) +
+                                  " depth first from the root): frames are found by name");
+    }
     Link out;
     out.name = link->name;
     out.parent_joint = parent_joint;
@@ -228,6 +233,11 @@ Description parse_urdf(const std::string& urdf_xml) {
     d.links.push_back(std::move(out));
   }
 
+  if (d.actuated.empty()) {
+    throw std::invalid_argument("robot '" + d.name + "' has no actuated joints (" +
+                                std::to_string(d.joints.size()) +
+                                " joints, none movable and not a mimic): nothing to control");
+  }
   resolve_couplings(d);
   return d;
 }

@@ -127,7 +127,7 @@ struct Description {
 
 /// Parses URDF text. Throws std::invalid_argument naming the problem: empty text, XML or URDF
 /// that urdfdom rejects, floating or planar joints, a movable joint with a zero axis, a mimic
-/// that leads to no actuated joint or around a cycle.
+/// that leads to no actuated joint or around a cycle, a link without a name, no actuated joint.
 Description parse_urdf(const std::string& urdf_xml);
 
 /// Reads and parses a URDF file: FileNotFound when it cannot be read, else as parse_urdf.

@@ -15,8 +15,13 @@ void check_options(const WorldOptions& options) {
                                 std::to_string(options.time_step));
   if (options.solver_iterations < 1)
     throw std::invalid_argument("options.solver_iterations must be >= 1");
-  if (!(options.setpoint_acceleration > 0.0))
-    throw std::invalid_argument("options.setpoint_acceleration must be > 0");
+  if (!std::isfinite(options.gravity))
+    throw std::invalid_argument("options.gravity must be finite, got " +
+                                std::to_string(options.gravity));
+  if (!(options.setpoint_acceleration > 0.0) || !std::isfinite(options.setpoint_acceleration))
+    throw std::invalid_argument("options.setpoint_acceleration must be finite and > 0");
+  if (!(options.motor_velocity_gain >= 0.0) || !std::isfinite(options.motor_velocity_gain))
+    throw std::invalid_argument("options.motor_velocity_gain must be finite and >= 0");
   if (!(options.motor_position_gain > 0.0 && options.motor_position_gain <= 1.0))
     throw std::invalid_argument("options.motor_position_gain must be in (0, 1]");
   if (!(options.link_friction >= 0.0) || !std::isfinite(options.link_friction))
@@ -167,7 +172,8 @@ int World::add_cylinder(double radius, double height, const Eigen::Isometry3d& w
                         double mass, double friction) {
   check_body_args(mass, friction);
   check_pose(world_T_body, "world_T_body");
-  if (!(radius > 0) || !(height > 0)) throw std::invalid_argument("radius and height must be > 0");
+  if (!(radius > 0) || !(height > 0) || !std::isfinite(radius) || !std::isfinite(height))
+    throw std::invalid_argument("radius and height must be finite and > 0");
   return add_object(*impl_, std::make_unique<btCylinderShapeZ>(btVector3(radius, radius, 0.5 * height)),
                     {}, ShapeKind::Cylinder, world_T_body, mass, friction);
 }
@@ -176,7 +182,8 @@ int World::add_sphere(double radius, const Eigen::Isometry3d& world_T_body, doub
                       double friction) {
   check_body_args(mass, friction);
   check_pose(world_T_body, "world_T_body");
-  if (!(radius > 0)) throw std::invalid_argument("radius must be > 0");
+  if (!(radius > 0) || !std::isfinite(radius))
+    throw std::invalid_argument("radius must be finite and > 0");
   return add_object(*impl_, std::make_unique<btSphereShape>(radius), {}, ShapeKind::Sphere,
                     world_T_body, mass, friction);
 }
@@ -271,7 +278,8 @@ Eigen::Vector3d World::body_angular_velocity(int body) const {
 }
 
 void World::set_body_rolling_friction(int body, double rolling, double spinning) {
-  if (!(rolling >= 0) || !(spinning >= 0)) throw std::invalid_argument("rolling and spinning must be >= 0");
+  if (!(rolling >= 0) || !(spinning >= 0) || !std::isfinite(rolling) || !std::isfinite(spinning))
+    throw std::invalid_argument("rolling and spinning must be finite and >= 0");
   btRigidBody* rb = object(*impl_, body).body.get();
   rb->setRollingFriction(rolling);
   rb->setSpinningFriction(spinning);

@@ -147,6 +147,12 @@ TEST(Description, MimicChainsResolveToTheActuatedJoint) {
 TEST(Description, MalformedUrdfsGetClearErrors) {
   expect_invalid([] { parse_urdf(""); }, "URDF text is empty");
   expect_invalid([] { parse_urdf("  \n "); }, "URDF text is empty");
+  expect_invalid([] { parse_urdf("<robot name='x'><link/></robot>"); },
+                 "robot 'x' has a link without a name");
+  expect_invalid([] { parse_urdf("<robot name='x'><link name='a'/></robot>"); },
+                 "robot 'x' has no actuated joints (0 joints");
+  expect_invalid([] { parse_urdf(chain("type='fixed'>", "type='fixed'>", "type='fixed'>")); },
+                 "robot 'chain' has no actuated joints (3 joints");
   expect_invalid([] { parse_urdf("not xml at all"); }, "not a valid URDF");
   expect_invalid([] { parse_urdf("<robot name='x'><link name='a'>"); }, "not a valid URDF");
   expect_invalid([] { parse_urdf(chain("type='floating'>", "type='fixed'>", "type='fixed'>")); },

@@ -67,6 +67,20 @@ TEST(World, BadOptionsAndUrdfsAreNamed) {
               o.link_spinning_friction = std::nan("");
             }).find("link_spinning_friction"),
             std::string::npos);
+  // Non-finite physics would step into all-NaN states.
+  EXPECT_NE(bad([](WorldOptions& o) { o.gravity = std::nan(""); }).find("options.gravity"),
+            std::string::npos);
+  for (double v : {std::nan(""), HUGE_VAL, -HUGE_VAL}) {
+    WorldOptions o;
+    o.gravity = v;
+    EXPECT_THROW(World::from_urdf_file(kUrdf, o), std::invalid_argument) << v;
+    o = WorldOptions();
+    o.setpoint_acceleration = v;
+    EXPECT_THROW(World::from_urdf_file(kUrdf, o), std::invalid_argument) << v;
+    o = WorldOptions();
+    o.motor_velocity_gain = v;
+    EXPECT_THROW(World::from_urdf_file(kUrdf, o), std::invalid_argument) << v;
+  }
 }
 
 TEST(World, BodiesKeepTheirKindMassAndPose) {
@@ -105,6 +119,8 @@ TEST(World, BadBodiesAreNamed) {
               w->add_box(Eigen::Vector3d(0.1, -0.1, 0.1), at(0, 0, 0), 1.0, 0.5);
             }).find("size"),
             std::string::npos);
+  EXPECT_THROW(w->add_sphere(HUGE_VAL, at(0, 0, 0), 1.0, 0.5), std::invalid_argument);
+  EXPECT_THROW(w->add_cylinder(0.1, HUGE_VAL, at(0, 0, 0), 1.0, 0.5), std::invalid_argument);
   EXPECT_NE(message([&] { w->add_sphere(0.1, at(0, 0, 0), -1.0, 0.5); }).find("mass"),
             std::string::npos);
   EXPECT_NE(message([&] { w->add_sphere(0.1, at(0, 0, 0), 1.0, -0.5); }).find("friction"),
