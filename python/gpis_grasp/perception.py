@@ -35,6 +35,7 @@ import numpy as np
 
 import gpis_grasp as gg
 from gpis_grasp import _core
+from gpis_grasp._arrays import real_array
 from gpis_grasp.objects import PRIMITIVES, Placement, Primitive
 from gpis_grasp.scene import TABLE_TOP_Z
 from gpis_grasp.sensors import RayReading
@@ -269,7 +270,7 @@ def touch_forces(state: TactileState, body: int, min_force: float = TOUCH_MIN_FO
 
 def stereo_normals(obs: RayReading | Observation, eye: np.ndarray) -> np.ndarray:
     """Weak normal observations for stereo points: the surface seen faces the camera."""
-    d = np.asarray(eye)[None, :] - obs.points
+    d = real_array("eye", eye)[None, :] - obs.points
     return d / np.linalg.norm(d, axis=1, keepdims=True)
 
 
@@ -324,7 +325,7 @@ def free_space_observations(
     idx = np.arange(0, len(stereo), max(int(cfg.free_every), 1))
     p = stereo.points[idx]
     sig = _along_sigma(stereo)[idx]
-    u = p - np.asarray(eye)[None, :]
+    u = p - real_array("eye", eye)[None, :]
     u /= np.linalg.norm(u, axis=1, keepdims=True)
     pts, vals, noise = [], [], []
     for d in cfg.free_distances:
@@ -375,7 +376,7 @@ def interior_observations(
         z = np.zeros(0)
         return np.zeros((0, 3)), z, z
     p = stereo.points
-    v = p[:, :2].mean(axis=0) - np.asarray(eye)[:2]
+    v = p[:, :2].mean(axis=0) - real_array("eye", eye)[:2]
     v /= np.linalg.norm(v)
     w = np.array([-v[1], v[0]])
     lat = p[:, :2] @ w
@@ -404,7 +405,7 @@ def sphere_prior(stereo: RayReading, eye: np.ndarray, cfg: PerceptionConfig) -> 
     from gpis_grasp.shapes import SpherePotential
 
     p = stereo.points
-    v = p[:, :2].mean(axis=0) - np.asarray(eye)[:2]
+    v = p[:, :2].mean(axis=0) - real_array("eye", eye)[:2]
     v /= np.linalg.norm(v)
     w = np.array([-v[1], v[0]])
     lat = p[:, :2] @ w

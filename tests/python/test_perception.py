@@ -417,3 +417,11 @@ def test_touch_fusion_of_a_non_gpis_takes_nothing_and_draws_nothing():
     gp_fusion = TouchFusion(_gpis(), FusionConfig(), NORMAL_SCALE, BODY, rng)
     assert gp_fusion.fuse(state) == 1
     assert rng.bit_generator.state != before
+
+
+def test_a_complex_camera_eye_is_refused() -> None:
+    from gpis_grasp.perception import stereo_normals
+
+    obs = RayReading("stereo", np.array([[0.5, 0.0, 0.8]]), np.zeros((1, 3, 3)))
+    with pytest.raises(ValueError, match="eye holds complex numbers"):
+        stereo_normals(obs, DEFAULT_CAMERA_EYE + 0j)
