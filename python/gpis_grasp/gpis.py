@@ -306,6 +306,14 @@ class GPIS(_core.GPIS):
             bounds=log_bounds,
             options={"maxiter": maxiter},
         )
+        if not np.isfinite(best["f"]):  # no trial point could be factorised
+            self.set_hyperparameters(h0)
+            self._take_warnings()
+            bad = ", ".join(f"{k} in [{lo:.3g}, {hi:.3g}]" for k, (lo, hi) in zip(names, bounds))
+            raise ValueError(
+                f"fit_hyperparameters found no hyperparameters with a positive definite Gram "
+                f"matrix within the bounds ({bad}); the GPIS keeps its hyperparameters"
+            )
         self.set_hyperparameters(hyper(best["x"]))
         self._emit_warnings()
         result.hyperparameters = self.hyperparameters

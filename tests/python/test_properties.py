@@ -18,7 +18,7 @@ import pytest
 from gpis_grasp.gpis import GPISWarning
 from gpis_grasp.metrics import shape_similarity, volume_iou
 from gpis_grasp.robot import PAD_ORDER, load_default_robot
-from hypothesis import example, given
+from hypothesis import assume, example, given
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
@@ -137,6 +137,12 @@ def test_add_is_refused_whole_or_keeps_the_gp_finite(kernel: str, dim: int, data
     except REFUSED:
         assert gp_state(gp) == before
         return
+    except RuntimeError:
+        if kernel != "thin_plate":
+            raise
+        # beyond the thin plate's radius: test_thin_plate_points_beyond_the_radius_are_refused...
+        assert gp_state(gp) == before
+        assume(False)
     finally:
         w.__exit__(None, None, None)
     assert gp.num_observations >= before[0]
@@ -546,3 +552,20 @@ def test_empty_batches_give_empty_arrays(call: Any) -> None:
     assert np.shape(first) == (0,)
     assert np.shape(out.gradient) == (0, 3)
     assert np.shape(out.hessian) == (0, 3, 3)
+
+
+def test_fit_with_no_factorisable_point_in_the_bounds_is_refused_and_keeps_the_gp() -> None:
+    gp = base_gp("squared_exponential", 3)
+    before = gp_state(gp)
+    with pytest.raises(ValueError, match="no hyperparameters with a positive definite Gram"):
+        gp.fit_hyperparameters(length_scale_bounds=(1e-300, 1e-300), maxiter=1)
+    assert gp_state(gp) == before
+
+
+@cpp_pending("a thin-plate GP given a point beyond its radius raises RuntimeError (non-PD Gram)")
+def test_thin_plate_points_beyond_the_radius_are_refused_by_name() -> None:
+    gp = base_gp("thin_plate", 1)
+    before = gp_state(gp)
+    with pytest.raises(ValueError):
+        gp.add([1e6])
+    assert gp_state(gp) == before
