@@ -358,3 +358,44 @@ def test_gains_must_be_real_numbers(robot, ball) -> None:
         ReachGraspController(robot, ball, table_z=None)
     with pytest.raises(ValueError, match="q0 holds complex"):
         rollout(robot, ball, q0=robot.home_posture().astype(complex), steps=1)
+
+
+# ---- no silent non-finite output ----
+def test_step_refuses_an_absurd_finite_q_naming_the_joint(robot, ball) -> None:
+    q = robot.home_posture()
+    q[0] = 1e308
+    with pytest.raises(ValueError, match=r"q\[0\] \(joint 'arm_1'\) is 1e\+308, beyond \+-1e6"):
+        ReachGraspController(robot, ball).step(q)
+
+
+@pytest.mark.parametrize(
+    ("broken", "bad", "match"),
+    [
+        ("value", np.nan, r"non-finite value \(nan\) at \("),
+        ("gradient", np.inf, r"non-finite gradient \(inf\) at \("),
+        ("hessian", -np.inf, r"non-finite Hessian \(-inf\) at \("),
+    ],
+)
+def test_a_python_potential_returning_non_finite_output_is_named(robot, broken, bad, match):
+    centre, radius = np.array([0.5, 0.0, 0.745]), 0.045
+
+    class Ball(gpis_grasp.Potential):
+        def dim(self) -> int:
+            return 3
+
+        def evaluate_batch(self, points, gradient, hessian):
+            d = points - centre
+            n = np.linalg.norm(d, axis=1)
+            value = n - radius
+            grad = d / n[:, None] if gradient else None
+            hess = np.zeros((len(points), 3, 3)) if hessian else None
+            if broken == "value":
+                value[-1] = bad
+            elif broken == "gradient" and grad is not None:
+                grad[0, 1] = bad
+            elif broken == "hessian" and hess is not None:
+                hess[0, 1, 1] = bad
+            return value, grad, hess
+
+    with pytest.raises(RuntimeError, match=match + r".*, a point of frame '"):
+        ReachGraspController(robot, Ball()).step(robot.home_posture())

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import pickle
+import warnings
 
 import gpis_grasp as gg
 import numpy as np
@@ -151,8 +152,12 @@ def test_per_axis_gradient_noise_and_point_covariance_shapes():
 
 def test_duplicate_points_without_noise_warn_and_stay_finite():
     gp = gg.GPIS(gg.SquaredExponential(0.2))
-    with pytest.warns(GPISWarning, match="jitter"):
+    with pytest.warns(GPISWarning) as record:
         gp.add([[0.1, 0.0], [0.1, 0.0]], values=[0.0, 0.3], value_noise=0.0)
+    messages = [str(w.message) for w in record]
+    assert any("jitter" in m for m in messages), messages
+    # The two values at one point contradict each other, and the warning says by how much.
+    assert any("values from 0 to 0.3 (0.3 apart" in m for m in messages), messages
     assert 0 < gp.jitter <= 1e-4
     p = gp.predict([[0.1, 0.0], [0.5, 0.5]], hessian=True)
     assert np.all(np.isfinite(p.mean)) and np.all(np.isfinite(p.hessian))
@@ -544,3 +549,96 @@ def test_fit_hyperparameters_refuses_bad_bounds_and_iterations(kwargs, match) ->
     with pytest.raises(ValueError, match=match):
         gp.fit_hyperparameters(**kwargs)
     assert gp.hyperparameters.length_scale == h.length_scale  # nothing was tried
+
+
+# ---- no silent non-finite output ----
+@pytest.mark.parametrize("r2", [np.nan, -1.0, np.inf])
+def test_kernel_radial_refuses_what_is_not_a_squared_distance(r2) -> None:
+    for k in (gg.SquaredExponential(0.3), gg.Matern52(0.3), gg.ThinPlate(1.0)):
+        with pytest.raises(ValueError, match="r2 must be a finite squared distance >= 0"):
+            k.radial(r2)
+        with pytest.raises(ValueError, match="r2 must be"):
+            k.radial_dlog_length_scale(r2)
+    with pytest.raises(ValueError, match="ThinPlate kernel's r"):
+        gg.ThinPlate(1.0).radial(1e300)
+
+
+@pytest.mark.parametrize("kernel", [gg.SquaredExponential(0.05), gg.Matern52(0.05)])
+def test_far_queries_give_the_prior_with_zero_gradient_and_hessian(kernel) -> None:
+    rng = np.random.default_rng(1058390)
+    pts, nrm = sphere(30, rng)
+    gp = gg.GPIS(kernel, prior_mean=0.5).add(pts, normals=nrm, value_noise=1e-4)
+    far = np.array([[1e154, 0.0, 0.0], [0.0, -1e300, 0.0], [1e300, 1e300, 1e300], [1e3, 0, 0]])
+    p = gp.predict(far, hessian=True)
+    np.testing.assert_array_equal(p.mean, 0.5)
+    np.testing.assert_array_equal(p.gradient, 0.0)
+    np.testing.assert_array_equal(p.hessian, 0.0)
+    np.testing.assert_array_equal(p.variance, kernel.variance)
+
+
+def test_thin_plate_refuses_queries_beyond_its_range() -> None:
+    rng = np.random.default_rng(1058390)
+    pts, nrm = sphere(30, rng)
+    gp = gg.GPIS(gg.ThinPlate(1.0)).add(pts, normals=nrm, value_noise=1e-4)
+    p = gp.predict([[1e30, 0.0, 0.0]], hessian=True)
+    assert np.all(np.isfinite(p.mean)) and np.all(np.isfinite(p.variance))
+    with pytest.raises(ValueError, match=r"queries holds a coordinate of magnitude 1e\+300"):
+        gp.predict([[1e300, 0.0, 0.0]])
+
+
+def test_coordinates_values_and_bias_beyond_1e150_are_refused() -> None:
+    rng = np.random.default_rng(1058390)
+    pts, nrm = sphere(20, rng)
+    gp = gg.GPIS(gg.SquaredExponential(0.3)).add(pts, normals=nrm, value_noise=1e-4)
+    alpha = gp.alpha.copy()
+    with pytest.raises(ValueError, match=r"points holds a magnitude above 1e150 \(largest"):
+        gp.add(pts * 1e300)
+    with pytest.raises(ValueError, match="values holds a magnitude above 1e150"):
+        gp.add(pts[:2] * 0.5, values=[0.0, 1e200])
+    np.testing.assert_array_equal(gp.alpha, alpha)
+    with pytest.raises(ValueError, match=r"prior_mean \(bias\) 1e\+308 is beyond \+-1e150"):
+        gg.GPIS(gg.SquaredExponential(0.3), prior_mean=1e308)
+    edge = gg.GPIS(gg.SquaredExponential(0.3), prior_mean=1e150).add(pts, normals=nrm)
+    p = edge.predict(pts * 1.1, hessian=True)
+    assert np.all(np.isfinite(p.gradient)) and np.all(np.isfinite(p.hessian))
+
+
+def test_point_covariance_must_be_positive_semidefinite() -> None:
+    gp = gg.GPIS(gg.SquaredExponential(0.3))
+    # Symmetric with a positive diagonal, but its eigenvalues are 3, 1 and -1 (x 1e-4).
+    bad = np.array([[[1.0, 2.0, 0.0], [2.0, 1.0, 0.0], [0.0, 0.0, 1.0]]]) * 1e-4
+    with pytest.raises(ValueError, match="point_covariance row 0 is not positive semi-definite"):
+        gp.add([[0.1, 0.0, 0.0]], normals=[[1.0, 0.0, 0.0]], point_covariance=bad)
+    assert gp.num_observations == 0
+
+
+def test_incremental_zero_noise_copies_warn_when_they_raise_the_jitter() -> None:
+    rng = np.random.default_rng(1058390)
+    pts = rng.uniform(-0.3, 0.3, (20, 3))
+    gp = gg.GPIS(gg.SquaredExponential(0.2)).add(pts, value_noise=0.0)
+    assert gp.jitter == 0.0
+    raised = 0
+    for i in range(200):
+        before = gp.jitter
+        with warnings.catch_warnings(record=True) as record:
+            warnings.simplefilter("always")
+            gp.add(pts[i % 20 : i % 20 + 1], value_noise=0.0)
+        messages = [str(w.message) for w in record if issubclass(w.category, GPISWarning)]
+        if gp.jitter > before:
+            raised += 1
+            assert len(messages) == 1 and "added diagonal jitter" in messages[0], messages
+        else:
+            assert messages == []
+    assert raised >= 1 and gp.jitter > 0.0
+
+
+def test_contradicting_values_at_one_point_are_reported_with_their_spread() -> None:
+    gp = gg.GPIS(gg.SquaredExponential(0.2))
+    with pytest.warns(GPISWarning) as record:
+        gp.add(np.tile([0.1, -0.2, 0.3], (50, 1)), values=np.arange(50.0), value_noise=1e-4)
+    messages = [str(w.message) for w in record]
+    assert any(
+        "50 observations at (0.1, -0.2, 0.3) have values from 0 to 49 (49 apart" in m
+        for m in messages
+    ), messages
+    assert gp.predict([[0.1, -0.2, 0.3]]).mean[0] == pytest.approx(24.5, abs=0.5)

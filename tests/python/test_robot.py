@@ -495,3 +495,15 @@ def test_frames_that_are_not_names_are_refused(robot, frames, match) -> None:
 def test_complex_or_missing_arrays_are_refused_by_name(robot, call, argument) -> None:
     with pytest.raises(ValueError, match=rf"^{argument} (holds complex numbers|is None)"):
         call(robot, robot.home_posture())
+
+
+@pytest.mark.parametrize(
+    ("urdf", "match"),
+    [
+        ("<robot name='x'><link/></robot>", "robot 'x' has a link without a name"),
+        ("<robot name='x'><link name='a'/></robot>", "robot 'x' has no actuated joints"),
+    ],
+)
+def test_urdfs_without_joints_or_link_names_are_refused(urdf, match) -> None:
+    with pytest.raises(ValueError, match=match):
+        Robot.from_urdf_string(urdf)

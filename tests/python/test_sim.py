@@ -200,3 +200,11 @@ def test_joint_arrays_and_rays_refuse_complex_and_missing_input() -> None:
     with pytest.raises(ValueError, match="origins has shape"):
         sim.ray_cast(np.zeros(2), np.ones((2, 3)))
     np.testing.assert_array_equal(sim.q(), q)
+
+
+# ---- non-finite physics is refused ----
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+@pytest.mark.parametrize("option", ["gravity", "setpoint_acceleration", "motor_velocity_gain"])
+def test_non_finite_world_options_are_refused(option, bad) -> None:
+    with pytest.raises(ValueError, match=f"options.{option} must be finite"):
+        SimWorld(pads=False, **{option: bad})
