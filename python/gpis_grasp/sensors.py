@@ -167,7 +167,12 @@ class StereoCamera:
         if not reach > 0:
             raise ValueError(f"max_range must be positive, got {max_range}")
         if pixels is not None:
-            pixels = np.asarray(pixels, dtype=np.intp).ravel()
+            idx = np.asarray(pixels)
+            if idx.dtype.kind not in "iu":
+                idx = real_array("pixels", idx)
+                if not np.all(idx == np.round(idx)):
+                    raise ValueError("pixels must be whole pixel indices")
+            pixels = idx.astype(np.intp, copy=False).ravel()
             if pixels.size and (pixels.min() < 0 or pixels.max() >= len(d)):
                 raise ValueError(
                     f"pixels must be indices in [0, {len(d)}), got {pixels.min()}..{pixels.max()}"

@@ -193,3 +193,13 @@ def test_poses_refuse_complex_and_missing_positions() -> None:
     cam = StereoCamera(look_at(np.ones(3), np.zeros(3)))
     with pytest.raises(ValueError, match="centre holds complex numbers"):
         cam.pixels_near(np.zeros(3, complex), 0.1)
+
+
+def test_observe_refuses_pixels_that_are_not_indices(ball_scene) -> None:
+    sc = ball_scene
+    for pixels, match in (([0.5, 1.0], "whole pixel indices"), ([1j], "pixels holds complex")):
+        with pytest.raises(ValueError, match=match):
+            sc.camera.observe(sc.sim, None, pixels=pixels)
+    whole = sc.camera.observe(sc.sim, None, pixels=np.array([7.0, 9.0]))
+    same = sc.camera.observe(sc.sim, None, pixels=np.array([7, 9]))
+    np.testing.assert_array_equal(whole.points, same.points)
