@@ -390,7 +390,7 @@ def test_shape_metrics_refuse_or_lie_in_range(
         assert s >= 0.0
 
 
-# ---- inputs the C++ core cannot yet take: each marked where it still fails ----
+# ---- extreme magnitudes, non-finite potentials, empty batches ----
 FAR = [1e154, 1e200, 1e300, 1.7e308]
 #: Kernels whose support covers the spread points below.
 SPREAD_KERNELS = {
@@ -411,7 +411,7 @@ def spread_gp(kernel: str, scale: float = 1.0) -> gg.GPIS:
 
 
 #: Marks the cases the C++ core still gets wrong: strict, so each flips to a failure once fixed.
-def cpp_pending(reason: str) -> pytest.MarkDecorator:
+def fails_in_core(reason: str) -> pytest.MarkDecorator:
     return pytest.mark.xfail(strict=True, reason=reason)
 
 
@@ -477,7 +477,8 @@ def test_kernel_radial_refuses_impossible_distances(kernel: str, r: float) -> No
 
 @pytest.mark.parametrize("name", sorted(POTENTIALS))
 @pytest.mark.parametrize(
-    "magnitude", [pytest.param(m, marks=cpp_pending("far-field potentials overflow")) for m in FAR]
+    "magnitude",
+    [pytest.param(m, marks=fails_in_core("far-field potential Hessians overflow")) for m in FAR],
 )
 def test_analytic_potentials_far_away_are_finite_or_refused(name: str, magnitude: float) -> None:
     try:
@@ -520,7 +521,7 @@ class _PoolPotential(gg.Potential):
         )
 
 
-@cpp_pending("a Potential returning NaN or inf makes step() return NaN")
+@fails_in_core("a Potential returning NaN or inf makes step() return NaN")
 @given(numbers=st.tuples(*[st.sampled_from([0.2, np.nan, np.inf, -np.inf])] * 3))
 @example(numbers=(np.nan, 0.2, 0.2))
 def test_controller_step_on_a_non_finite_potential_is_refused(numbers: tuple) -> None:
@@ -545,7 +546,7 @@ def test_controller_step_on_a_non_finite_potential_is_refused(numbers: tuple) ->
         pytest.param(lambda: SPHERE.evaluate(np.zeros((0, 3)), True, True), id="evaluate"),
     ],
 )
-@cpp_pending("the bindings return None for the arrays of an empty batch")
+@fails_in_core("the bindings return None for the arrays of an empty batch")
 def test_empty_batches_give_empty_arrays(call: Any) -> None:
     out = call()
     first = out.mean if hasattr(out, "mean") else out.value
@@ -562,7 +563,7 @@ def test_fit_with_no_factorisable_point_in_the_bounds_is_refused_and_keeps_the_g
     assert gp_state(gp) == before
 
 
-@cpp_pending("a thin-plate GP given a point beyond its radius raises RuntimeError (non-PD Gram)")
+@fails_in_core("a thin-plate GP given a point beyond its radius raises RuntimeError (non-PD Gram)")
 def test_thin_plate_points_beyond_the_radius_are_refused_by_name() -> None:
     gp = base_gp("thin_plate", 1)
     before = gp_state(gp)
