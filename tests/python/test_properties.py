@@ -475,10 +475,15 @@ def test_kernel_radial_refuses_impossible_distances(kernel: str, r: float) -> No
     assert r == np.inf and is_finite(values)
 
 
-@pytest.mark.parametrize("name", sorted(POTENTIALS))
 @pytest.mark.parametrize(
-    "magnitude",
-    [pytest.param(m, marks=fails_in_core("far-field potential Hessians overflow")) for m in FAR],
+    ("name", "magnitude"),
+    [
+        (name, m)
+        if name != "can" or m < 1e200
+        else pytest.param(name, m, marks=fails_in_core("a far can's potential value is NaN"))
+        for name in sorted(POTENTIALS)
+        for m in FAR
+    ],
 )
 def test_analytic_potentials_far_away_are_finite_or_refused(name: str, magnitude: float) -> None:
     try:
@@ -521,16 +526,19 @@ class _PoolPotential(gg.Potential):
         )
 
 
-@fails_in_core("a Potential returning NaN or inf makes step() return NaN")
+@fails_in_core("a step refused for a non-finite potential leaves its last-step state half updated")
 @given(numbers=st.tuples(*[st.sampled_from([0.2, np.nan, np.inf, -np.inf])] * 3))
 @example(numbers=(np.nan, 0.2, 0.2))
 def test_controller_step_on_a_non_finite_potential_is_refused(numbers: tuple) -> None:
+    # The potential, not an argument of step(), misbehaves: a RuntimeError that names the
+    # non-finite quantity and the point where it came back.
     ctrl = fresh_controller(_PoolPotential(0.2, 0.2, 0.2))
     ctrl.set_potential(_PoolPotential(*numbers))
     before = controller_state(ctrl)
     try:
         out = ctrl.step(ROBOT.home_posture())
-    except REFUSED:
+    except RuntimeError as e:
+        assert "non-finite" in str(e) and " at (" in str(e)
         assert controller_state(ctrl) == before
         return
     assert is_finite(out)
