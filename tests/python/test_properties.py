@@ -1,7 +1,9 @@
 """Property tests over the public API: every generated input, of any shape and dtype, with NaN,
 inf, empty axes, extreme magnitudes and duplicates, is either refused with a clear error
-(ValueError, or FileNotFoundError for paths) or gives finite output of the documented shape, and a
-refused call leaves the object as it was (a GP's observations and predictions bit for bit).
+(ValueError, or FileNotFoundError for paths; a RuntimeError naming the value and the point when a
+Potential the caller supplied returns non-finite numbers) or gives finite output of the documented
+shape, and a refused call leaves the object as it was (a GP's observations and predictions bit
+for bit).
 
 The hypothesis profile (registered in conftest.py) sets the number of examples: a few
 derandomized ones by default, many more with GPIS_GRASP_HYPOTHESIS_PROFILE=nightly.
