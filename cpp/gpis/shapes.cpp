@@ -42,6 +42,8 @@ void smooth_max(const Eigen::Matrix<double, K, 1>& t, const Eigen::Matrix<double
 ProfileValues potential_profile(double u) {
   const double a = u + 1.0;
   const double e = std::exp(0.5 - 0.5 * a * a);
+  // Far away exp underflows while a or a^2 may overflow (inf * 0): the zeros finite a gives.
+  if (e == 0.0) return {1.0, std::copysign(0.0, a), std::copysign(0.0, 1.0 - a * a)};
   return {1.0 - e, a * e, e * (1.0 - a * a)};
 }
 
@@ -117,6 +119,13 @@ void CylinderPotential::distance(const Eigen::Vector3d& world_x, double& d, Eige
                                  Eigen::Matrix3d& hess) const {
   const Eigen::Vector3d p = world_x - centre_;
   const double rho = std::sqrt(p.x() * p.x() + p.y() * p.y() + smoothing_ * smoothing_);
+  if (std::isinf(rho)) {
+    // Beyond ~1e154 off the axis rho overflows: infinitely far, where the profile is flat.
+    d = rho;
+    grad.setZero();
+    hess.setZero();
+    return;
+  }
   const double half = 0.5 * height_;
   Eigen::Vector3d t(rho - radius_eps_, p.z() - half, -p.z() - half);
   Eigen::Matrix3d g;

@@ -166,3 +166,20 @@ TEST(ShapePotentials, BadArgumentsThrowNamingTheArgument) {
   bad << 0.0, nan, 0.0;
   EXPECT_NE(message([&] { ball.evaluate(bad); }).find("points"), std::string::npos);
 }
+
+TEST(ShapePotentials, FarAwayTheyAreOneWithZeroDerivatives) {
+  // phi tends to 1: where its exp underflows the derivatives are 0, not inf * 0.
+  for (double u : {40.0, 1e160, 1e300, std::numeric_limits<double>::infinity()}) {
+    EXPECT_EQ(potential_profile(u).value, 1.0) << u;
+    EXPECT_EQ(potential_profile(u).first, 0.0) << u;
+    EXPECT_EQ(potential_profile(u).second, 0.0) << u;
+  }
+  for (const auto& s : shapes()) {
+    RowMatrixXd x(4, 3);
+    x << 1e300, 0.0, 0.0, 1e200, -1e200, 1e200, 0.0, 0.0, -1e155, 1e3, 2e3, -1e3;
+    const auto v = s->evaluate(x, true, true);
+    EXPECT_TRUE(matrices_near(v.value, Eigen::VectorXd::Ones(4), 0.0));
+    EXPECT_TRUE(matrices_near(v.gradient, RowMatrixXd::Zero(4, 3), 0.0));
+    EXPECT_TRUE(matrices_near(v.hessian, RowMatrixXd::Zero(4, 9), 0.0));
+  }
+}
