@@ -477,16 +477,8 @@ def test_kernel_radial_refuses_impossible_distances(kernel: str, r: float) -> No
     assert r == np.inf and is_finite(values)
 
 
-@pytest.mark.parametrize(
-    ("name", "magnitude"),
-    [
-        (name, m)
-        if name != "can" or m < 1e200
-        else pytest.param(name, m, marks=fails_in_core("a far can's potential value is NaN"))
-        for name in sorted(POTENTIALS)
-        for m in FAR
-    ],
-)
+@pytest.mark.parametrize("name", sorted(POTENTIALS))
+@pytest.mark.parametrize("magnitude", FAR)
 def test_analytic_potentials_far_away_are_finite_or_refused(name: str, magnitude: float) -> None:
     try:
         v = POTENTIALS[name].evaluate(np.array([[magnitude, 0.1, 0.2]]), True, True)
