@@ -30,6 +30,15 @@ if(GPIS_GRASP_NATIVE)
   add_compile_options(-march=native)
 endif()
 
+# Sanitizers for every target (tests and extension alike), e.g. -DGPIS_GRASP_SANITIZE=address,undefined.
+# Any finding aborts the process (-fno-sanitize-recover), so a test run with findings fails.
+set(GPIS_GRASP_SANITIZE "" CACHE STRING "Comma-separated -fsanitize= list, empty for none")
+if(GPIS_GRASP_SANITIZE)
+  add_compile_options(-fsanitize=${GPIS_GRASP_SANITIZE} -fno-sanitize-recover=all
+                      -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=${GPIS_GRASP_SANITIZE})
+endif()
+
 # Third-party headers come in through imported targets only (Eigen3::Eigen, urdfdom, PkgConfig::*),
 # whose include directories are system directories: their warnings are theirs, not ours.
 
