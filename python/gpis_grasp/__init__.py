@@ -25,6 +25,7 @@ from gpis_grasp._core import (  # noqa: E402
 )
 from gpis_grasp.controller import ReachGraspController, rollout  # noqa: E402
 from gpis_grasp.gpis import GPIS, sample_prior_shape  # noqa: E402
+from gpis_grasp.fit import fit_shape  # noqa: E402
 from gpis_grasp.levelset import evaluate_grid, grid_points, zero_level_set  # noqa: E402
 from gpis_grasp.metrics import shape_similarity, volume_iou  # noqa: E402
 from gpis_grasp.objects import OBJECTS, Ball, Box, Can, MeshObject, Placement  # noqa: E402
@@ -54,6 +55,7 @@ __all__ = [
     "ThinPlate",
     "TranslatedPotential",
     "evaluate_grid",
+    "fit_shape",
     "grid_points",
     "load_default_robot",
     "sample_prior_shape",

@@ -22,6 +22,14 @@ ALL_HYPERPARAMETERS = (
 )
 
 
+#: With a constant prior mean, fit_hyperparameters() keeps the length scale at least this many
+#: extents of the observed points by default. The likelihood of surface data always prefers
+#: shorter ones, which return to the bias inside the object (a shell): median volume IoU 0.28 with
+#: the bound at extent / 100 and 0.68 at one extent (bench/bench_shapes.py's tuning objects, 300
+#: points with normals, sizes 1 cm to 1 m); gpis_grasp.fit_shape gives solid estimates without it.
+SOLID_LENGTH_SCALE = 1.0
+
+
 class GPISWarning(UserWarning):
     """Numerical trouble the GP handled itself, e.g. jitter added to a near-singular Gram matrix."""
 
@@ -248,7 +256,12 @@ class GPIS(_core.GPIS):
             pts = self.observations["points"]
             extent = float(np.max(np.ptp(pts, axis=0))) if len(pts) > 1 else h0.length_scale
             extent = max(extent, 1e-6)
-            length_scale_bounds = (extent / 100.0, extent * 10.0)
+            if isinstance(self.prior_mean, (float, _core.ConstantPotential)):
+                # A constant prior mean is negative nowhere: the inside is negative only where
+                # it is correlated with the surface data, within about a length scale of them.
+                length_scale_bounds = (extent * SOLID_LENGTH_SCALE, extent * 10.0)
+            else:
+                length_scale_bounds = (extent / 100.0, extent * 10.0)
         names = ["length_scale"] + (["variance"] if fit_variance else [])
         bounds = [length_scale_bounds] + ([variance_bounds] if fit_variance else [])
         if fit_noise:

@@ -1,0 +1,357 @@
+"""One-call shape estimation: a GPIS whose prior mean is a superquadric fitted to the data.
+
+A constant prior mean (the paper's bias) is positive everywhere, so the inside of an estimate is
+negative only within about a length scale of the surface data, and the likelihood of surface data
+prefers short length scales: estimates become shells. Here the prior mean is a primitive fitted
+to the points and normals, about a signed distance (negative inside, slope 1 at the surface), and
+the GP models the object's difference from it; hyperparameters are fitted in units of the
+points' extent, so the estimate does not depend on the unit or the size.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from gpis_grasp import _core
+from gpis_grasp.gpis import GPIS
+
+__all__ = ["SuperquadricPotential", "fit_superquadric", "fit_shape"]
+
+_TINY = 1e-300
+# F (and G) below this are taken as this: its negative powers stay finite, so terms that vanish
+# at the centre or on an axis come out 0 rather than 0 * inf.
+_FLOOR = 1e-24
+
+
+def _superquadric_F(u: np.ndarray, e1: float, e2: float, order: int) -> tuple:
+    """F(u) = (|u1|^(2/e2) + |u2|^(2/e2))^(e2/e1) + |u3|^(2/e1) at u (N, 3) and, for order >= 1,
+    2, its gradient (N, 3) and Hessian (N, 3, 3) in u."""
+    p, q, k = 2.0 / e2, 2.0 / e1, e2 / e1
+    a = np.abs(u)
+    s = np.sign(u)
+    t1, t2 = a[:, 0] ** p, a[:, 1] ** p
+    G = np.maximum(t1 + t2, _FLOOR)
+    Gk = G**k
+    F = Gk + a[:, 2] ** q
+    if order == 0:
+        return F, None, None
+    Gk1 = Gk / G
+    d1 = p * a[:, :2] ** (p - 1.0) * s[:, :2]  # dG/du1, dG/du2
+    grad = np.empty_like(u)
+    grad[:, :2] = k * Gk1[:, None] * d1
+    grad[:, 2] = q * a[:, 2] ** (q - 1.0) * s[:, 2]
+    if order == 1:
+        return F, grad, None
+    H = np.zeros((len(u), 3, 3))
+    Gk2 = Gk1 / G
+    dd = p * (p - 1.0) * a[:, :2] ** (p - 2.0)
+    H[:, :2, :2] = k * (k - 1.0) * Gk2[:, None, None] * d1[:, :, None] * d1[:, None, :]
+    H[:, 0, 0] += k * Gk1 * dd[:, 0]
+    H[:, 1, 1] += k * Gk1 * dd[:, 1]
+    H[:, 2, 2] = q * (q - 1.0) * a[:, 2] ** (q - 2.0)
+    return F, grad, H
+
+
+class SuperquadricPotential(_core.Potential):
+    """A superquadric as a prior-mean potential, about a signed distance: 0 on the surface, < 0
+    inside, growing like the distance along rays from the centre far away.
+
+    Frame: z = rotation^T (x - centre), u = z / semi_axes; the surface is F(u) = 1 with
+    F = (|u1|^(2/e2) + |u2|^(2/e2))^(e2/e1) + |u3|^(2/e1), exponents (e1, e2) in [0.1, 1] (e = 1
+    round, small e boxy). r = F^(e1/2) is homogeneous of degree 1, so (r - 1) |z| / r is the
+    distance along the ray from the centre (Jaklic, Leonardis, Solina 2000); the potential is
+    (r - 1) sqrt(|z|^2 + (delta a_g)^2) / sqrt(r^2 + delta^2), which equals it far from the
+    centre and stays smooth through it (a_g: geometric mean of the semi-axes, delta = 0.5).
+    """
+
+    def __init__(
+        self,
+        centre: ArrayLike,
+        rotation: ArrayLike,
+        semi_axes: ArrayLike,
+        exponents: ArrayLike = (1.0, 1.0),
+    ) -> None:
+        super().__init__()
+        self.centre = np.asarray(centre, dtype=np.float64).reshape(3).copy()
+        self.rotation = np.asarray(rotation, dtype=np.float64).reshape(3, 3).copy()
+        self.semi_axes = np.asarray(semi_axes, dtype=np.float64).reshape(3).copy()
+        self.exponents = np.asarray(exponents, dtype=np.float64).reshape(2).copy()
+        self._delta = 0.5
+        self._kappa = self._delta * float(np.prod(self.semi_axes) ** (1.0 / 3.0))
+
+    def dim(self) -> int:
+        return 3
+
+    def evaluate_batch(self, points: np.ndarray, gradient: bool, hessian: bool) -> tuple:
+        e1, e2 = self.exponents
+        R = self.rotation
+        z = (np.asarray(points) - self.centre) @ R
+        inv_a = 1.0 / self.semi_axes
+        order = 2 if hessian else (1 if gradient else 0)
+        F, dF, HF = _superquadric_F(z * inv_a, e1, e2, order)
+        F = np.maximum(F, _FLOOR)
+        s = F**e1  # r^2, homogeneous of degree 2 in z
+        d2 = self._delta**2
+        B1 = np.sqrt(1.0 + d2)
+        B = np.sqrt(s + d2)
+        A = np.sqrt(np.einsum("nd,nd->n", z, z) + self._kappa**2)
+        P = A / B
+        value = B1 * (A - B1 * P)
+        if order == 0:
+            return value, None, None
+        sF = e1 * s / F  # ds/dF
+        ds = sF[:, None] * dF * inv_a
+        dA = z / A[:, None]
+        dB = ds / (2.0 * B[:, None])
+        dP = dA / B[:, None] - (A / B**2)[:, None] * dB
+        grad = (B1 * (dA - B1 * dP)) @ R.T
+        if order == 1:
+            return value, grad, None
+
+        def outer(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+            return x[:, :, None] * y[:, None, :]
+
+        sFF = e1 * (e1 - 1.0) * s / F**2
+        Hs = (sF[:, None, None] * HF + sFF[:, None, None] * outer(dF, dF)) * np.outer(inv_a, inv_a)
+        HB = Hs / (2.0 * B[:, None, None]) - outer(ds, ds) / (4.0 * B**3)[:, None, None]
+        HA = (np.eye(3)[None] - outer(dA, dA)) / A[:, None, None]
+        HP = (
+            HA / B[:, None, None]
+            - (outer(dA, dB) + outer(dB, dA)) / (B**2)[:, None, None]
+            - (A / B**2)[:, None, None] * HB
+            + (2.0 * A / B**3)[:, None, None] * outer(dB, dB)
+        )
+        H = np.einsum("ij,njk,lk->nil", R, B1 * (HA - B1 * HP), R)
+        return value, grad, H
+
+    def radial_distance(self, points: np.ndarray) -> np.ndarray:
+        e1, e2 = self.exponents
+        z = (np.asarray(points) - self.centre) @ self.rotation
+        F = np.maximum(_superquadric_F(z / self.semi_axes, e1, e2, 0)[0], _TINY)
+        r = F ** (0.5 * e1)
+        return (r - 1.0) * np.linalg.norm(z, axis=1) / r
+
+    def __reduce__(self) -> tuple:
+        return (type(self), (self.centre, self.rotation, self.semi_axes, self.exponents))
+
+    def __repr__(self) -> str:
+        return (
+            f"SuperquadricPotential(centre={np.round(self.centre, 6).tolist()}, "
+            f"semi_axes={np.round(self.semi_axes, 6).tolist()}, "
+            f"exponents={np.round(self.exponents, 3).tolist()})"
+        )
+
+
+def _rotvec_matrix(w: np.ndarray) -> np.ndarray:
+    """Rodrigues' formula: the rotation by |w| about w / |w|."""
+    t = float(np.linalg.norm(w))
+    if t < 1e-12:
+        return np.eye(3)
+    k = w / t
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + np.sin(t) * K + (1.0 - np.cos(t)) * (K @ K)
+
+
+def _matrix_rotvec(R: np.ndarray) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_matrix(R).as_rotvec()
+
+
+EXPONENT_BOUNDS = (0.25, 1.0)
+HYPER_POINTS = 300  #: hyperparameters are fitted to at most this many of the points
+FIT_POINTS = 200  #: the primitive is fitted to at most this many of the points (evenly chosen)
+
+
+def fit_superquadric(
+    points: np.ndarray, normals: np.ndarray | None, exponents: bool = True
+) -> SuperquadricPotential:
+    """The superquadric nearest the points (radial distance) and normals (direction of grad F):
+    an ellipsoid from two starts, then, if exponents, the exponents freed from four."""
+    from scipy.optimize import least_squares
+
+    c0 = 0.5 * (points.min(axis=0) + points.max(axis=0))
+    E = float(np.max(np.ptp(points, axis=0)))
+    keep = np.unique(np.linspace(0, len(points) - 1, min(len(points), FIT_POINTS)).astype(int))
+    x = (points[keep] - c0) / E
+    nrm = None if normals is None else normals[keep]
+    if nrm is not None:  # the sphere whose normals fit best: x_i - R n_i = c
+        A = np.zeros((3 * len(x), 4))
+        A[:, :3] = np.tile(np.eye(3), (len(x), 1))
+        A[:, 3] = nrm.ravel()
+        sol = np.linalg.lstsq(A, x.ravel(), rcond=None)[0]
+        c_init, r_init = sol[:3], abs(sol[3])
+    else:
+        c_init = x.mean(axis=0)
+        r_init = float(np.mean(np.linalg.norm(x - c_init, axis=1)))
+    r_init = float(np.clip(r_init, 0.05, 1.0))
+    w, V = np.linalg.eigh(np.cov((x - c_init).T))
+    if np.linalg.det(V) < 0:
+        V[:, 0] *= -1
+    rv = _matrix_rotvec(V)
+    wn = 0.3  # normal residuals (unitless) against distances (in extents)
+
+    def resid(th: np.ndarray, e: np.ndarray) -> np.ndarray:
+        c, R, a = th[:3], _rotvec_matrix(th[3:6]), np.exp(th[6:9])
+        z = (x - c) @ R
+        F, dF, _ = _superquadric_F(z / a, e[0], e[1], 1 if nrm is not None else 0)
+        F = np.maximum(F, _TINY)
+        r = F ** (0.5 * e[0])
+        d = (r - 1.0) * np.linalg.norm(z, axis=1) / r
+        if nrm is None:
+            return d
+        g = (dF / a) @ R.T
+        g /= np.maximum(np.linalg.norm(g, axis=1, keepdims=True), _TINY)
+        return np.concatenate([d, wn * (g - nrm).ravel()])
+
+    def solve(th0: np.ndarray, free_exponents: bool) -> Any:
+        opts = dict(loss="soft_l1", f_scale=0.05, max_nfev=60)
+        if not free_exponents:
+            return least_squares(lambda t: resid(t, np.ones(2)), th0[:9], **opts), np.ones(2)
+        lo = np.r_[np.full(9, -np.inf), np.full(2, EXPONENT_BOUNDS[0])]
+        hi = np.r_[np.full(9, np.inf), np.full(2, EXPONENT_BOUNDS[1])]
+        th0 = np.clip(th0, lo + 1e-9, hi - 1e-9)
+        res = least_squares(lambda t: resid(t[:9], t[9:]), th0, bounds=(lo, hi), **opts)
+        return res, res.x[9:]
+
+    best = None
+    for ax in (np.full(3, r_init), np.sqrt(3 * np.maximum(w, 1e-6))):
+        res, e = solve(np.r_[c_init, rv, np.log(ax)], False)
+        if best is None or res.cost < best[0].cost:
+            best = (res, e)
+    if exponents:
+        th = best[0].x[:9]
+        for e0 in ((1.0, 1.0), (0.5, 0.5), (0.5, 1.0), (1.0, 0.5)):
+            res, e = solve(np.r_[th, e0], True)
+            if res.cost < best[0].cost:
+                best = (res, e)
+    th, e = best[0].x[:9], best[1]
+    return SuperquadricPotential(c0 + E * th[:3], _rotvec_matrix(th[3:6]), E * np.exp(th[6:9]), e)
+
+
+#: Length scales are fitted within these bounds, in extents of the points. Longer ones let the
+#: residual swing far from the primitive where no data are (a rounded box, 300 points: IoU 0.70 at
+#: 1 extent, 0.99 at 0.5, for 31 nats of likelihood).
+LENGTH_SCALE_BOUNDS = (0.03, 0.5)
+#: The kernel's standard deviation is fitted within these bounds, in extents.
+SIGMA_BOUNDS = (1e-3, 1.0)
+
+
+def _checked(name: str, x: ArrayLike, shape: tuple[int | None, ...]) -> np.ndarray:
+    a = np.asarray(x, dtype=np.float64)
+    if a.ndim != len(shape) or any(s is not None and s != t for s, t in zip(shape, a.shape)):
+        dims = ["N" if s is None else str(s) for s in shape]
+        want = f"({dims[0]},)" if len(dims) == 1 else "(" + ", ".join(dims) + ")"
+        raise ValueError(f"{name} has shape {a.shape}: expected {want}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} holds NaN or inf")
+    return a
+
+
+def _noise(name: str, x: ArrayLike, n: int, per_axis: bool) -> np.ndarray:
+    a = np.asarray(x, dtype=np.float64)
+    ok = a.ndim == 0 or a.shape == (n,) or (per_axis and a.shape == (n, 3))
+    if not ok:
+        extra = f" or ({n}, 3)" if per_axis else ""
+        raise ValueError(f"{name} has shape {a.shape}: expected a scalar, ({n},){extra}")
+    if not np.all(np.isfinite(a)) or np.any(a < 0.0):
+        raise ValueError(f"{name} must be finite and non-negative (variances)")
+    return a
+
+
+def fit_shape(
+    points: ArrayLike,
+    normals: ArrayLike | None = None,
+    values: ArrayLike | None = None,
+    value_noise: ArrayLike | None = None,
+    gradient_noise: ArrayLike = 1e-2,
+    prior: str | _core.Potential = "auto",
+    kernel: _core.Kernel | None = None,
+) -> GPIS:
+    """A solid, closed shape estimate from 3D surface points, with its hyperparameters chosen.
+
+    points (N, 3), N >= 3, in any unit (metres for the rest of the project); normals (N, 3)
+    outward, any length (normalised), or None; values (N,) observed f (0 on the surface, the
+    default; off-surface values read as signed distances) or None. value_noise: variance of f at
+    each point, scalar or (N,) (default (1e-3 extent)^2, extent = the points' largest bounding-box
+    side); gradient_noise: variance of each normal's components, scalar, (N,) or (N, 3) (0.01 is
+    about 0.1 rad). prior: "auto" or "superquadric" (a superquadric fitted to the points and
+    normals), "ellipsoid" (its exponents fixed at 1), or any Potential that is negative inside.
+    kernel: the covariance's kind (default Matern52); its hyperparameters are refitted.
+
+    The returned GPIS has the prior as its mean, so f is negative inside far from the data too,
+    and f reads as a signed distance near the surface (slope 1 along the normals). The length
+    scale, the kernel's variance and multipliers on both noises maximise the marginal likelihood
+    (on at most 300 of the points) within LENGTH_SCALE_BOUNDS and SIGMA_BOUNDS, in extents, so
+    the result does not depend on the unit or the size. Its variance is the GP's belief about f:
+    see docs/shape_fitting.md for how well calibrated it is. Raises ValueError naming the argument
+    for NaN or inf, mismatched shapes, fewer than 3 points, or points that are all the same.
+    """
+    pts = _checked("points", points, (None, 3))
+    n = len(pts)
+    if n < 3:
+        raise ValueError(f"points has {n} rows: fit_shape needs at least 3 points")
+    E = float(np.max(np.ptp(pts, axis=0)))
+    if not E > 0.0:
+        raise ValueError("points are all the same point: there is no shape to fit")
+    nrm = None
+    if normals is not None:
+        nrm = _checked("normals", normals, (n, 3))
+        length = np.linalg.norm(nrm, axis=1)
+        if np.any(length == 0.0):
+            raise ValueError(f"normals has {int(np.sum(length == 0.0))} zero vectors")
+        nrm = nrm / length[:, None]
+    vals = None if values is None else _checked("values", values, (n,))
+    vn = (1e-3 * E) ** 2 if value_noise is None else value_noise
+    vn = np.broadcast_to(_noise("value_noise", vn, n, False), (n,))
+    gn = _noise("gradient_noise", gradient_noise, n, True)
+    if isinstance(prior, _core.Potential):
+        prior_mean = prior
+    elif prior in ("auto", "superquadric", "ellipsoid"):
+        on_surface = np.ones(n, bool) if vals is None else vals == 0.0
+        if np.count_nonzero(on_surface) < 3:
+            on_surface[:] = True
+        prior_mean = fit_superquadric(
+            pts[on_surface],
+            None if nrm is None else nrm[on_surface],
+            exponents=prior != "ellipsoid",
+        )
+    else:
+        raise ValueError(
+            f"prior must be 'auto', 'superquadric', 'ellipsoid' or a Potential, got {prior!r}"
+        )
+    if kernel is not None and not isinstance(kernel, _core.Kernel):
+        raise ValueError(f"kernel must be a Kernel such as Matern52(0.05), got {kernel!r}")
+    k = (kernel or _core.Matern52(1.0)).with_parameters(0.2 * E, (0.05 * E) ** 2)
+    sub = np.unique(np.linspace(0, n - 1, min(n, HYPER_POINTS)).astype(int))
+
+    def conditioned(index: np.ndarray, kern: _core.Kernel) -> GPIS:
+        gp = GPIS(kern, prior_mean)
+        g = gn if gn.ndim == 0 else gn[index]
+        gp.add(
+            pts[index],
+            normals=None if nrm is None else nrm[index],
+            values=None if vals is None else vals[index],
+            value_noise=vn[index],
+            gradient_noise=g,
+        )
+        return gp
+
+    gp = conditioned(sub, k)
+    lo, hi = LENGTH_SCALE_BOUNDS
+    slo, shi = SIGMA_BOUNDS
+    gp.fit_hyperparameters(
+        fit_variance=True,
+        fit_noise=True,
+        maxiter=30,
+        length_scale_bounds=(lo * E, hi * E),
+        variance_bounds=((slo * E) ** 2, (shi * E) ** 2),
+    )
+    if len(sub) < n:
+        h = gp.hyperparameters
+        gp = conditioned(np.arange(n), k.with_parameters(h.length_scale, h.variance))
+        gp.set_hyperparameters(h)
+    return gp
