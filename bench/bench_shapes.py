@@ -183,7 +183,8 @@ def _placed(mesh: Any, size: float, rng: np.random.Generator) -> Any:
 
 
 def build_objects(groups: Sequence[str], names: Sequence[str] | None = None) -> list[ShapeObject]:
-    """The objects of the given groups (pybullet_data's only when pybullet is installed)."""
+    """The objects of the given groups (pybullet_data's only when pybullet is installed), or
+    those of them named."""
     unit: list[tuple[str, str, str, Any]] = []
     try:
         import pybullet_data
@@ -193,19 +194,21 @@ def build_objects(groups: Sequence[str], names: Sequence[str] | None = None) -> 
         root = None
         print("pybullet is not installed: the package meshes are left out", file=sys.stderr)
     for name, (rel, group) in PACKAGE_OBJECTS.items():
-        if root is not None and group in groups and (names is None or name in names):
+        if root is not None and group in groups:
             unit.append((name, group, "package mesh", _union_of_parts(load_mesh(root / rel))))
     for name, (axes, e1, e2, group) in SUPERQUADRICS.items():
-        if group in groups and (names is None or name in names):
+        if group in groups:
             unit.append((name, group, "superquadric", superquadric_mesh(axes, e1, e2)))
     for name, group in CSG.items():
-        if group in groups and (names is None or name in names):
+        if group in groups:
             unit.append((name, group, "CSG", csg_mesh(name)))
     out = []
     for group in groups:
         members = [u for u in unit if u[1] == group]
         for k, (name, grp, kind, mesh) in enumerate(members):
-            size = SIZES[k % len(SIZES)]
+            if names is not None and name not in names:
+                continue
+            size = SIZES[k % len(SIZES)]  # by place in the whole set, whatever is selected
             rng = rng_for(1058390, "place", name)
             out.append(ShapeObject(name, grp, _placed(mesh, size, rng), size, kind))
     return out
@@ -654,22 +657,29 @@ def table(results: Sequence[Result], methods: Sequence[str], regimes: Sequence[s
     return "\n".join(lines)
 
 
+QUICK_OBJECTS = ("duck", "teddy", "random_012", "sq_can", "drilled_block", "cup")
+QUICK_REGIMES = ("full", "sparse", "one_side")
+#: the oracle and the documented paths refit 3000 points with normals many times (a 12000^2
+#: system each): dense runs only fit_shape and Poisson unless asked
+DENSE_METHODS = ("fit_shape", "poisson")
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--full", action="store_true", help="both object sets, resolution 64")
+    ap.add_argument("--full", action="store_true", help="every object of both sets, all regimes")
     ap.add_argument("--set", choices=["tune", "report", "both"], default=None)
-    ap.add_argument("--objects", nargs="*", default=None, help="object names (default: all)")
+    ap.add_argument("--objects", nargs="*", default=None, help="object names")
     ap.add_argument("--regimes", nargs="*", default=None, choices=sorted(REGIMES))
     ap.add_argument("--methods", nargs="*", default=None, choices=list(METHODS))
-    ap.add_argument("--resolution", type=int, default=None)
+    ap.add_argument("--resolution", type=int, default=40, help="grid points per axis")
     ap.add_argument("--seed", type=int, default=2011)
-    ap.add_argument("--quiet", action="store_true")
+    ap.add_argument("--quiet", action="store_true", help="print the table only")
     args = ap.parse_args(argv)
     groups = {"tune": ["tune"], "report": ["report"], "both": ["tune", "report"]}[
         args.set or ("both" if args.full else "report")
     ]
-    resolution = args.resolution or (64 if args.full else 40)
-    regimes = args.regimes or list(REGIMES)
+    names = args.objects or (None if (args.full or args.set) else list(QUICK_OBJECTS))
+    regimes = args.regimes or (list(REGIMES) if args.full else list(QUICK_REGIMES))
     methods = args.methods or list(METHODS)
     if "poisson" in methods:
         try:
@@ -677,11 +687,18 @@ def main(argv: Sequence[str] | None = None) -> None:
         except ImportError:
             print("open3d is not importable (pip install open3d-cpu): Poisson is skipped")
             methods = [m for m in methods if m != "poisson"]
-    objects = build_objects(groups, args.objects)
+    objects = build_objects(groups, names)
     t0 = time.perf_counter()
-    results = run(objects, regimes, methods, resolution, args.seed, verbose=not args.quiet)
+    results = []
+    for rname in regimes:
+        ms = methods
+        if REGIMES[rname].count > 1000 and args.methods is None:
+            ms = [m for m in methods if m in DENSE_METHODS]
+        results += run(objects, [rname], ms, args.resolution, args.seed, not args.quiet)
     print(table(results, methods, regimes))
-    print(f"{len(objects)} objects, grid {resolution}^3, {time.perf_counter() - t0:.0f} s")
+    sizes = ", ".join(f"{o.name} {o.size:g} m" for o in objects)
+    print(f"{len(objects)} objects ({sizes}); grid {args.resolution}^3; "
+          f"{time.perf_counter() - t0:.0f} s")
 
 
 if __name__ == "__main__":

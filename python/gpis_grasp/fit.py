@@ -237,7 +237,7 @@ def fit_superquadric(
 #: 1 extent, 0.99 at 0.5, for 31 nats of likelihood).
 LENGTH_SCALE_BOUNDS = (0.03, 0.5)
 #: The kernel's standard deviation is fitted within these bounds, in extents.
-SIGMA_BOUNDS = (1e-3, 1.0)
+SIGMA_BOUNDS = (1e-2, 1.0)
 
 
 def _checked(name: str, x: ArrayLike, shape: tuple[int | None, ...]) -> np.ndarray:

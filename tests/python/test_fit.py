@@ -1,0 +1,211 @@
+"""fit_shape against shapes with known answers, at 1 cm and 1 m; its superquadric prior mean; the
+calibration of its variance; fit_hyperparameters' default bounds under a constant prior mean."""
+
+from __future__ import annotations
+
+import pickle
+
+import numpy as np
+import pytest
+
+import gpis_grasp as gg
+from gpis_grasp.fit import SuperquadricPotential, fit_superquadric
+
+CENTRE = np.array([0.3, -0.2, 0.5])
+
+
+def superquadric_surface(
+    n: int, rng: np.random.Generator, half: np.ndarray, e1: float, e2: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """n points (angle-uniform, not area-uniform) on an axis-aligned superquadric about the
+    origin with semi-axes half, and their outward unit normals (grad F)."""
+    u = rng.normal(size=(n, 3))
+    F = (np.abs(u[:, 0] / half[0]) ** (2 / e2) + np.abs(u[:, 1] / half[1]) ** (2 / e2)) ** (
+        e2 / e1
+    ) + np.abs(u[:, 2] / half[2]) ** (2 / e1)
+    x = u * (F ** (-e1 / 2))[:, None]
+    p = SuperquadricPotential(np.zeros(3), np.eye(3), half, (e1, e2))
+    g = p.evaluate(x).gradient
+    return x, g / np.linalg.norm(g, axis=1, keepdims=True)
+
+
+def box_surface(
+    n: int, rng: np.random.Generator, half: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """n area-uniform points on an axis-aligned box about the origin, with face normals."""
+    areas = np.array([half[1] * half[2], half[0] * half[2], half[0] * half[1]] * 2)
+    face = rng.choice(6, size=n, p=areas / areas.sum())
+    axis, sign = face % 3, np.where(face < 3, 1.0, -1.0)
+    x = rng.uniform(-half, half, size=(n, 3))
+    x[np.arange(n), axis] = sign * half[axis]
+    nrm = np.zeros((n, 3))
+    nrm[np.arange(n), axis] = sign
+    return x, nrm
+
+
+def box_distance(x: np.ndarray, half: np.ndarray) -> np.ndarray:
+    q = np.abs(x) - half
+    return np.linalg.norm(np.maximum(q, 0.0), axis=1) + np.minimum(q.max(axis=1), 0.0)
+
+
+def iou(truth, estimate, half: np.ndarray) -> float:
+    """Volume IoU on a 32^3 grid over the shape's box grown by 30 %: voxels of 1/20 of the
+    smallest dimension or finer, so discretisation alone costs a few per cent at most."""
+    box = np.array([CENTRE - 1.3 * half, CENTRE + 1.3 * half])
+    return gg.volume_iou(truth, estimate, box, 32)
+
+
+@pytest.mark.parametrize("size", [0.01, 1.0])
+def test_sphere_is_recovered_at_1_cm_and_1_m(size):
+    # A sphere is in the prior's family: the fit is exact up to the grid (IoU > 0.97).
+    rng = np.random.default_rng(1058390)
+    r = 0.5 * size
+    nrm = rng.normal(size=(80, 3))
+    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+    gp = gg.fit_shape(CENTRE + r * nrm, nrm)
+    truth = lambda x: np.linalg.norm(x - CENTRE, axis=1) - r  # noqa: E731
+    assert iou(truth, gp, np.full(3, r)) > 0.97
+    # f reads as a signed distance: about -r at the centre, slope 1 at the surface
+    p = gp.predict(CENTRE + np.array([[0.0, 0.0, 0.0], [r, 0.0, 0.0]]))
+    assert p.mean[0] < -0.5 * r
+    np.testing.assert_allclose(p.gradient[1], [1.0, 0.0, 0.0], atol=0.05)
+
+
+@pytest.mark.parametrize("size", [0.01, 1.0])
+def test_box_is_solid_and_close_at_1_cm_and_1_m(size):
+    # A box is outside the family (its edges are sharp; exponents stop at 0.25): the estimate is
+    # its rounded version, IoU > 0.9 (a superquadric with exponents 0.25 has IoU 0.96 with it).
+    rng = np.random.default_rng(1058390)
+    half = 0.5 * size * np.array([1.0, 0.6, 0.4])
+    x, nrm = box_surface(80, rng, half)
+    gp = gg.fit_shape(CENTRE + x, nrm)
+    assert iou(lambda q: box_distance(q - CENTRE, half), gp, half) > 0.9
+    assert gp.predict(CENTRE[None]).mean[0] < 0.0
+
+
+def test_superquadric_is_recovered_and_the_estimate_scales_with_the_object():
+    rng = np.random.default_rng(1058390)
+    half = np.array([0.5, 0.35, 0.25])
+    x, nrm = superquadric_surface(80, rng, half, 0.5, 0.8)
+    truth = SuperquadricPotential(CENTRE, np.eye(3), half, (0.5, 0.8))
+    big = gg.fit_shape(CENTRE + x, nrm)
+    assert iou(truth, big, half) > 0.95
+    # the same points in centimetres give the same shape, scaled
+    small = gg.fit_shape(CENTRE + 0.01 * x, nrm)
+    q = rng.uniform(-1.2, 1.2, size=(500, 3)) * half
+    f_big = big.predict(CENTRE + q, gradient=False, variance=False).mean
+    f_small = small.predict(CENTRE + 0.01 * q, gradient=False, variance=False).mean
+    np.testing.assert_allclose(0.01 * f_big, f_small, atol=2e-3 * 0.01)
+
+
+def test_prior_is_fitted_from_one_side():
+    # The points a camera above sees of an ellipsoid (normals up): the fit completes the bottom.
+    rng = np.random.default_rng(1058390)
+    half = np.array([0.06, 0.04, 0.03])
+    x, nrm = superquadric_surface(400, rng, half, 1.0, 1.0)
+    top = nrm[:, 2] > 0.2
+    p = fit_superquadric(CENTRE + x[top], nrm[top])
+    np.testing.assert_allclose(p.centre, CENTRE, atol=2e-3)
+    np.testing.assert_allclose(np.sort(p.semi_axes), np.sort(half), rtol=0.05)
+
+
+def test_variance_is_calibrated_on_a_sphere():
+    # Noisy points (1 mm along the normal, 0.1 rad normals) on a 10 cm sphere; on true surface
+    # points not used for the fit, |mean| / sd < 1.96 for 85-99 % of them.
+    rng = np.random.default_rng(1058390)
+    r = 0.05
+    nrm = rng.normal(size=(100, 3))
+    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+    x = CENTRE + (r + rng.normal(scale=1e-3, size=(100, 1))) * nrm
+    noisy = nrm + rng.normal(scale=0.1, size=nrm.shape)
+    gp = gg.fit_shape(x, noisy, value_noise=1e-6, gradient_noise=0.01)
+    u = rng.normal(size=(400, 3))
+    held_out = CENTRE + r * u / np.linalg.norm(u, axis=1, keepdims=True)
+    p = gp.predict(held_out, gradient=False)
+    z = p.mean / np.sqrt(p.variance)
+    assert 0.85 <= np.mean(np.abs(z) < 1.96) <= 0.99
+
+
+def test_superquadric_potential_derivatives_match_finite_differences():
+    rng = np.random.default_rng(1058390)
+    R = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    for e in [(1.0, 1.0), (0.5, 0.8), (0.25, 0.25)]:
+        p = SuperquadricPotential(CENTRE, R, [0.3, 0.2, 0.1], e)
+        x = CENTRE + rng.normal(scale=0.3, size=(50, 3))
+        v = p.evaluate(x, gradient=True, hessian=True)
+        h = 1e-6  # central differences: error ~ h^2 |f'''| ~ 1e-10, rounding ~ 1e-16 / h
+        eye = np.eye(3)
+        g_fd = np.stack(
+            [(p.evaluate(x + h * eye[k]).value - p.evaluate(x - h * eye[k]).value) / (2 * h)
+             for k in range(3)],
+            axis=1,
+        )
+        H_fd = np.stack(
+            [(p.evaluate(x + h * eye[k]).gradient - p.evaluate(x - h * eye[k]).gradient) / (2 * h)
+             for k in range(3)],
+            axis=2,
+        )
+        np.testing.assert_allclose(v.gradient, g_fd, atol=1e-7)
+        np.testing.assert_allclose(v.hessian, H_fd, atol=1e-5 * max(1.0, np.abs(H_fd).max()))
+        # finite (and smooth) through the centre and on the frame's axes
+        c = p.evaluate(CENTRE + np.array([[0.0, 0, 0], [0, 0, 1e-9], [1e-9, 0, 0]]) @ R.T,
+                       hessian=True)
+        assert np.all(np.isfinite(c.value)) and np.all(np.isfinite(c.hessian))
+        assert np.all(c.value < 0.0)
+
+
+def test_fit_shape_pickles_and_keeps_its_prior():
+    rng = np.random.default_rng(1058390)
+    x, nrm = box_surface(30, rng, np.array([0.05, 0.03, 0.02]))
+    gp = gg.fit_shape(CENTRE + x, nrm)
+    back = pickle.loads(pickle.dumps(gp))
+    q = CENTRE + rng.uniform(-0.06, 0.06, size=(20, 3))
+    np.testing.assert_allclose(back.predict(q).mean, gp.predict(q).mean, rtol=1e-10, atol=1e-12)
+    assert isinstance(back.prior_mean, SuperquadricPotential)
+
+
+def cube_surface(n: int, rng: np.random.Generator, half: float):
+    return box_surface(n, rng, np.full(3, half))
+
+
+def test_fit_hyperparameters_defaults_do_not_choose_a_shell():
+    # A 1 m cube, 120 points with face normals: the likelihood alone prefers a length scale of
+    # about 0.2 of the cube, and the centre returns to the bias (f > 0, a shell). With a constant
+    # prior mean the default bounds keep it at least one extent, and the centre is inside.
+    rng = np.random.default_rng(1058390)
+    x, nrm = cube_surface(120, rng, 0.5)
+
+    def fitted(**kw):
+        gp = gg.GPIS(gg.SquaredExponential(0.05), 1.0)
+        gp.add(CENTRE + x, normals=nrm, value_noise=1e-6, gradient_noise=1e-3)
+        gp.fit_hyperparameters(**kw)
+        return gp
+
+    short = fitted(length_scale_bounds=(0.01, 10.0))
+    assert short.predict(CENTRE[None], gradient=False).mean[0] > 0.0  # the shell, as measured
+    gp = fitted()
+    assert gp.hyperparameters.length_scale >= 1.0 - 1e-9
+    assert gp.predict(CENTRE[None], gradient=False).mean[0] < 0.0
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        (dict(points=np.zeros((2, 3))), "points has 2 rows"),
+        (dict(points=np.zeros((10, 3))), "all the same point"),
+        (dict(points=[[0, 0, 0], [1, 0, 0], [0, np.nan, 0]]), "points holds NaN"),
+        (dict(points=[[0, 0, 0], [1, 0, 0], [0, np.inf, 0]]), "points holds NaN or inf"),
+        (dict(points=np.eye(3), normals=np.eye(3)[:2]), r"normals has shape \(2, 3\)"),
+        (dict(points=np.eye(3), normals=[[1, 0, 0], [0, 1, 0], [0, 0, np.nan]]), "normals holds"),
+        (dict(points=np.eye(3), normals=[[1, 0, 0], [0, 1, 0], [0, 0, 0]]), "zero vectors"),
+        (dict(points=np.eye(3)[:, :2]), r"points has shape \(3, 2\)"),
+        (dict(points=np.eye(3), values=[0.0, 0.0]), r"values has shape \(2,\)"),
+        (dict(points=np.eye(3), value_noise=-1.0), "value_noise must be"),
+        (dict(points=np.eye(3), gradient_noise=[1.0, 2.0]), "gradient_noise has shape"),
+        (dict(points=np.eye(3), prior="cube"), "prior must be"),
+        (dict(points=np.eye(3), kernel=0.05), "kernel must be a Kernel"),
+    ],
+)
+def test_bad_input_is_refused_naming_the_argument(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        gg.fit_shape(**kwargs)
