@@ -31,15 +31,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 import gpis_grasp as gg
-from gpis_grasp.experiments.runner import rng_for
+import numpy as np
 from gpis_grasp.experiments.meshes import (
     chamfer_distance,
     load_mesh,
     sample_surface,
 )
+from gpis_grasp.experiments.runner import rng_for
 
 SENSOR_SIGMA = 0.002  #: m, along the view ray
 NORMAL_SIGMA = 0.1  #: rad, per tangent axis
@@ -127,8 +126,10 @@ def csg_mesh(name: str) -> Any:
         )
         s = body + handle
     elif name == "cross":
-        s = box((1.0, 0.25, 0.25), True) + box((0.25, 1.0, 0.25), True) + box(
-            (0.25, 0.25, 0.6), True
+        s = (
+            box((1.0, 0.25, 0.25), True)
+            + box((0.25, 1.0, 0.25), True)
+            + box((0.25, 0.25, 0.6), True)
         )
     else:
         raise ValueError(f"unknown CSG shape {name!r}")
@@ -507,7 +508,9 @@ def _documented(obs: Observations, truth: Truth, earlier_bounds: bool) -> Estima
     t = time.perf_counter()
     gp = gg.GPIS(gg.SquaredExponential(0.05), 1.0)
     gp.add(
-        obs.points, normals=obs.normals, value_noise=obs.value_noise,
+        obs.points,
+        normals=obs.normals,
+        value_noise=obs.value_noise,
         gradient_noise=obs.gradient_noise,
     )
     if earlier_bounds:
@@ -530,14 +533,18 @@ def run_documented_earlier(obs: Observations, truth: Truth) -> Estimate:
 ORACLE_SCALES = (0.05, 0.1, 0.2, 0.3, 0.5, 0.8)  #: length scales in object sizes
 
 
-def run_oracle(obs: Observations, truth: Truth, scales: Sequence[float] = ORACLE_SCALES) -> Estimate:
+def run_oracle(
+    obs: Observations, truth: Truth, scales: Sequence[float] = ORACLE_SCALES
+) -> Estimate:
     """The documented GP at each length scale; the one with the best IoU against the truth."""
     best, best_iou = None, -1.0
     for s in scales:
         t = time.perf_counter()
         gp = gg.GPIS(gg.SquaredExponential(s * truth.size), 1.0)
         gp.add(
-            obs.points, normals=obs.normals, value_noise=obs.value_noise,
+            obs.points,
+            normals=obs.normals,
+            value_noise=obs.value_noise,
             gradient_noise=obs.gradient_noise,
         )
         est = gp_estimate(gp, truth, time.perf_counter() - t, f"l = {s} size")
@@ -608,7 +615,9 @@ def run(
             obs = observe(obj, REGIMES[rname], seed)
             for mname in methods:
                 est = METHODS[mname](obs, truth)
-                r = Result(obj.name, obj.group, obj.size, rname, mname, metrics(est, truth), est.note)
+                r = Result(
+                    obj.name, obj.group, obj.size, rname, mname, metrics(est, truth), est.note
+                )
                 results.append(r)
                 if verbose:
                     v = r.values
@@ -697,8 +706,10 @@ def main(argv: Sequence[str] | None = None) -> None:
         results += run(objects, [rname], ms, args.resolution, args.seed, not args.quiet)
     print(table(results, methods, regimes))
     sizes = ", ".join(f"{o.name} {o.size:g} m" for o in objects)
-    print(f"{len(objects)} objects ({sizes}); grid {args.resolution}^3; "
-          f"{time.perf_counter() - t0:.0f} s")
+    print(
+        f"{len(objects)} objects ({sizes}); grid {args.resolution}^3; "
+        f"{time.perf_counter() - t0:.0f} s"
+    )
 
 
 if __name__ == "__main__":

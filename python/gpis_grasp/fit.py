@@ -18,7 +18,7 @@ from numpy.typing import ArrayLike
 from gpis_grasp import _core
 from gpis_grasp.gpis import GPIS
 
-__all__ = ["SuperquadricPotential", "fit_superquadric", "fit_shape"]
+__all__ = ["SuperquadricPotential", "fit_shape", "fit_superquadric"]
 
 _TINY = 1e-300
 # F (and G) below this are taken as this: its negative powers stay finite, so terms that vanish
@@ -236,6 +236,10 @@ def fit_superquadric(
 #: residual swing far from the primitive where no data are (a rounded box, 300 points: IoU 0.70 at
 #: 1 extent, 0.99 at 0.5, for 31 nats of likelihood).
 LENGTH_SCALE_BOUNDS = (0.03, 0.5)
+#: ... and at most this many of the fitted superquadric's smallest semi-axis: a longer residual
+#: spills past the sides of a thin object (a 1 x 0.25 x 0.2 bar: IoU 0.29 at 0.4 extents, 0.99 at
+#: this cap, 0.2).
+THICKNESS_LENGTH_SCALES = 2.0
 #: The kernel's standard deviation is fitted within these bounds, in extents.
 SIGMA_BOUNDS = (1e-2, 1.0)
 
@@ -342,12 +346,15 @@ def fit_shape(
 
     gp = conditioned(sub, k)
     lo, hi = LENGTH_SCALE_BOUNDS
+    hi = hi * E
+    if isinstance(prior_mean, SuperquadricPotential):
+        hi = min(hi, THICKNESS_LENGTH_SCALES * float(np.min(prior_mean.semi_axes)))
     slo, shi = SIGMA_BOUNDS
     gp.fit_hyperparameters(
         fit_variance=True,
         fit_noise=True,
         maxiter=30,
-        length_scale_bounds=(lo * E, hi * E),
+        length_scale_bounds=(lo * E, max(hi, 2.0 * lo * E)),
         variance_bounds=((slo * E) ** 2, (shi * E) ** 2),
     )
     if len(sub) < n:

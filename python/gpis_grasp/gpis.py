@@ -238,7 +238,10 @@ class GPIS(_core.GPIS):
         L-BFGS-B in log space with the analytic gradient. Starts from the current
         hyperparameters, keeps the best point found and returns scipy's OptimizeResult
         (``.hyperparameters`` holds the result). length_scale_bounds default to
-        [extent / 100, 10 extent] of the observed points' bounding box.
+        [SOLID_LENGTH_SCALE extent, 10 extent] under a constant prior mean and to
+        [extent / 100, 10 extent] under a potential, extent being the largest side of the
+        observed points' bounding box: the likelihood of surface data prefers length scales over
+        which a constant prior mean returns to its bias inside the object (a shell).
 
         By default only the length scale is fitted. Surface data say nothing about f far from the
         object, and the likelihood, free to trade the variance, the noise and the normal scale

@@ -5,10 +5,9 @@ from __future__ import annotations
 
 import pickle
 
+import gpis_grasp as gg
 import numpy as np
 import pytest
-
-import gpis_grasp as gg
 from gpis_grasp.fit import SuperquadricPotential, fit_superquadric
 
 CENTRE = np.array([0.3, -0.2, 0.5])
@@ -136,20 +135,26 @@ def test_superquadric_potential_derivatives_match_finite_differences():
         h = 1e-6  # central differences: error ~ h^2 |f'''| ~ 1e-10, rounding ~ 1e-16 / h
         eye = np.eye(3)
         g_fd = np.stack(
-            [(p.evaluate(x + h * eye[k]).value - p.evaluate(x - h * eye[k]).value) / (2 * h)
-             for k in range(3)],
+            [
+                (p.evaluate(x + h * eye[k]).value - p.evaluate(x - h * eye[k]).value) / (2 * h)
+                for k in range(3)
+            ],
             axis=1,
         )
         H_fd = np.stack(
-            [(p.evaluate(x + h * eye[k]).gradient - p.evaluate(x - h * eye[k]).gradient) / (2 * h)
-             for k in range(3)],
+            [
+                (p.evaluate(x + h * eye[k]).gradient - p.evaluate(x - h * eye[k]).gradient)
+                / (2 * h)
+                for k in range(3)
+            ],
             axis=2,
         )
         np.testing.assert_allclose(v.gradient, g_fd, atol=1e-7)
         np.testing.assert_allclose(v.hessian, H_fd, atol=1e-5 * max(1.0, np.abs(H_fd).max()))
         # finite (and smooth) through the centre and on the frame's axes
-        c = p.evaluate(CENTRE + np.array([[0.0, 0, 0], [0, 0, 1e-9], [1e-9, 0, 0]]) @ R.T,
-                       hessian=True)
+        c = p.evaluate(
+            CENTRE + np.array([[0.0, 0, 0], [0, 0, 1e-9], [1e-9, 0, 0]]) @ R.T, hessian=True
+        )
         assert np.all(np.isfinite(c.value)) and np.all(np.isfinite(c.hessian))
         assert np.all(c.value < 0.0)
 
