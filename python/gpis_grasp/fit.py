@@ -162,6 +162,8 @@ def _matrix_rotvec(R: np.ndarray) -> np.ndarray:
 
 
 EXPONENT_BOUNDS = (0.25, 1.0)
+#: starts of the exponents (e1, e2), each from the best ellipsoid
+EXPONENT_STARTS = ((1.0, 1.0), (0.5, 0.5), (0.5, 1.0), (1.0, 0.5))
 HYPER_POINTS = 300  #: hyperparameters are fitted to at most this many of the points
 FIT_POINTS = 200  #: the primitive is fitted to at most this many of the points (evenly chosen)
 
@@ -224,7 +226,7 @@ def fit_superquadric(
             best = (res, e)
     if exponents:
         th = best[0].x[:9]
-        for e0 in ((1.0, 1.0), (0.5, 0.5), (0.5, 1.0), (1.0, 0.5)):
+        for e0 in EXPONENT_STARTS:
             res, e = solve(np.r_[th, e0], True)
             if res.cost < best[0].cost:
                 best = (res, e)
