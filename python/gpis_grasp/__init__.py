@@ -24,8 +24,8 @@ from gpis_grasp._core import (  # noqa: E402
     TranslatedPotential,
 )
 from gpis_grasp.controller import ReachGraspController, rollout  # noqa: E402
-from gpis_grasp.gpis import GPIS, sample_prior_shape  # noqa: E402
 from gpis_grasp.fit import fit_shape  # noqa: E402
+from gpis_grasp.gpis import GPIS, sample_prior_shape  # noqa: E402
 from gpis_grasp.levelset import evaluate_grid, grid_points, zero_level_set  # noqa: E402
 from gpis_grasp.metrics import shape_similarity, volume_iou  # noqa: E402
 from gpis_grasp.objects import OBJECTS, Ball, Box, Can, MeshObject, Placement  # noqa: E402
