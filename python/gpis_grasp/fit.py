@@ -242,6 +242,10 @@ LENGTH_SCALE_BOUNDS = (0.03, 0.5)
 #: spills past the sides of a thin object (a 1 x 0.25 x 0.2 bar: IoU 0.29 at 0.4 extents, 0.99 at
 #: this cap, 0.2).
 THICKNESS_LENGTH_SCALES = 2.0
+#: Multipliers on the given noises are fitted within these: at least 1, since the sensor's noise
+#: is there whatever the model; below it the likelihood can interpolate noisy points and discount
+#: the normals (a 1 cm duck, 2 mm noise: value noise x 0.001, IoU 0.32 against Poisson's 0.74).
+NOISE_SCALE_BOUNDS = (1.0, 1e3)
 #: The kernel's standard deviation is fitted within these bounds, in extents.
 SIGMA_BOUNDS = (1e-2, 1.0)
 
@@ -355,6 +359,7 @@ def fit_shape(
     gp.fit_hyperparameters(
         fit_variance=True,
         fit_noise=True,
+        noise_scale_bounds=NOISE_SCALE_BOUNDS,
         maxiter=30,
         length_scale_bounds=(lo * E, max(hi, 2.0 * lo * E)),
         variance_bounds=((slo * E) ** 2, (shi * E) ** 2),
