@@ -17,8 +17,12 @@ similarity on a grid (truth by the generalised winding number), the symmetric Ch
 units of the object's size, the fit time, and the coverage of the 95 % band of the GP's f on true
 surface points that were not observed.
 
-Run: python bench/bench_shapes.py            (the report set, a few minutes on 2 cores)
-     python bench/bench_shapes.py --full     (both sets, all regimes, finer grid)
+Run: python bench/bench_shapes.py            (6 report objects, full view, sparse, one side:
+                                              a few minutes on 2 cores)
+     python bench/bench_shapes.py --full     (both sets, all 8 regimes; dense with fit_shape and
+                                              Poisson only unless --methods says otherwise)
+     python bench/bench_shapes.py --set report --regimes ... --methods ...
+Needs the 'shapes' extra (open3d-cpu, manifold3d, pybullet).
 """
 
 from __future__ import annotations

@@ -57,14 +57,17 @@ def _superquadric_F(u: np.ndarray, e1: float, e2: float, order: int) -> tuple:
 
 class SuperquadricPotential(_core.Potential):
     """A superquadric as a prior-mean potential, about a signed distance: 0 on the surface, < 0
-    inside, growing like the distance along rays from the centre far away.
+    inside, growing about like the distance far away; smooth everywhere (analytic gradient and
+    Hessian).
 
     Frame: z = rotation^T (x - centre), u = z / semi_axes; the surface is F(u) = 1 with
-    F = (|u1|^(2/e2) + |u2|^(2/e2))^(e2/e1) + |u3|^(2/e1), exponents (e1, e2) in [0.1, 1] (e = 1
-    round, small e boxy). r = F^(e1/2) is homogeneous of degree 1, so (r - 1) |z| / r is the
-    distance along the ray from the centre (Jaklic, Leonardis, Solina 2000); the potential is
-    (r - 1) sqrt(|z|^2 + (delta a_g)^2) / sqrt(r^2 + delta^2), which equals it far from the
-    centre and stays smooth through it (a_g: geometric mean of the semi-axes, delta = 0.5).
+    F = (|u1|^(2/e2) + |u2|^(2/e2))^(e2/e1) + |u3|^(2/e1), exponents (e1, e2) in (0, 1] (1 round,
+    small boxy; the surface is convex). r = F^(e1/2) is homogeneous of degree 1, so |z| / r is
+    the distance from the centre to the surface along the ray through x (Jaklic, Leonardis,
+    Solina 2000). With A = sqrt(|z|^2 + (delta a_g)^2), B = sqrt(r^2 + delta^2),
+    B1 = sqrt(1 + delta^2) (a_g the semi-axes' geometric mean, delta = 0.5) the potential is
+    B1 (A - B1 A / B): zero where r = 1, slope 1 on a sphere's surface, about B1 (|z| - B1 |z| / r)
+    far away, and smooth through the centre, where it is about -a_g.
     """
 
     def __init__(
@@ -79,6 +82,10 @@ class SuperquadricPotential(_core.Potential):
         self.rotation = np.asarray(rotation, dtype=np.float64).reshape(3, 3).copy()
         self.semi_axes = np.asarray(semi_axes, dtype=np.float64).reshape(3).copy()
         self.exponents = np.asarray(exponents, dtype=np.float64).reshape(2).copy()
+        if not (np.all(np.isfinite(self.semi_axes)) and np.all(self.semi_axes > 0.0)):
+            raise ValueError(f"semi_axes must be positive and finite, got {self.semi_axes}")
+        if not np.all((self.exponents > 0.0) & (self.exponents <= 1.0)):
+            raise ValueError(f"exponents must be in (0, 1], got {self.exponents}")
         self._delta = 0.5
         self._kappa = self._delta * float(np.prod(self.semi_axes) ** (1.0 / 3.0))
 
@@ -294,9 +301,10 @@ def fit_shape(
 
     The returned GPIS has the prior as its mean, so f is negative inside far from the data too,
     and f reads as a signed distance near the surface (slope 1 along the normals). The length
-    scale, the kernel's variance and multipliers on both noises maximise the marginal likelihood
-    (on at most 300 of the points) within LENGTH_SCALE_BOUNDS and SIGMA_BOUNDS, in extents, so
-    the result does not depend on the unit or the size. Its variance is the GP's belief about f:
+    scale, the kernel's variance and multipliers (at least 1) on both noises maximise the marginal
+    likelihood (on at most 300 of the points) within LENGTH_SCALE_BOUNDS (and twice the
+    superquadric's smallest semi-axis) and SIGMA_BOUNDS, in extents, so the result does not
+    depend on the unit or the size. Its variance is the GP's belief about f:
     see docs/shape_fitting.md for how well calibrated it is. Raises ValueError naming the argument
     for NaN or inf, mismatched shapes, fewer than 3 points, or points that are all the same.
     """

@@ -214,3 +214,17 @@ def test_fit_hyperparameters_defaults_do_not_choose_a_shell():
 def test_bad_input_is_refused_naming_the_argument(kwargs, message):
     with pytest.raises(ValueError, match=message):
         gg.fit_shape(**kwargs)
+
+
+@pytest.mark.parametrize(
+    ("semi_axes", "exponents", "message"),
+    [
+        ([0.1, 0.0, 0.1], (1.0, 1.0), "semi_axes must be positive"),
+        ([0.1, np.nan, 0.1], (1.0, 1.0), "semi_axes must be positive"),
+        ([0.1, 0.1, 0.1], (1.5, 1.0), r"exponents must be in \(0, 1\]"),
+        ([0.1, 0.1, 0.1], (0.5, 0.0), r"exponents must be in \(0, 1\]"),
+    ],
+)
+def test_superquadric_potential_refuses_bad_parameters(semi_axes, exponents, message):
+    with pytest.raises(ValueError, match=message):
+        SuperquadricPotential(CENTRE, np.eye(3), semi_axes, exponents)
