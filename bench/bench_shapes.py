@@ -9,11 +9,11 @@ defaults of ``gpis_grasp.fit_shape``) and ``report`` (the numbers in docs/shape_
 Regimes: full view (area-uniform points with normals), sparse, one side (the first hits of rays
 from one camera), dense; each also with sensor noise (2 mm along the view ray, 0.1 rad per
 tangent axis on the normals). Methods: ``fit_shape``; the documented path (GPIS with a
-squared-exponential kernel, bias 1, fit_hyperparameters()) under its current defaults and under
-the earlier length-scale bounds [extent / 100, 10 extent]; the same GP at the length scale that
+squared-exponential kernel, bias 1, fit_hyperparameters()) under its default bounds and under
+wide length-scale bounds [extent / 100, 10 extent]; the same GP at the length scale that
 is best against the truth (an oracle); Open3D's screened Poisson reconstruction on the same points
 (skipped with a message when open3d is not importable). Metrics: volume IoU and the paper's
-similarity on a grid (truth by the generalised winding number), the symmetric Chamfer distance in
+similarity on a grid (truth by ray parity on the closed mesh), the symmetric Chamfer distance in
 units of the object's size, the fit time, and the coverage of the 95 % band of the GP's f on true
 surface points that were not observed.
 
@@ -508,7 +508,7 @@ def run_fit_shape(obs: Observations, truth: Truth) -> Estimate:
     return est
 
 
-def _documented(obs: Observations, truth: Truth, earlier_bounds: bool) -> Estimate:
+def _documented(obs: Observations, truth: Truth, wide_bounds: bool) -> Estimate:
     t = time.perf_counter()
     gp = gg.GPIS(gg.SquaredExponential(0.05), 1.0)
     gp.add(
@@ -517,7 +517,7 @@ def _documented(obs: Observations, truth: Truth, earlier_bounds: bool) -> Estima
         value_noise=obs.value_noise,
         gradient_noise=obs.gradient_noise,
     )
-    if earlier_bounds:
+    if wide_bounds:
         extent = float(np.max(np.ptp(obs.points, axis=0)))
         gp.fit_hyperparameters(length_scale_bounds=(extent / 100.0, extent * 10.0))
     else:
@@ -527,11 +527,11 @@ def _documented(obs: Observations, truth: Truth, earlier_bounds: bool) -> Estima
 
 
 def run_documented(obs: Observations, truth: Truth) -> Estimate:
-    return _documented(obs, truth, earlier_bounds=False)
+    return _documented(obs, truth, wide_bounds=False)
 
 
-def run_documented_earlier(obs: Observations, truth: Truth) -> Estimate:
-    return _documented(obs, truth, earlier_bounds=True)
+def run_documented_wide(obs: Observations, truth: Truth) -> Estimate:
+    return _documented(obs, truth, wide_bounds=True)
 
 
 ORACLE_SCALES = (0.05, 0.1, 0.2, 0.3, 0.5, 0.8)  #: length scales in object sizes
@@ -586,7 +586,7 @@ def run_poisson(obs: Observations, truth: Truth, depth: int | None = None) -> Es
 METHODS: dict[str, Callable[[Observations, Truth], Estimate]] = {
     "fit_shape": run_fit_shape,
     "documented": run_documented,
-    "documented_earlier": run_documented_earlier,
+    "documented_wide": run_documented_wide,
     "oracle_l": run_oracle,
     "poisson": run_poisson,
 }
