@@ -29,12 +29,21 @@ settings.register_profile(
 settings.load_profile(os.environ.get("GPIS_GRASP_HYPOTHESIS_PROFILE", "ci"))
 
 
-@pytest.fixture(scope="session")
+_DEMO_RUNS: dict[int, Path] = {}
+
+
+@pytest.fixture
 def demo_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The output directory of one ``gpis-grasp demo`` run that succeeded."""
+    """The output directory of one ``gpis-grasp demo`` run that succeeded, made once per test
+    run (the factory lives as long as the run) and shared by the demo and replay tests."""
+    if id(tmp_path_factory) not in _DEMO_RUNS:
+        _DEMO_RUNS[id(tmp_path_factory)] = _run_demo(tmp_path_factory.mktemp("demo"))
+    return _DEMO_RUNS[id(tmp_path_factory)]
+
+
+def _run_demo(out: Path) -> Path:
     from gpis_grasp.cli import main
 
-    out = tmp_path_factory.mktemp("demo")
     # The ball in the primitive mode is the quickest full run; the default (the can) runs the same
     # code.
     code = main(
