@@ -11,10 +11,10 @@ every ``--every`` grasps prints, after a garbage collection:
 
 The run exits with status 1 when, at any report after the first ``--warmup`` grasps (default 20),
 memory exceeds its value after those grasps by more than ``--tolerance`` (default 5%). What counts
-as memory is ``--check``: ``heap`` (the default where glibc provides mallinfo2) checks the heap in
-use and the Python blocks, the memory a leak would grow; ``rss`` checks the trimmed resident set,
-which also keeps the high-water mark of the longest grasp (the allocators hold on to freed pages
-that are fragmented), so it steps up once when a long grasp first comes along.
+as memory is ``--check``: ``all`` (the default where glibc provides mallinfo2 and malloc_trim)
+checks the trimmed resident set, the heap in use and the Python blocks; ``heap`` the last two, the
+memory a leak would grow; ``rss`` the trimmed resident set alone. The untrimmed resident set is
+printed but not checked: it swings by the freed pages the allocator has not yet handed back.
 
 Run: ``python bench/soak.py`` (about 8 minutes on one loaded core), ``python bench/soak.py
 --grasps 50 --every 5``.
@@ -148,9 +148,10 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument(
         "--check",
-        choices=("heap", "rss"),
+        choices=("all", "heap", "rss"),
         default=None,
-        help="memory checked: heap in use and Python blocks (default with glibc), or trimmed RSS",
+        help="memory checked: trimmed RSS, heap in use and Python blocks (all, the default with "
+        "glibc), the last two (heap), or trimmed RSS alone (rss)",
     )
     args = p.parse_args(argv)
     if args.grasps < 1 or args.every < 1 or args.warmup < 1:
@@ -158,10 +159,12 @@ def main(argv: list[str] | None = None) -> int:
     if not (math.isfinite(args.tolerance) and args.tolerance >= 0):
         p.error("--tolerance must be finite and >= 0")
     probe = MemoryProbe()
-    check = args.check or ("heap" if probe.has_heap else "rss")
-    if check == "heap" and not probe.has_heap:
-        p.error("--check heap needs glibc's mallinfo2 and malloc_trim")
-    keys = ("heap", "blocks") if check == "heap" else ("trimmed",)
+    check = args.check or ("all" if probe.has_heap else "rss")
+    if check != "rss" and not probe.has_heap:
+        p.error(f"--check {check} needs glibc's mallinfo2 and malloc_trim")
+    keys = {"all": ("trimmed", "heap", "blocks"), "heap": ("heap", "blocks"), "rss": ("trimmed",)}[
+        check
+    ]
 
     configs = grasp_configs(args.grasps, args.seed)
     print(

@@ -65,19 +65,24 @@ class PyPotential : public Potential, public py::trampoline_self_life_support {
   }
 };
 
+// What was asked for is an array, even of an empty batch (shape (0, ...)); what was not is None.
+// Matrices that were not asked for have no columns (d >= 1 otherwise).
 py::object hessian_view(RowMatrixXd&& h, int d) {
+  if (h.cols() == 0) return py::none();
   const auto m = h.rows();
-  return to_numpy(std::move(h), {m, d, d});
+  return to_numpy(std::move(h), {m, d, d}, false);
 }
 
-py::object vector_view(Eigen::VectorXd&& v) {
+py::object vector_view(Eigen::VectorXd&& v, bool requested) {
+  if (!requested) return py::none();
   const auto m = v.size();
-  return to_numpy(std::move(v), {m});
+  return to_numpy(std::move(v), {m}, false);
 }
 
 py::object matrix_view(RowMatrixXd&& g) {
+  if (g.cols() == 0) return py::none();
   const auto r = g.rows(), c = g.cols();
-  return to_numpy(std::move(g), {r, c});
+  return to_numpy(std::move(g), {r, c}, false);
 }
 
 /// radial() takes a finite squared distance r2 >= 0, within the kernel's range (the thin plate's
@@ -240,10 +245,10 @@ void bind_gpis(py::module_& m) {
               p = g.predict(queries, gradient, hessian, variance);
             }
             py::object out = py::module_::import("types").attr("SimpleNamespace")();
-            out.attr("mean") = vector_view(std::move(p.mean));
+            out.attr("mean") = vector_view(std::move(p.mean), true);
             out.attr("gradient") = matrix_view(std::move(p.gradient));
             out.attr("hessian") = hessian_view(std::move(p.hessian), g.dim());
-            out.attr("variance") = vector_view(std::move(p.variance));
+            out.attr("variance") = vector_view(std::move(p.variance), variance);
             return out;
           },
           "queries"_a, "gradient"_a = true, "hessian"_a = false, "variance"_a = true,

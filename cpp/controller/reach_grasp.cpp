@@ -76,6 +76,8 @@ ReachGraspController::ReachGraspController(const RobotModel& model,
   H_ = gains_.dynamic ? Eigen::VectorXd(gains_.acceleration_weight * gains_.W) : Eigen::VectorXd();
   delta_ = Eigen::VectorXd::Zero(n);
   delta_prev_ = Eigen::VectorXd::Zero(n);
+  saved_delta_ = delta_;
+  saved_delta_prev_ = delta_prev_;
   set_potential(std::move(potential));
 }
 
@@ -153,17 +155,32 @@ void ReachGraspController::step_into(const Eigen::Ref<const Eigen::VectorXd>& q,
   if (dq.size() != 0 && (dq.size() != n || !dq.allFinite())) {
     throw std::invalid_argument("dq must have " + std::to_string(n) + " finite entries or none");
   }
-  tasks_.update(q, *potential_, table_z_, pressure);  // checks q and pressure
-  blend(pressure.size() != 0);
-  if (gains_.dynamic && dq.size() == n) delta_prev_ = dq * gains_.dt;
-  solver_.solve(tasks_.tasks(), gains_.W, gains_.dynamic ? Eigen::Ref<const Eigen::VectorXd>(H_)
-                                                         : Eigen::Ref<const Eigen::VectorXd>(empty_),
-                delta_prev_, delta_);
-  clamp_scale_ = StepSolver::clamp_step(delta_, gains_.max_step);
-  if (!delta_.allFinite()) {
-    throw std::runtime_error(
-        "the controller's step is not finite for this q (the tasks' errors or Jacobians "
-        "overflowed); q_next is left as it was");
+  // A refused step (bad q or pressure, a non-finite potential, an overflowing step) leaves the
+  // tasks, the last step and q_next as they were.
+  tasks_.save();
+  saved_delta_ = delta_;
+  saved_delta_prev_ = delta_prev_;
+  const double saved_clamp_scale = clamp_scale_;
+  try {
+    tasks_.update(q, *potential_, table_z_, pressure);  // checks q and pressure
+    blend(pressure.size() != 0);
+    if (gains_.dynamic && dq.size() == n) delta_prev_ = dq * gains_.dt;
+    solver_.solve(tasks_.tasks(), gains_.W,
+                  gains_.dynamic ? Eigen::Ref<const Eigen::VectorXd>(H_)
+                                 : Eigen::Ref<const Eigen::VectorXd>(empty_),
+                  delta_prev_, delta_);
+    clamp_scale_ = StepSolver::clamp_step(delta_, gains_.max_step);
+    if (!delta_.allFinite()) {
+      throw std::runtime_error(
+          "the controller's step is not finite for this q (the tasks' errors or Jacobians "
+          "overflowed); the controller and q_next are left as they were");
+    }
+  } catch (...) {
+    tasks_.restore();
+    delta_ = saved_delta_;
+    delta_prev_ = saved_delta_prev_;
+    clamp_scale_ = saved_clamp_scale;
+    throw;
   }
   q_next = q + delta_;
   StepSolver::clamp_to_limits(q_next, tasks_.model().lower_limits(), tasks_.model().upper_limits());

@@ -150,6 +150,7 @@ class ReachGraspController {
   Eigen::VectorXd H_;
   Eigen::VectorXd delta_;
   Eigen::VectorXd delta_prev_;
+  Eigen::VectorXd saved_delta_, saved_delta_prev_;  ///< step_into's copies, to undo a refused step
   Eigen::VectorXd empty_;
   double clamp_scale_ = 1.0;
 };

@@ -129,6 +129,19 @@ GraspTasks::GraspTasks(const RobotModel& model, GraspFrames frames, TaskParamete
   tasks_[kProximalAlignment].y_target.setConstant(-1.0);
   tasks_[kPosture].y_target = params_.posture_target;
   for (int r = 0; r < np; ++r) tasks_[kPosture].J(r, posture_idx_[r]) = 1.0;
+  saved_state_ = state_;
+  saved_tasks_ = tasks_;
+}
+
+// Same-size Eigen and std::vector assignments reuse their storage: no allocation.
+void GraspTasks::save() {
+  saved_state_ = state_;
+  saved_tasks_ = tasks_;
+}
+
+void GraspTasks::restore() {
+  state_ = saved_state_;
+  tasks_ = saved_tasks_;
 }
 
 void GraspTasks::add_task(TaskId id, int dim) {

@@ -150,6 +150,11 @@ class GraspTasks {
 
   const std::vector<TaskVariable>& tasks() const { return tasks_; }
   std::vector<TaskVariable>& tasks() { return tasks_; }
+
+  /// Copies the evaluated state and the tasks aside; restore() puts them back, so that a step
+  /// refused after update() leaves them as they were. Both allocation-free.
+  void save();
+  void restore();
   const GraspState& state() const { return state_; }
   const RobotModel& model() const { return model_; }
   const GraspFrames& frames() const { return frames_; }
@@ -192,6 +197,8 @@ class GraspTasks {
   Eigen::VectorXd pressure_;
   GraspState state_;
   std::vector<TaskVariable> tasks_;
+  GraspState saved_state_;                 ///< save()'s copy, same sizes as state_
+  std::vector<TaskVariable> saved_tasks_;  ///< save()'s copy, same sizes as tasks_
 };
 
 }  // namespace gpis_grasp::controller

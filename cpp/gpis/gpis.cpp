@@ -66,6 +66,31 @@ void check_kernel_range(const Kernel& kernel, const PointsRef& points, const cha
   }
 }
 
+/// The thin-plate kernel is a covariance only for points closer than its radius R: new points
+/// (rows of `points`) must be within R of each other and of the observations already held.
+void check_kernel_support(const Kernel& kernel, const RowMatrixXd& held, const PointsRef& points) {
+  if (kernel.type() != Kernel::Type::ThinPlate || points.rows() == 0) return;
+  const double radius = kernel.length_scale();
+  const double limit2 = radius * radius * (1.0 + 1e-12);
+  for (Index i = 0; i < points.rows(); ++i) {
+    auto report = [&](double dist2, const std::string& other) {
+      throw std::invalid_argument(
+          "points[" + std::to_string(i) + "] is " + readable(std::sqrt(dist2)) + " from " + other +
+          ", beyond the ThinPlate radius " + readable(radius) +
+          ": the kernel is a covariance only for points within its radius (choose a radius of at "
+          "least the data's diameter)");
+    };
+    for (Index j = 0; j < held.rows(); ++j) {
+      const double dist2 = (points.row(i) - held.row(j)).squaredNorm();
+      if (dist2 > limit2) report(dist2, "observation " + std::to_string(j));
+    }
+    for (Index j = 0; j < i; ++j) {
+      const double dist2 = (points.row(i) - points.row(j)).squaredNorm();
+      if (dist2 > limit2) report(dist2, "points[" + std::to_string(j) + "]");
+    }
+  }
+}
+
 /// The weights are finite for observations in range; anything else is reported, not kept.
 void check_weights(const Eigen::VectorXd& alpha) {
   if (!alpha.allFinite()) {
@@ -463,6 +488,7 @@ void Gpis::add(const PointsRef& points, const std::optional<RowMatrixXd>& normal
                const std::optional<RowMatrixXd>& point_covariance) {
   check_observation_points(points, dim_);
   check_kernel_range(kernel_, points, "points");
+  check_kernel_support(kernel_, obs_.points, points);
   const Index k = points.rows();
   const Index d = points.cols();
   if (k == 0) return;
@@ -544,6 +570,7 @@ void Gpis::condition(const Observations& o) {
 void Gpis::add_observations(const Observations& o) {
   check_observations(o, dim_);
   check_kernel_range(kernel_, o.points, "points");
+  check_kernel_support(kernel_, obs_.points, o.points);
   if (o.points.rows() == 0) return;
   condition(o);
 }

@@ -159,7 +159,7 @@ def _series_figures(result: Any, out: Path) -> list[Path]:
     t = np.asarray(log["t"])
     reach = [i for i, ph in enumerate(log["phase"]) if ph == "reach"]
     tr = t[reach]
-    entries = [log["tasks"][i] for i in reach]
+    entries = {k: v[reach] for k, v in log["tasks"].items()}
     paths = []
     events = [
         (e["t"], e["event"])
@@ -208,8 +208,8 @@ def _series_figures(result: Any, out: Path) -> list[Path]:
 
     fig, ax = plt.subplots(figsize=(7, 3.5))
     if entries:
-        ax.plot(tr, [e["palm_f"] for e in entries], label="palm centre", lw=2)
-        tips = np.array([e["tip_f"] for e in entries])
+        ax.plot(tr, entries["palm_f"], label="palm centre", lw=2)
+        tips = entries["tip_f"]
         for k, name in enumerate(("finger 1 tip", "finger 2 tip", "thumb tip")):
             ax.plot(tr, tips[:, k], label=name)
     ax.axhline(0, color="k", lw=0.5)
@@ -225,9 +225,9 @@ def _series_figures(result: Any, out: Path) -> list[Path]:
 
     fig, ax = plt.subplots(figsize=(9, 4.0), layout="constrained")
     if entries:
-        names = sorted(k[:-4] for k in entries[0] if k.endswith("/rho"))
+        names = sorted(k[:-4] for k in entries if k.endswith("/rho"))
         for k, name in enumerate(names):
-            rho = np.array([np.atleast_1d(e[name + "/rho"]).mean() for e in entries])
+            rho = entries[name + "/rho"].reshape(len(tr), -1).mean(axis=1)
             if np.any(rho > 0):
                 colour, style = _task_style(k)
                 ax.semilogy(tr, np.maximum(rho, 1e-3), label=name, color=colour, ls=style)

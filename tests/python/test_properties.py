@@ -412,11 +412,6 @@ def spread_gp(kernel: str, scale: float = 1.0) -> gg.GPIS:
     return gp
 
 
-#: Marks the cases the C++ core still gets wrong: strict, so each flips to a failure once fixed.
-def fails_in_core(reason: str) -> pytest.MarkDecorator:
-    return pytest.mark.xfail(strict=True, reason=reason)
-
-
 @pytest.mark.parametrize("kernel", sorted(SPREAD_KERNELS))
 @given(magnitude=st.sampled_from(FAR), direction=st.sampled_from([0, 1, 2]))
 @example(magnitude=1.7e308, direction=0)
@@ -520,7 +515,6 @@ class _PoolPotential(gg.Potential):
         )
 
 
-@fails_in_core("a step refused for a non-finite potential leaves its last-step state half updated")
 @given(numbers=st.tuples(*[st.sampled_from([0.2, np.nan, np.inf, -np.inf])] * 3))
 @example(numbers=(np.nan, 0.2, 0.2))
 def test_controller_step_on_a_non_finite_potential_is_refused(numbers: tuple) -> None:
@@ -548,7 +542,6 @@ def test_controller_step_on_a_non_finite_potential_is_refused(numbers: tuple) ->
         pytest.param(lambda: SPHERE.evaluate(np.zeros((0, 3)), True, True), id="evaluate"),
     ],
 )
-@fails_in_core("the bindings return None for the arrays of an empty batch")
 def test_empty_batches_give_empty_arrays(call: Any) -> None:
     out = call()
     first = out.mean if hasattr(out, "mean") else out.value
@@ -565,7 +558,6 @@ def test_fit_with_no_factorisable_point_in_the_bounds_is_refused_and_keeps_the_g
     assert gp_state(gp) == before
 
 
-@fails_in_core("a thin-plate GP given a point beyond its radius raises RuntimeError (non-PD Gram)")
 def test_thin_plate_points_beyond_the_radius_are_refused_by_name() -> None:
     gp = base_gp("thin_plate", 1)
     before = gp_state(gp)

@@ -139,7 +139,7 @@ def reach(ep: Episode) -> bool:
                     closing[k] = min(closing[k] + cfg.close_rate * cfg.control_dt, cfg.close_max)
         for k, idx_k in enumerate(ep.finger_joints):
             q_cmd[idx_k] += closing[k]
-        entry = {k: np.asarray(v).tolist() for k, v in ctrl.log_entry().items()}
+        entry = ctrl.log_entry()
         sim.set_targets(q_cmd)
         sim.step(ep.n_sub)
         st = sim.tactile()

@@ -93,7 +93,11 @@ class Recorder:
         self.is_gpis = isinstance(potential, _core.GPIS)
         self.offset = offset
         self.touches = touches
-        self.log: dict[str, list] = {k: [] for k in LOG_KEYS}
+        self.log: dict[str, list] = {k: [] for k in LOG_KEYS if k != "tasks"}
+        # The controller's entries as one flat row per step (None where it did not run): a few
+        # hundred numbers a step, kept compact so that long grasps stay small in memory.
+        self.task_rows: list[np.ndarray | None] = []
+        self.task_layout: list[tuple[str, tuple[int, ...]]] | None = None
         self.events: list[dict] = []
         self.snapshots: list[dict] = []
         self.metrics: list[dict] = []
@@ -166,7 +170,16 @@ class Recorder:
         log["gpis_size"].append(self.gpis_size())
         log["touches_used"].append(len(self.touches()))
         log["object_offset"].append(self.offset())
-        log["tasks"].append(tasks)
+        self.task_rows.append(None if tasks is None else self._task_row(tasks))
+
+    def _task_row(self, tasks: dict) -> np.ndarray:
+        values = [np.asarray(v, dtype=float) for v in tasks.values()]
+        layout = [(k, v.shape) for k, v in zip(tasks, values)]
+        if self.task_layout is None:
+            self.task_layout = layout
+        elif layout != self.task_layout:
+            raise ValueError("every step's tasks entry must have the same keys and shapes")
+        return np.concatenate([v.ravel() for v in values])
 
     def frame_due(self, tag: str) -> None:
         """A replay frame when snapshot_every has passed since the last."""
@@ -181,10 +194,25 @@ class Recorder:
             self.next_metric = self.t + self.cfg.metric_every
 
     def arrays(self) -> dict:
-        """The log as arrays over control steps ('tasks' and 'phase' stay lists), with the
-        metrics."""
-        out: dict[str, Any] = {
-            k: (np.array(v) if k not in ("tasks", "phase") else v) for k, v in self.log.items()
-        }
+        """The log as arrays over control steps ('phase' stays a list of names), with the
+        metrics. 'tasks' maps each controller log key (ReachGraspController.log_entry) to an array
+        (steps, ...), NaN at the steps where the controller did not run."""
+        out: dict[str, Any] = {k: (np.array(v) if k != "phase" else v) for k, v in self.log.items()}
+        out["tasks"] = self._task_arrays()
         out["metrics"] = self.metrics
+        return out
+
+    def _task_arrays(self) -> dict[str, np.ndarray]:
+        if self.task_layout is None:
+            return {}
+        width = sum(int(np.prod(shape)) for _, shape in self.task_layout)
+        table = np.full((len(self.task_rows), width), np.nan)
+        for i, row in enumerate(self.task_rows):
+            if row is not None:
+                table[i] = row
+        out, start = {}, 0
+        for key, shape in self.task_layout:
+            size = int(np.prod(shape))
+            out[key] = table[:, start : start + size].reshape((len(self.task_rows), *shape))
+            start += size
         return out

@@ -323,6 +323,51 @@ TEST_F(ControllerTest, NonFinitePotentialOutputIsReportedWithTheQuantityAndThePo
   EXPECT_EQ(runtime_message(ctrl, q_), std::string("potential returned a non-finite ") + at);
 }
 
+/// Everything a step leaves behind: each task's y, target, precision and Jacobian, the potential
+/// at the points, the last step and its clamp scale.
+std::vector<double> controller_state(const ReachGraspController& ctrl) {
+  std::vector<double> out;
+  auto put = [&](const auto& m) { out.insert(out.end(), m.data(), m.data() + m.size()); };
+  for (const auto& t : ctrl.tasks()) {
+    put(t.y);
+    put(t.y_target);
+    put(t.rho);
+    put(t.J);
+  }
+  put(ctrl.grasp_tasks().state().f);
+  put(ctrl.grasp_tasks().state().grad_f);
+  put(ctrl.grasp_tasks().state().world_p);
+  put(ctrl.last_delta());
+  out.push_back(ctrl.last_clamp_scale());
+  return out;
+}
+
+TEST_F(ControllerTest, ARefusedStepLeavesTheControllerAsItWas) {
+  auto ball = std::make_shared<gpis::SpherePotential>(Eigen::Vector3d(0.5, 0.0, 0.745), 0.045);
+  ReachGraspController ctrl(*model_, ball, 0.7);
+  Eigen::VectorXd q = ctrl.step(q_);
+  q = ctrl.step(q);
+  const std::vector<double> before = controller_state(ctrl);
+  // A potential that fails at the next q, after the kinematics were evaluated there.
+  ctrl.set_potential(std::make_shared<BrokenBall>(BrokenBall::Broken::Hessian,
+                                                  std::numeric_limits<double>::quiet_NaN()));
+  Eigen::VectorXd q_next = Eigen::VectorXd::Constant(q.size(), 7.0);
+  const Eigen::VectorXd q_moved = q + Eigen::VectorXd::Constant(q.size(), 0.01);
+  EXPECT_THROW(ctrl.step_into(q_moved, Eigen::VectorXd(), Eigen::VectorXd(), q_next),
+               std::runtime_error);
+  EXPECT_EQ(controller_state(ctrl), before);
+  EXPECT_TRUE((q_next.array() == 7.0).all());
+  // Bad pressure is refused too, with nothing changed; the controller then steps as if the
+  // refused calls never happened.
+  ctrl.set_potential(ball);
+  EXPECT_THROW(ctrl.step(q_moved, Eigen::VectorXd(), Eigen::VectorXd::Constant(6, std::nan(""))),
+               std::invalid_argument);
+  EXPECT_EQ(controller_state(ctrl), before);
+  ReachGraspController twin(*model_, ball, 0.7);
+  twin.step(twin.step(q_));
+  EXPECT_EQ(ctrl.step(q_moved), twin.step(q_moved));
+}
+
 TEST_F(ControllerTest, AbsurdJointPositionsAreRefusedNamingTheJoint) {
   auto ball = std::make_shared<gpis::SpherePotential>(Eigen::Vector3d(0.5, 0.0, 0.745), 0.045);
   ReachGraspController ctrl(*model_, ball, 0.7);

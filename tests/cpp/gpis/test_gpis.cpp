@@ -437,6 +437,32 @@ TEST(Gpis, ThinPlateRefusesCoordinatesBeyondItsRange) {
   EXPECT_EQ(gp.num_observations(), 20);
 }
 
+TEST(Gpis, ThinPlateRefusesPointsFurtherApartThanItsRadius) {
+  auto gen = seeded_rng();
+  const Data d = sphere_data(gen, 20);  // on a sphere of radius 0.3 at the origin
+  Gpis gp = fitted(d, ThinPlate(1.5, 1.0));
+  const Eigen::VectorXd before = gp.alpha();
+  RowMatrixXd far(1, 3);
+  far << 1.9, 0.0, 0.0;  // 1.6 or more from every observation
+  try {
+    add_values(gp, far, Eigen::VectorXd::Zero(1));
+    FAIL() << "a point beyond the radius was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("beyond the ThinPlate radius 1.5"), std::string::npos)
+        << e.what();
+  }
+  // Two new points, each near the data, too far from each other.
+  RowMatrixXd pair(2, 3);
+  pair << 0.9, 0.0, 0.0, -0.9, 0.0, 0.0;
+  EXPECT_THROW(add_values(gp, pair, Eigen::VectorXd::Zero(2)), std::invalid_argument);
+  EXPECT_EQ(gp.num_observations(), 20);
+  EXPECT_EQ(gp.alpha(), before);
+  // Within the radius of everything: accepted.
+  far(0, 0) = 1.15;
+  add_values(gp, far, Eigen::VectorXd::Zero(1));
+  EXPECT_EQ(gp.num_observations(), 21);
+}
+
 TEST(Gpis, RefusesObservationsAndBiasBeyondTheDocumentedRange) {
   auto gen = seeded_rng();
   const Data d = sphere_data(gen, 10);

@@ -94,7 +94,14 @@ def test_ball_is_grasped_lifted_and_held(ball_run) -> None:
     assert s["time_to_grasp"] == pytest.approx(0.01 * n["reach"], abs=1e-9)
     assert log["q"].shape == (len(t), 14)
     assert log["pressure"].shape == (len(t), 6)
-    assert len(log["tasks"][0]) > 5 and log["tasks"][-1] is None  # tasks while reaching only
+    # the controller's entries while reaching only, NaN after
+    tasks = log["tasks"]
+    assert len(tasks) > 5 and all(len(v) == len(t) for v in tasks.values())
+    reaching = np.array(log["phase"]) == "reach"
+    assert (
+        np.isfinite(tasks["palm_f"][reaching]).all() and np.isnan(tasks["palm_f"][~reaching]).all()
+    )
+    assert tasks["tip_f"].shape == (len(t), 3)
     events = [e["event"] for e in ball_run.events]
     assert events[0] == "perceived" and events[-2:] == ["lifted", "held"]
     assert events.index("first touch") < events.index("grasp")

@@ -49,7 +49,8 @@ def test_the_log_has_one_entry_per_step(recorded) -> None:
     assert set(log) == set(LOG_KEYS) | {"metrics"}
     np.testing.assert_allclose(log["t"], 0.01 * np.arange(1, 11), atol=1e-9)
     assert log["phase"] == ["reach"] * 8 + ["squeeze"] * 2
-    assert log["tasks"] == [{"k": k} for k in range(10)]
+    assert list(log["tasks"]) == ["k"]
+    np.testing.assert_array_equal(log["tasks"]["k"], np.arange(10.0))
     assert log["q"].shape == log["q_cmd"].shape == log["dq"].shape == (10, 14)
     assert log["pressure"].shape == log["pad_force"].shape == (10, 6)
     np.testing.assert_allclose(log["q_cmd"][3] - log["q_cmd"][0], 0.003, atol=1e-12)
