@@ -66,8 +66,10 @@ class SuperquadricPotential(_core.Potential):
     the distance from the centre to the surface along the ray through x (Jaklic, Leonardis,
     Solina 2000). With A = sqrt(|z|^2 + (delta a_g)^2), B = sqrt(r^2 + delta^2),
     B1 = sqrt(1 + delta^2) (a_g the semi-axes' geometric mean, delta = 0.5) the potential is
-    B1 (A - B1 A / B): zero where r = 1, slope 1 on a sphere's surface, about B1 (|z| - B1 |z| / r)
-    far away, and smooth through the centre, where it is about -a_g.
+    scale B1 (A - B1 A / B): zero where r = 1, slope `scale` on a sphere's surface, about
+    scale B1 (|z| - B1 |z| / r) far away, and smooth through the centre, where it is about
+    -scale a_g. With saturate, tanh of that: the same zero set and slope at it, bounded by +-1
+    like the analytic shape potentials (whose scale the controller's gains are set for).
     """
 
     def __init__(
@@ -76,8 +78,14 @@ class SuperquadricPotential(_core.Potential):
         rotation: ArrayLike,
         semi_axes: ArrayLike,
         exponents: ArrayLike = (1.0, 1.0),
+        scale: float = 1.0,
+        saturate: bool = False,
     ) -> None:
         super().__init__()
+        self.scale = float(scale)
+        self.saturate = bool(saturate)
+        if not (np.isfinite(self.scale) and self.scale > 0.0):
+            raise ValueError(f"scale must be positive and finite, got {scale!r}")
         self.centre = np.asarray(centre, dtype=np.float64).reshape(3).copy()
         self.rotation = np.asarray(rotation, dtype=np.float64).reshape(3, 3).copy()
         self.semi_axes = np.asarray(semi_axes, dtype=np.float64).reshape(3).copy()
@@ -93,6 +101,23 @@ class SuperquadricPotential(_core.Potential):
         return 3
 
     def evaluate_batch(self, points: np.ndarray, gradient: bool, hessian: bool) -> tuple:
+        v, g, h = self._unscaled(points, gradient, hessian)
+        k = self.scale
+        if not self.saturate:
+            if k == 1.0:
+                return v, g, h
+            return k * v, None if g is None else k * g, None if h is None else k * h
+        t = np.tanh(k * v)
+        dt = k * (1.0 - t * t)  # d tanh(k v) / d v
+        grad = None if g is None else dt[:, None] * g
+        hess = None
+        if h is not None:
+            hess = dt[:, None, None] * h - (2.0 * k * t * dt)[:, None, None] * (
+                g[:, :, None] * g[:, None, :]
+            )
+        return t, grad, hess
+
+    def _unscaled(self, points: np.ndarray, gradient: bool, hessian: bool) -> tuple:
         e1, e2 = self.exponents
         R = self.rotation
         z = (np.asarray(points) - self.centre) @ R
@@ -142,13 +167,18 @@ class SuperquadricPotential(_core.Potential):
         return (r - 1.0) * np.linalg.norm(z, axis=1) / r
 
     def __reduce__(self) -> tuple:
-        return (type(self), (self.centre, self.rotation, self.semi_axes, self.exponents))
+        return (
+            type(self),
+            (self.centre, self.rotation, self.semi_axes, self.exponents, self.scale, self.saturate),
+        )
 
     def __repr__(self) -> str:
+        scale = "" if self.scale == 1.0 else f", scale={self.scale:g}"
+        scale += ", saturate=True" if self.saturate else ""
         return (
             f"SuperquadricPotential(centre={np.round(self.centre, 6).tolist()}, "
             f"semi_axes={np.round(self.semi_axes, 6).tolist()}, "
-            f"exponents={np.round(self.exponents, 3).tolist()})"
+            f"exponents={np.round(self.exponents, 3).tolist()}{scale})"
         )
 
 

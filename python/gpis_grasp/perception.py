@@ -62,6 +62,8 @@ __all__ = [
     "table_observations",
     "touch_consistent",
     "touch_observations",
+    "register_touches",
+    "view_superquadric",
 ]
 
 #: The shape estimates :func:`estimate_shape` builds from a stereo reading.
@@ -83,7 +85,8 @@ class PerceptionConfig:
     normal_scale: float = 10.0  #: grad f = normal_scale * n: f rises ~1 over 10 cm, as the bias
     #: std of weak "faces the camera" normals for the stereo points, or None for value-only points
     stereo_normal_sigma: float | None = None
-    #: the prior mean of a "gpis" estimate: "constant" (1) or "sphere" (:func:`sphere_prior`)
+    #: the prior mean of a "gpis" estimate: "constant" (1), "sphere" (:func:`sphere_prior`) or
+    #: "superquadric" (:func:`view_superquadric`)
     prior_mean: str = "constant"
     #: project each stereo point onto the plane of its this many nearest points
     #: (:func:`smooth_points`; 0: off)
@@ -104,14 +107,17 @@ class PerceptionConfig:
     interior_depth: float = 0.5  #: their value: -normal_scale * this * the silhouette half-width
     interior_sigma: float = 0.01  #: m, as a distance (value std normal_scale * this)
     fit_length_scale: bool = False  #: fit the length scale to the stereo data (likelihood)
+    #: condition the GPIS on the stereo points (and the off-surface observations); False leaves
+    #: them to the prior mean they were fitted into (prior_mean "superquadric")
+    stereo_observations: bool = True
     length_scale_bounds: tuple[float, float] = (0.02, 0.15)
 
     def __post_init__(self) -> None:
         _check_finite_fields(self)
-        if self.prior_mean not in ("constant", "sphere"):
+        if self.prior_mean not in PRIOR_MEANS:
             raise ValueError(
-                f"PerceptionConfig.prior_mean is {self.prior_mean!r}, expected 'constant' or "
-                "'sphere'"
+                f"PerceptionConfig.prior_mean is {self.prior_mean!r}, expected one of "
+                f"{', '.join(PRIOR_MEANS)}"
             )
         if self.stereo_points < 1:
             raise ValueError(
@@ -144,9 +150,21 @@ class FusionConfig:
     free_distance: float = 0.01  #: m along the normal
     gate: float | None = None  #: drop touches with |f| > this many posterior sd (moved object)
     gate_floor: float = 0.05  #: ... but always accept |f| below this
+    #: register each reading's touches to the estimate (a translation, :func:`register_touches`)
+    #: before fusing them: the squeeze pushes the object, and the camera cannot see it then
+    register: bool = False
+    register_sigma: float = 0.02  #: m, prior std of the object's motion since it was perceived
+    register_min_touches: int = 1  #: fewer touches in a reading: no registration (the last shift)
+    #: fuse the touches of the squeeze too (the fingers close on an object they push)
+    squeeze_touches: bool = True
 
     def __post_init__(self) -> None:
         _check_finite_fields(self)
+        _check_range(self, positive=("register_sigma",))
+        if self.register_min_touches < 1:
+            raise ValueError(
+                f"FusionConfig.register_min_touches must be >= 1, got {self.register_min_touches!r}"
+            )
         _check_range(self, non_negative=("point_sigma", "normal_sigma", "spacing", "value_noise"))
         _check_range(self, non_negative=("free_distance", "gate_floor"))
         _check_range(self, positive=("normal_noise_factor",))
@@ -188,6 +206,10 @@ TRUSTED_PERCEPTION: dict[str, dict[str, Any]] = {
     "perception": dict(free_space=True, table_free_space=True, interior=True),
     "fusion": dict(normal_noise_factor=5.0, gate=2.0),
 }
+
+
+#: PerceptionConfig.prior_mean's choices.
+PRIOR_MEANS = ("constant", "sphere", "superquadric")
 
 
 # ---- observations ----
@@ -418,6 +440,109 @@ def sphere_prior(stereo: RayReading, eye: np.ndarray, cfg: PerceptionConfig) -> 
     return SpherePotential(np.array([c_xy[0], c_xy[1], z]), r, 1.0 / cfg.normal_scale)
 
 
+#: Exponent bounds and starts of the view superquadric: (1, 1) an ellipsoid, (0.2, 1) a
+#: cylinder, (0.2, 0.2) a box.
+VIEW_EXPONENT_BOUNDS = (0.15, 1.0)
+VIEW_EXPONENT_STARTS = ((1.0, 1.0), (0.2, 1.0), (0.2, 0.2))
+#: Weight (per sqrt point) of the pull towards a footprint as deep as it is wide: what one view
+#: does not see is guessed by symmetry.
+VIEW_ISOTROPY = 0.005
+#: m before each stereo hit, on its ray, where the view superquadric must not be inside.
+VIEW_FREE_DISTANCES = (0.01, 0.02, 0.04)
+
+
+def view_superquadric(
+    stereo: RayReading,
+    eye: np.ndarray,
+    table_z: float = TABLE_TOP_Z,
+    scale: float = 1.0,
+    saturate: bool = False,
+) -> Any:
+    """An upright superquadric standing on the table fitted to one view of an object: stereo
+    points (N >= 5) seen from eye (3,). Shape-agnostic (a ball, a can and a box are each one of
+    its shapes), it closes the unseen back by the shape's symmetry.
+
+    Least squares (soft L1, 5 mm) on the points' radial distances, with hinges that keep the
+    rays' free space before each hit outside, and a weak pull towards small semi-axes (from one
+    side the far extent is otherwise free). Starts: an ellipsoid, a cylinder and a box of the
+    silhouette's width; the best fit wins. Returns a :class:`gpis_grasp.SuperquadricPotential`
+    whose slope at the surface is `scale` (bounded by +-1 with saturate)."""
+    from scipy.optimize import least_squares
+
+    from gpis_grasp.fit import SuperquadricPotential
+
+    pts = stereo.points
+    if len(pts) < 5:
+        raise ValueError(f"stereo has {len(pts)} points: too few to fit a superquadric")
+    eye = real_array("eye", eye).reshape(3)
+    keep = np.unique(np.linspace(0, len(pts) - 1, min(len(pts), 150)).astype(int))
+    x = pts[keep]
+    ray = eye - x
+    ray /= np.linalg.norm(ray, axis=1, keepdims=True)
+    free = np.concatenate([x + d * ray for d in VIEW_FREE_DISTANCES])
+    weight = 0.02 * math.sqrt(len(x))
+    iso_weight = VIEW_ISOTROPY * math.sqrt(len(x))
+    # The silhouette's extent across the view (horizontal, perpendicular to it): the noisy arc of
+    # a round object's front pins its radius poorly, its width well.
+    v = x[:, :2].mean(axis=0) - eye[:2]
+    v /= np.linalg.norm(v)
+    across = np.array([-v[1], v[0]])
+    side_lo, side_hi = np.percentile(pts[:, :2] @ across, [2, 98])
+    side_weight = math.sqrt(len(x))
+
+    def shape(th: np.ndarray) -> SuperquadricPotential:
+        cx, cy, yaw = th[:3]
+        a = np.exp(th[3:6])
+        c, s_ = math.cos(yaw), math.sin(yaw)
+        R = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
+        return SuperquadricPotential([cx, cy, table_z + a[2]], R, a, th[6:8])
+
+    def half_width(th: np.ndarray) -> float:
+        """The footprint's support function across the view: (|a1 w1|^q + |a2 w2|^q)^(1/q),
+        q = 2 / (2 - e2), w the direction in the superquadric's frame."""
+        yaw, a, e2 = th[2], np.exp(th[3:5]), th[7]
+        c, s_ = math.cos(yaw), math.sin(yaw)
+        w = np.array([c * across[0] + s_ * across[1], -s_ * across[0] + c * across[1]])
+        q = 2.0 / (2.0 - e2)
+        return float(np.sum(np.abs(a * w) ** q) ** (1.0 / q))
+
+    def residual(th: np.ndarray) -> np.ndarray:
+        sq = shape(th)
+        mid, h = float(th[:2] @ across), half_width(th)
+        return np.concatenate(
+            [
+                sq.radial_distance(x),
+                np.maximum(0.0, -sq.radial_distance(free)),
+                weight * np.exp(th[3:6]),
+                [iso_weight * (th[3] - th[4])],
+                side_weight * np.array([mid - h - side_lo, mid + h - side_hi]),
+            ]
+        )
+
+    # Start: the sphere prior's guess of the axis and width, the seen height.
+    guess = sphere_prior(stereo, eye, PerceptionConfig(normal_scale=1.0))
+    half_height = max(0.5 * (float(np.percentile(pts[:, 2], 98)) - table_z), 0.005)
+    r = float(guess.radius)
+    lo = np.r_[guess.centre[0] - 0.15, guess.centre[1] - 0.15, -np.inf, np.log(np.full(3, 0.004))]
+    hi = np.r_[guess.centre[0] + 0.15, guess.centre[1] + 0.15, np.inf, np.log(np.full(3, 0.4))]
+    lo = np.r_[lo, np.full(2, VIEW_EXPONENT_BOUNDS[0])]
+    hi = np.r_[hi, np.full(2, VIEW_EXPONENT_BOUNDS[1])]
+    best = None
+    for e0 in VIEW_EXPONENT_STARTS:
+        for yaw0 in (0.0, math.pi / 4):
+            th0 = np.r_[guess.centre[:2], yaw0, np.log([r, r, half_height]), e0]
+            th0 = np.clip(th0, lo + 1e-9, hi - 1e-9)
+            res = least_squares(
+                residual, th0, loss="soft_l1", f_scale=0.005, bounds=(lo, hi), max_nfev=80
+            )
+            if best is None or res.cost < best.cost:
+                best = res
+    sq = shape(best.x)
+    return SuperquadricPotential(
+        sq.centre, sq.rotation, sq.semi_axes, sq.exponents, scale, saturate
+    )
+
+
 # ---- the estimate ----
 def fit_primitive(
     kind: str, points: np.ndarray, table_z: float = TABLE_TOP_Z
@@ -494,6 +619,14 @@ def estimate_shape(
     elif estimate == "gpis":
         if cfg.prior_mean == "sphere" and len(stereo) >= 5:
             gp = _new_gpis(cfg, sphere_prior(stereo, eye, cfg), kernel_variance)
+        elif cfg.prior_mean == "superquadric" and len(stereo) >= 5:
+            prior = view_superquadric(stereo, eye, scale=cfg.normal_scale, saturate=True)
+            info["superquadric"] = {
+                "centre": prior.centre.tolist(),
+                "semi_axes": prior.semi_axes.tolist(),
+                "exponents": prior.exponents.tolist(),
+            }
+            gp = _new_gpis(cfg, prior, kernel_variance)
         else:
             gp = _new_gpis(cfg, 1.0, kernel_variance)
     else:
@@ -505,7 +638,8 @@ def estimate_shape(
                 "view), so there is nothing to fit the GPIS to"
             )
         return gp, info
-    _condition_on_stereo(gp, smooth_points(stereo, cfg.smoothing), eye, cfg, info)
+    if cfg.stereo_observations:
+        _condition_on_stereo(gp, smooth_points(stereo, cfg.smoothing), eye, cfg, info)
     return gp, info
 
 
@@ -617,6 +751,40 @@ def fuse_touches(
     return int(len(touches))
 
 
+def register_touches(
+    potential: Any,
+    points: np.ndarray,
+    start: np.ndarray,
+    sigma_motion: float,
+    sigma_touch: float = 0.003,
+    iterations: int = 8,
+) -> np.ndarray:
+    """The horizontal translation t (3,), t_z = 0, that best moves touches (N, 3) onto the
+    estimate's surface: least squares on the distances f(p - t) / |grad f| (each with std
+    sigma_touch), with the prior t ~ N(0, sigma_motion^2 I), by Gauss-Newton from start (3,). An
+    object pushed on the table slides or rolls; fingers that close from above would otherwise
+    explain any error of the estimate's size by lifting it.
+
+    Touches from opposite sides pin a translation without explaining away a shape error (a too
+    small estimate leaves same-signed distances on both sides, which no translation reduces); in
+    the directions no touch normal constrains, the prior keeps t near 0."""
+    t = np.asarray(start, dtype=float).reshape(3).copy()
+    t[2] = 0.0
+    lam = (sigma_touch / sigma_motion) ** 2
+    for _ in range(iterations):
+        p = potential.predict(points - t, gradient=True, variance=False)
+        g = np.asarray(p.gradient)
+        norm = np.maximum(np.linalg.norm(g, axis=1), 1e-9)
+        r = np.asarray(p.mean) / norm
+        J = -g[:, :2] / norm[:, None]  # d r / d (t_x, t_y), to first order in the unit normal
+        A = J.T @ J + lam * np.eye(2)
+        step = -np.linalg.solve(A, J.T @ r + lam * t[:2])
+        t[:2] += step
+        if np.linalg.norm(step) < 1e-5:
+            break
+    return t
+
+
 class TouchFusion:
     """Fuses the touches of the grasp into a GPIS estimate as they happen.
 
@@ -643,6 +811,8 @@ class TouchFusion:
         self.to_estimate_frame = to_estimate_frame
         self.is_gpis = isinstance(potential, _core.GPIS)
         self.used = np.zeros((0, 3))  #: (K, 3) the touches used, in the estimate's frame
+        #: (3,) the registration's estimate of how far the object moved (cfg.register)
+        self.shift = np.zeros(3)
 
     def fuse(self, state: TactileState) -> int:
         """Fuses the new touches of one tactile reading; returns how many were added."""
@@ -658,6 +828,12 @@ class TouchFusion:
         )
         if self.to_estimate_frame is not None:
             obs.points = self.to_estimate_frame(obs.points)
+        if cfg.register:
+            if len(obs) >= cfg.register_min_touches:
+                self.shift = register_touches(
+                    self.potential, obs.points, self.shift, cfg.register_sigma
+                )
+            obs.points = obs.points - self.shift
         new = select_new_touches(obs, touch_forces(state, self.body), self.used, cfg.spacing)
         if not len(new):
             return 0

@@ -171,7 +171,8 @@ def squeeze(ep: Episode) -> tuple[np.ndarray, np.ndarray]:
     for _ in range(int(round(cfg.squeeze_time / ep.cfg.reach.control_dt))):
         sim.step(ep.n_sub)
         st = sim.tactile()
-        touches += ep.fuse(st)
+        if ep.cfg.fusion.squeeze_touches:
+            touches += ep.fuse(st)
         ep.note_first_touch(st)
         rec.step("squeeze", q_sq.copy(), st)
     if touches and math.isfinite(ep.cfg.record.metric_every):
