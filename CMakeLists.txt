@@ -65,6 +65,7 @@ pkg_check_modules(OPENBLAS REQUIRED IMPORTED_TARGET openblas)
 add_library(gpis STATIC
   cpp/gpis/kernel.cpp
   cpp/gpis/linalg.cpp
+  cpp/gpis/memory.cpp
   cpp/gpis/observations.cpp
   cpp/gpis/gpis.cpp
   cpp/gpis/shapes.cpp
@@ -147,6 +148,7 @@ if(GPIS_GRASP_BUILD_TESTS)
   gpis_grasp_test(test_gpis
     tests/cpp/gpis/test_kernel.cpp
     tests/cpp/gpis/test_linalg.cpp
+    tests/cpp/gpis/test_memory.cpp
     tests/cpp/gpis/test_observations.cpp
     tests/cpp/gpis/test_gpis.cpp
     tests/cpp/gpis/test_potential.cpp

@@ -1,13 +1,20 @@
 #include "gpis/gpis.hpp"
 
+#include <omp.h>
+
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <limits>
 #include <stdexcept>
+#include <system_error>
+#include <thread>
 #include <utility>
 
 #include "gpis/linalg.hpp"
+#include "gpis/memory.hpp"
 
 namespace gpis_grasp::gpis {
 namespace {
@@ -207,10 +214,35 @@ Prediction Gpis::predict(const PointsRef& queries, bool gradient, bool hessian,
         "this GPIS has no observations and no prior-mean potential, so its dimension is unknown; "
         "add observations first");
   }
-  check_points(queries, dim_, "queries");
-  check_kernel_range(kernel_, queries, "queries");
   const Index m = queries.rows();
   const int d = dim_;
+  if (queries.cols() != d) check_points(queries, d, "queries");
+  // Refused before anything is allocated, or read: the results, a dense copy of strided queries,
+  // and for the variance blocks of B queries against all n_u unknowns, B as large as memory allows
+  // up to the block size that keeps dtrsm efficient.
+  const Index n = num_observations();
+  const double results = 8.0 * double(m) *
+                         (1.0 + (gradient ? d : 0) + (hessian ? d * d : 0) + (variance ? 1 : 0) +
+                          (m > 1 && queries.outerStride() != d ? d : 0));
+  Index B = 0;
+  if (variance && n > 0 && m > 0) {
+    B = std::min(m, std::max<Index>(16, std::min<Index>(2048, (Index(1) << 24) / (n_u_ + 1))));
+  }
+  const std::size_t avail = memory_for(results + 8.0 * double(n_u_) * double(B));
+  if (B > 0) {
+    // With little memory to spare, smaller blocks (down to one query) rather than a refusal.
+    const double spare = static_cast<double>(avail) - results;
+    if (spare < 8.0 * double(n_u_) * double(B)) {
+      B = std::max<Index>(1, static_cast<Index>(std::max(spare, 0.0) / (8.0 * double(n_u_))));
+    }
+  }
+  const double needed = results + 8.0 * double(n_u_) * double(B);
+  require_memory(needed, avail,
+                 "predicting at " + std::to_string(m) + " queries against " + std::to_string(n_u_) +
+                     " unknowns",
+                 "predict in batches of fewer queries");
+  check_points(queries, d, "queries");
+  check_kernel_range(kernel_, queries, "queries");
   RowMatrixXd storage;
   const double* x = dense_rows(queries, storage);
   Prediction p;
@@ -223,11 +255,9 @@ Prediction Gpis::predict(const PointsRef& queries, bool gradient, bool hessian,
   if (variance) {
     const double prior_var = kernel_.radial(0.0).g0;
     p.variance.setConstant(m, prior_var);
-    const Index n = num_observations();
     if (n > 0) {
       // R&W (2006) eq. 2.26: V = k(x, x) - v^T v, v = L^-1 k_*, in blocks of B queries so that
       // memory stays O(n_u B).
-      const Index B = std::max<Index>(16, std::min<Index>(2048, (Index(1) << 24) / (n_u_ + 1)));
       Eigen::MatrixXd Ks;
       for (Index q0 = 0; q0 < m; q0 += B) {
         const Index nb = std::min(B, m - q0);
@@ -274,30 +304,105 @@ std::vector<Index> unknown_offsets(const Observations& o) {
   return off;
 }
 
-/// Fills rows of observations [obs_begin, n) against columns of observations [0, i] (the lower
-/// block triangle) of K at absolute unknown indices, then adds diag_extra(i, component) on the
-/// diagonal.
+/// Runs body(begin, end) over chunks of `chunk` indices of [0, n), handed out in order, on
+/// `threads` threads (the calling one among them). Plain threads, not an OpenMP team, for work that
+/// OpenBLAS follows: libgomp's team keeps spinning for milliseconds after its loop (its default
+/// wait policy), on the cores that the factorisation needs next.
+template <class Body>
+void run_chunks(Index n, Index chunk, int threads, const Body& body) {
+  std::atomic<Index> next{0};
+  auto work = [&] {
+    for (Index b = next.fetch_add(chunk); b < n; b = next.fetch_add(chunk)) {
+      body(b, std::min(n, b + chunk));
+    }
+  };
+  std::vector<std::thread> team;
+  for (int t = 1; t < threads; ++t) {
+    try {
+      team.emplace_back(work);
+    } catch (const std::system_error&) {
+      break;  // no more threads to be had: the others share the work
+    }
+  }
+  work();
+  for (std::thread& t : team) t.join();
+}
+
+/// Fills the lower block triangle of K (column-major, leading dimension ld) at absolute unknown
+/// indices: rows of observations [obs_begin, n) against columns of observations [0, i], then adds
+/// diag_extra(i, component) on the diagonal. Only what the factorisation reads is written, in
+/// place. Column by column: the blocks of one column observation lie one below the other, so the
+/// writes stream through whole cache lines (row by row they would straddle 1 + d columns a leading
+/// dimension apart, filling each cache line half at a time).
 template <class DiagExtra>
 void assemble_lower(const Kernel& kernel, const Observations& o, const std::vector<Index>& off,
-                    Index obs_begin, Eigen::MatrixXd& K, const DiagExtra& diag_extra) {
+                    Index obs_begin, double* K, Index ld, const DiagExtra& diag_extra) {
   const Index n = o.points.rows();
   const int d = static_cast<int>(o.points.cols());
-  const Index ld = K.rows();
-  const bool par = (n - obs_begin) * n >= kParallelPairs;
-#pragma omp parallel for schedule(dynamic, 8) if (par)
-  for (Index i = obs_begin; i < n; ++i) {
+  const Index k = n - obs_begin;
+  const bool par = k * obs_begin + k * (k + 1) / 2 >= kParallelPairs;
+  auto columns = [&](Index j0, Index j1) {
     double dv[3];
-    for (Index j = 0; j <= i; ++j) {
-      double r2 = 0.0;
-      for (int c = 0; c < d; ++c) {
-        dv[c] = o.points(i, c) - o.points(j, c);
-        r2 += dv[c] * dv[c];
+    for (Index j = j0; j < j1; ++j) {
+      const bool grad_j = o.has_normal(j) != 0;
+      double* column = K + off[j] * ld;
+      for (Index i = std::max(j, obs_begin); i < n; ++i) {
+        double r2 = 0.0;
+        for (int c = 0; c < d; ++c) {
+          dv[c] = o.points(i, c) - o.points(j, c);
+          r2 += dv[c] * dv[c];
+        }
+        covariance_block(kernel.radial(r2), dv, d, o.has_normal(i) != 0, grad_j, column + off[i],
+                         ld);
       }
-      covariance_block(kernel.radial(r2), dv, d, o.has_normal(i) != 0, o.has_normal(j) != 0,
-                       K.data() + off[i] + off[j] * ld, ld);
+      if (j >= obs_begin) {
+        for (Index u = off[j]; u < off[j + 1]; ++u) K[u + u * ld] += diag_extra(j, int(u - off[j]));
+      }
     }
-    for (Index u = off[i]; u < off[i + 1]; ++u) K(u, u) += diag_extra(i, int(u - off[i]));
+  };
+  // Columns hold from k (old observations) down to 1 block: small chunks balance that.
+  run_chunks(n, 8, par ? omp_get_max_threads() : 1, columns);
+}
+
+/// "30000 observations with normals need 120000 unknowns", for messages about the factor's size.
+std::string unknowns_phrase(const Observations& o, Index nu) {
+  const Index n = o.points.rows();
+  const Index with = o.has_normal.count();
+  const std::string obs = std::to_string(n) + (n == 1 ? " observation" : " observations");
+  std::string which;
+  if (with == n) {
+    which = " with normals";
+  } else if (with == 0) {
+    which = " without normals";
+  } else {
+    which = " (" + std::to_string(with) + " with normals)";
   }
+  return obs + which + " need " + std::to_string(nu) + " unknowns";
+}
+
+constexpr const char* kFewerPoints = "use fewer points or a sparse GPIS";
+
+/// Bytes of a cap x cap factor storage.
+double storage_bytes(Index cap) { return 8.0 * double(cap) * double(cap); }
+
+/// Rows (= columns) of the factor storage for nu unknowns beside `workspace` bytes: nu plus 25 %
+/// headroom, so that a stream of incremental adds copies the factor rarely, less headroom where
+/// the memory available does not hold it. Throws InsufficientMemory, naming `what`, when nu
+/// unknowns do not fit.
+Index factor_capacity(Index nu, double workspace, const std::string& what) {
+  const Index want = nu + std::max<Index>(64, nu / 4);
+  const std::size_t avail = memory_for(storage_bytes(want) + workspace);
+  require_memory(storage_bytes(nu) + workspace, avail, what, kFewerPoints);
+  if (storage_bytes(want) + workspace <= static_cast<double>(avail)) return want;
+  const auto fits = static_cast<Index>(std::sqrt((static_cast<double>(avail) - workspace) / 8.0));
+  return std::clamp(fits, nu, want);
+}
+
+/// Uninitialised cap x cap storage for a factor, advised to huge pages before its first write.
+Eigen::MatrixXd factor_storage(Index cap) {
+  Eigen::MatrixXd L(cap, cap);
+  advise_huge_pages(L.data(), sizeof(double) * static_cast<std::size_t>(L.size()));
+  return L;
 }
 
 /// True when every pivot L(u, u), u in [u0, u1), keeps at least kPivotTolerance of its unknown's
@@ -342,12 +447,14 @@ Eigen::VectorXd Gpis::residuals(const Observations& obs, const std::vector<Index
 void Gpis::refit(Observations obs, double start_jitter) {
   const std::vector<Index> off = unknown_offsets(obs);
   const Index nu = off.back();
-  const Index cap = nu + std::max<Index>(64, nu / 4);
-  Eigen::MatrixXd L(cap, cap);
+  // Beside the factor: the diagonal, residuals, w and alpha (n_u each) and the prediction arrays.
+  const double workspace = 8.0 * (4.0 * double(nu) + 2.0 * double(obs.points.size()));
+  const Index cap = factor_capacity(nu, workspace, unknowns_phrase(obs, nu) + ": the Gram factor");
+  Eigen::MatrixXd L = factor_storage(cap);
   Eigen::VectorXd diag;
   double jitter = start_jitter;
   for (;;) {
-    assemble_lower(kernel_, obs, off, 0, L, [&](Index i, int comp) {
+    assemble_lower(kernel_, obs, off, 0, L.data(), cap, [&](Index i, int comp) {
       return diag_noise(obs, i, comp) + jitter * prior_diag(comp);
     });
     diag = L.diagonal().head(nu);
@@ -396,18 +503,28 @@ bool Gpis::try_incremental(Observations& obs, Index obs_begin) {
   const Index n0 = n_u_;
   const Index nu = off.back();
   const Index m = nu - n0;
+  // Workspace: the transposed copy of the new rows (solve_lower_right_transpose), residuals, w,
+  // alpha and the diagonal.
+  const double workspace = 8.0 * (double(m) * double(n0) + 4.0 * double(nu));
   if (nu > chol_.rows()) {
     // Grow the storage with headroom, so that a stream of touches copies the factor rarely.
-    const Index cap = nu + std::max<Index>(64, nu / 4);
-    Eigen::MatrixXd grown(cap, cap);
+    const Index cap = factor_capacity(
+        nu, workspace,
+        unknowns_phrase(obs, nu) + ": the Gram factor, grown beside the current one,");
+    Eigen::MatrixXd grown = factor_storage(cap);
     grown.topLeftCorner(n0, n0).triangularView<Eigen::Lower>() =
         chol_.topLeftCorner(n0, n0).triangularView<Eigen::Lower>();
     chol_.swap(grown);
+  } else {
+    require_memory(workspace, memory_for(workspace),
+                   "adding " + std::to_string(obs.points.rows() - obs_begin) +
+                       " observations to a GPIS of " + std::to_string(n0) + " unknowns",
+                   "add fewer points at a time");
   }
   const int ld = static_cast<int>(chol_.rows());
   // Rows of the new unknowns: [K21 K22]; the old factor L11 is not touched, so a failure below
   // leaves the GP as it was.
-  assemble_lower(kernel_, obs, off, obs_begin, chol_, [&](Index i, int comp) {
+  assemble_lower(kernel_, obs, off, obs_begin, chol_.data(), ld, [&](Index i, int comp) {
     return diag_noise(obs, i, comp) + jitter_ * prior_diag(comp);
   });
   const Eigen::VectorXd diag = chol_.diagonal().segment(n0, m);
@@ -559,6 +676,10 @@ Eigen::Matrix<double, 5, 1> Gpis::log_marginal_likelihood_gradient() const {
   Eigen::Matrix<double, 5, 1> grad = Eigen::Matrix<double, 5, 1>::Zero();
   if (n_u_ == 0) return grad;
   // R&W (2006) eq. 5.9: dL/dtheta = 1/2 tr((alpha alpha^T - K^-1) dK/dtheta).
+  require_memory(storage_bytes(n_u_), memory_for(storage_bytes(n_u_)),
+                 "the log marginal likelihood's gradient at " + std::to_string(n_u_) +
+                     " unknowns: the inverse Gram matrix",
+                 kFewerPoints);
   Eigen::MatrixXd W = chol_.topLeftCorner(n_u_, n_u_);
   if (linalg::inverse_from_cholesky(linalg::block_of(W, int(n_u_), int(n_u_))) != 0) {
     throw std::runtime_error("log_marginal_likelihood_gradient: inverting the Gram matrix failed");
@@ -640,6 +761,9 @@ Hyperparameters Gpis::hyperparameters() const {
 }
 
 Eigen::MatrixXd Gpis::cholesky_factor() const {
+  require_memory(storage_bytes(n_u_), memory_for(storage_bytes(n_u_)),
+                 "a copy of the Cholesky factor of " + std::to_string(n_u_) + " unknowns",
+                 kFewerPoints);
   Eigen::MatrixXd L = chol_.topLeftCorner(n_u_, n_u_).triangularView<Eigen::Lower>();
   return L;
 }

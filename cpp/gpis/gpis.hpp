@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "gpis/kernel.hpp"
+#include "gpis/memory.hpp"
 #include "gpis/observations.hpp"
 #include "gpis/potential.hpp"
 
@@ -38,7 +39,8 @@ struct Hyperparameters {
 };
 
 /// A GP implicit surface. Mutable only through add() and set_hyperparameters(); both are atomic:
-/// when they throw, the GP keeps its earlier state.
+/// when they throw, the GP keeps its earlier state. Work that needs more memory than
+/// available_memory() (the factor is 8 n_u^2 bytes) throws InsufficientMemory before allocating.
 class Gpis : public Potential {
  public:
   /// Prior mean: `prior_mean` when given (its dim fixes the GP's), else the constant `bias`.
@@ -50,7 +52,8 @@ class Gpis : public Potential {
   /// value_noise (n,) and gradient_noise (n, d) variances >= 0; point_covariance (n, d) diagonal or
   /// (n, d*d) full, row-major, input-position covariances whose first-order effect g^T Sigma g (g
   /// the normal, else the current posterior mean gradient) is added to the value noise (McHutchon &
-  /// Rasmussen 2011, paper ref. [5]). Cost O(n_old^2 k) for k new unknowns.
+  /// Rasmussen 2011, paper ref. [5]). Cost O(n_old^2 k) for k new unknowns, memory 8 n_u^2 bytes
+  /// for the factor (with up to 25 % headroom in rows and columns where memory allows).
   void add(const PointsRef& points, const std::optional<RowMatrixXd>& normals,
            const std::optional<Eigen::VectorXd>& values, const Eigen::VectorXd& value_noise,
            const RowMatrixXd& gradient_noise, const std::optional<RowMatrixXd>& point_covariance);
@@ -61,7 +64,8 @@ class Gpis : public Potential {
   void add_observations(const Observations& o);
 
   /// Posterior at queries (M, d), streamed per query: memory O(n) per thread for mean, gradient and
-  /// Hessian, O(n B) for the variance in blocks of B queries. Without observations it is the prior.
+  /// Hessian, O(n_u B) for the variance in blocks of B queries (B <= 2048, smaller where memory is
+  /// short). Without observations it is the prior.
   Prediction predict(const PointsRef& queries, bool gradient = true, bool hessian = false,
                      bool variance = true) const;
 

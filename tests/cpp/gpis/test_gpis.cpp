@@ -1,5 +1,6 @@
 // The GPIS posterior against a dense reference solve, finite differences, and known shapes.
 #include <gtest/gtest.h>
+#include <sys/mman.h>
 
 #include <Eigen/Dense>
 #include <cmath>
@@ -12,6 +13,7 @@
 #include "test_helpers.hpp"
 
 using namespace gpis_grasp::gpis;
+using Eigen::Index;
 using gpis_grasp::RowMatrixXd;
 using gpis_grasp::testing::matrices_near;
 using gpis_grasp::testing::seeded_rng;
@@ -525,4 +527,78 @@ TEST(Gpis, ContradictingValuesAtOnePointAreReportedWithTheirSpread) {
   add_values(later, pts.topRows(1), Eigen::VectorXd::Zero(1));
   add_values(later, pts.topRows(1), Eigen::VectorXd::Constant(1, 2.0));
   EXPECT_NE(joined(later.take_warnings()).find("have values from 0 to 2"), std::string::npos);
+}
+
+TEST(Gpis, AddsBeyondTheAvailableMemoryAreRefusedBeforeAllocatingAndKeepTheState) {
+  // 200,000 points with normals: 800,000 unknowns, a 4.7 TiB factor. Refused before any O(n^2)
+  // allocation, so the test itself needs a few megabytes.
+  auto gen = seeded_rng();
+  const Index n = 200000;
+  const RowMatrixXd pts = uniform(gen, n, 3, -1.0, 1.0);
+  const RowMatrixXd nrm = uniform(gen, n, 3, 0.5, 1.0);
+  const Eigen::VectorXd vn = Eigen::VectorXd::Constant(n, 1e-4);
+  const RowMatrixXd gn = RowMatrixXd::Constant(n, 3, 1e-2);
+  Gpis empty(SquaredExponential(0.1));
+  try {
+    empty.add(pts, nrm, std::nullopt, vn, gn, std::nullopt);
+    FAIL() << "no exception";
+  } catch (const InsufficientMemory& e) {
+    const std::string m = e.what();
+    EXPECT_EQ(m.rfind("200000 observations with normals need 800000 unknowns: the Gram factor "
+                      "needs 4768.4 GiB, more than the ",
+                      0),
+              0u)
+        << m;
+    EXPECT_NE(m.find(" GiB available; use fewer points or a sparse GPIS"), std::string::npos) << m;
+  }
+  EXPECT_EQ(empty.num_observations(), 0);
+
+  // Growing a fitted GP: the same refusal, and the GP as it was.
+  Data d = sphere_data(gen, 10);
+  Gpis gp = fitted(d, SquaredExponential(0.3));
+  const Eigen::VectorXd alpha = gp.alpha();
+  try {
+    gp.add(pts, std::nullopt, std::nullopt, vn, gn, std::nullopt);
+    FAIL() << "no exception";
+  } catch (const std::bad_alloc& e) {
+    EXPECT_NE(std::string(e.what()).find("200010 observations (10 with normals) need 200040 "
+                                         "unknowns: the Gram factor, grown beside the current "
+                                         "one, needs 298.2 GiB"),
+              std::string::npos)
+        << e.what();
+  }
+  EXPECT_EQ(gp.num_observations(), 10);
+  EXPECT_TRUE(matrices_near(gp.alpha(), alpha, 0.0));
+  EXPECT_TRUE(matrices_near(gp.predict(d.points).mean, Eigen::VectorXd::Zero(10), 1e-2));
+}
+
+TEST(Gpis, PredictionsBeyondTheAvailableMemoryAreRefusedBeforeReadingTheQueries) {
+  auto gen = seeded_rng();
+  Data d = sphere_data(gen, 10);
+  Gpis gp = fitted(d, SquaredExponential(0.3));
+  // 10^11 queries in memory that cannot be read (PROT_NONE): the mean alone would need 745 GiB.
+  // The refusal must come before the queries are read or copied, or the test crashes.
+  const Index m = 100000000000;
+  const std::size_t bytes = sizeof(double) * 3 * static_cast<std::size_t>(m);
+  void* unreadable =
+      mmap(nullptr, bytes, PROT_NONE, MAP_PRIVATE | MAP_ANONYMOUS | MAP_NORESERVE, -1, 0);
+  if (unreadable == MAP_FAILED) GTEST_SKIP() << "cannot reserve 2.2 TiB of address space";
+  const Eigen::Map<const RowMatrixXd> many(static_cast<const double*>(unreadable), m, 3);
+  const gpis_grasp::PointsRef ref(many);
+  ASSERT_EQ(ref.data(), unreadable);  // a view, not a copy
+  try {
+    gp.predict(ref, false, false, false);
+    FAIL() << "no exception";
+  } catch (const InsufficientMemory& e) {
+    EXPECT_NE(std::string(e.what()).find("predicting at 100000000000 queries against 40 unknowns "
+                                         "needs 745.1 GiB, more than the "),
+              std::string::npos)
+        << e.what();
+    EXPECT_NE(std::string(e.what()).find("; predict in batches of fewer queries"),
+              std::string::npos);
+  }
+  munmap(unreadable, bytes);
+  // A shape error still comes first.
+  const RowMatrixXd two_columns = RowMatrixXd::Zero(2, 2);
+  EXPECT_THROW(gp.predict(two_columns), std::invalid_argument);
 }
