@@ -642,3 +642,27 @@ def test_contradicting_values_at_one_point_are_reported_with_their_spread() -> N
         for m in messages
     ), messages
     assert gp.predict([[0.1, -0.2, 0.3]]).mean[0] == pytest.approx(24.5, abs=0.5)
+
+
+def test_adds_beyond_the_available_memory_raise_memory_error_and_keep_the_state() -> None:
+    # 200,000 points with normals need a 4.7 TiB factor: refused before it is allocated, so the
+    # test itself needs a few megabytes.
+    rng = np.random.default_rng(1058390)
+    pts = rng.uniform(-1.0, 1.0, (200_000, 3))
+    empty = gg.GPIS(gg.SquaredExponential(0.1))
+    with pytest.raises(
+        MemoryError,
+        match=r"^200000 observations with normals need 800000 unknowns: the Gram factor needs "
+        r"4768\.4 GiB, more than the [0-9.]+ [GM]iB available; use fewer points or a sparse GPIS$",
+    ):
+        empty.add(pts, normals=pts)
+    assert empty.num_observations == 0
+
+    x, nrm = sphere(10, rng)
+    gp = gg.GPIS(gg.SquaredExponential(0.3)).add(x, normals=nrm)
+    alpha = gp.alpha.copy()
+    with pytest.raises(MemoryError, match=r"200010 observations \(10 with normals\) need 200040"):
+        gp.add(pts)
+    assert gp.num_observations == 10
+    np.testing.assert_array_equal(gp.alpha, alpha)
+    np.testing.assert_allclose(gp.predict(x).mean, 0.0, atol=1e-2)
