@@ -1,8 +1,10 @@
-"""GPIS benchmark: the C++ core against a plain numpy/scipy implementation of the same math, in the
-same process, on surface points with normals of a 3D object.
+"""GPIS benchmark, in one process: the C++ core against a plain numpy/scipy implementation of the
+same math; the fit against LAPACK's Cholesky of the same matrix; and a mixed-precision solve
+(float32 Cholesky as a preconditioner, conjugate gradients in double) against the double one. On
+surface points with normals of a 3D object (N points, 4N unknowns).
 
-Run: python bench/bench_gpis.py [--sizes 100 500 1000 2000]
-Prints times and ratios (numpy / ours); checks both agree numerically.
+Run: python bench/bench_gpis.py [--sizes 100 500 1000 2000] [--sections numpy cholesky mixed]
+Prints times and ratios measured in the same run; checks that the compared results agree.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from scipy.linalg import blas, lapack
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import gpis_grasp as gg  # noqa: E402
@@ -29,6 +32,25 @@ def best_of(fn, repeat: int = 3) -> float:
         fn()
         best = min(best, time.perf_counter() - t)
     return best
+
+
+def settle() -> None:
+    """Lets the other BLAS's threads go to sleep. The core's OpenBLAS and scipy's are separate
+    libraries with a thread pool each; a pool keeps spinning for about 0.1 s after a call, and on a
+    machine with few cores a call into the other library meanwhile runs several times slower."""
+    time.sleep(0.3)
+
+
+def gram_matrix(kern, x: np.ndarray) -> np.ndarray:
+    """The GP's noisy Gram matrix of points x with normals, Fortran-ordered: what the fit builds."""
+    K = kern.joint_covariance(x, True)
+    K[np.diag_indices_from(K)] += np.tile(np.r_[VALUE_NOISE, np.full(3, GRADIENT_NOISE)], len(x))
+    return np.asfortranarray(K)
+
+
+def targets(nrm: np.ndarray, bias: float = 1.0) -> np.ndarray:
+    """y - m(X) per unknown for surface points (value 0) with normals under a constant prior."""
+    return np.concatenate([np.full((len(nrm), 1), -bias), nrm], axis=1).ravel()
 
 
 def surface(n: int, rng: np.random.Generator):
@@ -48,29 +70,8 @@ def row(name: str, ours: float, base: float, unit: str = "s") -> None:
     print(f"  {name:<34} {times}   ratio {base / ours:7.1f}x")
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--sizes", type=int, nargs="+", default=[100, 500, 1000, 2000])
-    ap.add_argument("--queries", type=int, default=10_000)
-    ap.add_argument("--grid", type=int, default=64)
-    args = ap.parse_args()
-    rng = np.random.default_rng(1058390)
-
-    # The machine's dense rate, measured now: numpy's dgemm on 4000 x 4000.
-    A = rng.normal(size=(4000, 4000))
-    B = rng.normal(size=(4000, 4000))
-    t_gemm = best_of(lambda: A @ B, 2)
-    gemm_rate = 2 * 4000**3 / t_gemm / 1e9
-    S = A @ A.T + 4000 * np.eye(4000)
-    t_chol = best_of(lambda: _core._cholesky_lower_inplace(np.asfortranarray(S)), 2)
-    t_copy = best_of(lambda: np.asfortranarray(S), 2)
-    chol_rate = 4000**3 / 3 / max(t_chol - t_copy, 1e-9) / 1e9
-    print(
-        f"numpy dgemm 4000^2: {gemm_rate:.1f} GFLOP/s; our Cholesky 4000^2: {chol_rate:.1f} "
-        f"GFLOP/s = {100 * chol_rate / gemm_rate:.0f}% of dgemm"
-    )
-    A = B = S = None  # free 384 MB before the GP runs
-
+def numpy_section(args: argparse.Namespace, rng: np.random.Generator) -> None:
+    """The core against NumpyGPIS: fit, mean and gradient, variance, one incremental add."""
     grid_axes = np.linspace(-0.1, 0.1, args.grid)
     grid = np.stack(np.meshgrid(grid_axes, grid_axes, grid_axes, indexing="ij"), -1).reshape(-1, 3)
     queries = rng.uniform(-0.1, 0.1, size=(args.queries, 3))
@@ -134,6 +135,181 @@ def main() -> None:
                 f"{1e3 * t_ours:.1f} ms: {t_ours / t_inc:.0f}x faster than a refit "
                 f"({t_np / t_inc:.0f}x faster than the numpy fit)"
             )
+
+
+def cholesky_section(sizes: list[int], rng: np.random.Generator, repeat: int) -> None:
+    """The fit against dpotrf of its own Gram matrix in place, on memory already written: the
+    factorisation alone, which the fit (assembly into fresh memory, factorisation, two triangular
+    solves) cannot go below. Best of `repeat`, fits and factorisations interleaved."""
+    print(f"fit / Cholesky of the same matrix alone (dpotrf in place, best of {repeat}):")
+    for n in sizes:
+        x, nrm = surface(n, rng)
+        kern = gg.SquaredExponential(LENGTH_SCALE)
+        K = gram_matrix(kern, x)
+        t_fit = t_chol = t_scipy = np.inf
+        for _ in range(repeat):
+            t = time.perf_counter()
+            gg.GPIS(kern).add(
+                x, normals=nrm, value_noise=VALUE_NOISE, gradient_noise=GRADIENT_NOISE
+            )
+            t_fit = min(t_fit, time.perf_counter() - t)
+            A = np.array(K, order="F")
+            t = time.perf_counter()
+            _core._cholesky_lower_inplace(A)
+            t_chol = min(t_chol, time.perf_counter() - t)
+        settle()
+        for _ in range(repeat):
+            A = np.array(K, order="F")
+            t = time.perf_counter()
+            lapack.dpotrf(A, lower=1, clean=0, overwrite_a=1)
+            t_scipy = min(t_scipy, time.perf_counter() - t)
+        settle()
+        print(
+            f"  N = {n:4d} ({4 * n} unknowns): fit {1e3 * t_fit:7.1f} ms, dpotrf "
+            f"{1e3 * t_chol:7.1f} ms (the core's OpenBLAS), {1e3 * t_scipy:7.1f} ms (scipy's); "
+            f"fit / dpotrf {t_fit / t_chol:.2f} ({t_fit / t_scipy:.2f} against scipy's)"
+        )
+
+
+def pcg(K: np.ndarray, R: np.ndarray, precondition, tol: np.ndarray, max_iter: int):
+    """Conjugate gradients in double for K X = R (one independent CG per column of R), stopped per
+    column at |R - K X| <= tol; returns X and the iterations taken."""
+    X = np.zeros_like(R)
+    res = R.copy()
+    Z = precondition(res)
+    P = Z.copy()
+    rz = np.einsum("ij,ij->j", res, Z)
+    for it in range(1, max_iter + 1):
+        AP = blas.dsymm(1.0, K, P, lower=1)
+        a = rz / np.einsum("ij,ij->j", P, AP)
+        X += a * P
+        res -= a * AP
+        if np.all(np.linalg.norm(res, axis=0) <= tol):
+            return X, it
+        Z = precondition(res)
+        rz_new = np.einsum("ij,ij->j", res, Z)
+        P = Z + (rz_new / rz) * P
+        rz = rz_new
+    return X, max_iter
+
+
+def mixed_section(sizes: list[int], rng: np.random.Generator, queries: int = 256) -> None:
+    """Mixed precision against double, both through scipy's LAPACK: alpha = K^-1 r by dpotrf and
+    dpotrs, against a float32 Cholesky of the equilibrated matrix (with the smallest diagonal
+    shift, from 0 up in factors of 10, that lets it succeed) as the preconditioner of conjugate
+    gradients in double, run until their residual is as small as the double solve's (equal
+    accuracy); then the variance at random queries, from each factor and by the same CG."""
+    print("mixed precision (float32 Cholesky + CG in double) against double, scipy's LAPACK:")
+    for n in sizes:
+        x, nrm = surface(n, rng)
+        kern = gg.SquaredExponential(LENGTH_SCALE)
+        K = gram_matrix(kern, x)
+        r = targets(nrm)
+        settle()
+        A = np.array(K, order="F")
+        t = time.perf_counter()
+        L, _ = lapack.dpotrf(A, lower=1, clean=0, overwrite_a=1)
+        alpha, _ = lapack.dpotrs(L, r, lower=1)
+        t_double = time.perf_counter() - t
+        rcond, _ = lapack.dpocon(L, np.abs(K).sum(axis=0).max(), uplo="L")
+        res_double = np.linalg.norm(r - blas.dsymv(1.0, K, alpha, lower=1))
+
+        # float32 factor of D^-1/2 K D^-1/2 (unit diagonal), D = diag(K): gradient and value
+        # unknowns have prior variances 400 apart here.
+        s = 1.0 / np.sqrt(np.diag(K))
+        t_tries = 0.0
+        for shift in [0.0] + [10.0**k for k in range(-7, 0)]:
+            t = time.perf_counter()
+            F = np.asfortranarray(K * s[:, None] * s[None, :], dtype=np.float32)
+            F[np.diag_indices_from(F)] += np.float32(shift)
+            F, info = lapack.spotrf(F, lower=1, clean=0, overwrite_a=1)
+            t_float = time.perf_counter() - t
+            t_tries += t_float
+            if info == 0:
+                break
+
+        def precondition(V: np.ndarray) -> np.ndarray:
+            W = (s[:, None] * V).astype(np.float32)
+            return s[:, None] * lapack.spotrs(F, W, lower=1)[0].astype(np.float64)
+
+        t = time.perf_counter()
+        X, its = pcg(K, r[:, None], precondition, np.array([res_double]), 2000)
+        t_cg = time.perf_counter() - t
+        err = np.linalg.norm(X[:, 0] - alpha) / np.linalg.norm(alpha)
+        print(
+            f"  N = {n:4d}: K cond ~{1 / rcond:.0e}; double {1e3 * t_double:.0f} ms; float32 "
+            f"Cholesky needs shift {shift:g} x diag, {1e3 * t_float:.0f} ms "
+            f"({1e3 * t_tries:.0f} with the failed tries); CG {its} iterations "
+            f"{1e3 * t_cg:.0f} ms; mixed / double {(t_float + t_cg) / t_double:.2f}; "
+            f"|alpha_mixed - alpha| / |alpha| {err:.0e} (cond x 1e-16 ~{1e-16 / rcond:.0e})"
+        )
+
+        # The variance needs L^-1 k_* per query; from the float factor it is off by its rounding.
+        Q = rng.uniform(-0.1, 0.1, size=(queries, 3))
+        D = Q[:, None, :] - x[None, :, :]
+        k, g1, _ = NumpyGPIS(LENGTH_SCALE)._radial(np.einsum("ijd,ijd->ij", D, D))
+        Ks = np.concatenate([k[..., None], -g1[..., None] * D], axis=2).reshape(queries, -1).T
+        t = time.perf_counter()
+        V = blas.dtrsm(1.0, L, Ks, lower=1)
+        var_double = kern.variance - np.einsum("ij,ij->j", V, V)
+        t_var = time.perf_counter() - t
+        Vf = blas.strsm(1.0, F, (s[:, None] * Ks).astype(np.float32), lower=1).astype(np.float64)
+        var_float = kern.variance - np.einsum("ij,ij->j", Vf, Vf)
+        res_cols = np.linalg.norm(
+            Ks - blas.dsymm(1.0, K, lapack.dpotrs(L, Ks, lower=1)[0], lower=1), axis=0
+        )
+        t = time.perf_counter()
+        Z, its_v = pcg(K, Ks, precondition, res_cols, 2000)
+        var_cg = kern.variance - np.einsum("ij,ij->j", Ks, Z)
+        t_var_cg = time.perf_counter() - t
+        print(
+            f"    variance at {queries} queries: from the float32 factor off by up to "
+            f"{np.abs(var_float - var_double).max():.0e} (values up to {var_double.max():.2f}); "
+            f"by CG {its_v} iterations {1e3 * t_var_cg:.0f} ms, off by "
+            f"{np.abs(var_cg - var_double).max():.0e}, against {1e3 * t_var:.0f} ms from the "
+            "double factor"
+        )
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--sizes", type=int, nargs="+", default=[100, 500, 1000, 2000])
+    ap.add_argument("--queries", type=int, default=10_000)
+    ap.add_argument("--grid", type=int, default=64)
+    ap.add_argument(
+        "--sections",
+        nargs="+",
+        default=["numpy", "cholesky", "mixed"],
+        choices=["numpy", "cholesky", "mixed"],
+    )
+    ap.add_argument("--cholesky-sizes", type=int, nargs="+", default=[500, 1000, 2000])
+    ap.add_argument("--mixed-sizes", type=int, nargs="+", default=[500, 1000, 2000])
+    ap.add_argument("--repeat", type=int, default=3, help="best of this many (cholesky section)")
+    args = ap.parse_args()
+    rng = np.random.default_rng(1058390)
+
+    # The machine's dense rate, measured now: numpy's dgemm on 4000 x 4000.
+    A = rng.normal(size=(4000, 4000))
+    B = rng.normal(size=(4000, 4000))
+    t_gemm = best_of(lambda: A @ B, 2)
+    gemm_rate = 2 * 4000**3 / t_gemm / 1e9
+    S = A @ A.T + 4000 * np.eye(4000)
+    t_chol = best_of(lambda: _core._cholesky_lower_inplace(np.asfortranarray(S)), 2)
+    t_copy = best_of(lambda: np.asfortranarray(S), 2)
+    chol_rate = 4000**3 / 3 / max(t_chol - t_copy, 1e-9) / 1e9
+    print(
+        f"numpy dgemm 4000^2: {gemm_rate:.1f} GFLOP/s; our Cholesky 4000^2: {chol_rate:.1f} "
+        f"GFLOP/s = {100 * chol_rate / gemm_rate:.0f}% of dgemm"
+    )
+    A = B = S = None  # free 384 MB before the GP runs
+
+    # Each section draws its own points, the same whichever sections run.
+    if "numpy" in args.sections:
+        numpy_section(args, np.random.default_rng(1058390))
+    if "cholesky" in args.sections:
+        cholesky_section(args.cholesky_sizes, np.random.default_rng(1058391), args.repeat)
+    if "mixed" in args.sections:
+        mixed_section(args.mixed_sizes, np.random.default_rng(1058392))
 
 
 if __name__ == "__main__":
