@@ -360,8 +360,9 @@ void assemble_lower(const Kernel& kernel, const Observations& o, const std::vect
       }
     }
   };
-  // Columns hold from k (old observations) down to 1 block: small chunks balance that.
-  run_chunks(n, 8, par ? omp_get_max_threads() : 1, columns);
+  // Columns hold from k (old observations) down to 1 block: small chunks balance that. Inside an
+  // OpenMP parallel region the caller's threads are busy already, as OpenMP's own nesting assumes.
+  run_chunks(n, 8, par && !omp_in_parallel() ? omp_get_max_threads() : 1, columns);
 }
 
 /// "30000 observations with normals need 120000 unknowns", for messages about the factor's size.
