@@ -34,6 +34,21 @@ def best_of(fn, repeat: int = 3) -> float:
     return best
 
 
+class Timer:
+    """Best wall and process CPU time over the `with` blocks it timed."""
+
+    def __init__(self) -> None:
+        self.wall = self.cpu = np.inf
+
+    def __enter__(self) -> Timer:
+        self._wall, self._cpu = time.perf_counter(), time.process_time()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.wall = min(self.wall, time.perf_counter() - self._wall)
+        self.cpu = min(self.cpu, time.process_time() - self._cpu)
+
+
 def settle() -> None:
     """Lets the other BLAS's threads go to sleep. The core's OpenBLAS and scipy's are separate
     libraries with a thread pool each; a pool keeps spinning for about 0.1 s after a call, and on a
@@ -140,34 +155,33 @@ def numpy_section(args: argparse.Namespace, rng: np.random.Generator) -> None:
 def cholesky_section(sizes: list[int], rng: np.random.Generator, repeat: int) -> None:
     """The fit against dpotrf of its own Gram matrix in place, on memory already written: the
     factorisation alone, which the fit (assembly into fresh memory, factorisation, two triangular
-    solves) cannot go below. Best of `repeat`, fits and factorisations interleaved."""
+    solves) cannot go below. Best of `repeat`, fits and factorisations interleaved; wall time, and
+    the process's CPU time (all threads), which a machine busy with other work disturbs less."""
     print(f"fit / Cholesky of the same matrix alone (dpotrf in place, best of {repeat}):")
     for n in sizes:
         x, nrm = surface(n, rng)
         kern = gg.SquaredExponential(LENGTH_SCALE)
         K = gram_matrix(kern, x)
-        t_fit = t_chol = t_scipy = np.inf
+        fit, chol, scipy_chol = Timer(), Timer(), Timer()
         for _ in range(repeat):
-            t = time.perf_counter()
-            gg.GPIS(kern).add(
-                x, normals=nrm, value_noise=VALUE_NOISE, gradient_noise=GRADIENT_NOISE
-            )
-            t_fit = min(t_fit, time.perf_counter() - t)
+            with fit:
+                gg.GPIS(kern).add(
+                    x, normals=nrm, value_noise=VALUE_NOISE, gradient_noise=GRADIENT_NOISE
+                )
             A = np.array(K, order="F")
-            t = time.perf_counter()
-            _core._cholesky_lower_inplace(A)
-            t_chol = min(t_chol, time.perf_counter() - t)
+            with chol:
+                _core._cholesky_lower_inplace(A)
         settle()
         for _ in range(repeat):
             A = np.array(K, order="F")
-            t = time.perf_counter()
-            lapack.dpotrf(A, lower=1, clean=0, overwrite_a=1)
-            t_scipy = min(t_scipy, time.perf_counter() - t)
+            with scipy_chol:
+                lapack.dpotrf(A, lower=1, clean=0, overwrite_a=1)
         settle()
         print(
-            f"  N = {n:4d} ({4 * n} unknowns): fit {1e3 * t_fit:7.1f} ms, dpotrf "
-            f"{1e3 * t_chol:7.1f} ms (the core's OpenBLAS), {1e3 * t_scipy:7.1f} ms (scipy's); "
-            f"fit / dpotrf {t_fit / t_chol:.2f} ({t_fit / t_scipy:.2f} against scipy's)"
+            f"  N = {n:4d} ({4 * n} unknowns): fit {1e3 * fit.wall:7.1f} ms, dpotrf "
+            f"{1e3 * chol.wall:7.1f} ms (the core's OpenBLAS), {1e3 * scipy_chol.wall:7.1f} ms "
+            f"(scipy's); fit / dpotrf {fit.wall / chol.wall:.2f} (CPU time "
+            f"{fit.cpu / chol.cpu:.2f}), against scipy's {fit.wall / scipy_chol.wall:.2f}"
         )
 
 
@@ -193,7 +207,7 @@ def pcg(K: np.ndarray, R: np.ndarray, precondition, tol: np.ndarray, max_iter: i
     return X, max_iter
 
 
-def mixed_section(sizes: list[int], rng: np.random.Generator, queries: int = 256) -> None:
+def mixed_section(sizes: list[int], rng: np.random.Generator, queries: int = 64) -> None:
     """Mixed precision against double, both through scipy's LAPACK: alpha = K^-1 r by dpotrf and
     dpotrs, against a float32 Cholesky of the equilibrated matrix (with the smallest diagonal
     shift, from 0 up in factors of 10, that lets it succeed) as the preconditioner of conjugate

@@ -399,13 +399,6 @@ Index factor_capacity(Index nu, double workspace, const std::string& what) {
   return std::clamp(fits, nu, want);
 }
 
-/// Uninitialised cap x cap storage for a factor, advised to huge pages before its first write.
-Eigen::MatrixXd factor_storage(Index cap) {
-  Eigen::MatrixXd L(cap, cap);
-  advise_huge_pages(L.data(), sizeof(double) * static_cast<std::size_t>(L.size()));
-  return L;
-}
-
 /// True when every pivot L(u, u), u in [u0, u1), keeps at least kPivotTolerance of its unknown's
 /// variance diag(u - u0): the new unknowns are not (numerically) copies of earlier ones.
 bool pivots_ok(const Eigen::MatrixXd& L, Index u0, Index u1, const Eigen::VectorXd& diag) {
@@ -451,7 +444,7 @@ void Gpis::refit(Observations obs, double start_jitter) {
   // Beside the factor: the diagonal, residuals, w and alpha (n_u each) and the prediction arrays.
   const double workspace = 8.0 * (4.0 * double(nu) + 2.0 * double(obs.points.size()));
   const Index cap = factor_capacity(nu, workspace, unknowns_phrase(obs, nu) + ": the Gram factor");
-  Eigen::MatrixXd L = factor_storage(cap);
+  Eigen::MatrixXd L(cap, cap);
   Eigen::VectorXd diag;
   double jitter = start_jitter;
   for (;;) {
@@ -512,7 +505,7 @@ bool Gpis::try_incremental(Observations& obs, Index obs_begin) {
     const Index cap = factor_capacity(
         nu, workspace,
         unknowns_phrase(obs, nu) + ": the Gram factor, grown beside the current one,");
-    Eigen::MatrixXd grown = factor_storage(cap);
+    Eigen::MatrixXd grown(cap, cap);
     grown.topLeftCorner(n0, n0).triangularView<Eigen::Lower>() =
         chol_.topLeftCorner(n0, n0).triangularView<Eigen::Lower>();
     chol_.swap(grown);

@@ -9,11 +9,6 @@
 #include <sstream>
 #include <string>
 
-#if defined(__linux__)
-#include <sys/mman.h>
-#include <unistd.h>
-#endif
-
 namespace gpis_grasp::gpis {
 namespace {
 
@@ -144,19 +139,6 @@ void require_memory(double bytes, std::size_t available, const std::string& what
   throw InsufficientMemory(what + " needs " + readable_bytes(bytes) + ", more than the " +
                            readable_bytes(static_cast<double>(available)) + " available; " +
                            advice);
-}
-
-void advise_huge_pages(void* p, std::size_t bytes) {
-#if defined(__linux__) && defined(MADV_HUGEPAGE)
-  const auto page = static_cast<std::uintptr_t>(sysconf(_SC_PAGESIZE));
-  const auto begin = (reinterpret_cast<std::uintptr_t>(p) + page - 1) / page * page;
-  const auto end = (reinterpret_cast<std::uintptr_t>(p) + bytes) / page * page;
-  // Advice only: where the kernel has no transparent huge pages this fails, and nothing changes.
-  if (end > begin) madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
-#else
-  (void)p;
-  (void)bytes;
-#endif
 }
 
 }  // namespace gpis_grasp::gpis

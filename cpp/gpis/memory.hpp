@@ -46,10 +46,4 @@ std::string readable_bytes(double bytes);
 void require_memory(double bytes, std::size_t available, const std::string& what,
                     const std::string& advice);
 
-/// Asks the kernel to back [p, p + bytes) with transparent huge pages where it has them in
-/// "madvise" mode (a no-op elsewhere). For large buffers about to be written for the first time:
-/// 2 MiB pages fault in about a third of the time 4 KiB pages take, and cut the TLB misses of the
-/// factorisation's strided panel reads.
-void advise_huge_pages(void* p, std::size_t bytes);
-
 }  // namespace gpis_grasp::gpis

@@ -64,12 +64,5 @@ TEST(Memory, RequireMemoryRefusesWithABadAllocThatSaysWhatAndHowMuch) {
   }
 }
 
-TEST(Memory, HugePageAdviceLeavesTheBufferUsable) {
-  std::vector<double> v(std::size_t(1) << 20, 2.0);
-  advise_huge_pages(v.data(), v.size() * sizeof(double));
-  advise_huge_pages(v.data() + 1, 3);  // less than a page: nothing to advise
-  EXPECT_EQ(v[12345], 2.0);
-}
-
 }  // namespace
 }  // namespace gpis_grasp::gpis
