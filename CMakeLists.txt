@@ -67,6 +67,7 @@ add_library(gpis STATIC
   cpp/gpis/linalg.cpp
   cpp/gpis/observations.cpp
   cpp/gpis/gpis.cpp
+  cpp/gpis/sparse_gpis.cpp
   cpp/gpis/shapes.cpp
 )
 target_link_libraries(gpis PUBLIC potential PRIVATE PkgConfig::OPENBLAS OpenMP::OpenMP_CXX)
@@ -105,6 +106,7 @@ if(GPIS_GRASP_BUILD_PYTHON)
   pybind11_add_module(_core
     cpp/bindings/module.cpp
     cpp/bindings/bind_gpis.cpp
+    cpp/bindings/bind_sparse_gpis.cpp
     cpp/bindings/bind_controller.cpp
     cpp/bindings/bind_sim.cpp
   )

@@ -8,6 +8,7 @@
 namespace py = pybind11;
 
 void bind_gpis(py::module_& m);
+void bind_sparse_gpis(py::module_& m);
 void bind_controller(py::module_& m);
 void bind_sim(py::module_& m);
 
@@ -22,6 +23,7 @@ PYBIND11_MODULE(_core, m) {
     }
   });
   bind_gpis(m);
+  bind_sparse_gpis(m);
   bind_controller(m);
   bind_sim(m);
 }

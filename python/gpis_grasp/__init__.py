@@ -31,6 +31,7 @@ from gpis_grasp.metrics import shape_similarity, volume_iou  # noqa: E402
 from gpis_grasp.objects import OBJECTS, Ball, Box, Can, MeshObject, Placement  # noqa: E402
 from gpis_grasp.robot import Robot, load_default_robot  # noqa: E402
 from gpis_grasp.shapes import BoxPotential, CylinderPotential, SpherePotential  # noqa: E402
+from gpis_grasp.sparse_gpis import SparseGPIS  # noqa: E402
 
 __all__ = [
     "GPIS",
@@ -43,6 +44,7 @@ __all__ = [
     "MeshObject",
     "Placement",
     "ReachGraspController",
+    "SparseGPIS",
     "SpherePotential",
     "rollout",
     "ConstantPotential",

@@ -17,6 +17,7 @@ from numpy.typing import ArrayLike
 
 from gpis_grasp import _core
 from gpis_grasp.gpis import GPIS
+from gpis_grasp.sparse_gpis import SparseGPIS
 
 __all__ = ["SuperquadricPotential", "fit_shape", "fit_superquadric"]
 
@@ -255,6 +256,9 @@ THICKNESS_LENGTH_SCALES = 2.0
 NOISE_SCALE_BOUNDS = (1.0, 1e3)
 #: The kernel's standard deviation is fitted within these bounds, in extents.
 SIGMA_BOUNDS = (1e-2, 1.0)
+#: method="auto" conditions on all points with the exact GP up to this many points and with
+#: SparseGPIS above: the sparse one is then faster (bench/bench_dense.py, crossover section).
+SPARSE_ABOVE = 1500
 
 
 def _checked(name: str, x: ArrayLike, shape: tuple[int | None, ...]) -> np.ndarray:
@@ -287,7 +291,8 @@ def fit_shape(
     gradient_noise: ArrayLike = 1e-2,
     prior: str | _core.Potential = "auto",
     kernel: _core.Kernel | None = None,
-) -> GPIS:
+    method: str = "auto",
+) -> GPIS | SparseGPIS:
     """A solid, closed shape estimate from 3D surface points, with its hyperparameters chosen.
 
     points (N, 3), N >= 3, in any unit (metres for the rest of the project); normals (N, 3)
@@ -298,6 +303,10 @@ def fit_shape(
     about 0.1 rad). prior: "auto" or "superquadric" (a superquadric fitted to the points and
     normals), "ellipsoid" (its exponents fixed at 1), or any Potential that is negative inside.
     kernel: the covariance's kind (default Matern52); its hyperparameters are refitted.
+    method: "exact" conditions on all points with a GPIS, "sparse" with a SparseGPIS (local
+    exact GPs blended smoothly: same model, memory and time linear in N), "auto" (the default)
+    with the exact one up to SPARSE_ABOVE points and the sparse one above. The hyperparameters
+    are fitted with the exact GP on at most 300 of the points either way.
 
     The returned GPIS has the prior as its mean, so f is negative inside far from the data too,
     and f reads as a signed distance near the surface (slope 1 along the normals). The length
@@ -308,6 +317,8 @@ def fit_shape(
     see docs/shape_fitting.md for how well calibrated it is. Raises ValueError naming the argument
     for NaN or inf, mismatched shapes, fewer than 3 points, or points that are all the same.
     """
+    if method not in ("auto", "exact", "sparse"):
+        raise ValueError(f"method must be 'auto', 'exact' or 'sparse', got {method!r}")
     pts = _checked("points", points, (None, 3))
     n = len(pts)
     if n < 3:
@@ -346,8 +357,15 @@ def fit_shape(
     k = (kernel or _core.Matern52(1.0)).with_parameters(0.2 * E, (0.05 * E) ** 2)
     sub = np.unique(np.linspace(0, n - 1, min(n, HYPER_POINTS)).astype(int))
 
-    def conditioned(index: np.ndarray, kern: _core.Kernel) -> GPIS:
-        gp = GPIS(kern, prior_mean)
+    def conditioned(
+        index: np.ndarray, kern: _core.Kernel, h: _core.Hyperparameters | None = None
+    ) -> GPIS | SparseGPIS:
+        sparse = h is not None and (
+            method == "sparse" or (method == "auto" and len(index) > SPARSE_ABOVE)
+        )
+        gp = SparseGPIS(kern, prior_mean) if sparse else GPIS(kern, prior_mean)
+        if h is not None:  # before the points, so that they are factorised once
+            gp.set_hyperparameters(h)
         g = gn if gn.ndim == 0 else gn[index]
         gp.add(
             pts[index],
@@ -372,8 +390,7 @@ def fit_shape(
         length_scale_bounds=(lo * E, max(hi, 2.0 * lo * E)),
         variance_bounds=((slo * E) ** 2, (shi * E) ** 2),
     )
-    if len(sub) < n:
+    if len(sub) < n or method == "sparse":
         h = gp.hyperparameters
-        gp = conditioned(np.arange(n), k.with_parameters(h.length_scale, h.variance))
-        gp.set_hyperparameters(h)
+        gp = conditioned(np.arange(n), k.with_parameters(h.length_scale, h.variance), h)
     return gp

@@ -1,0 +1,139 @@
+// Bindings of cpp/gpis/sparse_gpis: the GPIS of local experts for many observations.
+#include <pybind11/eigen.h>
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <memory>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <utility>
+
+#include "bindings/numpy_views.hpp"
+#include "gpis/sparse_gpis.hpp"
+
+namespace py = pybind11;
+using namespace py::literals;
+using gpis_grasp::bindings::to_numpy;
+using namespace gpis_grasp::gpis;
+using gpis_grasp::PointsRef;
+using gpis_grasp::RowMatrixXd;
+
+namespace {
+
+SparseGrid make_grid(double cell_size, double overlap, double margin,
+                     const std::optional<Eigen::VectorXd>& origin) {
+  SparseGrid g;
+  g.cell_size = cell_size;
+  g.overlap = overlap;
+  g.margin = margin;
+  if (origin) g.origin = *origin;
+  return g;
+}
+
+}  // namespace
+
+void bind_sparse_gpis(py::module_& m) {
+  py::class_<SparseGpis, Potential, py::smart_holder>(
+      m, "SparseGPIS",
+      "GPIS of local exact GPs on a grid of cells blended by a smooth partition of unity (C++ "
+      "core). Use gpis_grasp.SparseGPIS, which adds argument broadcasting and warnings.")
+      .def(py::init([](const Kernel& k, double bias, double cell_size, double overlap,
+                       double margin, const std::optional<Eigen::VectorXd>& origin) {
+             return std::make_shared<SparseGpis>(k, bias, nullptr,
+                                                 make_grid(cell_size, overlap, margin, origin));
+           }),
+           "kernel"_a, "prior_mean"_a = 1.0, "cell_size"_a = 0.0, "overlap"_a = 0.25,
+           "margin"_a = 0.5, "origin"_a = py::none())
+      .def(py::init([](const Kernel& k, std::shared_ptr<Potential> prior, double cell_size,
+                       double overlap, double margin, const std::optional<Eigen::VectorXd>& origin) {
+             if (!prior) throw std::invalid_argument("prior_mean must be a number or a Potential");
+             return std::make_shared<SparseGpis>(k, 0.0, std::move(prior),
+                                                 make_grid(cell_size, overlap, margin, origin));
+           }),
+           "kernel"_a, "prior_mean"_a, "cell_size"_a = 0.0, "overlap"_a = 0.25, "margin"_a = 0.5,
+           "origin"_a = py::none())
+      .def(py::init([](const SparseGpis& other) { return std::make_shared<SparseGpis>(other); }),
+           "other"_a, "A copy of another SparseGPIS.")
+      .def("_add", &SparseGpis::add, "points"_a, "normals"_a, "values"_a, "value_noise"_a,
+           "gradient_noise"_a, "point_covariance"_a, py::call_guard<py::gil_scoped_release>())
+      .def(
+          "predict",
+          [](const SparseGpis& g, const PointsRef& queries, bool gradient, bool hessian,
+             bool variance) {
+            Prediction p;
+            {
+              py::gil_scoped_release release;
+              p = g.predict(queries, gradient, hessian, variance);
+            }
+            const auto n = static_cast<py::ssize_t>(p.mean.size());
+            const py::ssize_t d = g.dim();
+            py::object out = py::module_::import("types").attr("SimpleNamespace")();
+            out.attr("mean") = to_numpy(std::move(p.mean), {n});
+            out.attr("gradient") = to_numpy(std::move(p.gradient), {n, d});
+            out.attr("hessian") = to_numpy(std::move(p.hessian), {n, d, d});
+            out.attr("variance") = to_numpy(std::move(p.variance), {n});
+            return out;
+          },
+          "queries"_a, "gradient"_a = true, "hessian"_a = false, "variance"_a = true,
+          "Posterior mean (M,), gradient (M, d), Hessian (M, d, d) and variance (M,) at queries "
+          "(M, d); what was not asked for is None.")
+      .def("set_hyperparameters", &SparseGpis::set_hyperparameters, "hyperparameters"_a,
+           py::call_guard<py::gil_scoped_release>(), "Refit every cell with other hyperparameters.")
+      .def_property_readonly("hyperparameters", &SparseGpis::hyperparameters)
+      .def_property_readonly("kernel",
+                             [](const SparseGpis& g) -> py::object {
+                               const Kernel& k = g.kernel();
+                               return py::module_::import("gpis_grasp._core")
+                                   .attr(k.name().c_str())(k.length_scale(), k.variance());
+                             })
+      .def_property_readonly("prior_mean",
+                             [](const SparseGpis& g) -> py::object {
+                               if (g.prior_mean()) return py::cast(g.prior_mean());
+                               return py::float_(g.bias());
+                             })
+      .def_property_readonly("cell_size", [](const SparseGpis& g) { return g.grid().cell_size; })
+      .def_property_readonly("overlap", [](const SparseGpis& g) { return g.grid().overlap; })
+      .def_property_readonly("margin", [](const SparseGpis& g) { return g.grid().margin; })
+      .def_property_readonly("origin",
+                             [](const SparseGpis& g) -> std::optional<Eigen::VectorXd> {
+                               if (g.grid().origin.size() == 0) return std::nullopt;
+                               return g.grid().origin;
+                             })
+      .def_property_readonly("num_observations", &SparseGpis::num_observations)
+      .def_property_readonly("num_cells", &SparseGpis::num_cells)
+      .def_property_readonly("max_cell_observations", &SparseGpis::max_cell_observations)
+      .def_property_readonly("total_cell_observations", &SparseGpis::total_cell_observations)
+      .def_property_readonly("memory_bytes", &SparseGpis::memory_bytes)
+      .def_property_readonly("dim", &SparseGpis::dim)
+      .def_property_readonly("jitter", &SparseGpis::jitter)
+      .def_property_readonly("observations",
+                             [](const SparseGpis& g) {
+                               const Observations& o = g.observations();
+                               py::dict d;
+                               d["points"] = o.points;
+                               d["normals"] = o.normals;
+                               d["has_normal"] = Eigen::VectorXi(o.has_normal).cast<bool>().eval();
+                               d["values"] = o.values;
+                               d["value_noise"] = o.value_noise;
+                               d["gradient_noise"] = o.gradient_noise;
+                               d["input_noise"] = o.input_noise;
+                               return d;
+                             })
+      .def(
+          "_add_observations",
+          [](SparseGpis& g, const RowMatrixXd& points, const RowMatrixXd& normals,
+             const Eigen::VectorXi& has_normal, const Eigen::VectorXd& values,
+             const Eigen::VectorXd& value_noise, const RowMatrixXd& gradient_noise,
+             const Eigen::VectorXd& input_noise) {
+            Observations o{points,      normals,        has_normal, values,
+                           value_noise, gradient_noise, input_noise};
+            py::gil_scoped_release release;
+            g.add_observations(o);
+          },
+          "points"_a, "normals"_a, "has_normal"_a, "values"_a, "value_noise"_a, "gradient_noise"_a,
+          "input_noise"_a,
+          "Conditions on observations as observations() returns them (for restoring a saved GPIS).")
+      .def("_take_warnings", &SparseGpis::take_warnings);
+}

@@ -1,0 +1,855 @@
+#include "gpis/sparse_gpis.hpp"
+
+#include <Eigen/Cholesky>
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <exception>
+#include <stdexcept>
+#include <unordered_set>
+#include <utility>
+
+namespace gpis_grasp::gpis {
+namespace {
+
+using Eigen::Index;
+
+// As in Gpis: a pivot whose square is below this fraction of its unknown's noisy variance means a
+// (numerically) duplicated observation; jitter then starts at kJitterStart and grows tenfold up
+// to kJitterMax.
+constexpr double kPivotTolerance = 1e-12;
+constexpr double kJitterStart = 1e-10;
+constexpr double kJitterMax = 1e-4;
+// Cell indices per axis are packed in 21 bits each; points must lie within this many cells of the
+// origin (queries beyond it are far from every cell and get the prior).
+constexpr std::int64_t kIndexBias = std::int64_t(1) << 20;
+constexpr double kMaxCells = 0.5 * static_cast<double>(kIndexBias);
+// Below this many query-observation pairs a batch runs on the calling thread.
+constexpr Index kParallelPairs = 1 << 16;
+
+std::string readable(double x) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.3g", x);
+  return buf;
+}
+
+/// Per-thread scratch whose arrays start on 64-byte boundaries, so that Eigen's vectorised sums
+/// run in the same order whatever address malloc gives (see Gpis's workspace).
+struct Workspace {
+  std::vector<double> buf;
+  static Index stride(Index n) { return (n + 7) & ~Index(7); }
+  double* get(Index n, int arrays) {
+    const std::size_t need = static_cast<std::size_t>(stride(n)) * arrays + 8;
+    if (buf.size() < need) buf.resize(need);
+    const auto addr = reinterpret_cast<std::uintptr_t>(buf.data());
+    return buf.data() + ((64 - addr % 64) % 64) / sizeof(double);
+  }
+};
+Workspace& thread_workspace() {
+  thread_local Workspace ws;
+  return ws;
+}
+
+/// The quintic smoothstep s(z) = 10 z^3 - 15 z^4 + 6 z^5 on [0, 1] (0 below, 1 above) and its
+/// first two derivatives: C^2, with s(z) + s(1 - z) = 1.
+inline void smoothstep(double z, double& s, double& ds, double& d2s) {
+  if (z <= 0.0) {
+    s = ds = d2s = 0.0;
+  } else if (z >= 1.0) {
+    s = 1.0;
+    ds = d2s = 0.0;
+  } else {
+    const double z2 = z * z;
+    s = z2 * z * (10.0 + z * (-15.0 + 6.0 * z));
+    ds = 30.0 * z2 * (1.0 - z) * (1.0 - z);
+    d2s = 60.0 * z * (1.0 - z) * (1.0 - 2.0 * z);
+  }
+}
+
+std::vector<Index> offsets_of(const Observations& o, const std::vector<Index>& members) {
+  const Index d = o.points.cols();
+  std::vector<Index> off(members.size() + 1, 0);
+  for (std::size_t k = 0; k < members.size(); ++k) {
+    off[k + 1] = off[k] + 1 + (o.has_normal(members[k]) ? d : 0);
+  }
+  return off;
+}
+
+/// The noisy Gram matrix's lower block rows of members [row_begin, n) against members [0, i],
+/// into K with unknown u at row u - row0 (column u), adding diag(observation, component) on the
+/// diagonal.
+template <class Diag>
+void assemble_rows(const Kernel& kernel, const Observations& o, const std::vector<Index>& members,
+                   const std::vector<Index>& off, std::size_t row_begin, Eigen::MatrixXd& K,
+                   Index row0, const Diag& diag) {
+  const int d = static_cast<int>(o.points.cols());
+  const Index ld = K.rows();
+  double dv[3];
+  for (std::size_t i = row_begin; i < members.size(); ++i) {
+    const Index gi = members[i];
+    for (std::size_t j = 0; j <= i; ++j) {
+      const Index gj = members[j];
+      double r2 = 0.0;
+      for (int c = 0; c < d; ++c) {
+        dv[c] = o.points(gi, c) - o.points(gj, c);
+        r2 += dv[c] * dv[c];
+      }
+      covariance_block(kernel.radial(r2), dv, d, o.has_normal(gi) != 0, o.has_normal(gj) != 0,
+                       K.data() + (off[i] - row0) + off[j] * ld, ld);
+    }
+    for (Index u = off[i]; u < off[i + 1]; ++u) {
+      K(u - row0, u) += diag(gi, static_cast<int>(u - off[i]));
+    }
+  }
+}
+
+}  // namespace
+
+SparseGpis::SparseGpis(const Kernel& kernel, double bias, std::shared_ptr<const Potential> prior,
+                       SparseGrid grid)
+    : kernel_(kernel), bias_(bias), prior_(std::move(prior)), grid_(std::move(grid)) {
+  if (!std::isfinite(bias) || std::abs(bias) > kMaxMagnitude) {
+    throw std::invalid_argument("prior_mean (bias) must be finite, within +-1e150");
+  }
+  if (!(grid_.cell_size >= 0.0) || !std::isfinite(grid_.cell_size)) {
+    throw std::invalid_argument("cell_size must be positive and finite (or None: chosen from the "
+                                "first observations), got " +
+                                readable(grid_.cell_size));
+  }
+  if (!(grid_.overlap > 0.0 && grid_.overlap < 0.5)) {
+    throw std::invalid_argument("overlap must be in (0, 0.5) cells, got " +
+                                readable(grid_.overlap));
+  }
+  if (!(grid_.margin >= 0.0) || !std::isfinite(grid_.margin)) {
+    throw std::invalid_argument("margin must be finite and >= 0 cells, got " +
+                                readable(grid_.margin));
+  }
+  if (prior_) {
+    dim_ = prior_->dim();
+    if (dim_ < 1 || dim_ > 3) {
+      throw std::invalid_argument("prior_mean has dim " + std::to_string(dim_) +
+                                  ", expected 1, 2 or 3");
+    }
+  }
+  if (grid_.origin.size() != 0) {
+    if (dim_ != 0 && grid_.origin.size() != dim_) {
+      throw std::invalid_argument("origin has " + std::to_string(grid_.origin.size()) +
+                                  " entries, the prior mean's dimension is " +
+                                  std::to_string(dim_));
+    }
+    if (grid_.origin.size() > 3 || !grid_.origin.allFinite()) {
+      throw std::invalid_argument("origin must hold 1 to 3 finite coordinates");
+    }
+  }
+}
+
+double SparseGpis::diag_noise(const Observations& o, Index i, int component) const {
+  if (component == 0) return value_noise_scale_ * o.value_noise(i) + o.input_noise(i);
+  return gradient_noise_scale_ * o.gradient_noise(i, component - 1);
+}
+
+std::int64_t SparseGpis::key_of(const std::int64_t* index, int d) {
+  std::int64_t key = 0;
+  for (int c = 0; c < d; ++c) key = (key << 21) | (index[c] + kIndexBias);
+  return key;
+}
+
+void SparseGpis::index_range(const SparseGrid& g, double t, int axis, double grow,
+                             std::int64_t& lo, std::int64_t& hi) const {
+  // Cell i's box grown by `grow` is [i - grow, i + 1 + grow] in cell units.
+  const double u = (t - g.origin(axis)) / g.cell_size;
+  if (!(std::abs(u) < kMaxCells)) {
+    lo = 1;
+    hi = 0;
+    return;
+  }
+  lo = static_cast<std::int64_t>(std::ceil(u - 1.0 - grow));
+  hi = static_cast<std::int64_t>(std::floor(u + grow));
+}
+
+SparseGrid SparseGpis::chosen_grid(const PointsRef& points) const {
+  SparseGrid g = grid_;
+  const Index n = points.rows();
+  const int d = static_cast<int>(points.cols());
+  const Eigen::RowVectorXd lo = points.colwise().minCoeff(), hi = points.colwise().maxCoeff();
+  const double extent = (hi - lo).maxCoeff();
+  const bool auto_origin = g.origin.size() == 0;
+  if (auto_origin) g.origin = (0.5 * (lo + hi)).transpose();
+  if (g.cell_size > 0.0) return g;
+  if (n < 4 * kTargetPointsPerCell || extent <= 0.0) {
+    // One cell around all of them: an exact GP until observations arrive elsewhere.
+    g.cell_size = std::max(2.0 * extent, kernel_.length_scale());
+    if (auto_origin) g.origin.array() -= 0.5 * g.cell_size;
+    return g;
+  }
+  // Occupied cells grow as h^-2 on a surface: rescale h towards the target occupancy.
+  double h = extent * std::sqrt(kTargetPointsPerCell / static_cast<double>(n));
+  std::unordered_set<std::int64_t> occupied;
+  for (int iter = 0; iter < 6; ++iter) {
+    occupied.clear();
+    occupied.reserve(static_cast<std::size_t>(n));
+    for (Index i = 0; i < n; ++i) {
+      std::int64_t key = 0;
+      for (int c = 0; c < d; ++c) {
+        key = (key << 21) +
+              static_cast<std::int64_t>(std::floor((points(i, c) - g.origin(c)) / h)) + kIndexBias;
+      }
+      occupied.insert(key);
+    }
+    const double per_cell = static_cast<double>(n) / static_cast<double>(occupied.size());
+    h *= std::clamp(std::sqrt(kTargetPointsPerCell / per_cell), 0.5, 2.0);
+  }
+  g.cell_size = h;
+  return g;
+}
+
+void SparseGpis::evaluate_prior(const double* x, Index n, double* value, double* gradient,
+                                double* hessian) const {
+  if (prior_) {
+    prior_->evaluate_into(x, n, value, gradient, hessian);
+    return;
+  }
+  std::fill(value, value + n, bias_);
+  if (gradient) std::fill(gradient, gradient + n * dim_, 0.0);
+  if (hessian) std::fill(hessian, hessian + n * dim_ * dim_, 0.0);
+}
+
+Eigen::RowVectorXd SparseGpis::residual_row(const Observations& o, Index i, const double* m_value,
+                                            const double* m_grad) const {
+  const int d = static_cast<int>(o.points.cols());
+  Eigen::RowVectorXd r = Eigen::RowVectorXd::Zero(1 + d);
+  r(0) = o.values(i) - *m_value;
+  if (o.has_normal(i)) {
+    for (int b = 0; b < d; ++b) r(1 + b) = normal_scale_ * o.normals(i, b) - m_grad[b];
+  }
+  return r;
+}
+
+std::string SparseGpis::fit_cell(const Data& data, Cell& c, double start_jitter) const {
+  const Observations& o = data.obs;
+  c.offset = offsets_of(o, c.members);
+  const Index nu = c.offset.back();
+  const Radial g0 = kernel_.radial(0.0);
+  double jitter = start_jitter;
+  for (;;) {
+    c.chol.resize(nu, nu);
+    assemble_rows(kernel_, o, c.members, c.offset, 0, c.chol, 0, [&](Index i, int comp) {
+      return diag_noise(o, i, comp) + jitter * (comp == 0 ? g0.g0 : -g0.g1);
+    });
+    const Eigen::VectorXd diag = c.chol.diagonal();
+    Eigen::LLT<Eigen::Ref<Eigen::MatrixXd>, Eigen::Lower> llt(c.chol);
+    bool ok = llt.info() == Eigen::Success;
+    for (Index u = 0; ok && u < nu; ++u) {
+      const double p = c.chol(u, u);
+      ok = std::isfinite(p) && p * p >= kPivotTolerance * diag(u);
+    }
+    if (ok) break;
+    jitter = jitter == 0.0 ? kJitterStart : jitter * 10.0;
+    if (jitter > kJitterMax * 1.0001) {
+      throw std::runtime_error(
+          "a cell's Gram matrix is not positive definite even with diagonal jitter " +
+          readable(kJitterMax) +
+          " x prior variance: look for duplicate points with conflicting values or normals and "
+          "zero noise");
+    }
+  }
+  c.w.resize(nu);
+  for (std::size_t k = 0; k < c.members.size(); ++k) {
+    c.w.segment(c.offset[k], c.offset[k + 1] - c.offset[k]) =
+        data.resid.row(c.members[k]).head(c.offset[k + 1] - c.offset[k]).transpose();
+  }
+  c.chol.triangularView<Eigen::Lower>().solveInPlace(c.w);
+  const bool raised = jitter > start_jitter;
+  c.jitter = jitter;
+  finish_cell(data, c);
+  if (!raised) return {};
+  return "SparseGPIS: a cell's Gram matrix is near-singular (duplicate or near-duplicate "
+         "observations with little noise); added diagonal jitter " +
+         readable(jitter) + " x prior variance";
+}
+
+bool SparseGpis::extend_cell(const Data& data, Cell& c, std::size_t n_old) const {
+  const Observations& o = data.obs;
+  const std::vector<Index> off = offsets_of(o, c.members);
+  const Index n0 = c.offset.back();
+  const Index nu = off.back();
+  const Index m = nu - n0;
+  const Radial g0 = kernel_.radial(0.0);
+  // Rows of the new unknowns [K21 K22] against all columns.
+  Eigen::MatrixXd rows(m, nu);
+  assemble_rows(kernel_, o, c.members, off, n_old, rows, n0, [&](Index i, int comp) {
+    return diag_noise(o, i, comp) + c.jitter * (comp == 0 ? g0.g0 : -g0.g1);
+  });
+  const Eigen::VectorXd diag = rows.rightCols(m).diagonal();
+  Eigen::MatrixXd L(nu, nu);
+  L.topLeftCorner(n0, n0).triangularView<Eigen::Lower>() =
+      c.chol.triangularView<Eigen::Lower>();
+  // L21 = K21 L11^-T, L22 L22^T = K22 - L21 L21^T.
+  Eigen::MatrixXd L21t = rows.leftCols(n0).transpose();
+  c.chol.triangularView<Eigen::Lower>().solveInPlace(L21t);
+  L.bottomLeftCorner(m, n0) = L21t.transpose();
+  Eigen::MatrixXd S = rows.rightCols(m);
+  S.selfadjointView<Eigen::Lower>().rankUpdate(L21t.transpose(), -1.0);
+  Eigen::LLT<Eigen::Ref<Eigen::MatrixXd>, Eigen::Lower> llt(S);
+  if (llt.info() != Eigen::Success) return false;
+  for (Index u = 0; u < m; ++u) {
+    const double p = S(u, u);
+    if (!std::isfinite(p) || p * p < kPivotTolerance * diag(u)) return false;
+  }
+  L.bottomRightCorner(m, m).triangularView<Eigen::Lower>() = S.triangularView<Eigen::Lower>();
+  // w2 = L22^-1 (y2 - L21 w1).
+  Eigen::VectorXd w(nu);
+  w.head(n0) = c.w;
+  for (std::size_t k = n_old; k < c.members.size(); ++k) {
+    w.segment(off[k], off[k + 1] - off[k]) =
+        data.resid.row(c.members[k]).head(off[k + 1] - off[k]).transpose();
+  }
+  w.tail(m) -= L.bottomLeftCorner(m, n0) * c.w;
+  S.triangularView<Eigen::Lower>().solveInPlace(w.tail(m));
+  c.chol.swap(L);
+  c.w.swap(w);
+  c.offset = off;
+  finish_cell(data, c);
+  return true;
+}
+
+void SparseGpis::finish_cell(const Data& data, Cell& c) const {
+  const Observations& o = data.obs;
+  const Index n = static_cast<Index>(c.members.size());
+  const int d = static_cast<int>(o.points.cols());
+  Eigen::VectorXd alpha = c.w;
+  c.chol.triangularView<Eigen::Lower>().transpose().solveInPlace(alpha);
+  if (!alpha.allFinite()) {
+    throw std::runtime_error(
+        "the GP's weights overflow: the observations' values (or the prior mean at them) are too "
+        "large for the kernel and noise");
+  }
+  c.pts.resize(n, d);
+  c.alpha_value.resize(n);
+  c.alpha_grad.setZero(n, d);
+  for (Index k = 0; k < n; ++k) {
+    const Index gk = c.members[k];
+    c.pts.row(k) = o.points.row(gk);
+    c.alpha_value(k) = alpha(c.offset[k]);
+    if (o.has_normal(gk)) {
+      for (int b = 0; b < d; ++b) c.alpha_grad(k, b) = alpha(c.offset[k] + 1 + b);
+    }
+  }
+}
+
+void SparseGpis::add(const PointsRef& points, const std::optional<RowMatrixXd>& normals,
+                     const std::optional<Eigen::VectorXd>& values,
+                     const Eigen::VectorXd& value_noise, const RowMatrixXd& gradient_noise,
+                     const std::optional<RowMatrixXd>& point_covariance) {
+  check_observation_points(points, dim_);
+  const Index k = points.rows();
+  const Index d = points.cols();
+  if (k == 0) return;
+  Observations o = make_observations(points, normals, values, value_noise, gradient_noise);
+  if (point_covariance) {
+    check_point_covariance(*point_covariance, k, d);
+    // g: the observed normal, else the current posterior mean gradient.
+    RowMatrixXd g = o.normals;
+    if (!normals && dim_ != 0) {
+      Eigen::VectorXd tmp(k);
+      const RowMatrixXd pts = o.points;
+      evaluate_into(pts.data(), k, tmp.data(), g.data(), nullptr);
+    }
+    o.input_noise = input_noise_variance(*point_covariance, g);
+  }
+  condition(o);
+}
+
+void SparseGpis::add_observations(const Observations& o) {
+  check_observations(o, dim_);
+  if (o.points.rows() == 0) return;
+  condition(o);
+}
+
+void SparseGpis::condition(const Observations& o) {
+  const Index n_old = num_observations();
+  const Index k = o.points.rows();
+  const int d = static_cast<int>(o.points.cols());
+  if (grid_.origin.size() != 0 && grid_.origin.size() != d) {
+    throw std::invalid_argument("points has dimension " + std::to_string(d) +
+                                ", the grid's origin has " +
+                                std::to_string(grid_.origin.size()) + " coordinates");
+  }
+  const SparseGrid grid = cells_.empty() && n_old == 0 ? chosen_grid(o.points) : grid_;
+  for (Index i = 0; i < k; ++i) {
+    for (int c = 0; c < d; ++c) {
+      const double u = (o.points(i, c) - grid.origin(c)) / grid.cell_size;
+      if (!(std::abs(u) < 0.5 * kMaxCells)) {
+        throw std::invalid_argument(
+            "points row " + std::to_string(i) + " is " + readable(std::abs(u)) +
+            " cells of size " + readable(grid.cell_size) +
+            " from the grid's origin, beyond the grid's range (2.6e5 cells): use a larger "
+            "cell_size");
+      }
+    }
+  }
+  // The prior mean and the residual targets at the new points (one batched prior call).
+  RowMatrixXd m_at(k, 1 + d);
+  {
+    Eigen::VectorXd mv(k);
+    RowMatrixXd mg(k, d);
+    const RowMatrixXd pts = o.points;
+    if (prior_) {
+      prior_->evaluate_into(pts.data(), k, mv.data(), mg.data(), nullptr);
+    } else {
+      mv.setConstant(bias_);
+      mg.setZero();
+    }
+    m_at << mv, mg;
+  }
+  Data data{concatenate(data_.obs, o), RowMatrixXd(n_old + k, 1 + d)};
+  data.resid.topRows(n_old) = data_.resid;
+  for (Index i = 0; i < k; ++i) {
+    data.resid.row(n_old + i) = residual_row(o, i, &m_at(i, 0), &m_at(i, 1));
+  }
+  if (!data.resid.allFinite()) {
+    throw std::runtime_error("the prior mean is not finite at the observations");
+  }
+
+  // Which cells the new points fall in (data boxes), and the new members of each.
+  const double grow = grid.overlap + grid.margin;
+  std::unordered_map<std::int64_t, std::vector<Index>> touched;
+  std::vector<std::int64_t> order;  // first-touch order, for a deterministic cell layout
+  for (Index i = 0; i < k; ++i) {
+    std::int64_t lo[3] = {0, 0, 0}, hi[3] = {0, 0, 0};
+    for (int c = 0; c < d; ++c) index_range(grid, o.points(i, c), c, grow, lo[c], hi[c]);
+    std::int64_t idx[3];
+    for (idx[0] = lo[0]; idx[0] <= hi[0]; ++idx[0]) {
+      for (idx[1] = lo[1]; idx[1] <= (d > 1 ? hi[1] : lo[1]); ++idx[1]) {
+        for (idx[2] = lo[2]; idx[2] <= (d > 2 ? hi[2] : lo[2]); ++idx[2]) {
+          const std::int64_t key = key_of(idx, d);
+          auto [it, inserted] = touched.try_emplace(key);
+          if (inserted) order.push_back(key);
+          it->second.push_back(n_old + i);
+        }
+      }
+    }
+  }
+
+  // Refit the touched cells into copies; nothing is committed until all succeed.
+  const std::size_t nt = order.size();
+  std::vector<Cell> updated(nt);
+  std::vector<std::int32_t> slot(nt, -1);
+  std::vector<std::string> warn(nt);
+  Index work = 0;
+  for (std::size_t t = 0; t < nt; ++t) {
+    const auto found = index_.find(order[t]);
+    if (found != index_.end()) slot[t] = found->second;
+    const Index members = touched[order[t]].size() +
+                          (slot[t] >= 0 ? static_cast<Index>(cells_[slot[t]].members.size()) : 0);
+    work += members * members;
+  }
+  std::exception_ptr error;
+  const bool par = nt > 1 && work >= kParallelPairs;
+#pragma omp parallel for schedule(dynamic, 1) if (par)
+  for (std::size_t t = 0; t < nt; ++t) {
+    try {
+      Cell& c = updated[t];
+      const std::vector<Index>& fresh = touched.at(order[t]);
+      if (slot[t] >= 0) {
+        c = cells_[slot[t]];
+        const std::size_t n_prev = c.members.size();
+        c.members.insert(c.members.end(), fresh.begin(), fresh.end());
+        if (!extend_cell(data, c, n_prev)) {
+          warn[t] = fit_cell(data, c, c.jitter == 0.0 ? kJitterStart : c.jitter * 10.0);
+        }
+      } else {
+        c.key = order[t];
+        c.members = fresh;
+        warn[t] = fit_cell(data, c, 0.0);
+      }
+    } catch (...) {
+#pragma omp critical(sparse_gpis_error)
+      if (!error) error = std::current_exception();
+    }
+  }
+  if (error) std::rethrow_exception(error);
+
+  // Commit.
+  for (std::size_t t = 0; t < nt; ++t) {
+    if (slot[t] >= 0) {
+      cells_[slot[t]] = std::move(updated[t]);
+    } else {
+      index_.emplace(order[t], static_cast<std::int32_t>(cells_.size()));
+      cells_.push_back(std::move(updated[t]));
+    }
+    if (!warn[t].empty()) warnings_.push_back(std::move(warn[t]));
+  }
+  for (const Cell& c : cells_) {
+    max_cell_n_ = std::max<Index>(max_cell_n_, static_cast<Index>(c.members.size()));
+  }
+  RowMatrixXd prior_at(n_old + k, 1 + d);
+  prior_at.topRows(n_old) = prior_at_obs_;
+  prior_at.bottomRows(k) = m_at;
+  prior_at_obs_.swap(prior_at);
+  data_ = std::move(data);
+  grid_ = grid;
+  dim_ = d;
+}
+
+void SparseGpis::candidates(const double* q, bool derivs, Candidates& out) const {
+  const double h = grid_.cell_size;
+  const double delta = grid_.overlap;
+  for (int a = 0; a < dim_; ++a) {
+    std::int64_t lo, hi;
+    index_range(grid_, q[a], a, delta, lo, hi);
+    out.count[a] = 0;
+    const double u = (q[a] - grid_.origin(a)) / h;
+    for (std::int64_t i = lo; i <= hi; ++i) {
+      // psi_i(u) = S(u - i) - S(u - i - 1), S(v) = s(v / (2 delta) + 1/2).
+      double s0, ds0, d2s0, s1, ds1, d2s1;
+      smoothstep((u - static_cast<double>(i)) / (2.0 * delta) + 0.5, s0, ds0, d2s0);
+      smoothstep((u - static_cast<double>(i) - 1.0) / (2.0 * delta) + 0.5, s1, ds1, d2s1);
+      const double psi = s0 - s1;
+      if (!(psi > 0.0)) continue;
+      const int k = out.count[a]++;
+      out.index[a][k] = i;
+      out.psi[a][k] = psi;
+      if (derivs) {
+        const double a1 = 1.0 / (2.0 * delta * h);
+        out.dpsi[a][k] = (ds0 - ds1) * a1;
+        out.d2psi[a][k] = (d2s0 - d2s1) * a1 * a1;
+      }
+    }
+  }
+  for (int a = dim_; a < 3; ++a) {
+    out.count[a] = 1;
+    out.index[a][0] = 0;
+    out.psi[a][0] = 1.0;
+    out.dpsi[a][0] = out.d2psi[a][0] = 0.0;
+  }
+}
+
+// The data part of one expert's posterior mean (R&W (2006) eq. 2.25) and its derivatives, as in
+// Gpis::data_term: with D = q - X, s = alpha_grad . D,
+//   r      = sum_j g0 a_v - g1 s
+//   grad_c = sum_j (g1 a_v - g2 s) D_c - g1 a_g,c
+//   H_ce   = sum_j delta_ce (g1 a_v - g2 s) + (g2 a_v - g3 s) D_c D_e - g2 (a_g,c D_e + a_g,e D_c)
+void SparseGpis::expert(const Cell& c, const double* q, bool derivs, bool hess, double* scratch,
+                        double& r, double* g, double* H) const {
+  const Index n = c.pts.rows();
+  const int d = dim_;
+  const Index ns = Workspace::stride(n);
+  using Arr = Eigen::Map<Eigen::ArrayXd>;
+  using CArr = Eigen::Map<const Eigen::ArrayXd>;
+  Arr r2(scratch + d * ns, n), g0(scratch + (d + 1) * ns, n), g1(scratch + (d + 2) * ns, n),
+      g2(scratch + (d + 3) * ns, n), g3(scratch + (d + 4) * ns, n), s(scratch + (d + 5) * ns, n),
+      u(scratch + (d + 6) * ns, n), t(scratch + (d + 7) * ns, n);
+  r = 0.0;
+  if (derivs) std::fill(g, g + d, 0.0);
+  if (hess) std::fill(H, H + d * d, 0.0);
+  r2.setZero();
+  s.setZero();
+  for (int a = 0; a < d; ++a) {
+    Arr D(scratch + a * ns, n);
+    D = q[a] - c.pts.col(a).array();
+    r2 += D.square();
+    s += c.alpha_grad.col(a).array() * D;
+  }
+  if (r2.minCoeff() > kernel_.far_squared_distance()) return;
+  kernel_.radial(r2.data(), n, g0.data(), g1.data(), g2.data(), hess ? g3.data() : nullptr);
+  const CArr av(c.alpha_value.data(), n);
+  r = (g0 * av - g1 * s).sum();
+  if (!derivs) return;
+  u = g1 * av - g2 * s;
+  for (int a = 0; a < d; ++a) {
+    const Arr D(scratch + a * ns, n);
+    g[a] = (u * D - g1 * c.alpha_grad.col(a).array()).sum();
+  }
+  if (!hess) return;
+  t = g2 * av - g3 * s;
+  const double usum = u.sum();
+  for (int a = 0; a < d; ++a) {
+    const Arr Da(scratch + a * ns, n);
+    for (int e = a; e < d; ++e) {
+      const Arr De(scratch + e * ns, n);
+      double h =
+          (t * Da * De - g2 * (c.alpha_grad.col(a).array() * De + c.alpha_grad.col(e).array() * Da))
+              .sum();
+      if (a == e) h += usum;
+      H[a * d + e] = h;
+      H[e * d + a] = h;
+    }
+  }
+}
+
+// f = m + sum_c w_c r_c; grad f = grad m + sum_c (grad w_c r_c + w_c grad r_c);
+// H f = H m + sum_c (H w_c r_c + grad w_c grad r_c^T + grad r_c grad w_c^T + w_c H r_c).
+void SparseGpis::blend_one(const double* q, double* value, double* gradient, double* hessian,
+                           double* scratch) const {
+  const int d = dim_;
+  const bool derivs = gradient != nullptr || hessian != nullptr;
+  const bool hess = hessian != nullptr;
+  Candidates cand;
+  candidates(q, derivs, cand);
+  std::int64_t idx[3];
+  for (int i0 = 0; i0 < cand.count[0]; ++i0) {
+    for (int i1 = 0; i1 < cand.count[1]; ++i1) {
+      for (int i2 = 0; i2 < cand.count[2]; ++i2) {
+        const int pick[3] = {i0, i1, i2};
+        for (int a = 0; a < d; ++a) idx[a] = cand.index[a][pick[a]];
+        const auto it = index_.find(key_of(idx, d));
+        if (it == index_.end()) continue;
+        const Cell& c = cells_[it->second];
+        double r, gr[3], Hr[9];
+        expert(c, q, derivs, hess, scratch, r, gr, Hr);
+        double psi[3], dpsi[3], d2psi[3];
+        for (int a = 0; a < d; ++a) {
+          psi[a] = cand.psi[a][pick[a]];
+          if (derivs) {
+            dpsi[a] = cand.dpsi[a][pick[a]];
+            d2psi[a] = cand.d2psi[a][pick[a]];
+          }
+        }
+        double w = 1.0;
+        for (int a = 0; a < d; ++a) w *= psi[a];
+        *value += w * r;
+        if (!derivs) continue;
+        // grad w_a = dpsi_a prod_{b != a} psi_b (no division: psi may be tiny).
+        double gw[3];
+        for (int a = 0; a < d; ++a) {
+          gw[a] = dpsi[a];
+          for (int b = 0; b < d; ++b) {
+            if (b != a) gw[a] *= psi[b];
+          }
+        }
+        if (gradient) {
+          for (int a = 0; a < d; ++a) gradient[a] += gw[a] * r + w * gr[a];
+        }
+        if (hess) {
+          for (int a = 0; a < d; ++a) {
+            for (int e = 0; e < d; ++e) {
+              double hw = 1.0;
+              for (int b = 0; b < d; ++b) {
+                if (a == e) {
+                  hw *= b == a ? d2psi[b] : psi[b];
+                } else {
+                  hw *= (b == a || b == e) ? dpsi[b] : psi[b];
+                }
+              }
+              hessian[a * d + e] += hw * r + gw[a] * gr[e] + gr[a] * gw[e] + w * Hr[a * d + e];
+            }
+          }
+        }
+      }
+    }
+  }
+}
+
+void SparseGpis::evaluate_into(const double* x, Index m, double* value, double* gradient,
+                               double* hessian) const {
+  evaluate_prior(x, m, value, gradient, hessian);
+  if (cells_.empty() || m == 0) return;
+  const int d = dim_;
+  const int arrays = d + 8;
+  auto one = [&](Index i, double* scratch) {
+    blend_one(x + i * d, value + i, gradient ? gradient + i * d : nullptr,
+              hessian ? hessian + i * d * d : nullptr, scratch);
+  };
+  if (m * max_cell_n_ < kParallelPairs) {
+    double* scratch = thread_workspace().get(max_cell_n_, arrays);
+    for (Index i = 0; i < m; ++i) one(i, scratch);
+    return;
+  }
+#pragma omp parallel
+  {
+    double* scratch = thread_workspace().get(max_cell_n_, arrays);
+#pragma omp for schedule(dynamic, 64)
+    for (Index i = 0; i < m; ++i) one(i, scratch);
+  }
+}
+
+Prediction SparseGpis::predict(const PointsRef& queries, bool gradient, bool hessian,
+                               bool variance) const {
+  if (dim_ == 0) {
+    throw std::invalid_argument(
+        "this GPIS has no observations and no prior-mean potential, so its dimension is unknown; "
+        "add observations first");
+  }
+  check_points(queries, dim_, "queries");
+  const Index m = queries.rows();
+  const int d = dim_;
+  RowMatrixXd storage;
+  const double* x = dense_rows(queries, storage);
+  Prediction p;
+  p.mean.resize(m);
+  if (gradient) p.gradient.resize(m, d);
+  if (hessian) p.hessian.resize(m, d * d);
+  evaluate_into(x, m, p.mean.data(), gradient ? p.gradient.data() : nullptr,
+                hessian ? p.hessian.data() : nullptr);
+  if (!variance) return p;
+
+  const double k0 = kernel_.radial(0.0).g0;
+  p.variance.setConstant(m, k0);
+  if (cells_.empty()) return p;
+  // (query, cell, weight) for every cell with observations whose weight is positive at a query,
+  // grouped by cell so that each expert solves for its queries in blocks (BLAS-3 work).
+  struct Pair {
+    Index query;
+    std::int32_t cell;
+    double weight;
+  };
+  std::vector<Pair> pairs;
+  for (Index i = 0; i < m; ++i) {
+    Candidates cand;
+    candidates(x + i * d, false, cand);
+    std::int64_t idx[3];
+    for (int i0 = 0; i0 < cand.count[0]; ++i0)
+      for (int i1 = 0; i1 < cand.count[1]; ++i1)
+        for (int i2 = 0; i2 < cand.count[2]; ++i2) {
+          const int pick[3] = {i0, i1, i2};
+          double w = 1.0;
+          for (int a = 0; a < d; ++a) {
+            idx[a] = cand.index[a][pick[a]];
+            w *= cand.psi[a][pick[a]];
+          }
+          const auto it = index_.find(key_of(idx, d));
+          if (it != index_.end()) pairs.push_back({i, it->second, w});
+        }
+  }
+  std::vector<Index> start(cells_.size() + 1, 0);
+  for (const Pair& pr : pairs) ++start[pr.cell + 1];
+  for (std::size_t c = 0; c < cells_.size(); ++c) start[c + 1] += start[c];
+  std::vector<Index> by_cell(pairs.size());
+  {
+    std::vector<Index> fill(start.begin(), start.end() - 1);
+    for (std::size_t k = 0; k < pairs.size(); ++k) by_cell[fill[pairs[k].cell]++] = k;
+  }
+  std::vector<double> var_of_pair(pairs.size(), k0);
+  const Index n_cells = static_cast<Index>(cells_.size());
+#pragma omp parallel for schedule(dynamic, 4) if (pairs.size() * max_cell_n_ >= kParallelPairs)
+  for (Index ci = 0; ci < n_cells; ++ci) {
+    const Cell& c = cells_[ci];
+    const Index nu = c.offset.back();
+    const Index n = static_cast<Index>(c.members.size());
+    constexpr Index kBlock = 128;
+    Eigen::MatrixXd Ks;
+    for (Index b0 = start[ci]; b0 < start[ci + 1]; b0 += kBlock) {
+      const Index nb = std::min(kBlock, start[ci + 1] - b0);
+      Ks.setZero(nu, nb);
+      for (Index k = 0; k < nb; ++k) {
+        const double* q = x + pairs[by_cell[b0 + k]].query * d;
+        for (Index j = 0; j < n; ++j) {
+          double dv[3];
+          double r2 = 0.0;
+          for (int a = 0; a < d; ++a) {
+            dv[a] = q[a] - c.pts(j, a);
+            r2 += dv[a] * dv[a];
+          }
+          const Radial g = kernel_.radial(r2);
+          const Index o = c.offset[j];
+          Ks(o, k) = g.g0;
+          if (c.offset[j + 1] - o > 1) {
+            for (int b = 0; b < d; ++b) Ks(o + 1 + b, k) = -g.g1 * dv[b];
+          }
+        }
+      }
+      c.chol.triangularView<Eigen::Lower>().solveInPlace(Ks);
+      for (Index k = 0; k < nb; ++k) {
+        var_of_pair[by_cell[b0 + k]] = std::clamp(k0 - Ks.col(k).squaredNorm(), 0.0, k0);
+      }
+    }
+  }
+  // Blend in the pairs' order (by query, then cell), so the sum does not depend on threads.
+  for (std::size_t k = 0; k < pairs.size(); ++k) {
+    p.variance(pairs[k].query) += pairs[k].weight * (var_of_pair[k] - k0);
+  }
+  for (Index i = 0; i < m; ++i) p.variance(i) = std::clamp(p.variance(i), 0.0, k0);
+  return p;
+}
+
+void SparseGpis::set_hyperparameters(const Hyperparameters& h) {
+  if (!(h.value_noise_scale > 0.0) || !std::isfinite(h.value_noise_scale)) {
+    throw std::invalid_argument("value_noise_scale must be positive and finite");
+  }
+  if (!(h.gradient_noise_scale > 0.0) || !std::isfinite(h.gradient_noise_scale)) {
+    throw std::invalid_argument("gradient_noise_scale must be positive and finite");
+  }
+  if (!(h.normal_scale > 0.0) || !std::isfinite(h.normal_scale)) {
+    throw std::invalid_argument("normal_scale must be positive and finite");
+  }
+  const Kernel new_kernel = kernel_.with_parameters(h.length_scale, h.variance);
+  const Hyperparameters old = hyperparameters();
+  kernel_ = new_kernel;
+  value_noise_scale_ = h.value_noise_scale;
+  gradient_noise_scale_ = h.gradient_noise_scale;
+  normal_scale_ = h.normal_scale;
+  if (num_observations() == 0) return;
+  try {
+    const Index n = num_observations();
+    const int d = dim_;
+    Data data{data_.obs, RowMatrixXd(n, 1 + d)};
+    for (Index i = 0; i < n; ++i) {
+      data.resid.row(i) = residual_row(data.obs, i, &prior_at_obs_(i, 0), &prior_at_obs_(i, 1));
+    }
+    std::vector<Cell> cells(cells_.size());
+    std::vector<std::string> warn(cells_.size());
+    std::exception_ptr error;
+    const Index nc = static_cast<Index>(cells_.size());
+#pragma omp parallel for schedule(dynamic, 1) if (nc > 1)
+    for (Index ci = 0; ci < nc; ++ci) {
+      try {
+        cells[ci].key = cells_[ci].key;
+        cells[ci].members = cells_[ci].members;
+        warn[ci] = fit_cell(data, cells[ci], 0.0);
+      } catch (...) {
+#pragma omp critical(sparse_gpis_error)
+        if (!error) error = std::current_exception();
+      }
+    }
+    if (error) std::rethrow_exception(error);
+    cells_.swap(cells);
+    data_ = std::move(data);
+    for (std::string& w : warn) {
+      if (!w.empty()) warnings_.push_back(std::move(w));
+    }
+  } catch (...) {
+    kernel_ = kernel_.with_parameters(old.length_scale, old.variance);
+    value_noise_scale_ = old.value_noise_scale;
+    gradient_noise_scale_ = old.gradient_noise_scale;
+    normal_scale_ = old.normal_scale;
+    throw;
+  }
+}
+
+Hyperparameters SparseGpis::hyperparameters() const {
+  return {kernel_.length_scale(), kernel_.variance(), value_noise_scale_, gradient_noise_scale_,
+          normal_scale_};
+}
+
+Index SparseGpis::max_cell_observations() const { return max_cell_n_; }
+
+Index SparseGpis::total_cell_observations() const {
+  Index total = 0;
+  for (const Cell& c : cells_) total += static_cast<Index>(c.members.size());
+  return total;
+}
+
+double SparseGpis::jitter() const {
+  double j = 0.0;
+  for (const Cell& c : cells_) j = std::max(j, c.jitter);
+  return j;
+}
+
+std::size_t SparseGpis::memory_bytes() const {
+  std::size_t b = 0;
+  for (const Cell& c : cells_) {
+    b += sizeof(double) * (c.chol.size() + c.w.size() + c.pts.size() + c.alpha_value.size() +
+                           c.alpha_grad.size()) +
+         sizeof(Index) * (c.members.size() + c.offset.size());
+  }
+  return b;
+}
+
+std::vector<std::string> SparseGpis::take_warnings() const {
+  std::vector<std::string> out;
+  out.swap(warnings_);
+  return out;
+}
+
+}  // namespace gpis_grasp::gpis

@@ -1,0 +1,174 @@
+#pragma once
+/// @file A GPIS for many observations: local exact GPs (experts) on a regular grid of cells,
+/// blended by a smooth partition of unity.
+///
+/// Same model as Gpis (kernel, prior mean, value and gradient observations with per-observation
+/// noise). The posterior mean is
+///   f(x) = m(x) + sum_c w_c(x) r_c(x),
+/// m the prior mean, r_c the posterior mean of the residual f - m under the GP conditioned only
+/// on the observations within cell c's data box, and w_c a tensor product of 1D weights
+/// psi_i(t) = s((t - a_i) / (2 delta h) + 1/2) - s((t - a_{i+1}) / (2 delta h) + 1/2)
+/// (a_i = o + i h the cell faces, s the quintic smoothstep, C^2). The psi_i sum to exactly 1, so
+/// the w_c do too, and cells without observations contribute r_c = 0: far from all data f is the
+/// prior mean, and near it the weights' derivatives enter the gradient and Hessian exactly.
+/// Cell c's weight lives on its box grown by delta h per side; its data box is that grown by a
+/// further mu h, so every expert sees the observations a little beyond where it is used.
+/// An observation belongs to the few cells whose data box holds it: adding one refits (by an
+/// incremental Cholesky update) only those. The variance is the blend sum_c w_c Var_c, with the
+/// prior variance for cells without observations; it is at least the exact GP's.
+
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+#include "gpis/gpis.hpp"
+#include "gpis/kernel.hpp"
+#include "gpis/observations.hpp"
+#include "gpis/potential.hpp"
+
+namespace gpis_grasp::gpis {
+
+/// The grid of a SparseGpis: cell edge h, the blending overlap delta and the data margin mu (both
+/// in cells, per side), and the grid's origin (a corner of cell 0).
+struct SparseGrid {
+  double cell_size = 0.0;  ///< h > 0, or 0: chosen from the first observations
+  double overlap = 0.25;   ///< delta in (0, 0.5): weights blend over 2 delta h across each face
+  double margin = 0.5;     ///< mu >= 0: data beyond the blending zone each expert sees
+  Eigen::VectorXd origin;  ///< (d,), or empty: the first observations' bounding-box centre
+};
+
+/// A GPIS of local experts (see the file comment). Mutable only through add() and
+/// set_hyperparameters(); both are atomic: when they throw, the GP keeps its earlier state.
+class SparseGpis : public Potential {
+ public:
+  /// Points per cell that an automatic cell size aims for (observations on a surface).
+  static constexpr double kTargetPointsPerCell = 24.0;
+
+  /// Prior mean: `prior_mean` when given (its dim fixes the GP's), else the constant `bias`.
+  /// Throws std::invalid_argument for a grid with cell_size < 0, overlap outside (0, 0.5) or
+  /// margin < 0.
+  SparseGpis(const Kernel& kernel, double bias = 1.0,
+             std::shared_ptr<const Potential> prior_mean = nullptr, SparseGrid grid = {});
+
+  /// As Gpis::add. The first call fixes the grid when it was not given: the origin at the points'
+  /// bounding-box centre, and a cell size with about kTargetPointsPerCell points per occupied
+  /// cell (one cell twice the points' extent, at least the length scale, for fewer than
+  /// 4 kTargetPointsPerCell points). Cost: O(k^3) per touched cell of k unknowns, the new rows
+  /// only where a cell already had observations.
+  void add(const PointsRef& points, const std::optional<RowMatrixXd>& normals,
+           const std::optional<Eigen::VectorXd>& values, const Eigen::VectorXd& value_noise,
+           const RowMatrixXd& gradient_noise, const std::optional<RowMatrixXd>& point_covariance);
+
+  /// As Gpis::add_observations: observations as observations() returns them.
+  void add_observations(const Observations& o);
+
+  /// Posterior at queries (M, d): mean, gradient and Hessian exact for the blended model; the
+  /// variance blended as in the file comment. Without observations it is the prior.
+  Prediction predict(const PointsRef& queries, bool gradient = true, bool hessian = false,
+                     bool variance = true) const;
+
+  // Potential interface: the posterior mean. Allocation-free after warm-up on each thread (for a
+  // C++ prior mean).
+  int dim() const override { return dim_; }
+  void evaluate_into(const double* x, Eigen::Index n, double* value, double* gradient,
+                     double* hessian) const override;
+
+  /// Refits every cell with other hyperparameters (the grid stays).
+  void set_hyperparameters(const Hyperparameters& h);
+  Hyperparameters hyperparameters() const;
+
+  const Kernel& kernel() const { return kernel_; }
+  std::shared_ptr<const Potential> prior_mean() const { return prior_; }
+  double bias() const { return bias_; }
+  /// The grid; cell_size 0 and an empty origin until the first observations fix them.
+  const SparseGrid& grid() const { return grid_; }
+  Eigen::Index num_observations() const { return data_.obs.points.rows(); }
+  const Observations& observations() const { return data_.obs; }
+  /// Cells holding observations in their data box.
+  Eigen::Index num_cells() const { return static_cast<Eigen::Index>(cells_.size()); }
+  /// The most observations one expert holds (its Gram matrix has up to (1 + d) times as many rows).
+  Eigen::Index max_cell_observations() const;
+  /// Observations summed over cells: each counts once per data box that holds it.
+  Eigen::Index total_cell_observations() const;
+  /// The largest diagonal jitter any expert needed, relative to the prior variance (0 normally).
+  double jitter() const;
+  /// Bytes held by the experts' factors, weights and copies of their points.
+  std::size_t memory_bytes() const;
+  std::vector<std::string> take_warnings() const;
+
+ private:
+  struct Cell {
+    std::int64_t key = 0;
+    std::vector<Eigen::Index> members;  ///< global observation indices, ascending
+    std::vector<Eigen::Index> offset;   ///< first unknown of each member, plus the count at the end
+    Eigen::MatrixXd chol;               ///< lower Cholesky factor of the noisy Gram matrix
+    Eigen::VectorXd w;                  ///< L^-1 y
+    double jitter = 0.0;
+    // Structure of arrays for the streamed evaluation: coordinates per axis, the value weight and
+    // the gradient weights (zero without a normal) of alpha = L^-T w, per member.
+    Eigen::MatrixXd pts;  ///< (n, d)
+    Eigen::VectorXd alpha_value;
+    Eigen::MatrixXd alpha_grad;  ///< (n, d)
+  };
+
+  /// Observations with their residual targets: what the experts are fitted to.
+  struct Data {
+    Observations obs;
+    RowMatrixXd resid;  ///< (n, 1 + d): targets minus the prior mean, value then gradient
+  };
+
+  /// Up to 2 cells per axis hold a point in their weight's support.
+  struct Candidates {
+    int count[3] = {0, 0, 0};
+    std::int64_t index[3][2];
+    double psi[3][2], dpsi[3][2], d2psi[3][2];
+  };
+
+  SparseGrid chosen_grid(const PointsRef& points) const;
+  /// Packs d cell indices (each within +-2^20) into one key.
+  static std::int64_t key_of(const std::int64_t* index, int d);
+  /// Cells along `axis` whose box grown by `grow` cells holds coordinate t: [lo, hi] (empty when
+  /// hi < lo, also for coordinates beyond the grid's index range).
+  void index_range(const SparseGrid& g, double t, int axis, double grow, std::int64_t& lo,
+                   std::int64_t& hi) const;
+  void candidates(const double* q, bool derivs, Candidates& out) const;
+  Eigen::RowVectorXd residual_row(const Observations& o, Eigen::Index i, const double* m_value,
+                                  const double* m_grad) const;
+  double diag_noise(const Observations& o, Eigen::Index i, int component) const;
+  /// Fits a cell from scratch (jitter escalation as in Gpis); returns a warning or empty.
+  std::string fit_cell(const Data& data, Cell& c, double start_jitter) const;
+  /// Appends members [n_old, end) to a fitted cell by a Cholesky update; false when a pivot fails
+  /// (the cell is then refitted by the caller).
+  bool extend_cell(const Data& data, Cell& c, std::size_t n_old) const;
+  void finish_cell(const Data& data, Cell& c) const;
+  void condition(const Observations& o);
+  void evaluate_prior(const double* x, Eigen::Index n, double* value, double* gradient,
+                      double* hessian) const;
+  /// Adds the blended residual and its derivatives at one query.
+  void blend_one(const double* q, double* value, double* gradient, double* hessian,
+                 double* scratch) const;
+  /// An expert's residual mean r, gradient g (d) and Hessian H (d x d) at one query.
+  void expert(const Cell& c, const double* q, bool derivs, bool hess, double* scratch, double& r,
+              double* g, double* H) const;
+
+  Kernel kernel_;
+  double bias_;
+  std::shared_ptr<const Potential> prior_;
+  SparseGrid grid_;
+  int dim_ = 0;
+  double value_noise_scale_ = 1.0;
+  double gradient_noise_scale_ = 1.0;
+  double normal_scale_ = 1.0;
+
+  Data data_;
+  RowMatrixXd prior_at_obs_;  ///< (n, 1 + d): m and grad m at each observation
+  std::vector<Cell> cells_;
+  std::unordered_map<std::int64_t, std::int32_t> index_;
+  Eigen::Index max_cell_n_ = 0;
+  mutable std::vector<std::string> warnings_;
+};
+
+}  // namespace gpis_grasp::gpis

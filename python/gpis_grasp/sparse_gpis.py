@@ -1,0 +1,179 @@
+"""The GPIS for many observations: local exact GPs on a grid of cells, blended smoothly.
+
+Same model and API as :class:`gpis_grasp.GPIS` (see docs/sparse_gpis.md for the method and how
+close it is to the exact GP).
+"""
+
+from __future__ import annotations
+
+import warnings
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from gpis_grasp import _core
+from gpis_grasp._arrays import real_array, real_scalar
+from gpis_grasp.gpis import GPISWarning, _as_2d, _per_axis, _per_point, _prior_mean_repr
+
+__all__ = ["SparseGPIS"]
+
+
+class SparseGPIS(_core.SparseGPIS):
+    """A Gaussian-process implicit surface for 10^4-10^6 observations.
+
+    ``SparseGPIS(kernel, prior_mean=1.0, normal_scale=1.0, cell_size=None, overlap=0.25,
+    margin=0.5, origin=None)``: kernel, prior mean and normal scale as for :class:`GPIS`. Space
+    is cut into cubic cells of edge ``cell_size``; each cell holding observations in its box grown
+    by ``overlap + margin`` cells per side is an exact GP on those, and the cells' posterior means
+    are blended by weights that sum to 1 and change smoothly (C^2) within ``overlap`` cells of
+    each face, so the mean, gradient and Hessian are exact for the blend; far from all data the
+    mean is the prior mean. ``cell_size=None`` chooses it at the first :meth:`add` (about 24
+    points per occupied cell on a surface; one cell for fewer than 96 points): pass it when the
+    observations arrive a few at a time. Adding observations refits only the cells they fall in,
+    by an incremental Cholesky update.
+    """
+
+    def __init__(
+        self,
+        kernel: _core.Kernel,
+        prior_mean: float | _core.Potential = 1.0,
+        normal_scale: float = 1.0,
+        cell_size: float | None = None,
+        overlap: float = 0.25,
+        margin: float = 0.5,
+        origin: ArrayLike | None = None,
+    ) -> None:
+        h = 0.0 if cell_size is None else real_scalar("cell_size", cell_size)
+        if cell_size is not None and not (np.isfinite(h) and h > 0.0):
+            raise ValueError(f"cell_size must be positive and finite, got {cell_size!r}")
+        o = None
+        if origin is not None:
+            o = real_array("origin", origin).ravel().copy()
+        overlap = real_scalar("overlap", overlap)
+        margin = real_scalar("margin", margin)
+        if isinstance(prior_mean, _core.Potential):
+            super().__init__(kernel, prior_mean, h, overlap, margin, o)
+        else:
+            super().__init__(kernel, real_scalar("prior_mean", prior_mean), h, overlap, margin, o)
+        normal_scale = real_scalar("normal_scale", normal_scale)
+        if normal_scale != 1.0:
+            self.set_hyperparameters(
+                _core.Hyperparameters(kernel.length_scale, kernel.variance, 1.0, 1.0, normal_scale)
+            )
+
+    def add(
+        self,
+        points: ArrayLike,
+        normals: ArrayLike | None = None,
+        values: ArrayLike | None = None,
+        value_noise: ArrayLike = 1e-4,
+        gradient_noise: ArrayLike = 1e-2,
+        point_covariance: ArrayLike | None = None,
+    ) -> SparseGPIS:
+        """Condition on N more observations and return self; arguments as :meth:`GPIS.add`.
+        Raises ValueError naming the argument on bad input and keeps the earlier state."""
+        dim = self.dim or None
+        pts = _as_2d("points", points, dim)
+        n, d = pts.shape
+        nrm = None if normals is None else _as_2d("normals", normals, d)
+        vals = None if values is None else _per_point("values", values, n)
+        vn = _per_point("value_noise", value_noise, n)
+        gn = _per_axis("gradient_noise", gradient_noise, n, d)
+        cov = None
+        if point_covariance is not None:
+            c = real_array("point_covariance", point_covariance)
+            if n == 1 and c.shape in ((d,), (d, d)):
+                c = c[None]
+            if c.shape == (n, d):
+                cov = np.ascontiguousarray(c)
+            elif c.shape == (n, d, d):
+                cov = np.ascontiguousarray(c.reshape(n, d * d))
+            else:
+                raise ValueError(
+                    f"point_covariance has shape {c.shape}: expected ({n}, {d}) or ({n}, {d}, {d})"
+                )
+        try:
+            self._add(pts, nrm, vals, vn, gn, cov)
+        finally:
+            self._emit_warnings()
+        return self
+
+    def predict(  # type: ignore[override]
+        self,
+        queries: ArrayLike,
+        gradient: bool = True,
+        hessian: bool = False,
+        variance: bool = True,
+    ) -> Any:
+        """Posterior at queries (M, d) (a single query as (d,)): ``.mean`` (M,), ``.gradient``
+        (M, d), ``.hessian`` (M, d, d), ``.variance`` (M,) (the cells' variances blended by their
+        weights: at least the exact GP's); what was not asked for is None."""
+        q = queries
+        if not (isinstance(q, np.ndarray) and q.ndim == 2 and q.dtype == np.float64):
+            q = _as_2d("queries", q, self.dim or None)
+        return super().predict(q, gradient, hessian, variance)
+
+    def __repr__(self) -> str:
+        n = self.num_observations
+        if n:
+            with_normals = int(np.count_nonzero(self.observations["has_normal"]))
+            size = f"{n} point{'s' if n != 1 else ''} ({with_normals} with normals)"
+        else:
+            size = "0 points"
+        cells = f", {self.num_cells} cells of {self.cell_size:.4g}" if self.num_cells else ""
+        return (
+            f"{type(self).__name__}({self.kernel!r}, "
+            f"prior_mean={_prior_mean_repr(self.prior_mean)}, {size}{cells})"
+        )
+
+    def _emit_warnings(self) -> None:
+        for message in self._take_warnings():
+            warnings.warn(message, GPISWarning, stacklevel=3)
+
+    def copy(self) -> SparseGPIS:
+        """An independent copy (the experts' factors are copied, not recomputed)."""
+        new = type(self).__new__(type(self))
+        _core.SparseGPIS.__init__(new, self)
+        return new
+
+    def __copy__(self) -> SparseGPIS:
+        return self.copy()
+
+    def __deepcopy__(self, memo: dict) -> SparseGPIS:
+        return self.copy()
+
+    def __reduce__(self) -> tuple:
+        # As GPIS: kernel, prior mean, hyperparameters, the grid and the observations as held;
+        # refitted on loading (in one add, as a GP built by one add was).
+        h = self.hyperparameters
+        hyper = (
+            h.length_scale,
+            h.variance,
+            h.value_noise_scale,
+            h.gradient_noise_scale,
+            h.normal_scale,
+        )
+        grid = (self.cell_size or None, self.overlap, self.margin, self.origin)
+        obs = {k: np.asarray(v) for k, v in self.observations.items()}
+        return (_restore_sparse, (type(self), self.kernel, self.prior_mean, hyper, grid, obs))
+
+
+def _restore_sparse(
+    cls: type, kernel: _core.Kernel, prior_mean: Any, hyper: tuple, grid: tuple, obs: dict
+) -> SparseGPIS:
+    cell_size, overlap, margin, origin = grid
+    gp = cls(kernel, prior_mean, cell_size=cell_size, overlap=overlap, margin=margin, origin=origin)
+    gp.set_hyperparameters(_core.Hyperparameters(*hyper))
+    if len(obs["points"]):
+        gp._add_observations(
+            np.ascontiguousarray(obs["points"]),
+            np.ascontiguousarray(obs["normals"]),
+            np.asarray(obs["has_normal"], dtype=np.int32),
+            obs["values"],
+            obs["value_noise"],
+            np.ascontiguousarray(obs["gradient_noise"]),
+            obs["input_noise"],
+        )
+        gp._emit_warnings()
+    return gp
