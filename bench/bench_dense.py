@@ -68,10 +68,10 @@ def _fit(obs: bs.Observations, method: str) -> Any:
     )
 
 
-def quality(n: int = 30_000) -> None:
+def quality(n: int = 30_000, names: tuple[str, ...] = OBJECTS) -> None:
     print(f"== quality: {n} points, grid {RESOLUTION}^3, Poisson depth {bs.POISSON_DEPTH}")
     rows = []
-    for obj in _objects():
+    for obj in _objects(names):
         truth = bs.make_truth(obj, RESOLUTION, SEED)
         obs = _observe(obj, n)
         pois = bs.run_poisson(obs, truth)
@@ -89,13 +89,14 @@ def quality(n: int = 30_000) -> None:
             grid_s=t2 - t1,
             iou=_iou(f, truth),
             cells=gp.num_cells,
+            coarse=gp.num_coarse_cells,
             max_cell=gp.max_cell_observations,
         )
         rows.append(r)
         print(
             f"  {obj.name:8s} {obj.size:5.2f} m  Poisson {r['poisson_s']:5.2f} s IoU "
             f"{r['poisson_iou']:.4f} | sparse fit {r['fit_s']:5.2f} s + grid {r['grid_s']:5.2f} s"
-            f" IoU {r['iou']:.4f} ({r['cells']} cells, <= {r['max_cell']} points) | time ratio "
+            f" IoU {r['iou']:.4f} ({r['cells']} + {r['coarse']} cells, <= {r['max_cell']} points) | time ratio "
             f"{(r['fit_s'] + r['grid_s']) / r['poisson_s']:.2f}, IoU ratio "
             f"{r['iou'] / r['poisson_iou']:.4f}",
             flush=True,
@@ -186,9 +187,9 @@ def scale(n: int = 100_000) -> None:
     )
 
 
-def accuracy(counts: tuple[int, ...] = (1000, 2000)) -> None:
+def accuracy(counts: tuple[int, ...] = (1000, 2000), names: tuple[str, ...] = OBJECTS) -> None:
     print("== accuracy: sparse against exact, same prior mean and hyperparameters")
-    for obj in _objects():
+    for obj in _objects(names):
         truth = bs.make_truth(obj, RESOLUTION, SEED)
         for n in counts:
             obs = _observe(obj, n)
@@ -242,6 +243,7 @@ SECTIONS = {"quality": quality, "scale": scale, "accuracy": accuracy, "crossover
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--sections", nargs="*", choices=list(SECTIONS), default=list(SECTIONS))
+    ap.add_argument("--objects", nargs="*", default=list(OBJECTS), help="for quality, accuracy")
     ap.add_argument("--scale-child", type=int, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.scale_child:
@@ -249,7 +251,10 @@ def main(argv: list[str] | None = None) -> None:
         return
     t0 = time.perf_counter()
     for s in args.sections:
-        SECTIONS[s]()
+        if s in ("quality", "accuracy"):
+            SECTIONS[s](names=tuple(args.objects))
+        else:
+            SECTIONS[s]()
     print(f"total {time.perf_counter() - t0:.0f} s")
 
 

@@ -45,14 +45,14 @@ void bind_sparse_gpis(py::module_& m) {
                                                  make_grid(cell_size, overlap, margin, origin));
            }),
            "kernel"_a, "prior_mean"_a = 1.0, "cell_size"_a = 0.0, "overlap"_a = 0.25,
-           "margin"_a = 0.5, "origin"_a = py::none())
+           "margin"_a = -1.0, "origin"_a = py::none())
       .def(py::init([](const Kernel& k, std::shared_ptr<Potential> prior, double cell_size,
                        double overlap, double margin, const std::optional<Eigen::VectorXd>& origin) {
              if (!prior) throw std::invalid_argument("prior_mean must be a number or a Potential");
              return std::make_shared<SparseGpis>(k, 0.0, std::move(prior),
                                                  make_grid(cell_size, overlap, margin, origin));
            }),
-           "kernel"_a, "prior_mean"_a, "cell_size"_a = 0.0, "overlap"_a = 0.25, "margin"_a = 0.5,
+           "kernel"_a, "prior_mean"_a, "cell_size"_a = 0.0, "overlap"_a = 0.25, "margin"_a = -1.0,
            "origin"_a = py::none())
       .def(py::init([](const SparseGpis& other) { return std::make_shared<SparseGpis>(other); }),
            "other"_a, "A copy of another SparseGPIS.")
@@ -103,6 +103,9 @@ void bind_sparse_gpis(py::module_& m) {
                              })
       .def_property_readonly("num_observations", &SparseGpis::num_observations)
       .def_property_readonly("num_cells", &SparseGpis::num_cells)
+      .def_property_readonly("coarse_cell_size", &SparseGpis::coarse_cell_size,
+                             "The coarse level's cell edge; 0 when it is not used.")
+      .def_property_readonly("num_coarse_cells", &SparseGpis::num_coarse_cells)
       .def_property_readonly("max_cell_observations", &SparseGpis::max_cell_observations)
       .def_property_readonly("total_cell_observations", &SparseGpis::total_cell_observations)
       .def_property_readonly("memory_bytes", &SparseGpis::memory_bytes)

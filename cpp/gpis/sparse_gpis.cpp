@@ -107,7 +107,9 @@ void assemble_rows(const Kernel& kernel, const Observations& o, const std::vecto
 
 SparseGpis::SparseGpis(const Kernel& kernel, double bias, std::shared_ptr<const Potential> prior,
                        SparseGrid grid)
-    : kernel_(kernel), bias_(bias), prior_(std::move(prior)), grid_(std::move(grid)) {
+    : kernel_(kernel), bias_(bias), prior_(std::move(prior)) {
+  SparseGrid& grid_ = fine_.grid;
+  grid_ = std::move(grid);
   if (!std::isfinite(bias) || std::abs(bias) > kMaxMagnitude) {
     throw std::invalid_argument("prior_mean (bias) must be finite, within +-1e150");
   }
@@ -120,8 +122,8 @@ SparseGpis::SparseGpis(const Kernel& kernel, double bias, std::shared_ptr<const 
     throw std::invalid_argument("overlap must be in (0, 0.5) cells, got " +
                                 readable(grid_.overlap));
   }
-  if (!(grid_.margin >= 0.0) || !std::isfinite(grid_.margin)) {
-    throw std::invalid_argument("margin must be finite and >= 0 cells, got " +
+  if (!std::isfinite(grid_.margin)) {
+    throw std::invalid_argument("margin must be finite (>= 0 cells, or negative: automatic), got " +
                                 readable(grid_.margin));
   }
   if (prior_) {
@@ -155,7 +157,7 @@ std::int64_t SparseGpis::key_of(const std::int64_t* index, int d) {
 }
 
 void SparseGpis::index_range(const SparseGrid& g, double t, int axis, double grow,
-                             std::int64_t& lo, std::int64_t& hi) const {
+                             std::int64_t& lo, std::int64_t& hi) {
   // Cell i's box grown by `grow` is [i - grow, i + 1 + grow] in cell units.
   const double u = (t - g.origin(axis)) / g.cell_size;
   if (!(std::abs(u) < kMaxCells)) {
@@ -168,12 +170,16 @@ void SparseGpis::index_range(const SparseGrid& g, double t, int axis, double gro
 }
 
 SparseGrid SparseGpis::chosen_grid(const PointsRef& points) const {
-  SparseGrid g = grid_;
+  SparseGrid g = fine_.grid;
   const Index n = points.rows();
   const int d = static_cast<int>(points.cols());
   const Eigen::RowVectorXd lo = points.colwise().minCoeff(), hi = points.colwise().maxCoeff();
   const double extent = (hi - lo).maxCoeff();
   const bool auto_origin = g.origin.size() == 0;
+  if (g.margin < 0.0) {
+    const double dn = static_cast<double>(n);
+    g.margin = dn <= kWideMarginUpTo ? 0.5 : (dn <= 4.0 * kWideMarginUpTo ? 0.25 : 0.0);
+  }
   if (auto_origin) g.origin = (0.5 * (lo + hi)).transpose();
   if (g.cell_size > 0.0) return g;
   if (n < 4 * kTargetPointsPerCell || extent <= 0.0) {
@@ -366,16 +372,137 @@ void SparseGpis::add_observations(const Observations& o) {
   condition(o);
 }
 
+SparseGrid SparseGpis::coarse_grid(const SparseGrid& g) const {
+  SparseGrid c;
+  c.overlap = 0.25;
+  c.margin = 0.5;
+  c.origin = g.origin;
+  // Fine cells at least about a length scale across already see what the kernel correlates.
+  const double l = kernel_.length_scale();
+  if (kernel_.type() == Kernel::Type::ThinPlate || g.cell_size * kCoarseAbove >= l) return c;
+  c.cell_size = std::max(l, 3.0 * g.cell_size);
+  return c;
+}
+
+std::vector<Index> SparseGpis::thinned(const Level& level, const Observations& o, Index begin,
+                                       std::vector<std::int64_t>& new_voxels) const {
+  std::vector<Index> keep;
+  std::unordered_set<std::int64_t> batch;
+  const int d = static_cast<int>(o.points.cols());
+  for (Index i = begin; i < o.points.rows(); ++i) {
+    std::int64_t idx[3];
+    for (int c = 0; c < d; ++c) {
+      idx[c] = static_cast<std::int64_t>(
+          std::floor((o.points(i, c) - level.grid.origin(c)) / level.voxel));
+    }
+    const std::int64_t key = key_of(idx, d);
+    if (level.voxels.count(key) || !batch.insert(key).second) continue;
+    keep.push_back(i);
+    new_voxels.push_back(key);
+  }
+  return keep;
+}
+
+SparseGpis::LevelUpdate SparseGpis::level_update(const Level& level, const Data& data,
+                                                 const std::vector<Index>& fresh,
+                                                 std::vector<std::string>& warn) const {
+  const Observations& o = data.obs;
+  const int d = static_cast<int>(o.points.cols());
+  const SparseGrid& grid = level.grid;
+  // Which cells the new points fall in (data boxes), and the new members of each.
+  const double grow = grid.overlap + grid.margin;
+  std::unordered_map<std::int64_t, std::vector<Index>> touched;
+  std::vector<std::int64_t> order;  // first-touch order, for a deterministic cell layout
+  for (const Index i : fresh) {
+    std::int64_t lo[3] = {0, 0, 0}, hi[3] = {0, 0, 0};
+    for (int c = 0; c < d; ++c) index_range(grid, o.points(i, c), c, grow, lo[c], hi[c]);
+    std::int64_t idx[3];
+    for (idx[0] = lo[0]; idx[0] <= hi[0]; ++idx[0]) {
+      for (idx[1] = lo[1]; idx[1] <= (d > 1 ? hi[1] : lo[1]); ++idx[1]) {
+        for (idx[2] = lo[2]; idx[2] <= (d > 2 ? hi[2] : lo[2]); ++idx[2]) {
+          const std::int64_t key = key_of(idx, d);
+          auto [it, inserted] = touched.try_emplace(key);
+          if (inserted) order.push_back(key);
+          it->second.push_back(i);
+        }
+      }
+    }
+  }
+  // Refit the touched cells into copies.
+  const std::size_t nt = order.size();
+  std::vector<Cell> updated(nt);
+  std::vector<std::int32_t> slot(nt, -1);
+  std::vector<const std::vector<Index>*> members_of(nt);
+  std::vector<std::string> w(nt);
+  Index work = 0;
+  for (std::size_t t = 0; t < nt; ++t) {
+    const auto found = level.index.find(order[t]);
+    if (found != level.index.end()) slot[t] = found->second;
+    members_of[t] = &touched[order[t]];
+    const Index members =
+        static_cast<Index>(members_of[t]->size()) +
+        (slot[t] >= 0 ? static_cast<Index>(level.cells[slot[t]].members.size()) : 0);
+    work += members * members;
+  }
+  std::exception_ptr error;
+  const bool par = nt > 1 && work >= kParallelPairs;
+#pragma omp parallel for schedule(dynamic, 1) if (par)
+  for (std::size_t t = 0; t < nt; ++t) {
+    try {
+      Cell& c = updated[t];
+      const std::vector<Index>& add = *members_of[t];
+      if (slot[t] >= 0) {
+        c = level.cells[slot[t]];
+        const std::size_t n_prev = c.members.size();
+        c.members.insert(c.members.end(), add.begin(), add.end());
+        if (!extend_cell(data, c, n_prev)) {
+          w[t] = fit_cell(data, c, c.jitter == 0.0 ? kJitterStart : c.jitter * 10.0);
+        }
+      } else {
+        c.key = order[t];
+        c.members = add;
+        w[t] = fit_cell(data, c, 0.0);
+      }
+    } catch (...) {
+#pragma omp critical(sparse_gpis_error)
+      if (!error) error = std::current_exception();
+    }
+  }
+  if (error) std::rethrow_exception(error);
+
+  LevelUpdate out;
+  out.keys = std::move(order);
+  out.slots = std::move(slot);
+  out.cells = std::move(updated);
+  for (std::string& m : w) {
+    if (!m.empty()) warn.push_back(std::move(m));
+  }
+  return out;
+}
+
+void SparseGpis::apply(Level& level, LevelUpdate&& u) {
+  for (std::size_t t = 0; t < u.keys.size(); ++t) {
+    level.max_cell_n = std::max<Index>(level.max_cell_n, u.cells[t].members.size());
+    if (u.slots[t] >= 0) {
+      level.cells[u.slots[t]] = std::move(u.cells[t]);
+    } else {
+      level.index.emplace(u.keys[t], static_cast<std::int32_t>(level.cells.size()));
+      level.cells.push_back(std::move(u.cells[t]));
+    }
+  }
+}
+
 void SparseGpis::condition(const Observations& o) {
   const Index n_old = num_observations();
   const Index k = o.points.rows();
   const int d = static_cast<int>(o.points.cols());
-  if (grid_.origin.size() != 0 && grid_.origin.size() != d) {
+  const SparseGrid& grid_now = fine_.grid;
+  if (grid_now.origin.size() != 0 && grid_now.origin.size() != d) {
     throw std::invalid_argument("points has dimension " + std::to_string(d) +
                                 ", the grid's origin has " +
-                                std::to_string(grid_.origin.size()) + " coordinates");
+                                std::to_string(grid_now.origin.size()) + " coordinates");
   }
-  const SparseGrid grid = cells_.empty() && n_old == 0 ? chosen_grid(o.points) : grid_;
+  const SparseGrid grid = n_old == 0 ? chosen_grid(o.points) : grid_now;
   for (Index i = 0; i < k; ++i) {
     for (int c = 0; c < d; ++c) {
       const double u = (o.points(i, c) - grid.origin(c)) / grid.cell_size;
@@ -411,95 +538,52 @@ void SparseGpis::condition(const Observations& o) {
     throw std::runtime_error("the prior mean is not finite at the observations");
   }
 
-  // Which cells the new points fall in (data boxes), and the new members of each.
-  const double grow = grid.overlap + grid.margin;
-  std::unordered_map<std::int64_t, std::vector<Index>> touched;
-  std::vector<std::int64_t> order;  // first-touch order, for a deterministic cell layout
-  for (Index i = 0; i < k; ++i) {
-    std::int64_t lo[3] = {0, 0, 0}, hi[3] = {0, 0, 0};
-    for (int c = 0; c < d; ++c) index_range(grid, o.points(i, c), c, grow, lo[c], hi[c]);
-    std::int64_t idx[3];
-    for (idx[0] = lo[0]; idx[0] <= hi[0]; ++idx[0]) {
-      for (idx[1] = lo[1]; idx[1] <= (d > 1 ? hi[1] : lo[1]); ++idx[1]) {
-        for (idx[2] = lo[2]; idx[2] <= (d > 2 ? hi[2] : lo[2]); ++idx[2]) {
-          const std::int64_t key = key_of(idx, d);
-          auto [it, inserted] = touched.try_emplace(key);
-          if (inserted) order.push_back(key);
-          it->second.push_back(n_old + i);
-        }
-      }
-    }
+  std::vector<std::string> warn;
+  std::vector<Index> fresh(k);
+  for (Index i = 0; i < k; ++i) fresh[i] = n_old + i;
+  // The levels' changes are built aside and committed when all succeeded.
+  Level empty_fine, empty_coarse;
+  if (n_old == 0) {
+    empty_fine.grid = grid;
+    empty_coarse.grid = coarse_grid(grid);
+    empty_coarse.voxel = empty_coarse.grid.cell_size / 3.0;
   }
-
-  // Refit the touched cells into copies; nothing is committed until all succeed.
-  const std::size_t nt = order.size();
-  std::vector<Cell> updated(nt);
-  std::vector<std::int32_t> slot(nt, -1);
-  std::vector<std::string> warn(nt);
-  Index work = 0;
-  for (std::size_t t = 0; t < nt; ++t) {
-    const auto found = index_.find(order[t]);
-    if (found != index_.end()) slot[t] = found->second;
-    const Index members = touched[order[t]].size() +
-                          (slot[t] >= 0 ? static_cast<Index>(cells_[slot[t]].members.size()) : 0);
-    work += members * members;
+  const Level& fine = n_old == 0 ? empty_fine : fine_;
+  const Level& coarse = n_old == 0 ? empty_coarse : coarse_;
+  LevelUpdate fine_update = level_update(fine, data, fresh, warn);
+  LevelUpdate coarse_update;
+  std::vector<std::int64_t> new_voxels;
+  if (coarse.grid.cell_size > 0.0) {
+    const std::vector<Index> keep = thinned(coarse, data.obs, n_old, new_voxels);
+    coarse_update = level_update(coarse, data, keep, warn);
   }
-  std::exception_ptr error;
-  const bool par = nt > 1 && work >= kParallelPairs;
-#pragma omp parallel for schedule(dynamic, 1) if (par)
-  for (std::size_t t = 0; t < nt; ++t) {
-    try {
-      Cell& c = updated[t];
-      const std::vector<Index>& fresh = touched.at(order[t]);
-      if (slot[t] >= 0) {
-        c = cells_[slot[t]];
-        const std::size_t n_prev = c.members.size();
-        c.members.insert(c.members.end(), fresh.begin(), fresh.end());
-        if (!extend_cell(data, c, n_prev)) {
-          warn[t] = fit_cell(data, c, c.jitter == 0.0 ? kJitterStart : c.jitter * 10.0);
-        }
-      } else {
-        c.key = order[t];
-        c.members = fresh;
-        warn[t] = fit_cell(data, c, 0.0);
-      }
-    } catch (...) {
-#pragma omp critical(sparse_gpis_error)
-      if (!error) error = std::current_exception();
-    }
-  }
-  if (error) std::rethrow_exception(error);
 
   // Commit.
-  for (std::size_t t = 0; t < nt; ++t) {
-    if (slot[t] >= 0) {
-      cells_[slot[t]] = std::move(updated[t]);
-    } else {
-      index_.emplace(order[t], static_cast<std::int32_t>(cells_.size()));
-      cells_.push_back(std::move(updated[t]));
-    }
-    if (!warn[t].empty()) warnings_.push_back(std::move(warn[t]));
+  if (n_old == 0) {
+    fine_ = std::move(empty_fine);
+    coarse_ = std::move(empty_coarse);
   }
-  for (const Cell& c : cells_) {
-    max_cell_n_ = std::max<Index>(max_cell_n_, static_cast<Index>(c.members.size()));
-  }
+  apply(fine_, std::move(fine_update));
+  apply(coarse_, std::move(coarse_update));
+  coarse_.voxels.insert(new_voxels.begin(), new_voxels.end());
   RowMatrixXd prior_at(n_old + k, 1 + d);
   prior_at.topRows(n_old) = prior_at_obs_;
   prior_at.bottomRows(k) = m_at;
   prior_at_obs_.swap(prior_at);
   data_ = std::move(data);
-  grid_ = grid;
   dim_ = d;
+  for (std::string& w : warn) warnings_.push_back(std::move(w));
 }
 
-void SparseGpis::candidates(const double* q, bool derivs, Candidates& out) const {
-  const double h = grid_.cell_size;
-  const double delta = grid_.overlap;
+void SparseGpis::candidates(const SparseGrid& g, const double* q, bool derivs,
+                            Candidates& out) const {
+  const double h = g.cell_size;
+  const double delta = g.overlap;
   for (int a = 0; a < dim_; ++a) {
     std::int64_t lo, hi;
-    index_range(grid_, q[a], a, delta, lo, hi);
+    index_range(g, q[a], a, delta, lo, hi);
     out.count[a] = 0;
-    const double u = (q[a] - grid_.origin(a)) / h;
+    const double u = (q[a] - g.origin(a)) / h;
     for (std::int64_t i = lo; i <= hi; ++i) {
       // psi_i(u) = S(u - i) - S(u - i - 1), S(v) = s(v / (2 delta) + 1/2).
       double s0, ds0, d2s0, s1, ds1, d2s1;
@@ -578,24 +662,29 @@ void SparseGpis::expert(const Cell& c, const double* q, bool derivs, bool hess, 
   }
 }
 
-// f = m + sum_c w_c r_c; grad f = grad m + sum_c (grad w_c r_c + w_c grad r_c);
-// H f = H m + sum_c (H w_c r_c + grad w_c grad r_c^T + grad r_c grad w_c^T + w_c H r_c).
-void SparseGpis::blend_one(const double* q, double* value, double* gradient, double* hessian,
-                           double* scratch) const {
+// F = sum_c w_c r_c, grad F = sum_c (grad w_c r_c + w_c grad r_c),
+// H F = sum_c (H w_c r_c + grad w_c grad r_c^T + grad r_c grad w_c^T + w_c H r_c); S likewise with
+// r_c = 1. Cells without observations are left out of both.
+void SparseGpis::blend_level(const Level& level, const double* q, bool derivs, bool hess,
+                             double* scratch, Blend& b) const {
   const int d = dim_;
-  const bool derivs = gradient != nullptr || hessian != nullptr;
-  const bool hess = hessian != nullptr;
+  b.F = b.S = 0.0;
+  std::fill(b.gF, b.gF + 3, 0.0);
+  std::fill(b.gS, b.gS + 3, 0.0);
+  std::fill(b.HF, b.HF + 9, 0.0);
+  std::fill(b.HS, b.HS + 9, 0.0);
+  if (level.cells.empty()) return;
   Candidates cand;
-  candidates(q, derivs, cand);
+  candidates(level.grid, q, derivs, cand);
   std::int64_t idx[3];
   for (int i0 = 0; i0 < cand.count[0]; ++i0) {
     for (int i1 = 0; i1 < cand.count[1]; ++i1) {
       for (int i2 = 0; i2 < cand.count[2]; ++i2) {
         const int pick[3] = {i0, i1, i2};
         for (int a = 0; a < d; ++a) idx[a] = cand.index[a][pick[a]];
-        const auto it = index_.find(key_of(idx, d));
-        if (it == index_.end()) continue;
-        const Cell& c = cells_[it->second];
+        const auto it = level.index.find(key_of(idx, d));
+        if (it == level.index.end()) continue;
+        const Cell& c = level.cells[it->second];
         double r, gr[3], Hr[9];
         expert(c, q, derivs, hess, scratch, r, gr, Hr);
         double psi[3], dpsi[3], d2psi[3];
@@ -608,34 +697,70 @@ void SparseGpis::blend_one(const double* q, double* value, double* gradient, dou
         }
         double w = 1.0;
         for (int a = 0; a < d; ++a) w *= psi[a];
-        *value += w * r;
+        b.F += w * r;
+        b.S += w;
         if (!derivs) continue;
         // grad w_a = dpsi_a prod_{b != a} psi_b (no division: psi may be tiny).
         double gw[3];
         for (int a = 0; a < d; ++a) {
           gw[a] = dpsi[a];
-          for (int b = 0; b < d; ++b) {
-            if (b != a) gw[a] *= psi[b];
+          for (int e = 0; e < d; ++e) {
+            if (e != a) gw[a] *= psi[e];
           }
+          b.gF[a] += gw[a] * r + w * gr[a];
+          b.gS[a] += gw[a];
         }
-        if (gradient) {
-          for (int a = 0; a < d; ++a) gradient[a] += gw[a] * r + w * gr[a];
-        }
-        if (hess) {
-          for (int a = 0; a < d; ++a) {
-            for (int e = 0; e < d; ++e) {
-              double hw = 1.0;
-              for (int b = 0; b < d; ++b) {
-                if (a == e) {
-                  hw *= b == a ? d2psi[b] : psi[b];
-                } else {
-                  hw *= (b == a || b == e) ? dpsi[b] : psi[b];
-                }
+        if (!hess) continue;
+        for (int a = 0; a < d; ++a) {
+          for (int e = 0; e < d; ++e) {
+            double hw = 1.0;
+            for (int f = 0; f < d; ++f) {
+              if (a == e) {
+                hw *= f == a ? d2psi[f] : psi[f];
+              } else {
+                hw *= (f == a || f == e) ? dpsi[f] : psi[f];
               }
-              hessian[a * d + e] += hw * r + gw[a] * gr[e] + gr[a] * gw[e] + w * Hr[a * d + e];
             }
+            b.HF[a * d + e] += hw * r + gw[a] * gr[e] + gr[a] * gw[e] + w * Hr[a * d + e];
+            b.HS[a * d + e] += hw;
           }
         }
+      }
+    }
+  }
+}
+
+// f = m + F_fine + (1 - S_fine) F_coarse: the coarse level fills in where fine cells without
+// observations hold weight. With rho = F_coarse, S = S_fine:
+//   grad f = grad m + grad F_fine - grad S rho + (1 - S) grad rho
+//   H f    = H m + H F_fine - H S rho - grad S grad rho^T - grad rho grad S^T + (1 - S) H rho
+void SparseGpis::blend_one(const double* q, double* value, double* gradient, double* hessian,
+                           double* scratch) const {
+  const int d = dim_;
+  const bool derivs = gradient != nullptr || hessian != nullptr;
+  const bool hess = hessian != nullptr;
+  Blend fine, coarse;
+  blend_level(fine_, q, derivs, hess, scratch, fine);
+  *value += fine.F;
+  if (gradient) {
+    for (int a = 0; a < d; ++a) gradient[a] += fine.gF[a];
+  }
+  if (hess) {
+    for (int a = 0; a < d * d; ++a) hessian[a] += fine.HF[a];
+  }
+  const double rest = 1.0 - fine.S;
+  if (coarse_.cells.empty() || !(rest > 0.0)) return;
+  blend_level(coarse_, q, derivs, hess, scratch, coarse);
+  const double rho = coarse.F;
+  *value += rest * rho;
+  if (gradient) {
+    for (int a = 0; a < d; ++a) gradient[a] += rest * coarse.gF[a] - fine.gS[a] * rho;
+  }
+  if (hess) {
+    for (int a = 0; a < d; ++a) {
+      for (int e = 0; e < d; ++e) {
+        hessian[a * d + e] += rest * coarse.HF[a * d + e] - fine.HS[a * d + e] * rho -
+                              fine.gS[a] * coarse.gF[e] - coarse.gF[a] * fine.gS[e];
       }
     }
   }
@@ -644,51 +769,34 @@ void SparseGpis::blend_one(const double* q, double* value, double* gradient, dou
 void SparseGpis::evaluate_into(const double* x, Index m, double* value, double* gradient,
                                double* hessian) const {
   evaluate_prior(x, m, value, gradient, hessian);
-  if (cells_.empty() || m == 0) return;
+  if (fine_.cells.empty() || m == 0) return;
   const int d = dim_;
   const int arrays = d + 8;
+  const Index widest = std::max(fine_.max_cell_n, coarse_.max_cell_n);
   auto one = [&](Index i, double* scratch) {
     blend_one(x + i * d, value + i, gradient ? gradient + i * d : nullptr,
               hessian ? hessian + i * d * d : nullptr, scratch);
   };
-  if (m * max_cell_n_ < kParallelPairs) {
-    double* scratch = thread_workspace().get(max_cell_n_, arrays);
+  if (m * widest < kParallelPairs) {
+    double* scratch = thread_workspace().get(widest, arrays);
     for (Index i = 0; i < m; ++i) one(i, scratch);
     return;
   }
 #pragma omp parallel
   {
-    double* scratch = thread_workspace().get(max_cell_n_, arrays);
+    double* scratch = thread_workspace().get(widest, arrays);
 #pragma omp for schedule(dynamic, 64)
     for (Index i = 0; i < m; ++i) one(i, scratch);
   }
 }
 
-Prediction SparseGpis::predict(const PointsRef& queries, bool gradient, bool hessian,
-                               bool variance) const {
-  if (dim_ == 0) {
-    throw std::invalid_argument(
-        "this GPIS has no observations and no prior-mean potential, so its dimension is unknown; "
-        "add observations first");
-  }
-  check_points(queries, dim_, "queries");
-  const Index m = queries.rows();
-  const int d = dim_;
-  RowMatrixXd storage;
-  const double* x = dense_rows(queries, storage);
-  Prediction p;
-  p.mean.resize(m);
-  if (gradient) p.gradient.resize(m, d);
-  if (hessian) p.hessian.resize(m, d * d);
-  evaluate_into(x, m, p.mean.data(), gradient ? p.gradient.data() : nullptr,
-                hessian ? p.hessian.data() : nullptr);
-  if (!variance) return p;
-
+Eigen::VectorXd SparseGpis::level_variance(const Level& level, const double* x, Index m) const {
   const double k0 = kernel_.radial(0.0).g0;
-  p.variance.setConstant(m, k0);
-  if (cells_.empty()) return p;
+  const int d = dim_;
+  Eigen::VectorXd out = Eigen::VectorXd::Constant(m, k0);
+  if (level.cells.empty()) return out;
   // (query, cell, weight) for every cell with observations whose weight is positive at a query,
-  // grouped by cell so that each expert solves for its queries in blocks (BLAS-3 work).
+  // grouped by cell so that each expert solves for its queries in blocks.
   struct Pair {
     Index query;
     std::int32_t cell;
@@ -697,7 +805,7 @@ Prediction SparseGpis::predict(const PointsRef& queries, bool gradient, bool hes
   std::vector<Pair> pairs;
   for (Index i = 0; i < m; ++i) {
     Candidates cand;
-    candidates(x + i * d, false, cand);
+    candidates(level.grid, x + i * d, false, cand);
     std::int64_t idx[3];
     for (int i0 = 0; i0 < cand.count[0]; ++i0)
       for (int i1 = 0; i1 < cand.count[1]; ++i1)
@@ -708,23 +816,24 @@ Prediction SparseGpis::predict(const PointsRef& queries, bool gradient, bool hes
             idx[a] = cand.index[a][pick[a]];
             w *= cand.psi[a][pick[a]];
           }
-          const auto it = index_.find(key_of(idx, d));
-          if (it != index_.end()) pairs.push_back({i, it->second, w});
+          const auto it = level.index.find(key_of(idx, d));
+          if (it != level.index.end()) pairs.push_back({i, it->second, w});
         }
   }
-  std::vector<Index> start(cells_.size() + 1, 0);
+  const std::size_t n_cells = level.cells.size();
+  std::vector<Index> start(n_cells + 1, 0);
   for (const Pair& pr : pairs) ++start[pr.cell + 1];
-  for (std::size_t c = 0; c < cells_.size(); ++c) start[c + 1] += start[c];
+  for (std::size_t c = 0; c < n_cells; ++c) start[c + 1] += start[c];
   std::vector<Index> by_cell(pairs.size());
   {
     std::vector<Index> fill(start.begin(), start.end() - 1);
     for (std::size_t k = 0; k < pairs.size(); ++k) by_cell[fill[pairs[k].cell]++] = k;
   }
   std::vector<double> var_of_pair(pairs.size(), k0);
-  const Index n_cells = static_cast<Index>(cells_.size());
-#pragma omp parallel for schedule(dynamic, 4) if (pairs.size() * max_cell_n_ >= kParallelPairs)
-  for (Index ci = 0; ci < n_cells; ++ci) {
-    const Cell& c = cells_[ci];
+  const bool par = static_cast<Index>(pairs.size()) * level.max_cell_n >= kParallelPairs;
+#pragma omp parallel for schedule(dynamic, 4) if (par)
+  for (std::size_t ci = 0; ci < n_cells; ++ci) {
+    const Cell& c = level.cells[ci];
     const Index nu = c.offset.back();
     const Index n = static_cast<Index>(c.members.size());
     constexpr Index kBlock = 128;
@@ -749,6 +858,7 @@ Prediction SparseGpis::predict(const PointsRef& queries, bool gradient, bool hes
           }
         }
       }
+      // R&W (2006) eq. 2.26 per expert: Var = k(x, x) - |L^-1 k_*|^2.
       c.chol.triangularView<Eigen::Lower>().solveInPlace(Ks);
       for (Index k = 0; k < nb; ++k) {
         var_of_pair[by_cell[b0 + k]] = std::clamp(k0 - Ks.col(k).squaredNorm(), 0.0, k0);
@@ -757,7 +867,55 @@ Prediction SparseGpis::predict(const PointsRef& queries, bool gradient, bool hes
   }
   // Blend in the pairs' order (by query, then cell), so the sum does not depend on threads.
   for (std::size_t k = 0; k < pairs.size(); ++k) {
-    p.variance(pairs[k].query) += pairs[k].weight * (var_of_pair[k] - k0);
+    out(pairs[k].query) += pairs[k].weight * (var_of_pair[k] - k0);
+  }
+  return out;
+}
+
+Prediction SparseGpis::predict(const PointsRef& queries, bool gradient, bool hessian,
+                               bool variance) const {
+  if (dim_ == 0) {
+    throw std::invalid_argument(
+        "this GPIS has no observations and no prior-mean potential, so its dimension is unknown; "
+        "add observations first");
+  }
+  check_points(queries, dim_, "queries");
+  const Index m = queries.rows();
+  const int d = dim_;
+  RowMatrixXd storage;
+  const double* x = dense_rows(queries, storage);
+  Prediction p;
+  p.mean.resize(m);
+  if (gradient) p.gradient.resize(m, d);
+  if (hessian) p.hessian.resize(m, d * d);
+  evaluate_into(x, m, p.mean.data(), gradient ? p.gradient.data() : nullptr,
+                hessian ? p.hessian.data() : nullptr);
+  if (!variance) return p;
+  const double k0 = kernel_.radial(0.0).g0;
+  // Var = sum_fine w_c Var_c + (1 - S_fine) V_coarse, where cells without observations have the
+  // prior variance: level_variance gives sum w_c Var_c + (1 - S) k0 per level.
+  p.variance = level_variance(fine_, x, m);
+  if (!coarse_.cells.empty()) {
+    // The fine blend's share of k0 is (1 - S_fine) k0; replace it by (1 - S_fine) V_coarse.
+    const Eigen::VectorXd vc = level_variance(coarse_, x, m);
+    for (Index i = 0; i < m; ++i) {
+      Candidates cand;
+      candidates(fine_.grid, x + i * d, false, cand);
+      double s_fine = 0.0;
+      std::int64_t idx[3];
+      for (int i0 = 0; i0 < cand.count[0]; ++i0)
+        for (int i1 = 0; i1 < cand.count[1]; ++i1)
+          for (int i2 = 0; i2 < cand.count[2]; ++i2) {
+            const int pick[3] = {i0, i1, i2};
+            double w = 1.0;
+            for (int a = 0; a < d; ++a) {
+              idx[a] = cand.index[a][pick[a]];
+              w *= cand.psi[a][pick[a]];
+            }
+            if (fine_.index.count(key_of(idx, d))) s_fine += w;
+          }
+      p.variance(i) += (1.0 - s_fine) * (vc(i) - k0);
+    }
   }
   for (Index i = 0; i < m; ++i) p.variance(i) = std::clamp(p.variance(i), 0.0, k0);
   return p;
@@ -781,33 +939,36 @@ void SparseGpis::set_hyperparameters(const Hyperparameters& h) {
   normal_scale_ = h.normal_scale;
   if (num_observations() == 0) return;
   try {
+    // Every cell is refitted: the fine level keeps its cells, the coarse level is rebuilt (its
+    // cell follows the length scale).
     const Index n = num_observations();
     const int d = dim_;
     Data data{data_.obs, RowMatrixXd(n, 1 + d)};
     for (Index i = 0; i < n; ++i) {
       data.resid.row(i) = residual_row(data.obs, i, &prior_at_obs_(i, 0), &prior_at_obs_(i, 1));
     }
-    std::vector<Cell> cells(cells_.size());
-    std::vector<std::string> warn(cells_.size());
-    std::exception_ptr error;
-    const Index nc = static_cast<Index>(cells_.size());
-#pragma omp parallel for schedule(dynamic, 1) if (nc > 1)
-    for (Index ci = 0; ci < nc; ++ci) {
-      try {
-        cells[ci].key = cells_[ci].key;
-        cells[ci].members = cells_[ci].members;
-        warn[ci] = fit_cell(data, cells[ci], 0.0);
-      } catch (...) {
-#pragma omp critical(sparse_gpis_error)
-        if (!error) error = std::current_exception();
-      }
+    std::vector<std::string> warn;
+    std::vector<Index> all(n);
+    for (Index i = 0; i < n; ++i) all[i] = i;
+    Level fine;
+    fine.grid = fine_.grid;
+    LevelUpdate fine_update = level_update(fine, data, all, warn);
+    Level coarse;
+    coarse.grid = coarse_grid(fine_.grid);
+    coarse.voxel = coarse.grid.cell_size / 3.0;
+    LevelUpdate coarse_update;
+    std::vector<std::int64_t> voxels;
+    if (coarse.grid.cell_size > 0.0) {
+      const std::vector<Index> keep = thinned(coarse, data.obs, 0, voxels);
+      coarse_update = level_update(coarse, data, keep, warn);
     }
-    if (error) std::rethrow_exception(error);
-    cells_.swap(cells);
+    apply(fine, std::move(fine_update));
+    apply(coarse, std::move(coarse_update));
+    coarse.voxels.insert(voxels.begin(), voxels.end());
+    fine_ = std::move(fine);
+    coarse_ = std::move(coarse);
     data_ = std::move(data);
-    for (std::string& w : warn) {
-      if (!w.empty()) warnings_.push_back(std::move(w));
-    }
+    for (std::string& w : warn) warnings_.push_back(std::move(w));
   } catch (...) {
     kernel_ = kernel_.with_parameters(old.length_scale, old.variance);
     value_noise_scale_ = old.value_noise_scale;
@@ -822,26 +983,32 @@ Hyperparameters SparseGpis::hyperparameters() const {
           normal_scale_};
 }
 
-Index SparseGpis::max_cell_observations() const { return max_cell_n_; }
+Index SparseGpis::max_cell_observations() const {
+  return std::max(fine_.max_cell_n, coarse_.max_cell_n);
+}
 
 Index SparseGpis::total_cell_observations() const {
   Index total = 0;
-  for (const Cell& c : cells_) total += static_cast<Index>(c.members.size());
+  for (const Cell& c : fine_.cells) total += static_cast<Index>(c.members.size());
   return total;
 }
 
 double SparseGpis::jitter() const {
   double j = 0.0;
-  for (const Cell& c : cells_) j = std::max(j, c.jitter);
+  for (const Level* level : {&fine_, &coarse_}) {
+    for (const Cell& c : level->cells) j = std::max(j, c.jitter);
+  }
   return j;
 }
 
 std::size_t SparseGpis::memory_bytes() const {
   std::size_t b = 0;
-  for (const Cell& c : cells_) {
-    b += sizeof(double) * (c.chol.size() + c.w.size() + c.pts.size() + c.alpha_value.size() +
-                           c.alpha_grad.size()) +
-         sizeof(Index) * (c.members.size() + c.offset.size());
+  for (const Level* level : {&fine_, &coarse_}) {
+    for (const Cell& c : level->cells) {
+      b += sizeof(double) * (c.chol.size() + c.w.size() + c.pts.size() + c.alpha_value.size() +
+                             c.alpha_grad.size()) +
+           sizeof(Index) * (c.members.size() + c.offset.size());
+    }
   }
   return b;
 }

@@ -22,6 +22,7 @@
 #include <optional>
 #include <string>
 #include <unordered_map>
+#include <unordered_set>
 #include <vector>
 
 #include "gpis/gpis.hpp"
@@ -36,7 +37,7 @@ namespace gpis_grasp::gpis {
 struct SparseGrid {
   double cell_size = 0.0;  ///< h > 0, or 0: chosen from the first observations
   double overlap = 0.25;   ///< delta in (0, 0.5): weights blend over 2 delta h across each face
-  double margin = 0.5;     ///< mu >= 0: data beyond the blending zone each expert sees
+  double margin = -1.0;    ///< mu >= 0: data beyond the blending zone each expert sees; < 0: auto
   Eigen::VectorXd origin;  ///< (d,), or empty: the first observations' bounding-box centre
 };
 
@@ -46,10 +47,16 @@ class SparseGpis : public Potential {
  public:
   /// Points per cell that an automatic cell size aims for (observations on a surface).
   static constexpr double kTargetPointsPerCell = 24.0;
+  /// A coarse level joins when the fine cells are smaller than the length scale over this.
+  static constexpr double kCoarseAbove = 2.0;
+  /// The automatic margin: 0.5 cells up to this many observations in the first add, 0.25 up to
+  /// 4 times as many, 0 above. An expert's cost grows as (1 + 2 overlap + 2 margin)^7 at a given
+  /// density, and dense data pin the surface within the box already.
+  static constexpr double kWideMarginUpTo = 4000.0;
 
   /// Prior mean: `prior_mean` when given (its dim fixes the GP's), else the constant `bias`.
-  /// Throws std::invalid_argument for a grid with cell_size < 0, overlap outside (0, 0.5) or
-  /// margin < 0.
+  /// Throws std::invalid_argument for a grid with cell_size < 0, overlap outside (0, 0.5) or a
+  /// margin that is not finite (negative: chosen at the first add).
   SparseGpis(const Kernel& kernel, double bias = 1.0,
              std::shared_ptr<const Potential> prior_mean = nullptr, SparseGrid grid = {});
 
@@ -84,14 +91,19 @@ class SparseGpis : public Potential {
   std::shared_ptr<const Potential> prior_mean() const { return prior_; }
   double bias() const { return bias_; }
   /// The grid; cell_size 0 and an empty origin until the first observations fix them.
-  const SparseGrid& grid() const { return grid_; }
+  const SparseGrid& grid() const { return fine_.grid; }
+  /// The coarse level's cell edge, 0 when it is not used.
+  double coarse_cell_size() const { return coarse_.grid.cell_size; }
+  /// Cells of the coarse level holding (thinned) observations.
+  Eigen::Index num_coarse_cells() const { return static_cast<Eigen::Index>(coarse_.cells.size()); }
   Eigen::Index num_observations() const { return data_.obs.points.rows(); }
   const Observations& observations() const { return data_.obs; }
   /// Cells holding observations in their data box.
-  Eigen::Index num_cells() const { return static_cast<Eigen::Index>(cells_.size()); }
-  /// The most observations one expert holds (its Gram matrix has up to (1 + d) times as many rows).
+  Eigen::Index num_cells() const { return static_cast<Eigen::Index>(fine_.cells.size()); }
+  /// The most observations one expert (of either level) holds (its Gram matrix has up to (1 + d)
+  /// times as many rows).
   Eigen::Index max_cell_observations() const;
-  /// Observations summed over cells: each counts once per data box that holds it.
+  /// Observations summed over the fine cells: each counts once per data box that holds it.
   Eigen::Index total_cell_observations() const;
   /// The largest diagonal jitter any expert needed, relative to the prior variance (0 normally).
   double jitter() const;
@@ -120,6 +132,19 @@ class SparseGpis : public Potential {
     RowMatrixXd resid;  ///< (n, 1 + d): targets minus the prior mean, value then gradient
   };
 
+  /// One grid of experts. The fine level conditions on every observation; the coarse level (used
+  /// when the fine cells are much smaller than the kernel's length scale) on one observation per
+  /// voxel of a third of its cell, the first in index order, and carries the residual away from
+  /// the fine level's reach, over the distances the kernel correlates.
+  struct Level {
+    SparseGrid grid;
+    double voxel = 0.0;  ///< thinning voxel edge; 0: every observation
+    std::vector<Cell> cells;
+    std::unordered_map<std::int64_t, std::int32_t> index;
+    std::unordered_set<std::int64_t> voxels;  ///< occupied voxels (coarse level)
+    Eigen::Index max_cell_n = 0;
+  };
+
   /// Up to 2 cells per axis hold a point in their weight's support.
   struct Candidates {
     int count[3] = {0, 0, 0};
@@ -127,14 +152,24 @@ class SparseGpis : public Potential {
     double psi[3][2], dpsi[3][2], d2psi[3][2];
   };
 
+  /// A level's blend at one query: F = sum_c w_c r_c over its cells with observations and
+  /// S = sum_c w_c, with gradients (d) and Hessians (d x d).
+  struct Blend {
+    double F, S;
+    double gF[3], gS[3];
+    double HF[9], HS[9];
+  };
+
   SparseGrid chosen_grid(const PointsRef& points) const;
+  /// The coarse level's grid for fine grid g, or cell_size 0 when the fine cells are large enough.
+  SparseGrid coarse_grid(const SparseGrid& g) const;
   /// Packs d cell indices (each within +-2^20) into one key.
   static std::int64_t key_of(const std::int64_t* index, int d);
   /// Cells along `axis` whose box grown by `grow` cells holds coordinate t: [lo, hi] (empty when
   /// hi < lo, also for coordinates beyond the grid's index range).
-  void index_range(const SparseGrid& g, double t, int axis, double grow, std::int64_t& lo,
-                   std::int64_t& hi) const;
-  void candidates(const double* q, bool derivs, Candidates& out) const;
+  static void index_range(const SparseGrid& g, double t, int axis, double grow, std::int64_t& lo,
+                          std::int64_t& hi);
+  void candidates(const SparseGrid& g, const double* q, bool derivs, Candidates& out) const;
   Eigen::RowVectorXd residual_row(const Observations& o, Eigen::Index i, const double* m_value,
                                   const double* m_grad) const;
   double diag_noise(const Observations& o, Eigen::Index i, int component) const;
@@ -144,20 +179,39 @@ class SparseGpis : public Potential {
   /// (the cell is then refitted by the caller).
   bool extend_cell(const Data& data, Cell& c, std::size_t n_old) const;
   void finish_cell(const Data& data, Cell& c) const;
+  /// The cells of a level that conditioning on observations `fresh` (global indices, ascending)
+  /// of `data` changes, refitted aside: slot -1 for a new cell.
+  struct LevelUpdate {
+    std::vector<std::int64_t> keys;
+    std::vector<std::int32_t> slots;
+    std::vector<Cell> cells;
+  };
+  LevelUpdate level_update(const Level& level, const Data& data,
+                           const std::vector<Eigen::Index>& fresh,
+                           std::vector<std::string>& warn) const;
+  static void apply(Level& level, LevelUpdate&& u);
+  /// The observations among [begin, n) that the coarse level keeps (the first in a voxel not yet
+  /// occupied), with their voxels' keys in `new_voxels`.
+  std::vector<Eigen::Index> thinned(const Level& level, const Observations& o, Eigen::Index begin,
+                                    std::vector<std::int64_t>& new_voxels) const;
   void condition(const Observations& o);
   void evaluate_prior(const double* x, Eigen::Index n, double* value, double* gradient,
                       double* hessian) const;
+  void blend_level(const Level& level, const double* q, bool derivs, bool hess, double* scratch,
+                   Blend& b) const;
   /// Adds the blended residual and its derivatives at one query.
   void blend_one(const double* q, double* value, double* gradient, double* hessian,
                  double* scratch) const;
   /// An expert's residual mean r, gradient g (d) and Hessian H (d x d) at one query.
   void expert(const Cell& c, const double* q, bool derivs, bool hess, double* scratch, double& r,
               double* g, double* H) const;
+  /// Blended variance of one level's cells at queries x (m, d): per query sum_c w_c Var_c + (1 -
+  /// sum_c w_c) k(0) over its cells with observations.
+  Eigen::VectorXd level_variance(const Level& level, const double* x, Eigen::Index m) const;
 
   Kernel kernel_;
   double bias_;
   std::shared_ptr<const Potential> prior_;
-  SparseGrid grid_;
   int dim_ = 0;
   double value_noise_scale_ = 1.0;
   double gradient_noise_scale_ = 1.0;
@@ -165,9 +219,8 @@ class SparseGpis : public Potential {
 
   Data data_;
   RowMatrixXd prior_at_obs_;  ///< (n, 1 + d): m and grad m at each observation
-  std::vector<Cell> cells_;
-  std::unordered_map<std::int64_t, std::int32_t> index_;
-  Eigen::Index max_cell_n_ = 0;
+  Level fine_;
+  Level coarse_;  ///< grid.cell_size 0 when not used
   mutable std::vector<std::string> warnings_;
 };
 

@@ -23,7 +23,7 @@ class SparseGPIS(_core.SparseGPIS):
     """A Gaussian-process implicit surface for 10^4-10^6 observations.
 
     ``SparseGPIS(kernel, prior_mean=1.0, normal_scale=1.0, cell_size=None, overlap=0.25,
-    margin=0.5, origin=None)``: kernel, prior mean and normal scale as for :class:`GPIS`. Space
+    margin=None, origin=None)``: kernel, prior mean and normal scale as for :class:`GPIS`. Space
     is cut into cubic cells of edge ``cell_size``; each cell holding observations in its box grown
     by ``overlap + margin`` cells per side is an exact GP on those, and the cells' posterior means
     are blended by weights that sum to 1 and change smoothly (C^2) within ``overlap`` cells of
@@ -41,7 +41,7 @@ class SparseGPIS(_core.SparseGPIS):
         normal_scale: float = 1.0,
         cell_size: float | None = None,
         overlap: float = 0.25,
-        margin: float = 0.5,
+        margin: float | None = None,
         origin: ArrayLike | None = None,
     ) -> None:
         h = 0.0 if cell_size is None else real_scalar("cell_size", cell_size)
@@ -51,7 +51,12 @@ class SparseGPIS(_core.SparseGPIS):
         if origin is not None:
             o = real_array("origin", origin).ravel().copy()
         overlap = real_scalar("overlap", overlap)
-        margin = real_scalar("margin", margin)
+        if margin is None:
+            margin = -1.0  # chosen by the first add
+        else:
+            margin = real_scalar("margin", margin)
+            if not (np.isfinite(margin) and margin >= 0.0):
+                raise ValueError(f"margin must be finite and >= 0 cells (or None), got {margin!r}")
         if isinstance(prior_mean, _core.Potential):
             super().__init__(kernel, prior_mean, h, overlap, margin, o)
         else:
@@ -154,7 +159,8 @@ class SparseGPIS(_core.SparseGPIS):
             h.gradient_noise_scale,
             h.normal_scale,
         )
-        grid = (self.cell_size or None, self.overlap, self.margin, self.origin)
+        margin = self.margin if self.margin >= 0.0 else None
+        grid = (self.cell_size or None, self.overlap, margin, self.origin)
         obs = {k: np.asarray(v) for k, v in self.observations.items()}
         return (_restore_sparse, (type(self), self.kernel, self.prior_mean, hyper, grid, obs))
 
