@@ -156,6 +156,13 @@ if(GPIS_GRASP_BUILD_TESTS)
   )
   target_link_libraries(test_gpis PRIVATE gpis)
 
+  # The GPIS of local experts, with the allocation counter for its Potential interface.
+  gpis_grasp_test(test_sparse_gpis
+    tests/cpp/gpis/test_sparse_gpis.cpp
+    $<TARGET_OBJECTS:allocation_counter>
+  )
+  target_link_libraries(test_sparse_gpis PRIVATE gpis)
+
   # The controller's tests plug in a GPIS and the analytic shapes, so they link gpis themselves.
   gpis_grasp_test(test_controller
     tests/cpp/controller/test_robot_model.cpp

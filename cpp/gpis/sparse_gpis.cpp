@@ -267,33 +267,33 @@ std::string SparseGpis::fit_cell(const Data& data, Cell& c, double start_jitter)
   c.chol.triangularView<Eigen::Lower>().solveInPlace(c.w);
   const bool raised = jitter > start_jitter;
   c.jitter = jitter;
-  finish_cell(data, c);
+  finish_cell(data, c, c.chol);
   if (!raised) return {};
   return "SparseGPIS: a cell's Gram matrix is near-singular (duplicate or near-duplicate "
          "observations with little noise); added diagonal jitter " +
          readable(jitter) + " x prior variance";
 }
 
-bool SparseGpis::extend_cell(const Data& data, Cell& c, std::size_t n_old) const {
+bool SparseGpis::extend_cell(const Data& data, const Cell& old, Cell& c) const {
   const Observations& o = data.obs;
+  const std::size_t n_old = old.members.size();
   const std::vector<Index> off = offsets_of(o, c.members);
-  const Index n0 = c.offset.back();
+  const Index n0 = old.offset.back();
   const Index nu = off.back();
   const Index m = nu - n0;
   const Radial g0 = kernel_.radial(0.0);
+  c.key = old.key;
+  c.jitter = old.jitter;
   // Rows of the new unknowns [K21 K22] against all columns.
   Eigen::MatrixXd rows(m, nu);
   assemble_rows(kernel_, o, c.members, off, n_old, rows, n0, [&](Index i, int comp) {
     return diag_noise(o, i, comp) + c.jitter * (comp == 0 ? g0.g0 : -g0.g1);
   });
   const Eigen::VectorXd diag = rows.rightCols(m).diagonal();
-  Eigen::MatrixXd L(nu, nu);
-  L.topLeftCorner(n0, n0).triangularView<Eigen::Lower>() =
-      c.chol.triangularView<Eigen::Lower>();
+  const auto L11 = old.chol.topLeftCorner(n0, n0).triangularView<Eigen::Lower>();
   // L21 = K21 L11^-T, L22 L22^T = K22 - L21 L21^T.
   Eigen::MatrixXd L21t = rows.leftCols(n0).transpose();
-  c.chol.triangularView<Eigen::Lower>().solveInPlace(L21t);
-  L.bottomLeftCorner(m, n0) = L21t.transpose();
+  L11.solveInPlace(L21t);
   Eigen::MatrixXd S = rows.rightCols(m);
   S.selfadjointView<Eigen::Lower>().rankUpdate(L21t.transpose(), -1.0);
   Eigen::LLT<Eigen::Ref<Eigen::MatrixXd>, Eigen::Lower> llt(S);
@@ -302,29 +302,40 @@ bool SparseGpis::extend_cell(const Data& data, Cell& c, std::size_t n_old) const
     const double p = S(u, u);
     if (!std::isfinite(p) || p * p < kPivotTolerance * diag(u)) return false;
   }
-  L.bottomRightCorner(m, m).triangularView<Eigen::Lower>() = S.triangularView<Eigen::Lower>();
+  // The new rows go below the old factor: in its spare capacity when it has enough (the old
+  // factor's first n0 rows and columns are not touched, so a later failure leaves the GP as it
+  // was), else into a copy with room for more touches.
+  Eigen::MatrixXd* target = const_cast<Eigen::MatrixXd*>(&old.chol);
+  if (old.chol.rows() < nu) {
+    const Index cap = nu + std::max<Index>(16, nu / 8);
+    c.chol.resize(cap, cap);
+    c.chol.topLeftCorner(n0, n0).triangularView<Eigen::Lower>() = L11;
+    target = &c.chol;
+  }
+  target->block(n0, 0, m, n0) = L21t.transpose();
+  target->block(n0, n0, m, m).triangularView<Eigen::Lower>() = S.triangularView<Eigen::Lower>();
   // w2 = L22^-1 (y2 - L21 w1).
   Eigen::VectorXd w(nu);
-  w.head(n0) = c.w;
+  w.head(n0) = old.w;
   for (std::size_t k = n_old; k < c.members.size(); ++k) {
     w.segment(off[k], off[k + 1] - off[k]) =
         data.resid.row(c.members[k]).head(off[k + 1] - off[k]).transpose();
   }
-  w.tail(m) -= L.bottomLeftCorner(m, n0) * c.w;
+  w.tail(m) -= L21t.transpose() * old.w;
   S.triangularView<Eigen::Lower>().solveInPlace(w.tail(m));
-  c.chol.swap(L);
   c.w.swap(w);
   c.offset = off;
-  finish_cell(data, c);
+  finish_cell(data, c, *target);
   return true;
 }
 
-void SparseGpis::finish_cell(const Data& data, Cell& c) const {
+void SparseGpis::finish_cell(const Data& data, Cell& c, const Eigen::MatrixXd& chol) const {
   const Observations& o = data.obs;
   const Index n = static_cast<Index>(c.members.size());
+  const Index nu = c.offset.back();
   const int d = static_cast<int>(o.points.cols());
   Eigen::VectorXd alpha = c.w;
-  c.chol.triangularView<Eigen::Lower>().transpose().solveInPlace(alpha);
+  chol.topLeftCorner(nu, nu).triangularView<Eigen::Lower>().transpose().solveInPlace(alpha);
   if (!alpha.allFinite()) {
     throw std::runtime_error(
         "the GP's weights overflow: the observations' values (or the prior mean at them) are too "
@@ -385,11 +396,11 @@ SparseGrid SparseGpis::coarse_grid(const SparseGrid& g) const {
 }
 
 std::vector<Index> SparseGpis::thinned(const Level& level, const Observations& o, Index begin,
-                                       std::vector<std::int64_t>& new_voxels) const {
+                                       Index end, std::vector<std::int64_t>& new_voxels) const {
   std::vector<Index> keep;
   std::unordered_set<std::int64_t> batch;
   const int d = static_cast<int>(o.points.cols());
-  for (Index i = begin; i < o.points.rows(); ++i) {
+  for (Index i = begin; i < end; ++i) {
     std::int64_t idx[3];
     for (int c = 0; c < d; ++c) {
       idx[c] = static_cast<std::int64_t>(
@@ -452,11 +463,14 @@ SparseGpis::LevelUpdate SparseGpis::level_update(const Level& level, const Data&
       Cell& c = updated[t];
       const std::vector<Index>& add = *members_of[t];
       if (slot[t] >= 0) {
-        c = level.cells[slot[t]];
-        const std::size_t n_prev = c.members.size();
+        const Cell& old = level.cells[slot[t]];
+        c.members.reserve(old.members.size() + add.size());
+        c.members = old.members;
         c.members.insert(c.members.end(), add.begin(), add.end());
-        if (!extend_cell(data, c, n_prev)) {
-          w[t] = fit_cell(data, c, c.jitter == 0.0 ? kJitterStart : c.jitter * 10.0);
+        if (!extend_cell(data, old, c)) {
+          c.key = old.key;
+          c.chol.resize(0, 0);
+          w[t] = fit_cell(data, c, old.jitter == 0.0 ? kJitterStart : old.jitter * 10.0);
         }
       } else {
         c.key = order[t];
@@ -484,6 +498,8 @@ void SparseGpis::apply(Level& level, LevelUpdate&& u) {
   for (std::size_t t = 0; t < u.keys.size(); ++t) {
     level.max_cell_n = std::max<Index>(level.max_cell_n, u.cells[t].members.size());
     if (u.slots[t] >= 0) {
+      // Extended in place: the factor stays where it is.
+      if (u.cells[t].chol.size() == 0) u.cells[t].chol.swap(level.cells[u.slots[t]].chol);
       level.cells[u.slots[t]] = std::move(u.cells[t]);
     } else {
       level.index.emplace(u.keys[t], static_cast<std::int32_t>(level.cells.size()));
@@ -529,12 +545,47 @@ void SparseGpis::condition(const Observations& o) {
     }
     m_at << mv, mg;
   }
-  Data data{concatenate(data_.obs, o), RowMatrixXd(n_old + k, 1 + d)};
-  data.resid.topRows(n_old) = data_.resid;
+  // Append to the held arrays' spare rows (grown by half when full): rows [0, n_old) and the
+  // count stay as they are until the commit below.
+  Data& data = data_;
+  if (n_old == 0 || data.obs.points.rows() < n_old + k) {
+    const Index cap = std::max(n_old + k, n_old + n_old / 2);
+    auto grow = [&](auto& a) { a.conservativeResize(cap, Eigen::NoChange); };
+    auto grow_vec = [&](auto& v) { v.conservativeResize(cap); };
+    if (n_old == 0) {
+      data.obs.points.resize(cap, d);
+      data.obs.normals.resize(cap, d);
+      data.obs.gradient_noise.resize(cap, d);
+      data.obs.has_normal.resize(cap);
+      data.obs.values.resize(cap);
+      data.obs.value_noise.resize(cap);
+      data.obs.input_noise.resize(cap);
+      data.resid.resize(cap, 1 + d);
+      data.prior.resize(cap, 1 + d);
+    } else {
+      grow(data.obs.points);
+      grow(data.obs.normals);
+      grow(data.obs.gradient_noise);
+      grow_vec(data.obs.has_normal);
+      grow_vec(data.obs.values);
+      grow_vec(data.obs.value_noise);
+      grow_vec(data.obs.input_noise);
+      grow(data.resid);
+      grow(data.prior);
+    }
+  }
+  data.obs.points.middleRows(n_old, k) = o.points;
+  data.obs.normals.middleRows(n_old, k) = o.normals;
+  data.obs.gradient_noise.middleRows(n_old, k) = o.gradient_noise;
+  data.obs.has_normal.segment(n_old, k) = o.has_normal;
+  data.obs.values.segment(n_old, k) = o.values;
+  data.obs.value_noise.segment(n_old, k) = o.value_noise;
+  data.obs.input_noise.segment(n_old, k) = o.input_noise;
+  data.prior.middleRows(n_old, k) = m_at;
   for (Index i = 0; i < k; ++i) {
     data.resid.row(n_old + i) = residual_row(o, i, &m_at(i, 0), &m_at(i, 1));
   }
-  if (!data.resid.allFinite()) {
+  if (!data.resid.middleRows(n_old, k).allFinite()) {
     throw std::runtime_error("the prior mean is not finite at the observations");
   }
 
@@ -554,7 +605,7 @@ void SparseGpis::condition(const Observations& o) {
   LevelUpdate coarse_update;
   std::vector<std::int64_t> new_voxels;
   if (coarse.grid.cell_size > 0.0) {
-    const std::vector<Index> keep = thinned(coarse, data.obs, n_old, new_voxels);
+    const std::vector<Index> keep = thinned(coarse, data.obs, n_old, n_old + k, new_voxels);
     coarse_update = level_update(coarse, data, keep, warn);
   }
 
@@ -566,11 +617,7 @@ void SparseGpis::condition(const Observations& o) {
   apply(fine_, std::move(fine_update));
   apply(coarse_, std::move(coarse_update));
   coarse_.voxels.insert(new_voxels.begin(), new_voxels.end());
-  RowMatrixXd prior_at(n_old + k, 1 + d);
-  prior_at.topRows(n_old) = prior_at_obs_;
-  prior_at.bottomRows(k) = m_at;
-  prior_at_obs_.swap(prior_at);
-  data_ = std::move(data);
+  data_.n = n_old + k;
   dim_ = d;
   for (std::string& w : warn) warnings_.push_back(std::move(w));
 }
@@ -859,7 +906,7 @@ Eigen::VectorXd SparseGpis::level_variance(const Level& level, const double* x, 
         }
       }
       // R&W (2006) eq. 2.26 per expert: Var = k(x, x) - |L^-1 k_*|^2.
-      c.chol.triangularView<Eigen::Lower>().solveInPlace(Ks);
+      c.chol.topLeftCorner(nu, nu).triangularView<Eigen::Lower>().solveInPlace(Ks);
       for (Index k = 0; k < nb; ++k) {
         var_of_pair[by_cell[b0 + k]] = std::clamp(k0 - Ks.col(k).squaredNorm(), 0.0, k0);
       }
@@ -943,9 +990,9 @@ void SparseGpis::set_hyperparameters(const Hyperparameters& h) {
     // cell follows the length scale).
     const Index n = num_observations();
     const int d = dim_;
-    Data data{data_.obs, RowMatrixXd(n, 1 + d)};
+    Data data{data_.obs, RowMatrixXd(data_.obs.points.rows(), 1 + d), data_.prior, n};
     for (Index i = 0; i < n; ++i) {
-      data.resid.row(i) = residual_row(data.obs, i, &prior_at_obs_(i, 0), &prior_at_obs_(i, 1));
+      data.resid.row(i) = residual_row(data.obs, i, &data.prior(i, 0), &data.prior(i, 1));
     }
     std::vector<std::string> warn;
     std::vector<Index> all(n);
@@ -959,7 +1006,7 @@ void SparseGpis::set_hyperparameters(const Hyperparameters& h) {
     LevelUpdate coarse_update;
     std::vector<std::int64_t> voxels;
     if (coarse.grid.cell_size > 0.0) {
-      const std::vector<Index> keep = thinned(coarse, data.obs, 0, voxels);
+      const std::vector<Index> keep = thinned(coarse, data.obs, 0, n, voxels);
       coarse_update = level_update(coarse, data, keep, warn);
     }
     apply(fine, std::move(fine_update));
@@ -1011,6 +1058,15 @@ std::size_t SparseGpis::memory_bytes() const {
     }
   }
   return b;
+}
+
+Observations SparseGpis::observations() const {
+  const Observations& o = data_.obs;
+  const Index n = data_.n;
+  if (n == 0) return {};
+  return {o.points.topRows(n),      o.normals.topRows(n),     o.has_normal.head(n),
+          o.values.head(n),         o.value_noise.head(n),    o.gradient_noise.topRows(n),
+          o.input_noise.head(n)};
 }
 
 std::vector<std::string> SparseGpis::take_warnings() const {

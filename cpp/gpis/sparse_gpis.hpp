@@ -96,8 +96,9 @@ class SparseGpis : public Potential {
   double coarse_cell_size() const { return coarse_.grid.cell_size; }
   /// Cells of the coarse level holding (thinned) observations.
   Eigen::Index num_coarse_cells() const { return static_cast<Eigen::Index>(coarse_.cells.size()); }
-  Eigen::Index num_observations() const { return data_.obs.points.rows(); }
-  const Observations& observations() const { return data_.obs; }
+  Eigen::Index num_observations() const { return data_.n; }
+  /// The observations as held (a copy: storage keeps spare rows for cheap appends).
+  Observations observations() const;
   /// Cells holding observations in their data box.
   Eigen::Index num_cells() const { return static_cast<Eigen::Index>(fine_.cells.size()); }
   /// The most observations one expert (of either level) holds (its Gram matrix has up to (1 + d)
@@ -116,7 +117,7 @@ class SparseGpis : public Potential {
     std::int64_t key = 0;
     std::vector<Eigen::Index> members;  ///< global observation indices, ascending
     std::vector<Eigen::Index> offset;   ///< first unknown of each member, plus the count at the end
-    Eigen::MatrixXd chol;               ///< lower Cholesky factor of the noisy Gram matrix
+    Eigen::MatrixXd chol;  ///< lower Cholesky factor of the noisy Gram matrix, top-left corner
     Eigen::VectorXd w;                  ///< L^-1 y
     double jitter = 0.0;
     // Structure of arrays for the streamed evaluation: coordinates per axis, the value weight and
@@ -126,10 +127,13 @@ class SparseGpis : public Potential {
     Eigen::MatrixXd alpha_grad;  ///< (n, d)
   };
 
-  /// Observations with their residual targets: what the experts are fitted to.
+  /// Observations with their residual targets: what the experts are fitted to. Rows [0, n) are
+  /// held; the arrays have spare rows beyond, so that a touch appends without copying them all.
   struct Data {
     Observations obs;
-    RowMatrixXd resid;  ///< (n, 1 + d): targets minus the prior mean, value then gradient
+    RowMatrixXd resid;  ///< targets minus the prior mean, value then gradient, (1 + d) columns
+    RowMatrixXd prior;  ///< m and grad m at each observation, (1 + d) columns
+    Eigen::Index n = 0;
   };
 
   /// One grid of experts. The fine level conditions on every observation; the coarse level (used
@@ -175,10 +179,13 @@ class SparseGpis : public Potential {
   double diag_noise(const Observations& o, Eigen::Index i, int component) const;
   /// Fits a cell from scratch (jitter escalation as in Gpis); returns a warning or empty.
   std::string fit_cell(const Data& data, Cell& c, double start_jitter) const;
-  /// Appends members [n_old, end) to a fitted cell by a Cholesky update; false when a pivot fails
-  /// (the cell is then refitted by the caller).
-  bool extend_cell(const Data& data, Cell& c, std::size_t n_old) const;
-  void finish_cell(const Data& data, Cell& c) const;
+  /// Cell `old` with more members: c.members is old's followed by the new ones. A Cholesky update
+  /// writes the new rows into old's spare capacity when it has enough (c.chol then stays empty:
+  /// the caller moves old's factor over on commit), else into c.chol. False when a pivot fails
+  /// (nothing is written then; the caller refits).
+  bool extend_cell(const Data& data, const Cell& old, Cell& c) const;
+  /// alpha = L^-T w and the structure-of-arrays copies, from the factor held in chol.
+  void finish_cell(const Data& data, Cell& c, const Eigen::MatrixXd& chol) const;
   /// The cells of a level that conditioning on observations `fresh` (global indices, ascending)
   /// of `data` changes, refitted aside: slot -1 for a new cell.
   struct LevelUpdate {
@@ -193,7 +200,7 @@ class SparseGpis : public Potential {
   /// The observations among [begin, n) that the coarse level keeps (the first in a voxel not yet
   /// occupied), with their voxels' keys in `new_voxels`.
   std::vector<Eigen::Index> thinned(const Level& level, const Observations& o, Eigen::Index begin,
-                                    std::vector<std::int64_t>& new_voxels) const;
+                                    Eigen::Index end, std::vector<std::int64_t>& new_voxels) const;
   void condition(const Observations& o);
   void evaluate_prior(const double* x, Eigen::Index n, double* value, double* gradient,
                       double* hessian) const;
@@ -218,7 +225,6 @@ class SparseGpis : public Potential {
   double normal_scale_ = 1.0;
 
   Data data_;
-  RowMatrixXd prior_at_obs_;  ///< (n, 1 + d): m and grad m at each observation
   Level fine_;
   Level coarse_;  ///< grid.cell_size 0 when not used
   mutable std::vector<std::string> warnings_;
