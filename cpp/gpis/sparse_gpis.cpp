@@ -26,6 +26,8 @@ constexpr std::int64_t kIndexBias = std::int64_t(1) << 20;
 constexpr double kMaxCells = 0.5 * static_cast<double>(kIndexBias);
 // Below this many query-observation pairs a batch runs on the calling thread.
 constexpr Index kParallelPairs = 1 << 16;
+// Spare rows and columns in a fitted cell's factor: four observations with normals in 3D.
+constexpr Index kSpareUnknowns = 16;
 
 std::string readable(double x) {
   char buf[32];
@@ -237,13 +239,17 @@ std::string SparseGpis::fit_cell(const Data& data, Cell& c, double start_jitter)
   const Index nu = c.offset.back();
   const Radial g0 = kernel_.radial(0.0);
   double jitter = start_jitter;
+  // Room for a few more observations with normals, so that the first touches of a cell extend its
+  // factor in place.
+  const Index cap = nu + kSpareUnknowns;
   for (;;) {
-    c.chol.resize(nu, nu);
+    c.chol.resize(cap, cap);
     assemble_rows(kernel_, o, c.members, c.offset, 0, c.chol, 0, [&](Index i, int comp) {
       return diag_noise(o, i, comp) + jitter * (comp == 0 ? g0.g0 : -g0.g1);
     });
-    const Eigen::VectorXd diag = c.chol.diagonal();
-    Eigen::LLT<Eigen::Ref<Eigen::MatrixXd>, Eigen::Lower> llt(c.chol);
+    const Eigen::VectorXd diag = c.chol.diagonal().head(nu);
+    Eigen::Ref<Eigen::MatrixXd> K = c.chol.topLeftCorner(nu, nu);
+    Eigen::LLT<Eigen::Ref<Eigen::MatrixXd>, Eigen::Lower> llt(K);
     bool ok = llt.info() == Eigen::Success;
     for (Index u = 0; ok && u < nu; ++u) {
       const double p = c.chol(u, u);
@@ -264,7 +270,7 @@ std::string SparseGpis::fit_cell(const Data& data, Cell& c, double start_jitter)
     c.w.segment(c.offset[k], c.offset[k + 1] - c.offset[k]) =
         data.resid.row(c.members[k]).head(c.offset[k + 1] - c.offset[k]).transpose();
   }
-  c.chol.triangularView<Eigen::Lower>().solveInPlace(c.w);
+  c.chol.topLeftCorner(nu, nu).triangularView<Eigen::Lower>().solveInPlace(c.w);
   const bool raised = jitter > start_jitter;
   c.jitter = jitter;
   finish_cell(data, c, c.chol);
@@ -545,11 +551,12 @@ void SparseGpis::condition(const Observations& o) {
     }
     m_at << mv, mg;
   }
-  // Append to the held arrays' spare rows (grown by half when full): rows [0, n_old) and the
-  // count stay as they are until the commit below.
+  // Append to the held arrays' spare rows (an eighth more than needed when they grow, so that
+  // the touches after a large add do not copy them): rows [0, n_old) and the count stay as they
+  // are until the commit below.
   Data& data = data_;
   if (n_old == 0 || data.obs.points.rows() < n_old + k) {
-    const Index cap = std::max(n_old + k, n_old + n_old / 2);
+    const Index cap = n_old + k + std::max<Index>(64, (n_old + k) / 8);
     auto grow = [&](auto& a) { a.conservativeResize(cap, Eigen::NoChange); };
     auto grow_vec = [&](auto& v) { v.conservativeResize(cap); };
     if (n_old == 0) {

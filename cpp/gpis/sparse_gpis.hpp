@@ -46,7 +46,7 @@ struct SparseGrid {
 class SparseGpis : public Potential {
  public:
   /// Points per cell that an automatic cell size aims for (observations on a surface).
-  static constexpr double kTargetPointsPerCell = 24.0;
+  static constexpr double kTargetPointsPerCell = 16.0;
   /// A coarse level joins when the fine cells are smaller than the length scale over this.
   static constexpr double kCoarseAbove = 2.0;
   /// The automatic margin: 0.5 cells up to this many observations in the first add, 0.25 up to
