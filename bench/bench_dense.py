@@ -96,14 +96,14 @@ def quality(n: int = 30_000, names: tuple[str, ...] = OBJECTS) -> None:
         print(
             f"  {obj.name:8s} {obj.size:5.2f} m  Poisson {r['poisson_s']:5.2f} s IoU "
             f"{r['poisson_iou']:.4f} | sparse fit {r['fit_s']:5.2f} s + grid {r['grid_s']:5.2f} s"
-            f" IoU {r['iou']:.4f} ({r['cells']} + {r['coarse']} cells, <= {r['max_cell']} points) | time ratio "
-            f"{(r['fit_s'] + r['grid_s']) / r['poisson_s']:.2f}, IoU ratio "
+            f" IoU {r['iou']:.4f} ({r['cells']} + {r['coarse']} cells, <= {r['max_cell']} "
+            f"points) | time ratio {(r['fit_s'] + r['grid_s']) / r['poisson_s']:.2f}, IoU ratio "
             f"{r['iou'] / r['poisson_iou']:.4f}",
             flush=True,
         )
     t = np.median([(r["fit_s"] + r["grid_s"]) / r["poisson_s"] for r in rows])
     q = np.median([r["iou"] / r["poisson_iou"] for r in rows])
-    print(f"  median time ratio (fit + grid) / Poisson {t:.2f} (goal <= 2), IoU ratio {q:.4f} (>= 1)")
+    print(f"  median time ratio (fit + grid) / Poisson {t:.2f} (goal <= 2), IoU ratio {q:.4f}")
 
 
 def _peak_rss_gb() -> float:

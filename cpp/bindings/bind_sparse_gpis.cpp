@@ -46,14 +46,15 @@ void bind_sparse_gpis(py::module_& m) {
            }),
            "kernel"_a, "prior_mean"_a = 1.0, "cell_size"_a = 0.0, "overlap"_a = 0.25,
            "margin"_a = -1.0, "origin"_a = py::none())
-      .def(py::init([](const Kernel& k, std::shared_ptr<Potential> prior, double cell_size,
-                       double overlap, double margin, const std::optional<Eigen::VectorXd>& origin) {
-             if (!prior) throw std::invalid_argument("prior_mean must be a number or a Potential");
-             return std::make_shared<SparseGpis>(k, 0.0, std::move(prior),
-                                                 make_grid(cell_size, overlap, margin, origin));
-           }),
-           "kernel"_a, "prior_mean"_a, "cell_size"_a = 0.0, "overlap"_a = 0.25, "margin"_a = -1.0,
-           "origin"_a = py::none())
+      .def(
+          py::init([](const Kernel& k, std::shared_ptr<Potential> prior, double cell_size,
+                      double overlap, double margin, const std::optional<Eigen::VectorXd>& origin) {
+            if (!prior) throw std::invalid_argument("prior_mean must be a number or a Potential");
+            return std::make_shared<SparseGpis>(k, 0.0, std::move(prior),
+                                                make_grid(cell_size, overlap, margin, origin));
+          }),
+          "kernel"_a, "prior_mean"_a, "cell_size"_a = 0.0, "overlap"_a = 0.25, "margin"_a = -1.0,
+          "origin"_a = py::none())
       .def(py::init([](const SparseGpis& other) { return std::make_shared<SparseGpis>(other); }),
            "other"_a, "A copy of another SparseGPIS.")
       .def("_add", &SparseGpis::add, "points"_a, "normals"_a, "values"_a, "value_noise"_a,

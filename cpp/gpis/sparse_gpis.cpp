@@ -116,9 +116,10 @@ SparseGpis::SparseGpis(const Kernel& kernel, double bias, std::shared_ptr<const 
     throw std::invalid_argument("prior_mean (bias) must be finite, within +-1e150");
   }
   if (!(grid_.cell_size >= 0.0) || !std::isfinite(grid_.cell_size)) {
-    throw std::invalid_argument("cell_size must be positive and finite (or None: chosen from the "
-                                "first observations), got " +
-                                readable(grid_.cell_size));
+    throw std::invalid_argument(
+        "cell_size must be positive and finite (or None: chosen from the "
+        "first observations), got " +
+        readable(grid_.cell_size));
   }
   if (!(grid_.overlap > 0.0 && grid_.overlap < 0.5)) {
     throw std::invalid_argument("overlap must be in (0, 0.5) cells, got " +
@@ -158,8 +159,8 @@ std::int64_t SparseGpis::key_of(const std::int64_t* index, int d) {
   return key;
 }
 
-void SparseGpis::index_range(const SparseGrid& g, double t, int axis, double grow,
-                             std::int64_t& lo, std::int64_t& hi) {
+void SparseGpis::index_range(const SparseGrid& g, double t, int axis, double grow, std::int64_t& lo,
+                             std::int64_t& hi) {
   // Cell i's box grown by `grow` is [i - grow, i + 1 + grow] in cell units.
   const double u = (t - g.origin(axis)) / g.cell_size;
   if (!(std::abs(u) < kMaxCells)) {
@@ -530,8 +531,8 @@ void SparseGpis::condition(const Observations& o) {
       const double u = (o.points(i, c) - grid.origin(c)) / grid.cell_size;
       if (!(std::abs(u) < 0.5 * kMaxCells)) {
         throw std::invalid_argument(
-            "points row " + std::to_string(i) + " is " + readable(std::abs(u)) +
-            " cells of size " + readable(grid.cell_size) +
+            "points row " + std::to_string(i) + " is " + readable(std::abs(u)) + " cells of size " +
+            readable(grid.cell_size) +
             " from the grid's origin, beyond the grid's range (2.6e5 cells): use a larger "
             "cell_size");
       }
@@ -1071,8 +1072,8 @@ Observations SparseGpis::observations() const {
   const Observations& o = data_.obs;
   const Index n = data_.n;
   if (n == 0) return {};
-  return {o.points.topRows(n),      o.normals.topRows(n),     o.has_normal.head(n),
-          o.values.head(n),         o.value_noise.head(n),    o.gradient_noise.topRows(n),
+  return {o.points.topRows(n),  o.normals.topRows(n),  o.has_normal.head(n),
+          o.values.head(n),     o.value_noise.head(n), o.gradient_noise.topRows(n),
           o.input_noise.head(n)};
 }
 

@@ -1,21 +1,26 @@
 #pragma once
 /// @file A GPIS for many observations: local exact GPs (experts) on a regular grid of cells,
-/// blended by a smooth partition of unity.
+/// blended by a smooth partition of unity, on two levels.
 ///
 /// Same model as Gpis (kernel, prior mean, value and gradient observations with per-observation
-/// noise). The posterior mean is
-///   f(x) = m(x) + sum_c w_c(x) r_c(x),
-/// m the prior mean, r_c the posterior mean of the residual f - m under the GP conditioned only
-/// on the observations within cell c's data box, and w_c a tensor product of 1D weights
-/// psi_i(t) = s((t - a_i) / (2 delta h) + 1/2) - s((t - a_{i+1}) / (2 delta h) + 1/2)
-/// (a_i = o + i h the cell faces, s the quintic smoothstep, C^2). The psi_i sum to exactly 1, so
-/// the w_c do too, and cells without observations contribute r_c = 0: far from all data f is the
-/// prior mean, and near it the weights' derivatives enter the gradient and Hessian exactly.
-/// Cell c's weight lives on its box grown by delta h per side; its data box is that grown by a
-/// further mu h, so every expert sees the observations a little beyond where it is used.
-/// An observation belongs to the few cells whose data box holds it: adding one refits (by an
-/// incremental Cholesky update) only those. The variance is the blend sum_c w_c Var_c, with the
-/// prior variance for cells without observations; it is at least the exact GP's.
+/// noise). Each expert is the exact GP posterior of the residual f - m given the observations in
+/// its cell's data box. On one level the blend is F(x) = sum_c w_c(x) r_c(x) over the cells with
+/// observations, w_c a tensor product of 1D weights
+///   psi_i(t) = s((t - a_i) / (2 delta h) + 1/2) - s((t - a_{i+1}) / (2 delta h) + 1/2)
+/// (a_i = o + i h the cell faces, s the quintic smoothstep, C^2). The psi_i of all cells sum to
+/// exactly 1; cells without observations are left out (their residual is 0), so S = sum_c w_c is
+/// 1 among the data and falls to 0 away from them. Cell c's weight lives on its box grown by
+/// delta h per side; its data box is that grown by a further mu h (the margin).
+///
+/// The fine level holds every observation. When its cells are much smaller than the kernel's
+/// length scale (dense data), a coarse level of cells about a length scale across, each an expert
+/// on one observation per voxel of a third of its cell, carries the residual where the fine
+/// cells hold no data (inside the object, a length scale or so off the surface):
+///   f(x) = m(x) + F_fine(x) + (1 - S_fine(x)) F_coarse(x).
+/// Far from all data f is the prior mean; the weights' derivatives enter the gradient and Hessian
+/// exactly. An observation belongs to the few cells whose data box holds it: adding one refits
+/// (by an incremental Cholesky update) only those. The variance is blended the same way, with the
+/// prior variance for cells without observations; each expert's is at least the exact GP's.
 
 #include <cstdint>
 #include <memory>
@@ -118,7 +123,7 @@ class SparseGpis : public Potential {
     std::vector<Eigen::Index> members;  ///< global observation indices, ascending
     std::vector<Eigen::Index> offset;   ///< first unknown of each member, plus the count at the end
     Eigen::MatrixXd chol;  ///< lower Cholesky factor of the noisy Gram matrix, top-left corner
-    Eigen::VectorXd w;                  ///< L^-1 y
+    Eigen::VectorXd w;     ///< L^-1 y
     double jitter = 0.0;
     // Structure of arrays for the streamed evaluation: coordinates per axis, the value weight and
     // the gradient weights (zero without a normal) of alpha = L^-T w, per member.

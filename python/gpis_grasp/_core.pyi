@@ -6,7 +6,7 @@ import collections.abc
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['BoxPotential', 'ConstantPotential', 'CylinderPotential', 'GPIS', 'Hyperparameters', 'Kernel', 'Matern52', 'Potential', 'PotentialValues', 'REACH_GRASP_GAIN_NAMES', 'ReachGraspController', 'ReachGraspGains', 'RobotModel', 'ShapeKind', 'ShapePotential', 'SpherePotential', 'SquaredExponential', 'TASK_PARAMETER_NAMES', 'TactilePadSpec', 'TaskParameters', 'TaskVariable', 'ThinPlate', 'TranslatedPotential', 'World', 'WorldOptions', 'potential_profile']
+__all__: list[str] = ['BoxPotential', 'ConstantPotential', 'CylinderPotential', 'GPIS', 'Hyperparameters', 'Kernel', 'Matern52', 'Potential', 'PotentialValues', 'REACH_GRASP_GAIN_NAMES', 'ReachGraspController', 'ReachGraspGains', 'RobotModel', 'ShapeKind', 'ShapePotential', 'SparseGPIS', 'SpherePotential', 'SquaredExponential', 'TASK_PARAMETER_NAMES', 'TactilePadSpec', 'TaskParameters', 'TaskVariable', 'ThinPlate', 'TranslatedPotential', 'World', 'WorldOptions', 'potential_profile']
 class Kernel:
     """
     A stationary isotropic covariance k(x, x') = variance * psi(|x - x'| / length_scale), with the derivatives gradient observations need.
@@ -271,6 +271,90 @@ class BoxPotential(ShapePotential):
         ...
     @property
     def size(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[3, 1]"]:
+        ...
+class SparseGPIS(Potential):
+    """
+    GPIS of local exact GPs on a grid of cells blended by a smooth partition of unity (C++ core). Use gpis_grasp.SparseGPIS, which adds argument broadcasting and warnings.
+    """
+    @typing.overload
+    def __init__(self, kernel: Kernel, prior_mean: typing.SupportsFloat | typing.SupportsIndex = 1.0, cell_size: typing.SupportsFloat | typing.SupportsIndex = 0.0, overlap: typing.SupportsFloat | typing.SupportsIndex = 0.25, margin: typing.SupportsFloat | typing.SupportsIndex = -1.0, origin: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"] | None = None) -> None:
+        ...
+    @typing.overload
+    def __init__(self, kernel: Kernel, prior_mean: Potential, cell_size: typing.SupportsFloat | typing.SupportsIndex = 0.0, overlap: typing.SupportsFloat | typing.SupportsIndex = 0.25, margin: typing.SupportsFloat | typing.SupportsIndex = -1.0, origin: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"] | None = None) -> None:
+        ...
+    @typing.overload
+    def __init__(self, other: SparseGPIS) -> None:
+        """
+        A copy of another SparseGPIS.
+        """
+    def _add(self, points: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], normals: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"] | None, values: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"] | None, value_noise: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"], gradient_noise: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"], point_covariance: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"] | None) -> None:
+        ...
+    def _add_observations(self, points: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"], normals: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"], has_normal: typing.Annotated[numpy.typing.ArrayLike, numpy.int32, "[m, 1]"], values: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"], value_noise: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"], gradient_noise: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"], input_noise: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"]) -> None:
+        """
+        Conditions on observations as observations() returns them (for restoring a saved GPIS).
+        """
+    def _take_warnings(self) -> list[str]:
+        ...
+    def predict(self, queries: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], gradient: bool = True, hessian: bool = False, variance: bool = True) -> typing.Any:
+        """
+        Posterior mean (M,), gradient (M, d), Hessian (M, d, d) and variance (M,) at queries (M, d); what was not asked for is None.
+        """
+    def set_hyperparameters(self, hyperparameters: Hyperparameters) -> None:
+        """
+        Refit every cell with other hyperparameters.
+        """
+    @property
+    def cell_size(self) -> float:
+        ...
+    @property
+    def coarse_cell_size(self) -> float:
+        """
+        The coarse level's cell edge; 0 when it is not used.
+        """
+    @property
+    def dim(self) -> int:
+        ...
+    @property
+    def hyperparameters(self) -> Hyperparameters:
+        ...
+    @property
+    def jitter(self) -> float:
+        ...
+    @property
+    def kernel(self) -> typing.Any:
+        ...
+    @property
+    def margin(self) -> float:
+        ...
+    @property
+    def max_cell_observations(self) -> int:
+        ...
+    @property
+    def memory_bytes(self) -> int:
+        ...
+    @property
+    def num_cells(self) -> int:
+        ...
+    @property
+    def num_coarse_cells(self) -> int:
+        ...
+    @property
+    def num_observations(self) -> int:
+        ...
+    @property
+    def observations(self) -> dict:
+        ...
+    @property
+    def origin(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"] | None:
+        ...
+    @property
+    def overlap(self) -> float:
+        ...
+    @property
+    def prior_mean(self) -> typing.Any:
+        ...
+    @property
+    def total_cell_observations(self) -> int:
         ...
 class RobotModel:
     """

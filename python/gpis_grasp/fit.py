@@ -257,8 +257,10 @@ NOISE_SCALE_BOUNDS = (1.0, 1e3)
 #: The kernel's standard deviation is fitted within these bounds, in extents.
 SIGMA_BOUNDS = (1e-2, 1.0)
 #: method="auto" conditions on all points with the exact GP up to this many points and with
-#: SparseGPIS above: the sparse one is then faster (bench/bench_dense.py, crossover section).
-SPARSE_ABOVE = 1500
+#: SparseGPIS above, where the sparse one is faster (bench/bench_dense.py, crossover: conditioning
+#: and a 48^3 grid take 0.7 x the exact GP's time at 500 points, 1.75 x less at 1000, 4.4 x less
+#: at 2000) and its mean within 3e-4 of the object's size of the exact one on the surface.
+SPARSE_ABOVE = 1000
 
 
 def _checked(name: str, x: ArrayLike, shape: tuple[int | None, ...]) -> np.ndarray:
