@@ -217,3 +217,26 @@ def test_fit_shape_chooses_the_method_by_size(monkeypatch):
     np.testing.assert_allclose(auto.predict(pts).mean, exact.predict(pts).mean, atol=1e-5)
     with pytest.raises(ValueError, match="method must be"):
         gg.fit_shape(pts, nrm, method="dense")
+
+
+def test_the_reach_grasp_controller_steps_on_it_as_on_the_exact_gp():
+    from gpis_grasp.controller import ReachGraspController
+
+    robot = gg.load_default_robot()
+    rng = np.random.default_rng(1058390)
+    pts, nrm = sphere(300, rng, radius=0.05)
+    pts += [0.55, 0.0, 0.12]  # in front of the robot, as in the controller's tests
+    kernel = gg.Matern52(0.05, 0.01)
+    exact = gg.GPIS(kernel).add(pts, nrm, **NOISE)
+    # One 2 m cell whose weight is 1 over the ball and the hand: the exact GP there, through the
+    # Potential interface the controller calls every step.
+    one = gg.SparseGPIS(kernel, cell_size=2.0, origin=[-0.45, -1.0, -0.45]).add(pts, nrm, **NOISE)
+    # Small cells: far from all data the mean is exactly the prior (bias 1, no gradient), where
+    # the exact GP still pulls a little; the controller runs on it all the same.
+    small = gg.SparseGPIS(kernel, cell_size=0.04).add(pts, nrm, **NOISE)
+    q = robot.home_posture()
+    for _ in range(3):
+        a = ReachGraspController(robot, exact).step(q)
+        np.testing.assert_allclose(ReachGraspController(robot, one).step(q), a, rtol=0, atol=1e-9)
+        assert np.all(np.isfinite(ReachGraspController(robot, small).step(q)))
+        q = a
