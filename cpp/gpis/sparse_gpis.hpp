@@ -53,7 +53,7 @@ class SparseGpis : public Potential {
   /// Points per cell that an automatic cell size aims for (observations on a surface).
   static constexpr double kTargetPointsPerCell = 16.0;
   /// A coarse level joins when the fine cells are smaller than the length scale over this.
-  static constexpr double kCoarseAbove = 2.0;
+  static constexpr double kCoarseAbove = 0.5;
   /// The automatic margin: 0.5 cells up to this many observations in the first add, 0.25 up to
   /// 4 times as many, 0 above. An expert's cost grows as (1 + 2 overlap + 2 margin)^7 at a given
   /// density, and dense data pin the surface within the box already.
