@@ -258,8 +258,9 @@ NOISE_SCALE_BOUNDS = (1.0, 1e3)
 SIGMA_BOUNDS = (1e-2, 1.0)
 #: method="auto" conditions on all points with the exact GP up to this many points and with
 #: SparseGPIS above, where the sparse one is faster (bench/bench_dense.py, crossover: conditioning
-#: and a 48^3 grid take 0.7 x the exact GP's time at 500 points, 1.75 x less at 1000, 4.4 x less
-#: at 2000) and its mean within 3e-4 of the object's size of the exact one on the surface.
+#: and a 48^3 grid take 0.6-0.7 x the exact GP's time at 500 points, 1.8-2.2 x less at 1000,
+#: 4.2-4.3 x less at 2000) and its mean within 3e-4 of the object's size of the exact one on the
+#: surface.
 SPARSE_ABOVE = 1000
 
 
