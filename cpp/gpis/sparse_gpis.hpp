@@ -66,10 +66,11 @@ class SparseGpis : public Potential {
              std::shared_ptr<const Potential> prior_mean = nullptr, SparseGrid grid = {});
 
   /// As Gpis::add. The first call fixes the grid when it was not given: the origin at the points'
-  /// bounding-box centre, and a cell size with about kTargetPointsPerCell points per occupied
-  /// cell (one cell twice the points' extent, at least the length scale, for fewer than
-  /// 4 kTargetPointsPerCell points). Cost: O(k^3) per touched cell of k unknowns, the new rows
-  /// only where a cell already had observations.
+  /// bounding-box centre, a cell size with about kTargetPointsPerCell points per occupied cell
+  /// (one cell twice the points' extent, at least the length scale, for fewer than
+  /// 4 kTargetPointsPerCell points) and the margin (kWideMarginUpTo). Cost: O(k^3) per touched
+  /// cell of k unknowns, O(k^2) per new unknown where a cell already had observations. Throws
+  /// std::invalid_argument also for points beyond 2.6e5 cells of the origin.
   void add(const PointsRef& points, const std::optional<RowMatrixXd>& normals,
            const std::optional<Eigen::VectorXd>& values, const Eigen::VectorXd& value_noise,
            const RowMatrixXd& gradient_noise, const std::optional<RowMatrixXd>& point_covariance);

@@ -28,10 +28,13 @@ class SparseGPIS(_core.SparseGPIS):
     by ``overlap + margin`` cells per side is an exact GP on those, and the cells' posterior means
     are blended by weights that sum to 1 and change smoothly (C^2) within ``overlap`` cells of
     each face, so the mean, gradient and Hessian are exact for the blend; far from all data the
-    mean is the prior mean. ``cell_size=None`` chooses it at the first :meth:`add` (about 24
-    points per occupied cell on a surface; one cell for fewer than 96 points): pass it when the
-    observations arrive a few at a time. Adding observations refits only the cells they fall in,
-    by an incremental Cholesky update.
+    mean is the prior mean. When the cells are smaller than twice the kernel's length scale, a
+    coarse level (cells of about a length scale, on one observation per voxel of a third of its
+    cell) carries the residual where the fine cells hold no data. ``cell_size=None`` chooses it at
+    the first :meth:`add` (about 16 points per occupied cell on a surface; one cell for fewer than
+    64 points): pass it when the observations arrive a few at a time. ``margin=None`` is 0.5 cells
+    up to 4000 points in the first add, 0.25 up to 16000, 0 above. Adding observations refits
+    only the cells they fall in, by an incremental Cholesky update. See docs/sparse_gpis.md.
     """
 
     def __init__(
