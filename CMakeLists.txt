@@ -68,6 +68,7 @@ add_library(gpis STATIC
   cpp/gpis/memory.cpp
   cpp/gpis/observations.cpp
   cpp/gpis/gpis.cpp
+  cpp/gpis/sparse_gpis.cpp
   cpp/gpis/shapes.cpp
 )
 target_link_libraries(gpis PUBLIC potential PRIVATE PkgConfig::OPENBLAS OpenMP::OpenMP_CXX)
@@ -106,6 +107,7 @@ if(GPIS_GRASP_BUILD_PYTHON)
   pybind11_add_module(_core
     cpp/bindings/module.cpp
     cpp/bindings/bind_gpis.cpp
+    cpp/bindings/bind_sparse_gpis.cpp
     cpp/bindings/bind_controller.cpp
     cpp/bindings/bind_sim.cpp
   )
@@ -155,6 +157,13 @@ if(GPIS_GRASP_BUILD_TESTS)
     tests/cpp/gpis/test_shapes.cpp
   )
   target_link_libraries(test_gpis PRIVATE gpis)
+
+  # The GPIS of local experts, with the allocation counter for its Potential interface.
+  gpis_grasp_test(test_sparse_gpis
+    tests/cpp/gpis/test_sparse_gpis.cpp
+    $<TARGET_OBJECTS:allocation_counter>
+  )
+  target_link_libraries(test_sparse_gpis PRIVATE gpis)
 
   # The controller's tests plug in a GPIS and the analytic shapes, so they link gpis themselves.
   gpis_grasp_test(test_controller
