@@ -48,6 +48,7 @@ __all__ = [
     "FusionConfig",
     "Observation",
     "PerceptionConfig",
+    "CONSTANT_PRIOR",
     "TRUSTED_PERCEPTION",
     "TouchFusion",
     "estimate_shape",
@@ -76,7 +77,9 @@ class PerceptionConfig:
 
     noise: bool = True  #: sensor noise on (False: perfect stereo and touch)
     stereo_points: int = 250  #: the reading is thinned to this many points
-    length_scale: float = 0.05  #: GPIS kernel length scale (m)
+    #: GPIS kernel length scale (m); None: the mode's preset (3 cm about the view superquadric,
+    #: whose residual only touches correct, locally; 5 cm otherwise)
+    length_scale: float | None = None
     #: GPIS kernel signal variance (f^2), the scale of the residual about the prior mean; None:
     #: the mode's preset (1 about the constant bias; 1e-3 about a fitted primitive, whose residual
     #: is a few mm: with 1, the stereo points' depth scatter, all at f = 0, cancels the
@@ -85,9 +88,9 @@ class PerceptionConfig:
     normal_scale: float = 10.0  #: grad f = normal_scale * n: f rises ~1 over 10 cm, as the bias
     #: std of weak "faces the camera" normals for the stereo points, or None for value-only points
     stereo_normal_sigma: float | None = None
-    #: the prior mean of a "gpis" estimate: "constant" (1), "sphere" (:func:`sphere_prior`) or
-    #: "superquadric" (:func:`view_superquadric`)
-    prior_mean: str = "constant"
+    #: the prior mean of a "gpis" estimate: "superquadric" (:func:`view_superquadric`, fitted to
+    #: the view), "sphere" (:func:`sphere_prior`) or "constant" (1, the paper's bias)
+    prior_mean: str = "superquadric"
     #: project each stereo point onto the plane of its this many nearest points
     #: (:func:`smooth_points`; 0: off)
     smoothing: int = 0
@@ -108,8 +111,10 @@ class PerceptionConfig:
     interior_sigma: float = 0.01  #: m, as a distance (value std normal_scale * this)
     fit_length_scale: bool = False  #: fit the length scale to the stereo data (likelihood)
     #: condition the GPIS on the stereo points (and the off-surface observations); False leaves
-    #: them to the prior mean they were fitted into (prior_mean "superquadric")
-    stereo_observations: bool = True
+    #: them to the prior mean they were fitted into; None: False about the view superquadric,
+    #: True otherwise (docs/perception.md: the points' depth scatter, all at f = 0, costs the
+    #: superquadric's shape more than it adds)
+    stereo_observations: bool | None = None
     length_scale_bounds: tuple[float, float] = (0.02, 0.15)
 
     def __post_init__(self) -> None:
@@ -123,7 +128,11 @@ class PerceptionConfig:
             raise ValueError(
                 f"PerceptionConfig.stereo_points must be >= 1, got {self.stereo_points!r}"
             )
-        _check_range(self, positive=("length_scale", "normal_scale", "table_spacing"))
+        _check_range(self, positive=("normal_scale", "table_spacing"))
+        if self.length_scale is not None and not self.length_scale > 0:
+            raise ValueError(
+                f"PerceptionConfig.length_scale must be positive or None, got {self.length_scale!r}"
+            )
         _check_range(self, non_negative=("smoothing", "table_depth", "table_margin", "table_sigma"))
         _check_range(self, non_negative=("free_rel", "interior_sigma", "surface_offset"))
         if self.free_every < 1:
@@ -144,7 +153,9 @@ class FusionConfig:
     normal_sigma: float = 0.05  #: per-axis std of a touch's unit normal
     spacing: float = 0.008  #: a touch is new when this far (m) from every touch used
     value_noise: float = 1e-6  #: value variance of a touch besides its position covariance
-    normals: bool = True  #: False: touches as value-zero points only
+    #: False: touches as value-zero points only. Their normals cost the shape in the loop (median
+    #: final similarity on the box 0.73 with, 0.78 without: docs/perception.md)
+    normals: bool = False
     normal_noise_factor: float = 1.0  #: inflates the touch normals' std (model mismatch)
     free_space: bool = False  #: the pad's volume outside each touch is free space
     free_distance: float = 0.01  #: m along the normal
@@ -152,7 +163,7 @@ class FusionConfig:
     gate_floor: float = 0.05  #: ... but always accept |f| below this
     #: register each reading's touches to the estimate (a translation, :func:`register_touches`)
     #: before fusing them: the squeeze pushes the object, and the camera cannot see it then
-    register: bool = False
+    register: bool = True
     register_sigma: float = 0.02  #: m, prior std of the object's motion since it was perceived
     register_min_touches: int = 1  #: fewer touches in a reading: no registration (the last shift)
     #: fuse the touches of the squeeze too (the fingers close on an object they push)
@@ -197,14 +208,29 @@ def _check_finite_fields(cfg: Any) -> None:
                 raise ValueError(f"{type(cfg).__name__}.{name} is {x!r}, expected a finite value")
 
 
-#: Overrides (per configuration part) for the estimate that measures best in the offline harness
-#: (docs/perception.md): free space on the stereo rays, the table layer, the axis completion
-#: prior, touch normals with 5x their nominal noise, the touch gate. Not the default: the
-#: controller's gains are tuned on the default estimate, and with these the grasp succeeds less
-#: often (docs/perception.md). Use ``cfg.with_parts(**TRUSTED_PERCEPTION)``.
+#: Overrides (per configuration part) for the paper's GPIS: the stereo points conditioning a GPIS
+#: about the constant prior mean 1 (value-only, length scale 5 cm, kernel variance 1), touches
+#: with their normals fused where they are felt. Grasp with it through
+#: ``gpis_grasp.grasp.CONSTANT_PRIOR_GAINS``.
+CONSTANT_PRIOR: dict[str, dict[str, Any]] = {
+    "perception": dict(prior_mean="constant", length_scale=0.05, kernel_variance=1.0),
+    "fusion": dict(normals=True, register=False),
+}
+
+#: Overrides (per configuration part) for the best estimate about the paper's constant prior
+#: mean (docs/perception.md): the stereo points conditioning a GPIS about 1 (length scale 5 cm),
+#: with free space on the stereo rays, the table layer, the axis completion prior, touch
+#: normals with 5x their nominal noise and the touch gate, touches fused where they are felt.
+#: Use ``cfg.with_parts(**TRUSTED_PERCEPTION)``.
 TRUSTED_PERCEPTION: dict[str, dict[str, Any]] = {
-    "perception": dict(free_space=True, table_free_space=True, interior=True),
-    "fusion": dict(normal_noise_factor=5.0, gate=2.0),
+    "perception": dict(
+        prior_mean="constant",
+        length_scale=0.05,
+        free_space=True,
+        table_free_space=True,
+        interior=True,
+    ),
+    "fusion": dict(normals=True, register=False, normal_noise_factor=5.0, gate=2.0),
 }
 
 
@@ -578,9 +604,9 @@ def fit_primitive(
     return shape.from_fit(sol.x)
 
 
-def _new_gpis(cfg: PerceptionConfig, prior: Any, variance: float) -> gg.GPIS:
+def _new_gpis(cfg: PerceptionConfig, prior: Any, variance: float, length_scale: float) -> gg.GPIS:
     return gg.GPIS(
-        gg.SquaredExponential(cfg.length_scale, variance),
+        gg.SquaredExponential(length_scale, variance),
         prior_mean=prior,
         normal_scale=cfg.normal_scale,
     )
@@ -593,16 +619,21 @@ def estimate_shape(
     estimate: str = "gpis",
     primitive: str = "can",
     kernel_variance: float = 1.0,
+    length_scale: float = 0.05,
 ) -> tuple[Any, dict]:
     """The controller's potential from a stereo reading seen from eye (3,) (module docstring).
 
     estimate: one of :data:`ESTIMATES`; primitive: the kind fitted for "primitive" and
-    "gpis+primitive"; kernel_variance: the GPIS kernel's, unless cfg.kernel_variance is set.
+    "gpis+primitive"; kernel_variance and length_scale: the GPIS kernel's, unless cfg sets them.
     Returns the potential and info: the fitted primitive (if any) and observation counts.
     ValueError when a GPIS about a constant prior mean gets no stereo point (nothing to fit)."""
     info: dict = {}
     if cfg.kernel_variance is not None:
         kernel_variance = cfg.kernel_variance
+    if cfg.length_scale is not None:
+        length_scale = cfg.length_scale
+    kernel = (kernel_variance, length_scale)
+    about_view = False
     if estimate in ("primitive", "gpis+primitive"):
         spec, pl = fit_primitive(primitive, stereo.points)
         info["primitive"] = {
@@ -615,10 +646,10 @@ def estimate_shape(
         prim = spec.potential(pl)
         if estimate == "primitive":
             return prim, info
-        gp = _new_gpis(cfg, prim, kernel_variance)
+        gp = _new_gpis(cfg, prim, *kernel)
     elif estimate == "gpis":
         if cfg.prior_mean == "sphere" and len(stereo) >= 5:
-            gp = _new_gpis(cfg, sphere_prior(stereo, eye, cfg), kernel_variance)
+            gp = _new_gpis(cfg, sphere_prior(stereo, eye, cfg), *kernel)
         elif cfg.prior_mean == "superquadric" and len(stereo) >= 5:
             prior = view_superquadric(stereo, eye, scale=cfg.normal_scale, saturate=True)
             info["superquadric"] = {
@@ -626,9 +657,10 @@ def estimate_shape(
                 "semi_axes": prior.semi_axes.tolist(),
                 "exponents": prior.exponents.tolist(),
             }
-            gp = _new_gpis(cfg, prior, kernel_variance)
+            gp = _new_gpis(cfg, prior, *kernel)
+            about_view = True
         else:
-            gp = _new_gpis(cfg, 1.0, kernel_variance)
+            gp = _new_gpis(cfg, 1.0, *kernel)
     else:
         raise ValueError(f"estimate is {estimate!r}, expected one of {ESTIMATES}")
     if len(stereo) == 0:
@@ -638,7 +670,10 @@ def estimate_shape(
                 "view), so there is nothing to fit the GPIS to"
             )
         return gp, info
-    if cfg.stereo_observations:
+    stereo_observations = cfg.stereo_observations
+    if stereo_observations is None:
+        stereo_observations = not about_view
+    if stereo_observations:
         _condition_on_stereo(gp, smooth_points(stereo, cfg.smoothing), eye, cfg, info)
     return gp, info
 

@@ -55,7 +55,7 @@ def test_demo_mode_help_describes_all_four_modes() -> None:
     assert tuple(mode.choices) == ("gpis", "primitive", "gpis+primitive", "true-shape")
     text = " ".join(mode.help.split())
     for what in (
-        "gpis: a GPIS from one stereo view",
+        "gpis: a GPIS about a superquadric fitted to one stereo view",
         "primitive: the paper's real-robot mode, a primitive",
         "gpis+primitive: a GPIS whose prior mean is that primitive",
         "true-shape: the exact shape, not perception",

@@ -69,8 +69,9 @@ def test_free_space_keeps_f_positive_on_the_camera_side(ball_stereo):
     u /= np.linalg.norm(u, axis=1, keepdims=True)
     probe = stereo.points[::5] - 0.03 * u[::5]  # 3 cm in front of the hits, towards the camera
     assert np.all(gp.predict(probe, gradient=False).mean > 0.05)
-    # without free space (the default estimate) the same probes are much less clearly outside
-    plain, _ = _estimate(stereo, eye, PerceptionConfig())
+    # without free space (value-only stereo about the constant prior) the same probes are much
+    # less clearly outside
+    plain, _ = _estimate(stereo, eye, PerceptionConfig(prior_mean="constant"))
     assert np.median(gp.predict(probe, gradient=False).mean) > np.median(
         plain.predict(probe, gradient=False).mean
     )
@@ -289,12 +290,13 @@ def test_touches_improve_the_metric_on_a_ball(ball_stereo):
 def test_value_only_stereo_with_nominal_touch_noise_falls_behind_the_trusted_estimate(
     ball_stereo,
 ):
-    """Value-only stereo with touch normals at their nominal noise (the default estimate) at
+    """Value-only stereo about the constant prior with touch normals at their nominal noise, at
     normal_scale 10: touches cost it similarity; the trusted estimate gains it."""
     scene, stereo, eye = ball_stereo
-    gp, _ = _estimate(stereo, eye, PerceptionConfig())
+    paper = PerceptionConfig(prior_mean="constant")
+    gp, _ = _estimate(stereo, eye, paper)
     touches = _finger_touches(PL, 8, 3)
-    fuse_touches(gp, touches, FusionConfig(), PerceptionConfig().normal_scale)
+    fuse_touches(gp, touches, FusionConfig(normals=True), paper.normal_scale)
     gp_trusted, _ = _estimate(stereo, eye)
     fuse_touches(gp_trusted, touches, TRUSTED_FUSION, NORMAL_SCALE)
     assert (
@@ -334,7 +336,7 @@ def test_fuse_touches_without_normals_and_with_free_space(ball_stereo):
     assert fuse_touches(gp, touches, FusionConfig(normals=False), NORMAL_SCALE) == 5
     assert gp.num_unknowns - n0 == 5  # values only
     n1 = gp.num_unknowns
-    assert fuse_touches(gp, touches, FusionConfig(free_space=True), NORMAL_SCALE) == 5
+    assert fuse_touches(gp, touches, FusionConfig(normals=True, free_space=True), NORMAL_SCALE) == 5
     # a value and a 3-d gradient per touch, and a free-space value outside each
     assert gp.num_unknowns - n1 == 5 * 4 + 5
     ball = OBJECTS["ball"].potential(PL)
@@ -377,7 +379,7 @@ def _gpis() -> gg.GPIS:
 
 def test_touch_fusion_adds_only_touches_beyond_the_spacing():
     gp = _gpis()
-    fusion = TouchFusion(gp, FusionConfig(spacing=0.008), NORMAL_SCALE, BODY, None)
+    fusion = TouchFusion(gp, FusionConfig(spacing=0.008, register=False), NORMAL_SCALE, BODY, None)
     a, b = [0.45, 0.0, 0.78], [0.45, 0.03, 0.78]
     assert fusion.fuse(_tactile([a, b])) == 2
     n = gp.num_observations
@@ -396,7 +398,12 @@ def test_touch_fusion_works_in_the_estimates_frame():
     gp = _gpis()
     offset = np.array([0.03, -0.01, 0.0])
     fusion = TouchFusion(
-        gp, FusionConfig(), NORMAL_SCALE, BODY, None, to_estimate_frame=lambda p: p - offset
+        gp,
+        FusionConfig(register=False),
+        NORMAL_SCALE,
+        BODY,
+        None,
+        to_estimate_frame=lambda p: p - offset,
     )
     world = np.array([[0.48, 0.0, 0.78]])
     assert fusion.fuse(_tactile(world)) == 1

@@ -118,6 +118,7 @@ def evaluate(
                     estimate=cfg.preset.estimate,
                     primitive=resolve_object(obj).primitive,
                     kernel_variance=cfg.kernel_variance(),
+                    length_scale=cfg.length_scale(),
                 )
             touches = finger_touches(obj, pl, max(ks), rng, fus.point_sigma, fus.normal_sigma)
             done = 0
@@ -133,7 +134,7 @@ def evaluate(
                     "yaw": pl.yaw,
                     "k": k,
                     **m,
-                    "length_scale": info.get("fitted_length_scale", per.length_scale),
+                    "length_scale": info.get("fitted_length_scale", cfg.length_scale()),
                 }
                 if check_potential:
                     row.update(_potential_checks(pot, scene))

@@ -152,17 +152,32 @@ def summarise(records: list[dict]) -> list[dict]:
                 "wilson_hi": hi,
                 "time_to_grasp_median": med("time_to_grasp", ok),
                 "touches_median": med("touches_used", sel),
+                "similarity_perceived_median": med("similarity_perceived", sel),
                 "similarity_final_median": med("similarity_final", sel),
+                "iou_final_median": med("iou_final", sel),
+                "touch_improved": _improved_share(sel),
             }
         )
     return table
 
 
+def _improved_share(rows: list[dict]) -> float:
+    """The share of grasps whose final estimate is more similar to the object than the
+    perceived one (nan when no grasp has both)."""
+    pairs = [
+        (r["similarity_final"], r["similarity_perceived"])
+        for r in rows
+        if r["similarity_final"] is not None and r["similarity_perceived"] is not None
+    ]
+    return float(np.mean([f > p for f, p in pairs])) if pairs else float("nan")
+
+
 def format_table(table: list[dict]) -> str:
     lines = [
         "| mode | object | n | success | 95% Wilson | time to grasp (median, s) "
-        "| touches (median) | similarity (median) |",
-        "|---|---|---|---|---|---|---|---|",
+        "| touches (median) | similarity perceived / final (median) | IoU final (median) "
+        "| final better |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
 
     def num(x: float, fmt: str) -> str:  # a group without a success has no time to grasp
@@ -174,7 +189,11 @@ def format_table(table: list[dict]) -> str:
             f"| {t['successes']}/{t['n']} ({100 * t['rate']:.0f}%) "
             f"| [{100 * t['wilson_lo']:.0f}%, {100 * t['wilson_hi']:.0f}%] "
             f"| {num(t['time_to_grasp_median'], '.2f')} | "
-            f"{num(t['touches_median'], '.0f')} | {num(t['similarity_final_median'], '.2f')} |"
+            f"{num(t['touches_median'], '.0f')} "
+            f"| {num(t['similarity_perceived_median'], '.2f')} / "
+            f"{num(t['similarity_final_median'], '.2f')} "
+            f"| {num(t['iou_final_median'], '.2f')} "
+            f"| {num(100 * t['touch_improved'], '.0f')}% |"
         )
     return "\n".join(lines)
 

@@ -8,12 +8,19 @@ configuration is made of typed parts (:mod:`gpis_grasp.grasp.config`), with one 
 
 from __future__ import annotations
 
-from gpis_grasp.grasp.config import MODE_PRESETS, MODES, GraspConfig, ModePreset
+from gpis_grasp.grasp.config import (
+    CONSTANT_PRIOR_GAINS,
+    MODE_PRESETS,
+    MODES,
+    GraspConfig,
+    ModePreset,
+)
 from gpis_grasp.grasp.episode import Episode, GraspResult, run_grasp
 from gpis_grasp.grasp.phases import FAILURES, LiftConfig, ReachConfig, TriggerConfig
 from gpis_grasp.grasp.recorder import RecordConfig, Recorder, shape_metric
 
 __all__ = [
+    "CONSTANT_PRIOR_GAINS",
     "FAILURES",
     "MODES",
     "MODE_PRESETS",

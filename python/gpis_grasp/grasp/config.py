@@ -27,7 +27,7 @@ from gpis_grasp.scene import DEFAULT_PLACEMENT, Placement
 from gpis_grasp.sim import PhysicsConfig
 from gpis_grasp.tracking import TrackerConfig
 
-__all__ = ["MODES", "MODE_PRESETS", "GraspConfig", "ModePreset"]
+__all__ = ["CONSTANT_PRIOR_GAINS", "MODES", "MODE_PRESETS", "GraspConfig", "ModePreset"]
 
 
 @dataclass(frozen=True)
@@ -41,6 +41,8 @@ class ModePreset:
     #: ReachGraspController gains over its defaults (the paper's kinematic controller)
     controller_gains: dict[str, Any]
     description: str
+    #: the GPIS kernel length scale, m (unless PerceptionConfig.length_scale is set)
+    length_scale: float = 0.05
 
 
 # Gains shared by every mode on the simulated robot: while a finger's pads read less than the
@@ -49,22 +51,33 @@ class ModePreset:
 # indicate contact; together, so that one finger alone does not push the object away).
 _PRESS = {"tip_press": 0.1, "tip_press_near": 0.05}
 
+#: The gpis mode's gains for the estimate about the constant prior
+#: (``cfg.with_parts(**perception.CONSTANT_PRIOR)``), whose zero set lies inside the object: the
+#: palm face and finger bases keep 1.5 cm (f 0.15, stiffer) off it, the opposition holds from the
+#: start, and the approach tilts towards from above (one view's gradient faces the camera).
+CONSTANT_PRIOR_GAINS: dict[str, Any] = {
+    **_PRESS,
+    "tip_palm_near": 0.0,  # the fingertips do not wait for the palm
+    "opposition_floor": 1000.0,
+    "object_margin": 0.15,
+    "object_collision": 1e4,
+    "hand_axis_up": 3.0,
+}
+
 #: One preset per mode (docs/grasp_loop.md gives the measurement behind each gain).
 MODE_PRESETS: dict[str, ModePreset] = {
     "gpis": ModePreset(
         estimate="gpis",
-        kernel_variance=1.0,
-        controller_gains={
-            **_PRESS,
-            # the estimate's zero set lies inside the object: the palm face and finger bases keep
-            # 1.5 cm (f 0.15, stiffer) off it, and the opposition holds from the start
-            "opposition_floor": 1000.0,
-            "object_margin": 0.15,
-            "object_collision": 1e4,
-            # one view's gradient faces the camera: tilt the approach towards from above
-            "hand_axis_up": 3.0,
-        },
-        description="a GPIS from one stereo view, refined by every touch",
+        # about the view superquadric: the residual is a few mm (f 0.17 at one sd), set by
+        # touches over 3 cm
+        kernel_variance=0.03,
+        length_scale=0.03,
+        # the estimate is closed and bounded like the exact shapes: their gains, the fingertips
+        # waiting for the palm (f(palm) below 0.4)
+        controller_gains={**_PRESS, "tip_palm_near": 0.4},
+        description=(
+            "a GPIS about a superquadric fitted to one stereo view, refined by every touch"
+        ),
     ),
     "primitive": ModePreset(
         estimate="primitive",
@@ -159,6 +172,11 @@ class GraspConfig:
         """The GPIS kernel variance: the perception part's if set, else the mode's preset."""
         v = self.perception.kernel_variance
         return self.preset.kernel_variance if v is None else v
+
+    def length_scale(self) -> float:
+        """The GPIS kernel length scale (m): the perception part's if set, else the mode's."""
+        v = self.perception.length_scale
+        return self.preset.length_scale if v is None else v
 
     def with_parts(self, **parts: dict[str, Any]) -> GraspConfig:
         """A copy with fields of parts replaced: ``cfg.with_parts(lift={"hold_time": 1.0})``."""

@@ -116,6 +116,7 @@ class Episode:
             estimate=cfg.preset.estimate,
             primitive=self.obj.primitive,
             kernel_variance=cfg.kernel_variance(),
+            length_scale=cfg.length_scale(),
         )
 
     def start(self, stereo: RayReading, potential: Any) -> None:

@@ -60,20 +60,29 @@ def test_make_tasks_one_per_object_and_placement() -> None:
     )
 
 
-def _row(obj: str, success: bool, t: float | None, touches: int, sim: float | None) -> dict:
+def _row(
+    obj: str,
+    success: bool,
+    t: float | None,
+    touches: int,
+    sim: float | None,
+    perceived: float | None = 0.65,
+) -> dict:
     return {
         "mode": "gpis",
         "object": obj,
         "success": success,
         "time_to_grasp": t,
         "touches_used": touches,
+        "similarity_perceived": perceived,
         "similarity_final": sim,
+        "iou_final": None if sim is None else sim + 0.05,
     }
 
 
 RECORDS = [
     {"key": "a", "rows": [_row("can", True, 1.0, 3, 0.8)]},
-    {"key": "b", "rows": [_row("can", True, 3.0, 5, 0.6)]},
+    {"key": "b", "rows": [_row("can", True, 3.0, 5, 0.6, perceived=0.75)]},
     {"key": "c", "rows": [_row("can", False, None, 9, None)]},
     {"key": "d", "rows": [_row("ball", True, 2.0, 2, 0.9)]},
     {"key": "e", "rows": [{**_row("ball", True, 2.5, 4, 0.7), "mode": "primitive"}]},
@@ -94,6 +103,10 @@ def test_summarise_counts_and_takes_medians_of_what_was_measured() -> None:
     assert can["time_to_grasp_median"] == 2.0  # of the successful grasps only
     assert can["touches_median"] == 5.0  # of every grasp, the failed one's 9 too
     assert can["similarity_final_median"] == pytest.approx(0.7)  # None left out
+    assert can["similarity_perceived_median"] == pytest.approx(0.65)  # of all three
+    assert can["iou_final_median"] == pytest.approx(0.75)
+    # final above perceived in one of the two grasps that have both
+    assert can["touch_improved"] == pytest.approx(0.5)
     assert table[0]["n"] == 1 and table[0]["time_to_grasp_median"] == 2.0
 
 
@@ -104,7 +117,8 @@ def test_format_table_one_line_per_mode_and_object() -> None:
     assert lines[0].count("|") == lines[1].count("|") == lines[3].count("|")
     lo, hi = ge.wilson_interval(2, 3)
     assert lines[3] == (
-        f"| gpis | can | 3 | 2/3 (67%) | [{100 * lo:.0f}%, {100 * hi:.0f}%] | 2.00 | 5 | 0.70 |"
+        f"| gpis | can | 3 | 2/3 (67%) | [{100 * lo:.0f}%, {100 * hi:.0f}%] | 2.00 | 5 "
+        "| 0.65 / 0.70 | 0.75 | 50% |"
     )
 
 

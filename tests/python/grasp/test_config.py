@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from gpis_grasp.controller import GAIN_NAMES, PARAMETER_NAMES, ReachGraspController, rollout
 from gpis_grasp.grasp import (
+    CONSTANT_PRIOR_GAINS,
     MODE_PRESETS,
     MODES,
     GraspConfig,
@@ -18,6 +19,7 @@ from gpis_grasp.grasp import (
 )
 from gpis_grasp.objects import Box
 from gpis_grasp.perception import (
+    CONSTANT_PRIOR,
     ESTIMATES,
     TRUSTED_PERCEPTION,
     FusionConfig,
@@ -62,27 +64,38 @@ def test_gains_are_the_preset_overridden_key_by_key() -> None:
 
 def test_kernel_variance_is_the_presets_unless_perception_sets_it() -> None:
     assert GraspConfig(mode="gpis+primitive").kernel_variance() == 1e-3
-    assert GraspConfig(mode="gpis").kernel_variance() == 1.0
+    assert GraspConfig(mode="gpis").kernel_variance() == 0.03
+    assert GraspConfig(mode="primitive").kernel_variance() == 1.0
     cfg = GraspConfig(mode="gpis+primitive", perception=PerceptionConfig(kernel_variance=0.2))
     assert cfg.kernel_variance() == 0.2
 
 
-def test_the_gpis_presets_tilt_brings_the_approach_closer_to_straight_down(robot) -> None:
-    # One view's GPIS gradient faces the camera: with the paper's hand-axis alignment
-    # (hand_axis_up 0) the palm turns towards the camera as it nears the can; the preset's tilt
-    # (m = n + 3 e_z, normalised) keeps it nearer vertical. Kinematic rollouts from the grasp's
-    # start posture on the middle row of placements. One seed of the chaotic loop: per
-    # placement either can come out more upright; the mean over the row favours the tilt (for
-    # every one of 16 seeds checked, here by about 11 degrees).
-    gains = dict(MODE_PRESETS["gpis"].controller_gains)
-    assert gains["hand_axis_up"] > 0
+def test_length_scale_is_the_presets_unless_perception_sets_it() -> None:
+    assert GraspConfig(mode="gpis").length_scale() == 0.03
+    assert GraspConfig(mode="gpis+primitive").length_scale() == 0.05
+    cfg = GraspConfig(mode="gpis", perception=PerceptionConfig(length_scale=0.07))
+    assert cfg.length_scale() == 0.07
+    with pytest.raises(ValueError, match="PerceptionConfig.length_scale must be positive"):
+        PerceptionConfig(length_scale=0.0)
+
+
+def test_the_hand_axis_tilt_brings_the_approach_on_one_view_closer_to_straight_down(robot) -> None:
+    # The gradient of a GPIS of one view about the constant prior faces the camera: with the
+    # paper's hand-axis alignment (hand_axis_up 0) the palm turns towards the camera as it nears
+    # the can; a tilt (m = n + 3 e_z, normalised) keeps it nearer vertical. Kinematic rollouts
+    # from the grasp's start posture on the middle row of placements, with the gains that grasp
+    # on that estimate. One seed of the chaotic loop: per placement either can come out more
+    # upright; the mean over the row favours the tilt (for every one of 16 seeds checked, here by
+    # about 11 degrees).
+    gains = dict(CONSTANT_PRIOR_GAINS)
     angles = {True: [], False: []}
     for x in (0.42, 0.50, 0.58):
         scene = build_scene("can", Placement(x, 0.0), settle_steps=10)
         rng = np.random.default_rng(1058390)
         eye = scene.camera.world_T_camera[:3, 3]
         stereo = scene.camera.observe(scene.sim, rng, body=scene.body).thinned(250, rng)
-        gp, _ = estimate_shape(stereo, eye, PerceptionConfig(), "gpis", kernel_variance=1.0)
+        paper = PerceptionConfig(**CONSTANT_PRIOR["perception"])
+        gp, _ = estimate_shape(stereo, eye, paper, "gpis")
         for tilt in (True, False):
             log = rollout(
                 robot,

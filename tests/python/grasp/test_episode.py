@@ -119,9 +119,12 @@ def test_gpis_mode_adds_touches_incrementally(gpis_run) -> None:
     s = r.summary
     assert s["success"] == (s["failure"] is None)
     assert s["failure"] is None or s["failure"] in FAILURES
-    assert set(s) == SUMMARY_KEYS
+    assert set(s) == SUMMARY_KEYS | {"superquadric"}
     size = r.log["gpis_size"]
-    assert size[0] == s["stereo_points"]  # the default estimate: the stereo points alone
+    # the default estimate: the stereo points are in the superquadric fitted to them, the prior
+    # mean; the GPIS holds the touches alone
+    assert size[0] == 0 and s["stereo_points"] > 100
+    assert set(s["superquadric"]) == {"centre", "semi_axes", "exponents"}
     assert np.all(np.diff(size) >= 0)  # observations only ever come in
     assert size[-1] > size[0]  # touches were fused
     # ... during the reach and the squeeze, while the object stands where the camera saw it, and

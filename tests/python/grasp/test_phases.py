@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 from gpis_grasp.grasp import (
+    CONSTANT_PRIOR_GAINS,
     FAILURES,
     GraspConfig,
     LiftConfig,
@@ -16,6 +17,7 @@ from gpis_grasp.grasp import (
     run_grasp,
 )
 from gpis_grasp.grasp.phases import LiftOutcome, failure_reason
+from gpis_grasp.perception import CONSTANT_PRIOR
 from gpis_grasp.robot import HAND_FLEXION_JOINTS, PAD_ORDER, load_default_robot
 from gpis_grasp.scene import Placement
 
@@ -138,7 +140,8 @@ def test_lift_outcome_from_poses() -> None:
 
 # ---- the squeeze ----
 def test_blocked_fingers_follow_the_object_at_most_squeeze_follow() -> None:
-    # One seed of the chaotic loop where it matters: the gpis grasp of a box turned by 1.2 rad.
+    # One seed of the chaotic loop where it matters: the grasp of a box turned by 1.2 rad on the
+    # GPIS about the constant prior.
     # With the squeeze's whole offset left, finger 1 and the thumb, blocked on the box at their
     # torque limits, pushed it through the grasp during the lift (their proximal joints closed
     # 0.17 rad, the box turned in the hand).
@@ -148,7 +151,8 @@ def test_blocked_fingers_follow_the_object_at_most_squeeze_follow() -> None:
         placement=Placement(0.5, 0.0, 1.2),
         seed=1767119888,
         lift=LiftConfig(hold_time=0.5),
-    )
+        controller_gains=CONSTANT_PRIOR_GAINS,
+    ).with_parts(**CONSTANT_PRIOR)
     runs = {f: run_grasp(base.with_parts(lift={"squeeze_follow": f})) for f in (0.08, math.inf)}
     closed = {}
     for f, r in runs.items():
