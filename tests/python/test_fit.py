@@ -125,11 +125,12 @@ def test_variance_is_calibrated_on_a_sphere():
     assert 0.85 <= np.mean(np.abs(z) < 1.96) <= 0.99
 
 
-def test_superquadric_potential_derivatives_match_finite_differences():
+@pytest.mark.parametrize(("scale", "saturate"), [(1.0, False), (10.0, False), (3.0, True)])
+def test_superquadric_potential_derivatives_match_finite_differences(scale, saturate):
     rng = np.random.default_rng(1058390)
     R = np.linalg.qr(rng.normal(size=(3, 3)))[0]
     for e in [(1.0, 1.0), (0.5, 0.8), (0.25, 0.25)]:
-        p = SuperquadricPotential(CENTRE, R, [0.3, 0.2, 0.1], e)
+        p = SuperquadricPotential(CENTRE, R, [0.3, 0.2, 0.1], e, scale, saturate)
         x = CENTRE + rng.normal(scale=0.3, size=(50, 3))
         v = p.evaluate(x, gradient=True, hessian=True)
         h = 1e-6  # central differences: error ~ h^2 |f'''| ~ 1e-10, rounding ~ 1e-16 / h
@@ -157,6 +158,11 @@ def test_superquadric_potential_derivatives_match_finite_differences():
         )
         assert np.all(np.isfinite(c.value)) and np.all(np.isfinite(c.hessian))
         assert np.all(c.value < 0.0)
+        if saturate:  # tanh of the scaled potential: bounded, the same zero set
+            plain = SuperquadricPotential(CENTRE, R, [0.3, 0.2, 0.1], e, scale)
+            np.testing.assert_allclose(v.value, np.tanh(plain.evaluate(x).value), atol=1e-15)
+        p2 = pickle.loads(pickle.dumps(p))
+        np.testing.assert_array_equal(p2.evaluate(x, hessian=True).hessian, v.hessian)
 
 
 def test_fit_shape_pickles_and_keeps_its_prior():

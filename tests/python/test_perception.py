@@ -22,12 +22,14 @@ from gpis_grasp.perception import (
     fit_primitive,
     free_space_observations,
     fuse_touches,
+    register_touches,
     select_new_touches,
     smooth_points,
     table_observations,
     touch_consistent,
     touch_forces,
     touch_observations,
+    view_superquadric,
 )
 from gpis_grasp.robot import load_default_robot
 from gpis_grasp.scene import DEFAULT_CAMERA_EYE, TABLE_TOP_Z, Placement
@@ -61,6 +63,105 @@ def _finger_touches(placement: Placement, count: int, seed: int) -> Observation:
 
 
 # ---- the estimate from one view ----
+def _view(obj: str, placement: Placement, seed: int = 7):
+    scene = build_scene(obj, placement, settle_steps=10)
+    rng = np.random.default_rng(seed)
+    eye = scene.camera.world_T_camera[:3, 3]
+    stereo = scene.camera.observe(scene.sim, rng, body=scene.body).thinned(250, rng)
+    return scene, stereo, eye
+
+
+@pytest.mark.parametrize(
+    ("obj", "placement", "exponents"),
+    [
+        ("ball", Placement(0.5, 0.0), "round"),
+        ("can", Placement(0.42, -0.12), "cylinder"),
+        ("box", Placement(0.58, 0.12, 0.6), "box"),
+    ],
+)
+def test_view_superquadric_recovers_each_shape_from_one_side(obj, placement, exponents):
+    # One noisy view (the far side unseen): the centre within 1 cm of the object's axis, the
+    # footprint within 25% of its size, and the exponents of the right family.
+    scene, stereo, eye = _view(obj, placement)
+    sq = view_superquadric(stereo, eye, scale=10.0)
+    spec = OBJECTS[obj]
+    centre = spec.centre(placement)
+    assert np.linalg.norm(sq.centre[:2] - centre[:2]) < 0.01
+    assert sq.centre[2] - sq.semi_axes[2] == pytest.approx(TABLE_TOP_Z)  # it stands on the table
+    lo, hi = spec.bounds(placement, 0.0)
+    assert 2 * sq.semi_axes[2] == pytest.approx(hi[2] - lo[2], rel=0.1)
+    half_width = spec.size[0] / 2 if obj == "box" else spec.radius
+    np.testing.assert_allclose(sq.semi_axes[:2], half_width, rtol=0.25)
+    e1, e2 = sq.exponents
+    if exponents == "round":
+        assert e1 > 0.7 and e2 > 0.7, sq.exponents
+    elif exponents == "cylinder":  # flat top and bottom, round across
+        assert e1 < 0.4 and e2 > 0.6, sq.exponents
+    else:
+        assert e1 < 0.4 and e2 < 0.4, sq.exponents
+    assert shape_metric(sq, scene, 24)["similarity"] > 0.7
+    # f = 0 on the surface with slope `scale`; bounded by +-1 when saturated
+    sat = view_superquadric(stereo, eye, scale=10.0, saturate=True)
+    far = centre + np.array([[0.0, 0.0, 0.5], [0.5, 0.0, 0.0]])
+    assert np.all(sat.evaluate(far).value < 1.0) and np.all(sq.evaluate(far).value > 2.0)
+    np.testing.assert_array_equal(
+        np.sign(sat.evaluate(stereo.points).value), np.sign(sq.evaluate(stereo.points).value)
+    )
+
+
+def test_view_superquadric_refuses_too_few_points(ball_stereo):
+    _, stereo, eye = ball_stereo
+    with pytest.raises(ValueError, match="stereo has 4 points"):
+        view_superquadric(stereo.subset(np.arange(4)), eye)
+
+
+def test_the_default_estimate_is_closed_and_close_to_the_object(ball_stereo):
+    # The superquadric holds the view; the GPIS about it holds no observation until touched,
+    # negative through the whole object (closed at the back) and positive outside.
+    scene, stereo, eye = ball_stereo
+    gp, info = _estimate(stereo, eye, PerceptionConfig(), kernel_variance=0.03, length_scale=0.03)
+    assert gp.num_observations == 0 and "superquadric" in info
+    m = shape_metric(gp, scene, 24)
+    assert m["similarity"] > 0.75 and m["iou"] > 0.75
+    centre = OBJECTS["ball"].centre(PL)
+    back = centre + 0.8 * OBJECTS["ball"].radius * (centre - eye) / np.linalg.norm(centre - eye)
+    f = gp.predict(np.array([centre, back, centre + [0.0, 0.0, 0.1]]), gradient=False).mean
+    assert f[0] < -0.2 and f[1] < 0 and f[2] > 0.5
+
+
+def test_registration_recovers_a_push_and_keeps_a_size_error():
+    # A ball estimate 0.5 m from the origin; touches of the same ball pushed 8 mm across the
+    # table: the registration finds the push. Touches of a ball 4 mm larger, all around: no
+    # translation explains them, the registration stays near 0.
+    ball = gg.SpherePotential([0.5, 0.0, 0.745], 0.045, 0.1)
+    gp = gg.GPIS(gg.SquaredExponential(0.03, 0.03), prior_mean=ball, normal_scale=10.0)
+    a = np.linspace(0, 2 * np.pi, 5, endpoint=False)
+    ring = np.stack([np.cos(a), np.sin(a), np.zeros_like(a)], axis=1)
+    push = np.array([0.006, -0.0053, 0.0])
+    moved = np.array([0.5, 0.0, 0.745]) + 0.045 * ring + push
+    t = register_touches(gp, moved, np.zeros(3), 0.02)
+    np.testing.assert_allclose(t, push, atol=5e-4)
+    assert t[2] == 0.0  # horizontal only
+    larger = np.array([0.5, 0.0, 0.745]) + 0.049 * ring
+    assert np.linalg.norm(register_touches(gp, larger, np.zeros(3), 0.02)) < 5e-4
+    # one touch: the prior keeps the shift along its normal a little short of its distance
+    one = register_touches(gp, moved[:1], np.zeros(3), 0.02)
+    assert 0.0058 < one[0] < 0.0063 and abs(one[1]) < 1e-3
+
+
+def test_touch_fusion_registers_touches_of_a_pushed_object():
+    ball = gg.SpherePotential([0.5, 0.0, 0.78], 0.045, 0.1)
+    gp = gg.GPIS(gg.SquaredExponential(0.03, 0.03), prior_mean=ball, normal_scale=10.0)
+    fusion = TouchFusion(gp, FusionConfig(), NORMAL_SCALE, BODY, None)
+    push = np.array([0.007, 0.0, 0.0])
+    # two opposite touches of the ball pushed 7 mm along x, normals as felt
+    st = _tactile(np.array([[0.545, 0.0, 0.78], [0.455, 0.0, 0.78]]) + push)
+    st.touch_normals[:] = [[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]]
+    assert fusion.fuse(st) == 2
+    np.testing.assert_allclose(fusion.shift, push, atol=5e-4)
+    np.testing.assert_allclose(fusion.used, [[0.545, 0.0, 0.78], [0.455, 0.0, 0.78]], atol=5e-4)
+
+
 def test_free_space_keeps_f_positive_on_the_camera_side(ball_stereo):
     scene, stereo, eye = ball_stereo
     gp, info = _estimate(stereo, eye)
