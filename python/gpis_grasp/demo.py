@@ -285,6 +285,42 @@ def _jsonable(x: Any) -> Any:
     return x
 
 
+def _shape_figure(result: Any, path: Path, title: str) -> bool:
+    """The estimate when perceived and at the end (its last metric) on a horizontal and a
+    vertical plane through the object, inside shaded, with the true outline. False when no
+    estimate was captured."""
+    import matplotlib.pyplot as plt
+
+    est = [e for e in result.estimates if "slices" in e]
+    if not est:
+        return False
+    first, last = est[0], est[-1]
+    fig, axes = plt.subplots(2, 2, figsize=(8, 7.5), layout="constrained")
+    touches = np.reshape(result.observations.get("touches", np.zeros((0, 3))), (-1, 3))
+    for col, e in enumerate((first, last)):
+        for row, (plane, (a, b)) in enumerate({"xy": (0, 1), "xz": (0, 2)}.items()):
+            ax = axes[row, col]
+            u, v, f, true = e["slices"][plane]
+            ax.contourf(u, v, f, levels=[-1e9, 0.0], colors=["tab:green"], alpha=0.35)
+            ax.contour(u, v, f, levels=[0.0], colors=["tab:green"], linewidths=1.5)
+            ax.contour(u, v, true, levels=[0.0], colors=["k"], linewidths=1.0)
+            if col == 1 and len(touches):
+                ax.scatter(touches[:, a], touches[:, b], color="red", s=10, zorder=3)
+            ax.set_aspect("equal")
+            ax.set_xlabel("x (m)")
+            ax.set_ylabel("y (m)" if plane == "xy" else "z (m)")
+            when = "perceived" if col == 0 else f"final ({e['tag']})"
+            ax.set_title(
+                f"{when}, {'horizontal' if plane == 'xy' else 'vertical'} slice: "
+                f"similarity {e['similarity']:.2f}",
+                fontsize=9,
+            )
+    fig.suptitle(f"{title}\nshape estimate (green, inside shaded) and the object (black)")
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return True
+
+
 def write_outputs(result: Any, out: Path, title: str) -> dict[str, Path]:
     """summary.json, the PNG figures and replay.html of a grasp result into out (only
     summary.json when the grasp never started: the camera saw nothing of the object)."""
@@ -305,6 +341,8 @@ def write_outputs(result: Any, out: Path, title: str) -> dict[str, Path]:
         return files
     files["scene"] = out / "scene.png"
     _scene_figure(result, files["scene"], title)
+    if _shape_figure(result, out / "shape.png", title):
+        files["shape"] = out / "shape.png"
     for p in _series_figures(result, out):
         files[p.stem] = p
     files["replay"] = write_replay(

@@ -35,6 +35,7 @@ __all__ = [
     "Primitive",
     "SceneObject",
     "resolve_object",
+    "scaled",
     "yaw_rotation",
 ]
 
@@ -579,3 +580,26 @@ def resolve_object(obj: ObjectLike) -> SceneObject:
     if isinstance(obj, str) and obj in OBJECTS:
         return OBJECTS[obj]
     raise ValueError(f"unknown object {obj!r}, expected one of {sorted(OBJECTS)} or a SceneObject")
+
+
+def scaled(obj: ObjectLike, factor: float) -> SceneObject:
+    """The object made `factor` times as large in every direction, its mass by factor^3 (the same
+    density); its friction stays."""
+    import dataclasses
+
+    factor = float(factor)
+    if not (math.isfinite(factor) and factor > 0):
+        raise ValueError(f"factor must be positive and finite, got {factor!r}")
+    spec = resolve_object(obj)
+    mass = spec.mass * factor**3
+    if isinstance(spec, Ball):
+        return dataclasses.replace(spec, radius=spec.radius * factor, mass=mass)
+    if isinstance(spec, Can):
+        return dataclasses.replace(
+            spec, radius=spec.radius * factor, height=spec.height * factor, mass=mass
+        )
+    if isinstance(spec, Box):
+        return dataclasses.replace(spec, size=tuple(v * factor for v in spec.size), mass=mass)
+    if isinstance(spec, MeshObject):
+        return dataclasses.replace(spec, vertices=spec.vertices * factor, mass=mass)
+    raise ValueError(f"cannot scale a {type(spec).__name__}")

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from gpis_grasp.objects import ObjectLike, resolve_object
-from gpis_grasp.perception import TRUSTED_PERCEPTION, Observation
+from gpis_grasp.perception import CONSTANT_PRIOR, TRUSTED_PERCEPTION, Observation
 from gpis_grasp.scene import TABLE_TOP_Z, Placement
 
 __all__ = [
@@ -48,9 +48,12 @@ PLACEMENTS: tuple[Placement, ...] = (
 
 #: Named perception settings (GraspConfig.with_parts overrides) compared by the harness.
 VARIANTS: dict[str, dict[str, dict[str, Any]]] = {
-    "default": {},  # value-only stereo, touch normals at nominal noise
-    "free": {"perception": dict(free_space=True)},
-    "free+table": {"perception": dict(free_space=True, table_free_space=True)},
+    "default": {},  # the GPIS about the view superquadric, value-only touches
+    "constant": CONSTANT_PRIOR,  # value-only stereo about the bias, touch normals
+    "free": {"perception": dict(CONSTANT_PRIOR["perception"], free_space=True)},
+    "free+table": {
+        "perception": dict(CONSTANT_PRIOR["perception"], free_space=True, table_free_space=True)
+    },
     "trusted": TRUSTED_PERCEPTION,
 }
 

@@ -20,7 +20,15 @@ import numpy as np
 from gpis_grasp.experiments.runner import Task, run_tasks
 from gpis_grasp.scene import Placement, placement_grid
 
-__all__ = ["add_arguments", "grasp_task", "make_tasks", "run", "summarise", "wilson_interval"]
+__all__ = [
+    "add_arguments",
+    "grasp_task",
+    "make_tasks",
+    "random_placements",
+    "run",
+    "summarise",
+    "wilson_interval",
+]
 
 OBJECT_NAMES = ("box", "can", "ball")
 
@@ -63,11 +71,14 @@ def grasp_task(key: str, params: dict, base_seed: int) -> list[dict]:
     """One grasp; returns one result row."""
     from gpis_grasp.experiments.runner import rng_for
     from gpis_grasp.grasp import GraspConfig, RecordConfig, run_grasp
+    from gpis_grasp.objects import scaled
     from gpis_grasp.perception import PerceptionConfig
 
     obj: Any = params["object"]
     if params.get("mesh_dir"):
         obj = mesh_objects(Path(params["mesh_dir"]))[obj]
+    if params.get("scale", 1.0) != 1.0:
+        obj = scaled(obj, params["scale"])
     seed = int(rng_for(base_seed, key).integers(2**31))
     cfg = GraspConfig(
         obj=obj,
@@ -100,6 +111,7 @@ def grasp_task(key: str, params: dict, base_seed: int) -> list[dict]:
         x=params["x"],
         y=params["y"],
         yaw=params["yaw"],
+        scale=params.get("scale", 1.0),
     )
     return [row]
 
@@ -110,7 +122,10 @@ def make_tasks(
     mode: str,
     noise: bool,
     mesh_dir: str | None = None,
+    scales: list[float] | None = None,
 ) -> list[Task]:
+    """One grasp per object and placement; scales (one per placement, or None: all 1) make the
+    object that many times as large at that placement."""
     tasks = []
     for name in objects:
         for k, p in enumerate(placements):
@@ -124,6 +139,8 @@ def make_tasks(
             }
             if mesh_dir:
                 params["mesh_dir"] = mesh_dir
+            if scales is not None and scales[k] != 1.0:
+                params["scale"] = float(scales[k])
             tasks.append(Task(f"{mode}/{name}/{k:03d}", params))
     return tasks
 
@@ -224,6 +241,21 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--yaws", default="0,0.6,1.2", help="comma-separated yaw angles (rad) at each placement"
     )
     p.add_argument(
+        "--random",
+        type=int,
+        default=0,
+        metavar="N",
+        help="instead of the grid, N placements drawn from --seed: x 0.43-0.57 m, y -0.13-0.13 "
+        "m, any yaw (0: the grid)",
+    )
+    p.add_argument(
+        "--size-spread",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="each grasp's object drawn 1-S to 1+S times as large (mass by the cube), e.g. 0.15",
+    )
+    p.add_argument(
         "--no-noise", action="store_true", help="perfect perception (no stereo depth noise)"
     )
     p.add_argument(
@@ -239,9 +271,40 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
+def random_placements(
+    n: int, seed: int, size_spread: float = 0.0
+) -> tuple[list[Placement], list[float]]:
+    """n placements over the table's reachable middle (x 0.43-0.57 m, y -0.13-0.13 m, any yaw)
+    and a size factor for each (uniform in 1 +- size_spread), drawn from seed."""
+    rng = np.random.default_rng([seed, 1207])
+    placements = [
+        Placement(
+            float(rng.uniform(0.43, 0.57)),
+            float(rng.uniform(-0.13, 0.13)),
+            float(rng.uniform(0.0, 2 * math.pi)),
+        )
+        for _ in range(n)
+    ]
+    scales = [float(rng.uniform(1 - size_spread, 1 + size_spread)) for _ in range(n)]
+    return placements, scales
+
+
 def run(args: argparse.Namespace) -> int:
-    yaws = tuple(float(a) for a in args.yaws.split(","))
-    placements = placement_grid(args.nx, args.ny, yaws=yaws)
+    if args.random < 0:
+        raise SystemExit("--random must be >= 0")
+    if not (math.isfinite(args.size_spread) and 0 <= args.size_spread < 1):
+        raise SystemExit("--size-spread must be in [0, 1)")
+    scales = None
+    if args.random:
+        placements, scales = random_placements(args.random, args.seed, args.size_spread)
+    else:
+        yaws = tuple(float(a) for a in args.yaws.split(","))
+        placements = placement_grid(args.nx, args.ny, yaws=yaws)
+        if args.size_spread:
+            rng = np.random.default_rng([args.seed, 1207])
+            scales = [
+                float(rng.uniform(1 - args.size_spread, 1 + args.size_spread)) for _ in placements
+            ]
     args.out.mkdir(parents=True, exist_ok=True)
     if args.meshes:
         mesh_dir = str((args.out / "meshes").resolve())
@@ -249,8 +312,9 @@ def run(args: argparse.Namespace) -> int:
     else:
         mesh_dir = None
         objects = tuple(args.objects.split(","))
-    tasks = make_tasks(objects, placements, args.mode, not args.no_noise, mesh_dir)
-    tag = f"{args.mode}{'-meshes' if args.meshes else ''}"
+    tasks = make_tasks(objects, placements, args.mode, not args.no_noise, mesh_dir, scales)
+    tag = f"{args.mode}{'-meshes' if args.meshes else ''}{'-random' if args.random else ''}"
+    tag += f"-sizes{args.size_spread:g}" if args.size_spread else ""
     records = run_tasks(
         grasp_task,
         tasks,
@@ -260,6 +324,8 @@ def run(args: argparse.Namespace) -> int:
             "experiment": "grasp-B",
             "mode": args.mode,
             "placements": len(placements),
+            "random": args.random,
+            "size_spread": args.size_spread,
             "objects": list(objects),
             "noise": not args.no_noise,
         },

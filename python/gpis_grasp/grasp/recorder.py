@@ -147,12 +147,34 @@ class Recorder:
             self.estimates.append(
                 {
                     "t": m["t"],
+                    "tag": tag,
+                    "similarity": m["similarity"],
                     "label": f"{tag}, {m['gpis_size']} obs, similarity {m['similarity']:.2f}",
                     "verts": v + self.offset(),
                     "faces": f,
+                    "slices": self.slices(),
                 }
             )
         self.metric_wall += time.perf_counter() - w0
+
+    def slices(self, n: int = 64) -> dict:
+        """The estimate and the true shape on two planes through the object's centre where it
+        was placed: horizontal ('xy', at mid-height) and vertical ('xz'); each (u, v, f_estimate,
+        f_true) with f (n, n) on the grid of u (n,) and v (n,)."""
+        from gpis_grasp.levelset import potential_values
+
+        lo, hi = self.scene.bounds(0.03)
+        c = 0.5 * (lo + hi)
+        out = {}
+        for name, (a, b) in {"xy": (0, 1), "xz": (0, 2)}.items():
+            u, v = np.linspace(lo[a], hi[a], n), np.linspace(lo[b], hi[b], n)
+            U, V = np.meshgrid(u, v)
+            pts = np.tile(c, (U.size, 1))
+            pts[:, a], pts[:, b] = U.ravel(), V.ravel()
+            est = potential_values(self.potential, pts).reshape(n, n)
+            true = np.asarray(self.scene.true_shape(pts)).reshape(n, n)
+            out[name] = (u, v, est, true)
+        return out
 
     def step(self, phase: str, q_cmd: np.ndarray, state: Any, tasks: dict | None = None) -> None:
         """One control step's log entry (state: the tactile reading after the step)."""

@@ -173,3 +173,32 @@ def test_one_grasp_through_the_command(tmp_path: Path, capsys) -> None:
     first = md
     assert main(argv + ["--resume"]) == 0  # nothing left to run: the same table
     assert (tmp_path / "table-primitive.md").read_text() == first
+
+
+def test_random_placements_cover_the_range_and_sizes_spread() -> None:
+    placements, scales = ge.random_placements(200, 2011, 0.15)
+    x = np.array([p.x for p in placements])
+    y = np.array([p.y for p in placements])
+    yaw = np.array([p.yaw for p in placements])
+    assert 0.43 <= x.min() and x.max() <= 0.57 and -0.13 <= y.min() and y.max() <= 0.13
+    assert yaw.min() >= 0 and yaw.max() < 2 * np.pi and yaw.max() - yaw.min() > 5.0
+    assert 0.85 <= min(scales) and max(scales) <= 1.15 and np.std(scales) > 0.05
+    again, _ = ge.random_placements(200, 2011, 0.15)
+    assert again == placements  # drawn from the seed alone
+    assert ge.random_placements(5, 2011)[1] == [1.0] * 5
+
+
+def test_scaled_objects_grow_in_every_direction_and_weigh_by_volume() -> None:
+    from gpis_grasp.objects import OBJECTS, Placement, scaled
+
+    pl = Placement(0.5, 0.0)
+    for name, obj in OBJECTS.items():
+        big = scaled(name, 1.1)
+        lo, hi = obj.bounds(pl, 0.0)
+        blo, bhi = big.bounds(pl, 0.0)
+        np.testing.assert_allclose(bhi - blo, 1.1 * (hi - lo), rtol=1e-12)
+        assert big.mass == pytest.approx(obj.mass * 1.1**3)
+    with pytest.raises(ValueError, match="factor must be positive"):
+        scaled("ball", 0.0)
+    tasks = ge.make_tasks(("ball",), [pl, pl], "gpis", True, None, [1.0, 1.1])
+    assert "scale" not in tasks[0].params and tasks[1].params["scale"] == 1.1
