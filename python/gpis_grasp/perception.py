@@ -488,10 +488,11 @@ def view_superquadric(
     points (N >= 5) seen from eye (3,). Shape-agnostic (a ball, a can and a box are each one of
     its shapes), it closes the unseen back by the shape's symmetry.
 
-    Least squares (soft L1, 5 mm) on the points' radial distances, with hinges that keep the
-    rays' free space before each hit outside, and a weak pull towards small semi-axes (from one
-    side the far extent is otherwise free). Starts: an ellipsoid, a cylinder and a box of the
-    silhouette's width; the best fit wins. Returns a :class:`gpis_grasp.SuperquadricPotential`
+    Least squares (soft L1, 5 mm) on the points' radial distances, with the silhouette's width
+    across the view as two strong residuals, hinges that keep the rays' free space before each
+    hit outside, a pull towards a footprint as deep as it is wide and a weak pull towards small
+    semi-axes (from one side the far extent is otherwise free). Starts: an ellipsoid, a cylinder
+    and a box of the silhouette's width; the best fit wins (docs/perception.md). Returns a :class:`gpis_grasp.SuperquadricPotential`
     whose slope at the surface is `scale` (bounded by +-1 with saturate)."""
     from scipy.optimize import least_squares
 
