@@ -34,6 +34,11 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "gpis_grasp.experiments.shape",
         "accuracy vs number of observations on random objects (paper Fig. 6), on Dask",
     ),
+    "reconstruct": (
+        "gpis_grasp.reconstruct",
+        "a watertight mesh with the posterior std per vertex from a point cloud "
+        "(PLY, PCD, XYZ, NPY); a PNG preview",
+    ),
     "figures": (
         "gpis_grasp.experiments.figures",
         "belief figures (paper Fig. 2, 4, 5), sensor fusion and real-mesh studies",

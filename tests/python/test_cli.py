@@ -33,8 +33,8 @@ def test_every_option_has_help_that_shows_its_default(
         flag = action.option_strings[-1]
         assert action.help and action.help.strip(), f"{name} {flag} has no help"
         shown = formatter._expand_help(action)
-        if isinstance(action.default, bool):
-            continue  # a switch: off unless given
+        if isinstance(action.default, bool) or action.required:
+            continue  # a switch: off unless given; a required option: no default to show
         # A default the user cannot see is either printed by the formatter or, where it is None
         # (decided later, e.g. "60; 300 with --full"), said in the help's own words.
         assert "default" in shown, f"{name} {flag}: the help does not say its default"
