@@ -185,3 +185,29 @@ def test_too_few_points_and_bad_normals_are_refused(tmp_path: Path, capsys) -> N
     head += "property float z\nproperty float nx\nend_header\n0 0 0 1\n"
     (tmp_path / "half.ply").write_text(head)
     assert "normals need three components" in _bad(tmp_path, capsys, "half.ply")
+
+
+def test_grid_chunks_on_dask_equal_the_in_process_evaluation() -> None:
+    """The fitted potential survives pickling (as it is sent to workers) and a Dask client
+    returns the chunks in order."""
+    import pickle
+
+    from distributed import Client, LocalCluster
+    from gpis_grasp.fit import fit_shape
+    from gpis_grasp.reconstruct import CHUNK, _evaluate, _mean_chunk
+
+    pts, nrm = _sphere(100)
+    gp = fit_shape(pts, nrm)
+    copy = pickle.loads(pickle.dumps(gp))
+    rng = np.random.default_rng(5)
+    queries = pts.mean(axis=0) + rng.uniform(-0.08, 0.08, size=(2 * CHUNK + 17, 3))
+    here = _evaluate(_mean_chunk, gp, queries, None, "grid", False)
+    np.testing.assert_array_equal(_evaluate(_mean_chunk, copy, queries, None, "grid", False), here)
+    with (
+        LocalCluster(
+            n_workers=1, threads_per_worker=2, processes=False, dashboard_address=":0"
+        ) as cluster,
+        Client(cluster) as client,
+    ):
+        there = _evaluate(_mean_chunk, gp, queries, client, "grid", False)
+    np.testing.assert_array_equal(there, here)
