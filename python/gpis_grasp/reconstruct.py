@@ -481,7 +481,9 @@ def write_preview(
     std: np.ndarray,
     title: str = "",
 ) -> None:
-    """A PNG of the mesh from two sides, faces coloured by the mean std of their vertices."""
+    """A PNG of the mesh from two sides, faces coloured by the mean std of their vertices (on a
+    log scale from the 1st to the 99th percentile, so a few outliers do not flatten it) and
+    shaded by their angle to a light from the viewer."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -491,17 +493,28 @@ def write_preview(
     v, fc, s = np.asarray(vertices), np.asarray(faces), np.asarray(std)
     tri = v[fc]
     face_std = s[fc].mean(axis=1)
-    norm = matplotlib.colors.Normalize(
-        vmin=float(s.min()), vmax=float(max(s.max(), s.min() + 1e-12))
-    )
+    lo_s, hi_s = (float(q) for q in np.percentile(s, [1.0, 99.0]))
+    hi_s = max(hi_s, lo_s * (1 + 1e-6) + 1e-15)
+    # The std spans decades (small on the data, large where the surface is guessed): log scale.
+    if lo_s > 0.0:
+        norm: Any = matplotlib.colors.LogNorm(vmin=lo_s, vmax=hi_s)
+    else:
+        norm = matplotlib.colors.Normalize(vmin=lo_s, vmax=hi_s)
     cmap = matplotlib.colormaps["viridis"]
+    fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-300)
     lo, hi = v.min(axis=0), v.max(axis=0)
     centre, half = (lo + hi) / 2, float(np.max(hi - lo)) / 2 * 1.05
     fig = plt.figure(figsize=(10, 5), layout="constrained")
     for i, azim in enumerate((-60.0, 120.0)):
         ax = fig.add_subplot(1, 2, i + 1, projection="3d")
+        el, az = np.radians(25.0), np.radians(azim)
+        towards_viewer = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+        shade = 0.35 + 0.65 * np.clip(fn @ towards_viewer, 0.0, 1.0)
+        colours = cmap(norm(face_std))
+        colours[:, :3] *= shade[:, None]
         ax.add_collection3d(
-            Poly3DCollection(tri, facecolors=cmap(norm(face_std)), edgecolors="none", linewidths=0)
+            Poly3DCollection(tri, facecolors=colours, edgecolors="none", linewidths=0)
         )
         for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), centre):
             setter(c - half, c + half)
@@ -514,6 +527,7 @@ def write_preview(
         matplotlib.cm.ScalarMappable(norm=norm, cmap=cmap),
         ax=fig.axes,
         shrink=0.7,
+        extend="both",
         label="posterior std of f (about a distance)",
     )
     if title:
