@@ -89,13 +89,19 @@ def test_estimated_normals_point_out_of_a_sphere() -> None:
     assert np.degrees(np.arccos(np.clip(cos.min(), -1, 1))) < 20.0
 
 
-def test_estimated_normals_follow_a_concave_shape() -> None:
-    """A bowl-shaped cap (a hemisphere shell's outer side seen from inside the hull): away from
-    the centroid is wrong for half of it; the spanning tree keeps the orientation consistent."""
-    pts, true = _sphere(1500)
-    keep = true[:, 2] > 0.2  # a cap: its centroid lies inside the sphere, below the cap
-    n = estimate_normals(pts[keep])
-    cos = np.einsum("ij,ij->i", n, true[keep])
+def test_estimated_normals_follow_a_torus_round_its_hole() -> None:
+    """On a torus's inner side the outward normal points towards the centroid: orienting "away
+    from the centroid" flips it there; propagation along the spanning tree does not."""
+    rng = np.random.default_rng(1058390)
+    big, small = 0.05, 0.02
+    u, v = rng.uniform(0.0, 2.0 * np.pi, size=(2, 3000))
+    ring = np.stack([np.cos(u), np.sin(u), np.zeros_like(u)], axis=1)
+    true = np.cos(v)[:, None] * ring + np.sin(v)[:, None] * np.array([0.0, 0.0, 1.0])
+    pts = big * ring + small * true
+    inner = np.einsum("ij,ij->i", true, pts - pts.mean(axis=0)) < 0.0
+    assert inner.mean() > 0.2  # where the centroid rule would be wrong
+    n = estimate_normals(pts)
+    cos = np.einsum("ij,ij->i", n, true)
     assert cos.min() > np.cos(np.radians(20.0))
 
 
