@@ -244,8 +244,10 @@ def read_cloud(path: str | os.PathLike) -> Cloud:
             f"{path}: unknown point-cloud extension {path.suffix!r}: expected one of "
             f"{', '.join(CLOUD_SUFFIXES)}"
         )
-    if not path.is_file():
+    if not path.exists():
         raise ValueError(f"{path}: no such file")
+    if not path.is_file():
+        raise ValueError(f"{path}: not a file")
     try:
         if suffix == ".ply":
             cloud = _from_fields(path, _read_ply(path), ("nx", "ny", "nz"))
@@ -268,8 +270,12 @@ def read_cloud(path: str | os.PathLike) -> Cloud:
             except ValueError as e:
                 raise ValueError(f"{path}: not a table of numbers ({e})") from None
             cloud = _from_columns(path, a)
-    except OSError as e:
-        raise ValueError(f"{path}: cannot read: {e.strerror or e}") from None
+    except (OSError, EOFError) as e:
+        raise ValueError(f"{path}: cannot read: {getattr(e, 'strerror', None) or e}") from None
+    except ValueError as e:  # from numpy or int() on a malformed header: say which file
+        if str(path) in str(e):
+            raise
+        raise ValueError(f"{path}: malformed {suffix[1:].upper()} file: {e}") from None
     return _checked(path, cloud)
 
 

@@ -217,3 +217,17 @@ def test_grid_chunks_on_dask_equal_the_in_process_evaluation() -> None:
     ):
         there = _evaluate(_mean_chunk, gp, queries, client, "grid", False)
     np.testing.assert_array_equal(there, here)
+
+
+def test_malformed_files_are_refused_naming_them(tmp_path: Path, capsys) -> None:
+    (tmp_path / "bad.ply").write_text("ply\nformat ascii 1.0\nelement vertex many\nend_header\n")
+    assert "bad.ply: malformed PLY file" in _bad(tmp_path, capsys, "bad.ply")
+    (tmp_path / "bad.npy").write_bytes(b"\x93NUMPY")
+    assert "bad.npy" in _bad(tmp_path, capsys, "bad.npy")
+    (tmp_path / "bad.txt").write_text("1 2 3\n4 5 six\n" * 10)
+    assert "bad.txt: not a table of numbers" in _bad(tmp_path, capsys, "bad.txt")
+    pts, nrm = _sphere(30)
+    write_cloud(tmp_path / "short.pcd", Cloud(pts, nrm))
+    data = (tmp_path / "short.pcd").read_bytes()
+    (tmp_path / "short.pcd").write_bytes(data[:-100])
+    assert "short.pcd: PCD file ends early" in _bad(tmp_path, capsys, "short.pcd")
