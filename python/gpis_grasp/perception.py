@@ -492,8 +492,9 @@ def view_superquadric(
     across the view as two strong residuals, hinges that keep the rays' free space before each
     hit outside, a pull towards a footprint as deep as it is wide and a weak pull towards small
     semi-axes (from one side the far extent is otherwise free). Starts: an ellipsoid, a cylinder
-    and a box of the silhouette's width; the best fit wins (docs/perception.md). Returns a :class:`gpis_grasp.SuperquadricPotential`
-    whose slope at the surface is `scale` (bounded by +-1 with saturate)."""
+    and a box of the silhouette's width; the best fit wins (docs/perception.md). Returns a
+    :class:`gpis_grasp.SuperquadricPotential` whose slope at the surface is `scale` (bounded by
+    +-1 with saturate)."""
     from scipy.optimize import least_squares
 
     from gpis_grasp.fit import SuperquadricPotential
