@@ -55,6 +55,7 @@ __all__ = [
     "fit_primitive",
     "free_space_observations",
     "fuse_touches",
+    "is_gpis",
     "interior_observations",
     "select_new_touches",
     "smooth_points",
@@ -720,6 +721,11 @@ def _condition_on_stereo(
 
 
 # ---- touch ----
+def is_gpis(potential: Any) -> bool:
+    """Whether potential is a GP estimate that takes observations: a GPIS or a SparseGPIS."""
+    return isinstance(potential, (_core.GPIS, _core.SparseGPIS))
+
+
 def select_new_touches(
     touches: Observation, forces: np.ndarray, used: np.ndarray, spacing: float
 ) -> Observation:
@@ -759,7 +765,7 @@ def fuse_touches(
     normal) and grad f = normal_scale * n (per-axis std normal_scale * cfg.normal_sigma *
     cfg.normal_noise_factor). With cfg.free_space, the point touch_free_distance
     outside along n (inside the pad) also gets f = normal_scale * touch_free_distance."""
-    if len(touches) == 0 or not isinstance(potential, _core.GPIS):
+    if len(touches) == 0 or not is_gpis(potential):
         return 0
     s = normal_scale
     if cfg.gate is not None and potential.num_observations:
@@ -846,7 +852,7 @@ class TouchFusion:
         self.body = int(body)
         self.rng = rng
         self.to_estimate_frame = to_estimate_frame
-        self.is_gpis = isinstance(potential, _core.GPIS)
+        self.is_gpis = is_gpis(potential)
         self.used = np.zeros((0, 3))  #: (K, 3) the touches used, in the estimate's frame
         #: (3,) the registration's estimate of how far the object moved (cfg.register)
         self.shift = np.zeros(3)

@@ -533,3 +533,13 @@ def test_a_complex_camera_eye_is_refused() -> None:
     obs = RayReading("stereo", np.array([[0.5, 0.0, 0.8]]), np.zeros((1, 3, 3)))
     with pytest.raises(ValueError, match="eye holds complex numbers"):
         stereo_normals(obs, DEFAULT_CAMERA_EYE + 0j)
+
+
+def test_touches_are_fused_into_a_sparse_gpis_too():
+    # fit_shape's scalable GP takes touches in the loop as the exact one does
+    ball = gg.SpherePotential([0.5, 0.0, 0.78], 0.045, 0.1)
+    sparse = gg.SparseGPIS(gg.SquaredExponential(0.03, 0.03), prior_mean=ball)
+    fusion = TouchFusion(sparse, FusionConfig(register=False), NORMAL_SCALE, BODY, None)
+    assert fusion.fuse(_tactile([[0.55, 0.0, 0.78]])) == 1
+    assert sparse.num_observations == 1
+    assert abs(sparse.predict(np.array([[0.55, 0.0, 0.78]]), gradient=False).mean[0]) < 0.01

@@ -13,7 +13,7 @@ from typing import Any, Callable
 import numpy as np
 
 import gpis_grasp as gg
-from gpis_grasp import _core
+from gpis_grasp.perception import is_gpis
 from gpis_grasp.robot import DRAW_CHAINS
 
 __all__ = ["LOG_KEYS", "RecordConfig", "Recorder", "shape_metric"]
@@ -90,7 +90,7 @@ class Recorder:
         self.scene = scene
         self.sim = scene.sim
         self.potential = potential
-        self.is_gpis = isinstance(potential, _core.GPIS)
+        self.is_gpis = is_gpis(potential)
         self.offset = offset
         self.touches = touches
         self.log: dict[str, list] = {k: [] for k in LOG_KEYS if k != "tasks"}
