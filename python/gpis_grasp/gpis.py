@@ -83,7 +83,32 @@ def _per_axis(name: str, x: ArrayLike, n: int, d: int) -> np.ndarray:
     raise ValueError(f"{name} has shape {a.shape}: expected a scalar, ({n},) or ({n}, {d})")
 
 
-class GPIS(_core.GPIS):
+class _Estimate:
+    """What the exact and the sparse GPIS share in Python: warnings re-emitted from the core,
+    copy.copy and copy.deepcopy as copy(), the hyperparameters as a tuple for pickling."""
+
+    def _emit_warnings(self) -> None:
+        for message in self._take_warnings():
+            warnings.warn(message, GPISWarning, stacklevel=3)
+
+    def __copy__(self) -> Any:
+        return self.copy()
+
+    def __deepcopy__(self, memo: dict) -> Any:
+        return self.copy()
+
+    def _hyperparameter_tuple(self) -> tuple[float, ...]:
+        h = self.hyperparameters
+        return (
+            h.length_scale,
+            h.variance,
+            h.value_noise_scale,
+            h.gradient_noise_scale,
+            h.normal_scale,
+        )
+
+
+class GPIS(_Estimate, _core.GPIS):
     """A Gaussian-process implicit surface (paper section II).
 
     ``GPIS(kernel, prior_mean=1.0, normal_scale=1.0)``: the prior mean is the paper's constant bias
@@ -193,36 +218,21 @@ class GPIS(_core.GPIS):
             f"prior_mean={_prior_mean_repr(self.prior_mean)}{scales}, {size}, {dim})"
         )
 
-    def _emit_warnings(self) -> None:
-        for message in self._take_warnings():
-            warnings.warn(message, GPISWarning, stacklevel=3)
-
     def copy(self) -> GPIS:
         """An independent copy (the factorisation is copied, not recomputed)."""
         new = type(self).__new__(type(self))
         _core.GPIS.__init__(new, self)
         return new
 
-    def __copy__(self) -> GPIS:
-        return self.copy()
-
-    def __deepcopy__(self, memo: dict) -> GPIS:
-        return self.copy()
-
     def __reduce__(self) -> tuple:
         # Pickles as its kernel, prior mean, hyperparameters and observations (exactly as held,
         # input noise included) and is refitted on loading, so it travels to Dask workers and
         # to disk. A prior-mean potential must itself be picklable.
-        h = self.hyperparameters
-        hyper = (
-            h.length_scale,
-            h.variance,
-            h.value_noise_scale,
-            h.gradient_noise_scale,
-            h.normal_scale,
-        )
         obs = {k: np.asarray(v) for k, v in self.observations.items()}
-        return (_restore_gpis, (type(self), self.kernel, self.prior_mean, hyper, obs))
+        return (
+            _restore_gpis,
+            (type(self), self.kernel, self.prior_mean, self._hyperparameter_tuple(), obs),
+        )
 
     def fit_hyperparameters(
         self,

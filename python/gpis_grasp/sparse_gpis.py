@@ -6,7 +6,6 @@ close it is to the exact GP).
 
 from __future__ import annotations
 
-import warnings
 from typing import Any
 
 import numpy as np
@@ -14,12 +13,12 @@ from numpy.typing import ArrayLike
 
 from gpis_grasp import _core
 from gpis_grasp._arrays import real_array, real_scalar
-from gpis_grasp.gpis import GPISWarning, _as_2d, _per_axis, _per_point, _prior_mean_repr
+from gpis_grasp.gpis import _as_2d, _Estimate, _per_axis, _per_point, _prior_mean_repr
 
 __all__ = ["SparseGPIS"]
 
 
-class SparseGPIS(_core.SparseGPIS):
+class SparseGPIS(_Estimate, _core.SparseGPIS):
     """A Gaussian-process implicit surface for 10^4-10^6 observations.
 
     ``SparseGPIS(kernel, prior_mean=1.0, normal_scale=1.0, cell_size=None, overlap=0.25,
@@ -135,33 +134,16 @@ class SparseGPIS(_core.SparseGPIS):
             f"prior_mean={_prior_mean_repr(self.prior_mean)}, {size}{cells})"
         )
 
-    def _emit_warnings(self) -> None:
-        for message in self._take_warnings():
-            warnings.warn(message, GPISWarning, stacklevel=3)
-
     def copy(self) -> SparseGPIS:
         """An independent copy (the experts' factors are copied, not recomputed)."""
         new = type(self).__new__(type(self))
         _core.SparseGPIS.__init__(new, self)
         return new
 
-    def __copy__(self) -> SparseGPIS:
-        return self.copy()
-
-    def __deepcopy__(self, memo: dict) -> SparseGPIS:
-        return self.copy()
-
     def __reduce__(self) -> tuple:
         # As GPIS: kernel, prior mean, hyperparameters, the grid and the observations as held;
         # refitted on loading (in one add, as a GP built by one add was).
-        h = self.hyperparameters
-        hyper = (
-            h.length_scale,
-            h.variance,
-            h.value_noise_scale,
-            h.gradient_noise_scale,
-            h.normal_scale,
-        )
+        hyper = self._hyperparameter_tuple()
         margin = self.margin if self.margin >= 0.0 else None
         grid = (self.cell_size or None, self.overlap, margin, self.origin)
         obs = {k: np.asarray(v) for k, v in self.observations.items()}
