@@ -24,7 +24,7 @@ cmake -S . -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Sanitize -DCMAKE_CXX_FLAGS_SA
 # The test binaries and the extension (not the benchmarks); compiler warnings are the normal
 # build's business.
 build_status=0
-cmake --build "$build" -j "$jobs" --target test_robot test_gpis test_controller test_sim _core 2>&1 |
+cmake --build "$build" -j "$jobs" --target test_robot test_gpis test_sparse_gpis test_controller test_sim _core 2>&1 |
   { grep -E '^\[[0-9]+/[0-9]+\]|error|FAILED' || true; } || build_status=$?
 [ $build_status -eq 0 ] || { echo "test-sanitizers: the build failed"; exit 1; }
 
