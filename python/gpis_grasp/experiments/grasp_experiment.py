@@ -91,6 +91,7 @@ def grasp_task(key: str, params: dict, base_seed: int) -> list[dict]:
     s = run_grasp(cfg).summary
     keep = (
         "success",
+        "failure",
         "grasp_triggered",
         "time_to_grasp",
         "touches_used",

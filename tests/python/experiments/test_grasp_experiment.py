@@ -162,6 +162,7 @@ def test_one_grasp_through_the_command(tmp_path: Path, capsys) -> None:
     ][1:]
     (row,) = record["rows"]
     assert row["object"] == "ball" and row["mode"] == "primitive"
+    assert (row["failure"] is None) == bool(row["success"])  # why it failed, if it did
     assert (row["x"], row["y"], row["yaw"]) == (0.5, 0.0, 0.0)
     # JSON without NaN: what a grasp never measured is null
     assert all(v is None or not isinstance(v, float) or math.isfinite(v) for v in row.values())
