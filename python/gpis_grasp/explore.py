@@ -1,0 +1,163 @@
+"""Where to touch next: candidate touches on a shape estimate's surface and the strategies that
+choose among them (the paper's closing idea: sense where the GPIS is least certain).
+
+- :func:`surface_candidates`: points on the estimate's zero level set (marching cubes over a box),
+  with their outward normals, above a table height when one is given.
+- Strategies are objects with ``select(gp, candidates, rng) -> index`` (:class:`Strategy`):
+  :class:`MaxVariance` (the candidate of largest posterior variance), :class:`ExpectedReduction`
+  (the candidate whose fantasised touch lowers the variance summed over all candidates most; the
+  incremental add makes each fantasy one cheap update of a copy) and :class:`RandomSurface`
+  (uniform over the estimated surface by area, the baseline). :data:`STRATEGIES` names them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from gpis_grasp._arrays import real_array
+
+__all__ = [
+    "STRATEGIES",
+    "Candidates",
+    "ExpectedReduction",
+    "MaxVariance",
+    "RandomSurface",
+    "Strategy",
+    "make_strategy",
+    "surface_candidates",
+]
+
+
+@dataclass(frozen=True)
+class Candidates:
+    """Candidate touches: points (K, 3) on the estimated surface, outward unit normals (K, 3) and
+    the surface area each stands for (K,), m^2."""
+
+    points: np.ndarray
+    normals: np.ndarray
+    areas: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+
+def surface_candidates(
+    gp: Any,
+    bounds: ArrayLike,
+    resolution: int = 32,
+    min_z: float | None = None,
+    max_count: int = 400,
+    rng: np.random.Generator | None = None,
+) -> Candidates:
+    """Candidate touches on the zero level set of gp (any potential) inside bounds (2, 3): the
+    marching-cubes vertices at `resolution` points per axis, those above min_z (e.g. the table
+    top plus a pad's clearance) kept, at most max_count of them chosen uniformly (rng; the first
+    ones without). Raises ValueError when the estimate has no surface in the box (above min_z)."""
+    from gpis_grasp.levelset import zero_level_set
+
+    b = real_array("bounds", bounds)
+    if b.shape != (2, 3) or not np.all(np.isfinite(b)) or not np.all(b[1] > b[0]):
+        raise ValueError(f"bounds must be finite (2, 3) with low < high, got {b.tolist()}")
+    if int(resolution) < 4 or int(max_count) < 1:
+        raise ValueError(
+            f"resolution must be >= 4 and max_count >= 1, got {resolution!r}, {max_count!r}"
+        )
+    verts, faces, normals = zero_level_set(gp, b, int(resolution))
+    if len(faces) == 0:
+        raise ValueError("the estimate has no surface inside bounds: nothing to touch")
+    tri = verts[faces]
+    face_area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    area = np.zeros(len(verts))
+    for k in range(3):  # a third of each face's area to each of its corners
+        np.add.at(area, faces[:, k], face_area / 3.0)
+    keep = area > 0
+    if min_z is not None:
+        keep &= verts[:, 2] > float(min_z)
+    idx = np.flatnonzero(keep)
+    if len(idx) == 0:
+        raise ValueError(f"the estimate has no surface above z = {min_z}: nothing to touch")
+    if len(idx) > max_count:
+        if rng is None:
+            idx = idx[np.linspace(0, len(idx) - 1, max_count).astype(int)]
+        else:
+            idx = np.sort(rng.choice(idx, size=max_count, replace=False))
+    n = normals[idx]
+    n = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    return Candidates(verts[idx].copy(), n, area[idx] * (keep.sum() / len(idx)))
+
+
+class Strategy(Protocol):
+    """Chooses one candidate touch: ``select(gp, candidates, rng) -> index into candidates``."""
+
+    name: str
+
+    def select(self, gp: Any, candidates: Candidates, rng: np.random.Generator) -> int: ...
+
+
+def _variance(gp: Any, points: np.ndarray) -> np.ndarray:
+    return np.asarray(gp.predict(points, gradient=False, variance=True).variance)
+
+
+@dataclass(frozen=True)
+class MaxVariance:
+    """The candidate where the posterior variance of f is largest."""
+
+    name: str = "active"
+
+    def select(self, gp: Any, candidates: Candidates, rng: np.random.Generator) -> int:
+        return int(np.argmax(_variance(gp, candidates.points)))
+
+
+@dataclass(frozen=True)
+class ExpectedReduction:
+    """The candidate whose touch (fantasised: f = 0 there, value noise `value_noise`) lowers the
+    posterior variance summed over all candidates, weighted by their areas, the most. Only the
+    `shortlist` candidates of largest variance are fantasised (each one incremental add to a copy
+    of gp)."""
+
+    name: str = "expected-reduction"
+    value_noise: float = 1e-6
+    shortlist: int = 16
+
+    def select(self, gp: Any, candidates: Candidates, rng: np.random.Generator) -> int:
+        var = _variance(gp, candidates.points)
+        order = np.argsort(-var)[: max(1, self.shortlist)]
+        w = candidates.areas
+        best, best_total = int(order[0]), np.inf
+        for i in order:
+            fantasy = gp.copy()
+            fantasy.add(candidates.points[i : i + 1], value_noise=self.value_noise)
+            total = float(np.sum(w * _variance(fantasy, candidates.points)))
+            if total < best_total:
+                best, best_total = int(i), total
+        return best
+
+
+@dataclass(frozen=True)
+class RandomSurface:
+    """A candidate drawn with probability proportional to the surface area it stands for."""
+
+    name: str = "random"
+
+    def select(self, gp: Any, candidates: Candidates, rng: np.random.Generator) -> int:
+        p = candidates.areas / candidates.areas.sum()
+        return int(rng.choice(len(candidates), p=p))
+
+
+#: The strategies by name.
+STRATEGIES: dict[str, type] = {
+    "active": MaxVariance,
+    "expected-reduction": ExpectedReduction,
+    "random": RandomSurface,
+}
+
+
+def make_strategy(name: str) -> Strategy:
+    """A strategy by its name (a key of :data:`STRATEGIES`)."""
+    if name not in STRATEGIES:
+        raise ValueError(f"unknown strategy {name!r}, expected one of {', '.join(STRATEGIES)}")
+    return STRATEGIES[name]()
