@@ -97,6 +97,44 @@ class _Estimate:
     def __deepcopy__(self, memo: dict) -> Any:
         return self.copy()
 
+    def _add_arguments(
+        self,
+        points: ArrayLike,
+        normals: ArrayLike | None,
+        values: ArrayLike | None,
+        value_noise: ArrayLike,
+        gradient_noise: ArrayLike,
+        point_covariance: ArrayLike | None,
+    ) -> tuple:
+        """add()'s arguments checked and shaped for the core's _add (names in the errors)."""
+        pts = _as_2d("points", points, self.dim or None)
+        n, d = pts.shape
+        nrm = None if normals is None else _as_2d("normals", normals, d)
+        vals = None if values is None else _per_point("values", values, n)
+        vn = _per_point("value_noise", value_noise, n)
+        gn = _per_axis("gradient_noise", gradient_noise, n, d)
+        cov = None
+        if point_covariance is not None:
+            c = real_array("point_covariance", point_covariance)
+            if n == 1 and c.shape in ((d,), (d, d)):  # a single point's covariance
+                c = c[None]
+            if c.shape == (n, d):
+                cov = np.ascontiguousarray(c)
+            elif c.shape == (n, d, d):
+                cov = np.ascontiguousarray(c.reshape(n, d * d))
+            else:
+                raise ValueError(
+                    f"point_covariance has shape {c.shape}: expected ({n}, {d}) or ({n}, {d}, {d})"
+                )
+        return pts, nrm, vals, vn, gn, cov
+
+    def _queries(self, queries: ArrayLike) -> np.ndarray:
+        """predict()'s queries as (M, d) float64 (a single query may be (d,))."""
+        q = queries
+        if not (isinstance(q, np.ndarray) and q.ndim == 2 and q.dtype == np.float64):
+            q = _as_2d("queries", q, self.dim or None)
+        return q
+
     def _hyperparameter_tuple(self) -> tuple[float, ...]:
         h = self.hyperparameters
         return (
@@ -159,28 +197,11 @@ class GPIS(_Estimate, _core.GPIS):
         without one, the current posterior mean gradient (McHutchon & Rasmussen 2011).
         Raises ValueError naming the argument on bad input and keeps the earlier state.
         """
-        dim = self.dim or None
-        pts = _as_2d("points", points, dim)
-        n, d = pts.shape
-        nrm = None if normals is None else _as_2d("normals", normals, d)
-        vals = None if values is None else _per_point("values", values, n)
-        vn = _per_point("value_noise", value_noise, n)
-        gn = _per_axis("gradient_noise", gradient_noise, n, d)
-        cov = None
-        if point_covariance is not None:
-            c = real_array("point_covariance", point_covariance)
-            if n == 1 and c.shape in ((d,), (d, d)):  # a single point's covariance
-                c = c[None]
-            if c.shape == (n, d):
-                cov = np.ascontiguousarray(c)
-            elif c.shape == (n, d, d):
-                cov = np.ascontiguousarray(c.reshape(n, d * d))
-            else:
-                raise ValueError(
-                    f"point_covariance has shape {c.shape}: expected ({n}, {d}) or ({n}, {d}, {d})"
-                )
+        args = self._add_arguments(
+            points, normals, values, value_noise, gradient_noise, point_covariance
+        )
         try:
-            self._add(pts, nrm, vals, vn, gn, cov)
+            self._add(*args)
         finally:
             self._emit_warnings()
         return self
@@ -194,10 +215,7 @@ class GPIS(_Estimate, _core.GPIS):
     ) -> Any:
         """Posterior at queries (M, d) (a single query as (d,)): ``.mean`` (M,), ``.gradient``
         (M, d), ``.hessian`` (M, d, d), ``.variance`` (M,); what was not asked for is None."""
-        q = queries
-        if not (isinstance(q, np.ndarray) and q.ndim == 2 and q.dtype == np.float64):
-            q = _as_2d("queries", q, self.dim or None)
-        return super().predict(q, gradient, hessian, variance)
+        return super().predict(self._queries(queries), gradient, hessian, variance)
 
     def __repr__(self) -> str:
         n = self.num_observations

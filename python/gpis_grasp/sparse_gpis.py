@@ -13,7 +13,7 @@ from numpy.typing import ArrayLike
 
 from gpis_grasp import _core
 from gpis_grasp._arrays import real_array, real_scalar
-from gpis_grasp.gpis import _as_2d, _Estimate, _per_axis, _per_point, _prior_mean_repr
+from gpis_grasp.gpis import _Estimate, _prior_mean_repr
 
 __all__ = ["SparseGPIS"]
 
@@ -80,28 +80,11 @@ class SparseGPIS(_Estimate, _core.SparseGPIS):
     ) -> SparseGPIS:
         """Condition on N more observations and return self; arguments as :meth:`GPIS.add`.
         Raises ValueError naming the argument on bad input and keeps the earlier state."""
-        dim = self.dim or None
-        pts = _as_2d("points", points, dim)
-        n, d = pts.shape
-        nrm = None if normals is None else _as_2d("normals", normals, d)
-        vals = None if values is None else _per_point("values", values, n)
-        vn = _per_point("value_noise", value_noise, n)
-        gn = _per_axis("gradient_noise", gradient_noise, n, d)
-        cov = None
-        if point_covariance is not None:
-            c = real_array("point_covariance", point_covariance)
-            if n == 1 and c.shape in ((d,), (d, d)):
-                c = c[None]
-            if c.shape == (n, d):
-                cov = np.ascontiguousarray(c)
-            elif c.shape == (n, d, d):
-                cov = np.ascontiguousarray(c.reshape(n, d * d))
-            else:
-                raise ValueError(
-                    f"point_covariance has shape {c.shape}: expected ({n}, {d}) or ({n}, {d}, {d})"
-                )
+        args = self._add_arguments(
+            points, normals, values, value_noise, gradient_noise, point_covariance
+        )
         try:
-            self._add(pts, nrm, vals, vn, gn, cov)
+            self._add(*args)
         finally:
             self._emit_warnings()
         return self
@@ -116,10 +99,7 @@ class SparseGPIS(_Estimate, _core.SparseGPIS):
         """Posterior at queries (M, d) (a single query as (d,)): ``.mean`` (M,), ``.gradient``
         (M, d), ``.hessian`` (M, d, d), ``.variance`` (M,) (the cells' variances blended by their
         weights: at least the exact GP's); what was not asked for is None."""
-        q = queries
-        if not (isinstance(q, np.ndarray) and q.ndim == 2 and q.dtype == np.float64):
-            q = _as_2d("queries", q, self.dim or None)
-        return super().predict(q, gradient, hessian, variance)
+        return super().predict(self._queries(queries), gradient, hessian, variance)
 
     def __repr__(self) -> str:
         n = self.num_observations
