@@ -4,14 +4,17 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <cmath>
 #include <cstddef>
 #include <memory>
 #include <optional>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
 #include "controller/reach_grasp.hpp"
 #include "controller/robot_model.hpp"
+#include "controller/solver.hpp"
 #include "controller/tasks.hpp"
 #include "gpis/potential.hpp"
 
@@ -22,6 +25,7 @@ using gpis_grasp::RowMatrixXd;
 using gpis_grasp::controller::RobotModel;
 using gpis_grasp::controller::ReachGraspController;
 using gpis_grasp::controller::ReachGraspGains;
+using gpis_grasp::controller::StepSolver;
 using gpis_grasp::controller::TaskParameters;
 using gpis_grasp::controller::TaskVariable;
 
@@ -118,11 +122,59 @@ void bind_controller(py::module_& m) {
 
   // ---- the reach-and-grasp controller (cpp/controller/reach_grasp.hpp) ----
   py::class_<TaskVariable>(m, "TaskVariable", "One task variable at the current q (copies).")
+      .def(py::init([](std::string name, const Eigen::VectorXd& y, const Eigen::VectorXd& y_target,
+                       const Eigen::VectorXd& rho, const RowMatrixXd& J) {
+             const auto d = y.size();
+             if (y_target.size() != d || rho.size() != d || J.rows() != d) {
+               throw std::invalid_argument(
+                   "task '" + name + "': y, y_target, rho and the rows of J must agree, got " +
+                   std::to_string(d) + ", " + std::to_string(y_target.size()) + ", " +
+                   std::to_string(rho.size()) + ", " + std::to_string(J.rows()));
+             }
+             if (!y.allFinite() || !y_target.allFinite() || !rho.allFinite() || !J.allFinite()) {
+               throw std::invalid_argument("task '" + name + "': y, y_target, rho and J must be finite");
+             }
+             if ((rho.array() < 0.0).any()) {
+               throw std::invalid_argument("task '" + name + "': rho must be >= 0");
+             }
+             return TaskVariable{std::move(name), y, y_target, rho, J};
+           }),
+           "name"_a, "y"_a, "y_target"_a, "rho"_a, "J"_a,
+           "A task variable y (d,) with target y_target (d,), precisions rho (d,) >= 0 and "
+           "Jacobian J (d, n).")
       .def_readonly("name", &TaskVariable::name)
       .def_property_readonly("y", [](const TaskVariable& t) { return Eigen::VectorXd(t.y); })
       .def_property_readonly("y_target", [](const TaskVariable& t) { return Eigen::VectorXd(t.y_target); })
       .def_property_readonly("rho", [](const TaskVariable& t) { return Eigen::VectorXd(t.rho); })
       .def_property_readonly("J", [](const TaskVariable& t) { return RowMatrixXd(t.J); }, "(d, n)");
+
+  py::class_<StepSolver>(m, "StepSolver",
+                         "The per-step operational-space solve of the reach-and-grasp controller "
+                         "for any task variables: the minimiser delta of sum rho (y* - y - J "
+                         "delta)^2 + delta^T W delta + (delta - delta_prev)^T H (delta - "
+                         "delta_prev).")
+      .def(py::init<int>(), "n"_a)
+      .def(
+          "solve",
+          [](StepSolver& s, const std::vector<TaskVariable>& tasks, const Eigen::VectorXd& W,
+             const std::optional<Eigen::VectorXd>& H, const std::optional<Eigen::VectorXd>& delta_prev) {
+            if (!W.allFinite() || (W.array() <= 0.0).any()) {
+              throw std::invalid_argument("W must be finite and > 0");
+            }
+            const Eigen::VectorXd none;
+            if (H && (!H->allFinite() || (H->array() < 0.0).any())) {
+              throw std::invalid_argument("H must be finite and >= 0");
+            }
+            if (delta_prev && !delta_prev->allFinite()) {
+              throw std::invalid_argument("delta_prev must be finite");
+            }
+            Eigen::VectorXd delta(W.size());
+            s.solve(tasks, W, H ? *H : none, delta_prev ? *delta_prev : none, delta);
+            return delta;
+          },
+          "tasks"_a, "W"_a, "H"_a = py::none(), "delta_prev"_a = py::none(),
+          "tasks (list of TaskVariable), W (n,) > 0, H (n,) >= 0 or None, delta_prev (n,) or None "
+          "-> delta (n,).");
 
   py::class_<ReachGraspGains> gains(m, "ReachGraspGains",
                                     "Precisions and step parameters of the reach-grasp controller.");

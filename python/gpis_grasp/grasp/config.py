@@ -4,6 +4,8 @@ it, and one preset per mode.
 - ``perception``: the stereo reading and the shape estimate (:mod:`gpis_grasp.perception`);
 - ``fusion``: touches fused into the estimate (:mod:`gpis_grasp.perception`);
 - ``tracking``: re-perception of a pushed object (:mod:`gpis_grasp.tracking`);
+- ``explore``: touches chosen by the estimate before the grasp
+  (:mod:`gpis_grasp.grasp.exploration`);
 - ``reach``: the closed loop until the grasp forms (:mod:`gpis_grasp.grasp.phases`);
 - ``trigger``: when the grasp has formed (:mod:`gpis_grasp.grasp.phases`);
 - ``lift``: squeeze, lift, hold and the success test (:mod:`gpis_grasp.grasp.phases`);
@@ -19,6 +21,7 @@ import math
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
+from gpis_grasp.grasp.exploration import ExploreConfig
 from gpis_grasp.grasp.phases import LiftConfig, ReachConfig, TriggerConfig
 from gpis_grasp.grasp.recorder import RecordConfig
 from gpis_grasp.objects import DEFAULT_OBJECT, ObjectLike, SceneObject
@@ -116,6 +119,7 @@ class GraspConfig:
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
     fusion: FusionConfig = field(default_factory=FusionConfig)
     tracking: TrackerConfig = field(default_factory=TrackerConfig)
+    explore: ExploreConfig = field(default_factory=ExploreConfig)
     reach: ReachConfig = field(default_factory=ReachConfig)
     trigger: TriggerConfig = field(default_factory=TriggerConfig)
     lift: LiftConfig = field(default_factory=LiftConfig)
@@ -128,6 +132,7 @@ class GraspConfig:
         "perception": PerceptionConfig,
         "fusion": FusionConfig,
         "tracking": TrackerConfig,
+        "explore": ExploreConfig,
         "reach": ReachConfig,
         "trigger": TriggerConfig,
         "lift": LiftConfig,

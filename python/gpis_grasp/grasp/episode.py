@@ -29,6 +29,7 @@ import numpy as np
 from gpis_grasp.controller import ReachGraspController
 from gpis_grasp.grasp import phases
 from gpis_grasp.grasp.config import GraspConfig
+from gpis_grasp.grasp.exploration import explore, return_to_start
 from gpis_grasp.grasp.phases import LiftOutcome
 from gpis_grasp.grasp.recorder import Recorder
 from gpis_grasp.objects import Primitive, SceneObject, resolve_object
@@ -78,6 +79,7 @@ class Episode:
         self.sim = self.scene.sim
         self.n_sub = int(round(cfg.reach.control_dt / cfg.physics.time_step))
         self.object_start = self.scene.object_pose()
+        self.q_start = start_posture(self.robot)
         #: per finger, the indices in q of its flexion joints (proximal, distal)
         self.finger_joints = [
             np.array([self.robot.joint_index(j) for j in f.flexion_joints]) for f in FINGERS
@@ -205,6 +207,12 @@ def _run(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
     rec = ep.recorder
     loop_wall0 = time.perf_counter()
     rec.metric_wall = 0.0  # the metric at perception is setup, not loop
+    exploration: list[dict] = []
+    if cfg.explore.touches > 0 and cfg.preset.estimate is not None:
+        exploration = explore(ep, stereo)
+        return_to_start(ep, ep.q_start)
+        rec.event("explored", touches=len(exploration))
+        rec.snapshot("explored")
 
     triggered = phases.reach(ep)
     t_grasp = rec.t if triggered else float("nan")
@@ -236,6 +244,9 @@ def _run(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
         "time_to_grasp": t_grasp,
         "time_to_first_touch": ep.first_touch if ep.first_touch is not None else float("nan"),
         "touches_used": int(len(ep.touches())),
+        #: touch cycles before the grasp (cfg.explore) that touched, and their records
+        "explore_touches": sum(r["status"] == "touched" for r in exploration),
+        "exploration": exploration,
         "gpis_size": rec.gpis_size(),
         "stereo_points": len(stereo),
         #: looks that moved the estimate, and its final offset (m; object tracking)
@@ -282,6 +293,8 @@ def _no_stereo_result(ep: Episode, wall0: float, keep_scene: bool) -> GraspResul
         "time_to_grasp": nan,
         "time_to_first_touch": nan,
         "touches_used": 0,
+        "explore_touches": 0,
+        "exploration": [],
         "gpis_size": 0,
         "stereo_points": 0,
         "track_moves": 0,

@@ -1,0 +1,189 @@
+"""Exploration before the grasp: K touches chosen by the estimate, fused as they happen (the
+paper's closing idea, sensing where the GPIS is least certain).
+
+Each touch cycle: candidates on the current estimate's surface
+(:func:`~gpis_grasp.explore.surface_candidates`, above the table, not facing it), one chosen by
+the strategy (:mod:`gpis_grasp.explore`), touched by one fingertip (:class:`~gpis_grasp.touch.
+TouchMotion`), the touch the pads read fused into the estimate (the grasp's
+:class:`~gpis_grasp.perception.TouchFusion`: its noise, its registration, the tracker's frame),
+then the camera looks again (the tracker follows an object the touch moved). A target no finger
+reaches is reported and the next candidate tried, its neighbourhood excluded; a touch that
+missed counts as a cycle (the hand moved) and its neighbourhood is excluded too. Then the arm
+returns to the start posture and Algorithm 1 runs on the refined estimate.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from gpis_grasp.explore import STRATEGIES, Candidates, make_strategy, surface_candidates
+from gpis_grasp.scene import TABLE_TOP_Z
+from gpis_grasp.touch import TouchConfig, TouchMotion
+
+if TYPE_CHECKING:
+    from gpis_grasp.grasp.episode import Episode
+
+__all__ = ["ExploreConfig", "explore", "return_to_start", "uncertainty_model"]
+
+
+@dataclass(frozen=True)
+class ExploreConfig:
+    """How many touches before the grasp, and how they are chosen."""
+
+    touches: int = 0  #: K touch cycles before the grasp (0: none, the paper's loop)
+    strategy: str = "active"  #: a key of gpis_grasp.explore.STRATEGIES
+    resolution: int = 24  #: marching-cubes points per axis of the candidates' box
+    max_candidates: int = 300
+    margin: float = 0.05  #: m around the stereo points' extent: the candidates' box
+    min_height: float = 0.015  #: m above the table top a candidate keeps (a pad's clearance)
+    #: candidates whose estimated normal points further down than this (its z) are skipped: a
+    #: fingertip cannot reach under the object
+    min_normal_z: float = -0.3
+    attempts: int = 5  #: candidates tried per cycle before it is given up
+    exclusion: float = 0.02  #: m around an unreachable or missed target no longer chosen
+    return_time: float = 1.5  #: s to move back to the start posture after the last touch
+    touch: TouchConfig = field(default_factory=TouchConfig)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.touches, int) or isinstance(self.touches, bool) or self.touches < 0:
+            raise ValueError(f"ExploreConfig.touches must be an int >= 0, got {self.touches!r}")
+        if self.strategy not in STRATEGIES:
+            raise ValueError(
+                f"ExploreConfig.strategy is {self.strategy!r}, expected one of "
+                f"{', '.join(STRATEGIES)}"
+            )
+        if self.attempts < 1 or self.resolution < 4 or self.max_candidates < 1:
+            raise ValueError(
+                "ExploreConfig.attempts must be >= 1, resolution >= 4, max_candidates >= 1"
+            )
+        for name in ("margin", "min_height", "exclusion", "return_time"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"ExploreConfig.{name} must be finite and >= 0, got {v!r}")
+        if not isinstance(self.touch, TouchConfig):
+            raise ValueError("ExploreConfig.touch must be a TouchConfig")
+
+    def describe(self) -> dict:
+        return asdict(self)
+
+
+def _box(stereo_points: np.ndarray, margin: float) -> np.ndarray:
+    """(2, 3) the candidates' box: the stereo points' extent and margin, down to the table."""
+    lo = stereo_points.min(axis=0) - margin
+    hi = stereo_points.max(axis=0) + margin
+    lo[2] = TABLE_TOP_Z
+    return np.stack([lo, hi])
+
+
+def uncertainty_model(estimate: Any, stereo: Any, normal_scale: float) -> Any:
+    """The GP whose posterior variance the strategies read: a copy of the estimate (its prior,
+    its touches) conditioned on the stereo points too, each with its depth noise as value noise
+    (through the slope normal_scale of f at the surface). A GP's variance depends on where it
+    was observed and how noisily, not on the values: this one knows what the camera saw, even
+    where the estimate's mean left the stereo points to its prior (the view superquadric)."""
+    model = estimate.copy()
+    if len(stereo):
+        sigma = np.sqrt(np.linalg.eigvalsh(stereo.covariance)[:, -1])
+        model.add(stereo.points, value_noise=(normal_scale * sigma) ** 2 + 1e-6)
+    return model
+
+
+def explore(ep: Episode, stereo: Any) -> list[dict]:
+    """Runs ep.cfg.explore.touches touch cycles on the running episode (after Episode.start) from
+    its stereo reading;
+    returns one record per cycle: the touch's result (gpis_grasp.touch.TouchResult.as_row), the
+    candidates tried, the selection's wall time, the shape metric after it (when the recorder
+    keeps metrics) and the skipped targets. Raises ValueError when the estimate has no surface
+    in reach."""
+    cfg = ep.cfg.explore
+    rec, sim = ep.recorder, ep.sim
+    estimate = ep.potential  # the estimate's frame (where it was perceived)
+    world = ep.tracker.potential if ep.tracker is not None else estimate
+    motion = TouchMotion(ep.robot, world, TABLE_TOP_Z, cfg.touch)
+    strategy = make_strategy(cfg.strategy)
+    rng = np.random.default_rng([ep.cfg.seed, 2])  # its own stream: the touches' noise unchanged
+    box = _box(np.asarray(stereo.points), cfg.margin)
+    excluded = np.zeros((0, 3))
+    records: list[dict] = []
+
+    def on_step(phase: str, q_cmd: np.ndarray, state: Any) -> None:
+        ep.note_first_touch(state)
+        rec.step("explore", q_cmd, state)
+        rec.frame_due("explore")
+
+    for cycle in range(cfg.touches):
+        skipped: list[dict] = []
+        result = None
+        w0 = time.perf_counter()
+        cands = surface_candidates(
+            estimate,
+            box,
+            cfg.resolution,
+            min_z=TABLE_TOP_Z + cfg.min_height,
+            max_count=cfg.max_candidates,
+            rng=rng,
+        )
+        keep = cands.normals[:, 2] >= cfg.min_normal_z
+        model = uncertainty_model(estimate, stereo, ep.cfg.perception.normal_scale)
+        select_wall = time.perf_counter() - w0
+        for _ in range(cfg.attempts):
+            if len(excluded):
+                d = np.linalg.norm(cands.points[:, None, :] - excluded[None], axis=2).min(axis=1)
+                keep &= d > cfg.exclusion
+            if not keep.any():
+                break
+            idx = np.flatnonzero(keep)
+            sub = Candidates(cands.points[idx], cands.normals[idx], cands.areas[idx])
+            w1 = time.perf_counter()
+            i = idx[strategy.select(model, sub, rng)]
+            select_wall += time.perf_counter() - w1
+            offset = ep.offset()
+            target = cands.points[i] + offset
+            top = float(cands.points[:, 2].max() + offset[2])
+            result = motion.touch(
+                sim, target, cands.normals[i], top, ep.scene.body, on_step, on_touch=ep.fuse
+            )
+            if result.status == "touched":
+                break
+            excluded = np.vstack([excluded, cands.points[i]])
+            skipped.append(result.as_row())
+            rec.event(f"touch {result.status}", target=target.tolist(), reason=result.reason)
+            if result.status == "missed":
+                break  # the hand moved: the cycle is spent
+        if ep.tracker is not None and ep.tracker.look(sim, ep.track_rng):
+            rec.event("object moved", offset=ep.tracker.offset.tolist())
+        row: dict[str, Any] = {
+            "cycle": cycle + 1,
+            "candidates": len(cands),
+            "select_wall_time": select_wall,
+            "skipped": skipped,
+            **(result.as_row() if result is not None else {"status": "no candidate left"}),
+        }
+        if result is not None and result.status == "touched":
+            rec.event("touched", point=result.contact.tolist(), error=result.error)
+        rec.metric(f"explored {cycle + 1}")
+        row["similarity"] = rec.metrics[-1]["similarity"]
+        row["iou"] = rec.metrics[-1]["iou"]
+        records.append(row)
+    return records
+
+
+def return_to_start(ep: Episode, q_start: np.ndarray) -> None:
+    """Moves every joint from where it stands to q_start in cfg.explore.return_time (a smooth
+    joint-space path from the safe height the last touch ended at)."""
+    sim, rec = ep.sim, ep.recorder
+    q0 = sim.q()
+    steps = max(1, int(round(ep.cfg.explore.return_time / ep.cfg.reach.control_dt)))
+    for k in range(steps):
+        s = (k + 1) / steps
+        s = 3 * s * s - 2 * s * s * s
+        q_cmd = q0 + s * (q_start - q0)
+        sim.set_targets(q_cmd)
+        sim.step(ep.n_sub)
+        rec.step("explore", q_cmd, sim.tactile())
+        rec.frame_due("explore")
