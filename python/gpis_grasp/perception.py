@@ -478,16 +478,24 @@ VIEW_ISOTROPY = 0.005
 VIEW_FREE_DISTANCES = (0.01, 0.02, 0.04)
 
 
+#: A touch's weight in the view superquadric's fit, relative to a stereo point's (its residual
+#: is multiplied by this)
+VIEW_TOUCH_WEIGHT = 3.0
+
+
 def view_superquadric(
     stereo: RayReading,
     eye: np.ndarray,
     table_z: float = TABLE_TOP_Z,
     scale: float = 1.0,
     saturate: bool = False,
+    touches: np.ndarray | None = None,
 ) -> Any:
     """An upright superquadric standing on the table fitted to one view of an object: stereo
-    points (N >= 5) seen from eye (3,). Shape-agnostic (a ball, a can and a box are each one of
-    its shapes), it closes the unseen back by the shape's symmetry.
+    points (N >= 5) seen from eye (3,), and touches (K, 3) of its surface if any. Shape-agnostic
+    (a ball, a can and a box are each one of its shapes), it closes the unseen back by the
+    shape's symmetry; touches (a fingertip's, accurate to a millimetre) pin it where they are,
+    each weighted as VIEW_TOUCH_WEIGHT**2 stereo points.
 
     Least squares (soft L1, 5 mm) on the points' radial distances, with the silhouette's width
     across the view as two strong residuals, hinges that keep the rays' free space before each
@@ -518,6 +526,7 @@ def view_superquadric(
     across = np.array([-v[1], v[0]])
     side_lo, side_hi = np.percentile(pts[:, :2] @ across, [2, 98])
     side_weight = math.sqrt(len(x))
+    touched = np.zeros((0, 3)) if touches is None else real_array("touches", touches).reshape(-1, 3)
 
     def shape(th: np.ndarray) -> SuperquadricPotential:
         cx, cy, yaw = th[:3]
@@ -545,6 +554,7 @@ def view_superquadric(
                 weight * np.exp(th[3:6]),
                 [iso_weight * (th[3] - th[4])],
                 side_weight * np.array([mid - h - side_lo, mid + h - side_hi]),
+                VIEW_TOUCH_WEIGHT * sq.radial_distance(touched),
             ]
         )
 
@@ -623,13 +633,18 @@ def estimate_shape(
     primitive: str = "can",
     kernel_variance: float = 1.0,
     length_scale: float = 0.05,
+    touches: np.ndarray | None = None,
+    touch_noise: float = 1e-4,
 ) -> tuple[Any, dict]:
     """The controller's potential from a stereo reading seen from eye (3,) (module docstring).
 
     estimate: one of :data:`ESTIMATES`; primitive: the kind fitted for "primitive" and
     "gpis+primitive"; kernel_variance and length_scale: the GPIS kernel's, unless cfg sets them.
-    Returns the potential and info: the fitted primitive (if any) and observation counts.
-    ValueError when a GPIS about a constant prior mean gets no stereo point (nothing to fit)."""
+    touches (K, 3): surface points felt so far (the estimate refitted with them): the view
+    superquadric is fitted to them too, and a GPIS conditioned on them (value 0, value noise
+    touch_noise). Returns the potential and info: the fitted primitive (if any) and observation
+    counts. ValueError when a GPIS about a constant prior mean gets no stereo point (nothing to
+    fit)."""
     info: dict = {}
     if cfg.kernel_variance is not None:
         kernel_variance = cfg.kernel_variance
@@ -654,7 +669,9 @@ def estimate_shape(
         if cfg.prior_mean == "sphere" and len(stereo) >= 5:
             gp = _new_gpis(cfg, sphere_prior(stereo, eye, cfg), *kernel)
         elif cfg.prior_mean == "superquadric" and len(stereo) >= 5:
-            prior = view_superquadric(stereo, eye, scale=cfg.normal_scale, saturate=True)
+            prior = view_superquadric(
+                stereo, eye, scale=cfg.normal_scale, saturate=True, touches=touches
+            )
             info["superquadric"] = {
                 "centre": prior.centre.tolist(),
                 "semi_axes": prior.semi_axes.tolist(),
@@ -678,6 +695,8 @@ def estimate_shape(
         stereo_observations = not about_view
     if stereo_observations:
         _condition_on_stereo(gp, smooth_points(stereo, cfg.smoothing), eye, cfg, info)
+    if touches is not None and len(touches):
+        gp.add(real_array("touches", touches).reshape(-1, 3), value_noise=touch_noise)
     return gp, info
 
 

@@ -51,7 +51,7 @@ FACE_POINT = np.array([0.0005, 0.0, 0.054]) + 0.0145 * FACE_AXIS
 #: 3-4 mm under it (touches of analytic shapes at known points read 3.9-4.0 mm short without it)
 SKIN_DEPTH = 0.004
 #: What a touch ended as (TouchResult.status).
-TOUCH_STATUSES = ("touched", "missed", "unreachable")
+TOUCH_STATUSES = ("touched", "missed", "blocked", "unreachable")
 
 
 @dataclass(frozen=True)
@@ -350,7 +350,7 @@ class TouchMotion:
                     "hand_clearance",
                     f[near],
                     margin[near],
-                    np.full(near.sum(), 1e3),
+                    np.full(near.sum(), 1e4),
                     J,
                 )
             )
@@ -429,6 +429,13 @@ class TouchMotion:
             worst = max(worst, err)
         return np.array(out).reshape(-1, self.n), worst
 
+    def _inside(self, qs: np.ndarray, finger: int) -> float:
+        """The lowest f at the hand's clearance points along the commands qs (T, n), every 5th
+        (below 0: the planned hand enters the estimate)."""
+        frames, local = self._clear[finger]
+        pts = self.robot.point_positions(qs[::5], frames, local).reshape(-1, 3)
+        return float(np.asarray(self.potential.evaluate(pts).value).min())
+
     # ---- planning ----
     def _waypoints(
         self, q: np.ndarray, finger: int, target: np.ndarray, normal: np.ndarray, top: float
@@ -486,6 +493,9 @@ class TouchMotion:
             if err_t > cfg.transit_tolerance:
                 reasons.append(f"{name} {1000 * err_t:.0f} mm off in transit")
                 continue
+            if self._inside(qt, k) < 0.0:
+                reasons.append(f"{name}'s hand enters the estimate in transit")
+                continue
             qa, err_a = self._run(qt[-1], k, approach[:1], q_rest)
             if err_a > cfg.tolerance:
                 reasons.append(f"{name} {1000 * err_a:.0f} mm off at the target")
@@ -532,7 +542,10 @@ class TouchMotion:
         pose0 = sim.body_pose(body)
         st = None
 
+        sent = [sim.q()]
+
         def run(phase: str, q_cmd: np.ndarray) -> TactileState:
+            sent[0] = q_cmd
             sim.set_targets(q_cmd)
             sim.step(n_sub)
             state = sim.tactile()
@@ -542,12 +555,15 @@ class TouchMotion:
 
         for q_cmd in plan.transit:
             st = run("transit", q_cmd)
+            if float(st.force.max()) >= cfg.contact_force:
+                break  # the hand met something on the way: no approach from here
+        blocked = float(st.force.max()) >= cfg.contact_force
         # the arm lags its commands: wait at the pre-touch pose until it stands there
         for _ in range(int(round(cfg.settle_time / cfg.control_dt))):
             if float(np.abs(sim.q() - plan.transit[-1]).max()) < cfg.settle_tolerance:
                 break
             st = run("transit", plan.transit[-1])
-        q_last = plan.transit[-1]
+        q_last = sent[0]
         # the touch as the pads read it: per pad, the pressure-weighted sum of its texels' world
         # positions and normals over the contact's control steps
         weight = np.zeros(len(PAD_ORDER))
@@ -570,7 +586,7 @@ class TouchMotion:
                 where[i] += w.sum() * (c + SKIN_DEPTH * m)
                 facing[i] += w.sum() * m
 
-        for k, q_cmd in enumerate(plan.approach):
+        for k, q_cmd in enumerate([] if blocked else plan.approach):
             st = run("approach", q_cmd)
             q_last = q_cmd
             if float(st.force.max()) >= cfg.contact_force:
@@ -584,6 +600,8 @@ class TouchMotion:
                 break
         touched = weight > 0
         contact = pad_normal = None
+        if blocked:
+            touched[:] = False  # a collision on the way, not the touch aimed at
         if touched.any():
             pad = int(np.argmax(weight))
             contact = where[pad] / weight[pad]
@@ -599,11 +617,16 @@ class TouchMotion:
             )
             if on_touch is not None:
                 on_touch(reading)
-        # retract: back out along n to the pre-touch point, then up to the safe height
-        x = self.face(q_last, plan.finger)[0]
+        # retract: back out along n to the pre-touch point, then up to the safe height (blocked
+        # on the way: straight up from where the hand stands)
+        q_last = sent[0]
+        x, zt = self.face(q_last, plan.finger)
         pre = target + cfg.standoff * normal
+        if blocked:
+            pre = x
+        else:
+            zt = -normal
         up = np.array([pre[0], pre[1], max(top, pre[2]) + cfg.clearance])
-        zt = -normal
         back = [
             _Segment.between(x, pre, zt, zt, cfg.transit_speed, cfg.control_dt),
             _Segment.between(pre, up, zt, zt, cfg.transit_speed, cfg.control_dt),
@@ -613,6 +636,16 @@ class TouchMotion:
             st = run("retract", q_cmd)
         moved = float(np.linalg.norm(sim.body_pose(body)[:3, 3] - pose0[:3, 3]))
         duration = sim.time - t0
+        if blocked:
+            return TouchResult(
+                "blocked",
+                target,
+                normal,
+                finger.name,
+                object_displacement=moved,
+                duration=duration,
+                reason="a pad met something on the way to the pre-touch pose",
+            )
         if contact is None:
             return TouchResult(
                 "missed",

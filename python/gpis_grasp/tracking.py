@@ -124,15 +124,24 @@ class ObjectTracker:
         self.looks = 0
         self.moves = 0
 
+    def set_estimate(self, estimate: Any) -> None:
+        """Follows another estimate (in the same frame, e.g. refitted), keeping the offset."""
+        self.estimate = estimate
+        self.potential = _core.TranslatedPotential(estimate, self.offset)
+
     @property
     def offset(self) -> np.ndarray:
         """(3,) world translation of the object since it was perceived (z = 0)."""
         return np.asarray(self.potential.offset)
 
-    def look(self, sim: Any, rng: np.random.Generator | None) -> bool:
+    def look(
+        self, sim: Any, rng: np.random.Generator | None, deadband: float | None = None
+    ) -> bool:
         """Re-perceives the object; moves the potential when the fitted translation differs from
-        the current one by more than the deadband. Returns whether it moved."""
+        the current one by more than the deadband (config.deadband unless given). Returns whether
+        it moved."""
         cfg = self.config
+        deadband = cfg.deadband if deadband is None else float(deadband)
         offset = self.offset
         centre = self.centre + offset
         pixels = self.camera.pixels_near(centre, self.radius)
@@ -150,7 +159,7 @@ class ObjectTracker:
         if rng is not None and len(pts) > cfg.points:
             pts = pts[rng.choice(len(pts), cfg.points, replace=False)]
         t, _ = estimate_translation(self.estimate, pts, offset[:2])
-        if float(np.linalg.norm(t - offset[:2])) <= cfg.deadband:
+        if float(np.linalg.norm(t - offset[:2])) <= deadband:
             return False
         self.potential.offset = np.array([t[0], t[1], 0.0])
         self.moves += 1

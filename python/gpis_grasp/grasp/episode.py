@@ -101,8 +101,9 @@ class Episode:
         stereo = camera.observe(self.sim, self.noise_rng, body=self.scene.body)
         return stereo.thinned(self.cfg.perception.stereo_points, self.rng)
 
-    def estimate(self, stereo: RayReading) -> tuple[Any, dict]:
-        """The potential of the mode from the stereo reading, and what was fitted."""
+    def estimate(self, stereo: RayReading, touches: np.ndarray | None = None) -> tuple[Any, dict]:
+        """The potential of the mode from the stereo reading (and the touches (K, 3) felt so
+        far, in the estimate's frame), and what was fitted."""
         cfg = self.cfg
         if cfg.preset.estimate is None:  # the exact shape: not perception
             if not isinstance(self.obj, Primitive):
@@ -119,7 +120,24 @@ class Episode:
             primitive=self.obj.primitive,
             kernel_variance=cfg.kernel_variance(),
             length_scale=cfg.length_scale(),
+            touches=touches,
+            touch_noise=cfg.fusion.value_noise
+            + (cfg.perception.normal_scale * cfg.fusion.point_sigma) ** 2,
         )
+
+    def refit(self, stereo: RayReading) -> None:
+        """The estimate fitted anew to the stereo reading and every touch fused so far (the view
+        superquadric pinned by them, the GPIS conditioned on them), in place of the one the
+        controller, the touch fusion, the tracker and the recorder follow."""
+        potential, _ = self.estimate(stereo, self.fusion.used)
+        self.potential = potential
+        self.fusion.potential = potential
+        self.recorder.potential = potential
+        if self.tracker is not None:
+            self.tracker.set_estimate(potential)
+            self.controller.set_potential(self.tracker.potential)
+        else:
+            self.controller.set_potential(potential)
 
     def start(self, stereo: RayReading, potential: Any) -> None:
         """Tracker, controller, touch fusion and recorder on the estimate; time zero."""
@@ -214,8 +232,9 @@ def _run(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
         rec.event("explored", touches=len(exploration))
         rec.snapshot("explored")
 
+    t_reach = rec.t
     triggered = phases.reach(ep)
-    t_grasp = rec.t if triggered else float("nan")
+    t_grasp = rec.t - t_reach if triggered else float("nan")
     rec.event("grasp" if triggered else "timeout")
     rec.snapshot("grasp" if triggered else "timeout")
     rec.metric("grasp")

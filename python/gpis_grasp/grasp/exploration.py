@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -40,13 +40,25 @@ class ExploreConfig:
     resolution: int = 24  #: marching-cubes points per axis of the candidates' box
     max_candidates: int = 300
     margin: float = 0.05  #: m around the stereo points' extent: the candidates' box
-    min_height: float = 0.015  #: m above the table top a candidate keeps (a pad's clearance)
+    min_height: float = 0.03  #: m above the table top a candidate keeps (the fingertip below it)
     #: candidates whose estimated normal points further down than this (its z) are skipped: a
     #: fingertip cannot reach under the object
     min_normal_z: float = -0.3
     attempts: int = 5  #: candidates tried per cycle before it is given up
     exclusion: float = 0.02  #: m around an unreachable or missed target no longer chosen
     return_time: float = 1.5  #: s to move back to the start posture after the last touch
+    #: the exploration's touches fused with their normals (the pad's at the contact), or value only
+    normals: bool = False
+    #: ... and not registered to the estimate: one light touch cannot tell a shape error from a
+    #: moved object (the tracker follows a moved one)
+    register: bool = False
+    #: after every touch the estimate is fitted anew to the stereo view and all touches (the
+    #: view superquadric pinned by them): a touch then corrects the shape's size and pose, not
+    #: only the surface within a length scale of it
+    refit: bool = True
+    #: m: the camera's look after a touch that finds the object this far from where it was
+    #: tracked discards the touch
+    moved_deadband: float = 0.008
     touch: TouchConfig = field(default_factory=TouchConfig)
 
     def __post_init__(self) -> None:
@@ -101,24 +113,46 @@ def explore(ep: Episode, stereo: Any) -> list[dict]:
     keeps metrics) and the skipped targets. Raises ValueError when the estimate has no surface
     in reach."""
     cfg = ep.cfg.explore
-    rec, sim = ep.recorder, ep.sim
+    rec = ep.recorder
     estimate = ep.potential  # the estimate's frame (where it was perceived)
     world = ep.tracker.potential if ep.tracker is not None else estimate
     motion = TouchMotion(ep.robot, world, TABLE_TOP_Z, cfg.touch)
     strategy = make_strategy(cfg.strategy)
     rng = np.random.default_rng([ep.cfg.seed, 2])  # its own stream: the touches' noise unchanged
     box = _box(np.asarray(stereo.points), cfg.margin)
-    excluded = np.zeros((0, 3))
-    records: list[dict] = []
 
     def on_step(phase: str, q_cmd: np.ndarray, state: Any) -> None:
         ep.note_first_touch(state)
         rec.step("explore", q_cmd, state)
         rec.frame_due("explore")
 
+    fusion_cfg = ep.fusion.cfg
+    ep.fusion.cfg = replace(fusion_cfg, normals=cfg.normals, register=cfg.register)
+    try:
+        return _explore(ep, stereo, motion, strategy, rng, box, on_step)
+    finally:
+        ep.fusion.cfg = fusion_cfg
+
+
+def _explore(
+    ep: Episode,
+    stereo: Any,
+    motion: TouchMotion,
+    strategy: Any,
+    rng: np.random.Generator,
+    box: np.ndarray,
+    on_step: Any,
+) -> list[dict]:
+    cfg = ep.cfg.explore
+    rec, sim = ep.recorder, ep.sim
+    excluded = np.zeros((0, 3))
+    records: list[dict] = []
     for cycle in range(cfg.touches):
+        estimate = ep.potential  # the estimate's frame (refitted after every touch)
+        motion.potential = ep.tracker.potential if ep.tracker is not None else estimate
         skipped: list[dict] = []
         result = None
+        readings: list[Any] = []
         w0 = time.perf_counter()
         cands = surface_candidates(
             estimate,
@@ -146,16 +180,19 @@ def explore(ep: Episode, stereo: Any) -> list[dict]:
             target = cands.points[i] + offset
             top = float(cands.points[:, 2].max() + offset[2])
             result = motion.touch(
-                sim, target, cands.normals[i], top, ep.scene.body, on_step, on_touch=ep.fuse
+                sim, target, cands.normals[i], top, ep.scene.body, on_step, readings.append
             )
             if result.status == "touched":
                 break
             excluded = np.vstack([excluded, cands.points[i]])
             skipped.append(result.as_row())
             rec.event(f"touch {result.status}", target=target.tolist(), reason=result.reason)
-            if result.status == "missed":
+            if result.status in ("missed", "blocked"):
                 break  # the hand moved: the cycle is spent
-        if ep.tracker is not None and ep.tracker.look(sim, ep.track_rng):
+        # the camera looks again: a touch during which the object moved is not fused (it is
+        # unknown where the object stood when it was felt); the next ones aim at where it is
+        moved = ep.tracker is not None and ep.tracker.look(sim, ep.track_rng, cfg.moved_deadband)
+        if moved:
             rec.event("object moved", offset=ep.tracker.offset.tolist())
         row: dict[str, Any] = {
             "cycle": cycle + 1,
@@ -163,9 +200,16 @@ def explore(ep: Episode, stereo: Any) -> list[dict]:
             "select_wall_time": select_wall,
             "skipped": skipped,
             **(result.as_row() if result is not None else {"status": "no candidate left"}),
+            "fused": False,
         }
         if result is not None and result.status == "touched":
-            rec.event("touched", point=result.contact.tolist(), error=result.error)
+            if moved:
+                rec.event("touch discarded: the object moved", point=result.contact.tolist())
+            else:
+                row["fused"] = any([ep.fuse(r) > 0 for r in readings])
+                rec.event("touched", point=result.contact.tolist(), error=result.error)
+                if row["fused"] and cfg.refit:
+                    ep.refit(stereo)
         rec.metric(f"explored {cycle + 1}")
         row["similarity"] = rec.metrics[-1]["similarity"]
         row["iou"] = rec.metrics[-1]["iou"]

@@ -52,7 +52,7 @@ def _check_non_negative(cfg: object, *names: str) -> None:
 class ReachConfig:
     """The closed loop of Algorithm 1 with the physics, until the grasp forms."""
 
-    timeout: float = 15.0  #: s of controller time before giving up
+    timeout: float = 15.0  #: s of controller time from the reach's start before giving up
     control_dt: float = 0.01  #: s per control step (100 Hz); a whole number of physics steps
     #: Pressure control on the position-controlled hand: once every tip is within f < close_near
     #: of the surface, each finger whose pads read less than close_pressure gets its flexion
@@ -131,7 +131,8 @@ def reach(ep: Episode) -> bool:
     closing = np.zeros(len(FINGERS))  # rad added to each finger's flexion targets
     next_look = tracking.every
     st = sim.tactile()
-    while rec.t < cfg.timeout:
+    t0 = rec.t  # after an exploration, later than time zero
+    while rec.t - t0 < cfg.timeout:
         q_cmd = ctrl.step(sim.q(), sim.dq(), st.totals)
         if cfg.close_rate > 0 and float(np.max(ctrl.tip_f)) < cfg.close_near:
             for k, finger in enumerate(FINGERS):
