@@ -2,7 +2,8 @@
 choose among them (the paper's closing idea: sense where the GPIS is least certain).
 
 - :func:`surface_candidates`: points on the estimate's zero level set (marching cubes over a box),
-  with their outward normals, above a table height when one is given.
+  with their outward normals, above a table height when one is given;
+  :func:`curve_candidates`: the same in 2D (marching squares over a rectangle).
 - Strategies are objects with ``select(gp, candidates, rng) -> index`` (:class:`Strategy`):
   :class:`MaxVariance` (the candidate of largest posterior variance), :class:`ExpectedReduction`
   (the candidate whose fantasised touch lowers the variance summed over all candidates most; the
@@ -27,6 +28,7 @@ __all__ = [
     "MaxVariance",
     "RandomSurface",
     "Strategy",
+    "curve_candidates",
     "make_strategy",
     "surface_candidates",
 ]
@@ -34,8 +36,9 @@ __all__ = [
 
 @dataclass(frozen=True)
 class Candidates:
-    """Candidate touches: points (K, 3) on the estimated surface, outward unit normals (K, 3) and
-    the surface area each stands for (K,), m^2."""
+    """Candidate touches: points (K, d) on the estimated surface, outward unit normals (K, d) and
+    the surface area each stands for (K,), m^2; d = 3 (:func:`surface_candidates`), or d = 2
+    (:func:`curve_candidates`) where the "area" is the length of curve each stands for."""
 
     points: np.ndarray
     normals: np.ndarray
@@ -88,6 +91,66 @@ def surface_candidates(
     n = normals[idx]
     n = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
     return Candidates(verts[idx].copy(), n, area[idx] * (keep.sum() / len(idx)))
+
+
+def curve_candidates(
+    gp: Any,
+    bounds: ArrayLike,
+    resolution: int = 100,
+    max_count: int = 400,
+    rng: np.random.Generator | None = None,
+) -> Candidates:
+    """Candidate touches on the zero level set of gp (any potential) inside bounds (2, 2), the 2D
+    counterpart of :func:`surface_candidates`: the marching-squares vertices at `resolution` points
+    per axis, each standing for half of its two segments' length, with the outward unit normals
+    grad f / |grad f| (central differences of the potential, so any potential will do); at most
+    max_count of them, chosen uniformly (rng; evenly spaced without). Raises ValueError when the
+    estimate has no curve in the box."""
+    from gpis_grasp.levelset import potential_values, zero_level_set
+
+    b = real_array("bounds", bounds)
+    if b.shape != (2, 2) or not np.all(np.isfinite(b)) or not np.all(b[1] > b[0]):
+        raise ValueError(f"bounds must be finite (2, 2) with low < high, got {b.tolist()}")
+    if int(resolution) < 4 or int(max_count) < 1:
+        raise ValueError(
+            f"resolution must be >= 4 and max_count >= 1, got {resolution!r}, {max_count!r}"
+        )
+    points, lengths = [], []
+    for line in zero_level_set(gp, b, int(resolution)):
+        closed = len(line) > 2 and np.array_equal(line[0], line[-1])
+        v = line[:-1] if closed else line  # a closed contour repeats its first vertex
+        if len(v) < 2:
+            continue
+        seg = np.linalg.norm(np.diff(line, axis=0), axis=1)  # segment k joins line[k], line[k+1]
+        half = np.zeros(len(v))
+        if closed:
+            half += 0.5 * seg + 0.5 * np.roll(seg, 1)
+        else:
+            half[:-1] += 0.5 * seg
+            half[1:] += 0.5 * seg
+        points.append(v)
+        lengths.append(half)
+    if not points:
+        raise ValueError("the estimate has no surface inside bounds: nothing to touch")
+    pts, length = np.concatenate(points), np.concatenate(lengths)
+    keep = np.flatnonzero(length > 0)
+    if len(keep) == 0:
+        raise ValueError("the estimate has no surface inside bounds: nothing to touch")
+    idx = keep
+    if len(idx) > max_count:
+        if rng is None:
+            idx = idx[np.linspace(0, len(idx) - 1, max_count).astype(int)]
+        else:
+            idx = np.sort(rng.choice(idx, size=max_count, replace=False))
+    p = pts[idx]
+    h = 1e-6 * float(np.linalg.norm(b[1] - b[0]))
+    grad = np.empty_like(p)
+    for k in range(2):
+        e = np.zeros(2)
+        e[k] = h
+        grad[:, k] = (potential_values(gp, p + e) - potential_values(gp, p - e)) / (2 * h)
+    n = grad / np.maximum(np.linalg.norm(grad, axis=1, keepdims=True), 1e-300)
+    return Candidates(p.copy(), n, length[idx] * (len(keep) / len(idx)))
 
 
 class Strategy(Protocol):

@@ -10,6 +10,15 @@ object and the same points, so the curves compare like with like.
 Object sizes vary as in the paper: each object has its own length scale, drawn log-uniformly from
 ``length_scale_range``; the estimating GP uses the object's length scale (the thin plate uses the
 domain's diameter as its radius, its only scale).
+
+Where the observations come from (``strategies``): "uniform" is the paper's setup above, the points
+fixed in advance. Any strategy of :mod:`gpis_grasp.explore` ("active", "random", ...) instead
+chooses each next observation among candidates on the *current estimate's* surface
+(:func:`~gpis_grasp.explore.curve_candidates` in 2D, :func:`~gpis_grasp.explore.surface_candidates`
+in 3D), and the observation made is a simulated touch aimed there (:func:`simulated_touch`). The
+first observation of every strategy is the uniform one (the prior has no surface to choose on), as
+is any later one while the estimate has no surface in the box (the points-only variant after one
+touch); the ``source`` column of each row says where its latest observation came from.
 """
 
 from __future__ import annotations
@@ -27,17 +36,28 @@ import numpy as np
 
 import gpis_grasp as gg
 from gpis_grasp.experiments.runner import Task, rng_for, run_tasks
+from gpis_grasp.explore import (
+    STRATEGIES,
+    Candidates,
+    Strategy,
+    curve_candidates,
+    make_strategy,
+    surface_candidates,
+)
 
 __all__ = [
+    "SAMPLINGS",
     "ShapeConfig",
     "VARIANTS",
     "accuracy_curve",
+    "chosen_curve",
     "make_kernel",
     "metrics_from_masks",
     "plot_accuracy",
     "random_object",
     "run_shape_experiment",
     "shape_task",
+    "simulated_touch",
     "summary_table",
     "surface_points",
 ]
@@ -53,6 +73,12 @@ VARIANTS: dict[str, tuple[str, bool]] = {
 #: variants whose normals assert |grad f| = 1 / length_scale (the prior's own gradient scale)
 #: instead of the paper's 1; see docs/shape_experiment.md
 SCALED_NORMALS = {"se-scaled-normals"}
+STRATEGY_LABELS = {
+    "uniform": "uniform points",
+    "active": "active (max. variance)",
+    "expected-reduction": "expected variance reduction",
+    "random": "random on the estimate",
+}
 LABELS = {
     "se-normals": "squared exp., points + normals",
     "se-values": "squared exp., points only",
@@ -60,11 +86,18 @@ LABELS = {
     "matern52-normals": "Matern 5/2, points + normals",
     "se-scaled-normals": "squared exp., points + normals x 1/l",
 }
+#: where the observations come from: fixed uniform points, or a strategy of gpis_grasp.explore
+SAMPLINGS: tuple[str, ...] = ("uniform", *STRATEGIES)
+#: estimate-surface candidates per axis (2D marching squares, 3D marching cubes over the box)
+CANDIDATE_RESOLUTION = {2: 100, 3: 32}
+#: steps along a touch's line per unit length when looking for the true surface
+RAY_STEPS_PER_UNIT = 250
 VALUE_NOISE = 1e-5  #: variance of f at an observed surface point (noise-free synthetic data)
 GRADIENT_NOISE = 1e-3  #: per-axis variance of the observed unit normal
 CSV_FIELDS = [
     "object",
     "variant",
+    "strategy",
     "kernel",
     "normals",
     "dim",
@@ -73,6 +106,7 @@ CSV_FIELDS = [
     "count",
     "similarity",
     "iou",
+    "source",
 ]
 
 
@@ -87,6 +121,7 @@ class ShapeConfig:
     variants: tuple[str, ...] = tuple(VARIANTS)
     length_scale_range: tuple[float, float] = (0.2, 0.5)
     seed: int = 20110509
+    strategies: tuple[str, ...] = ("uniform",)
 
     def bounds(self) -> np.ndarray:
         return np.array([[-1.0] * self.dim, [1.0] * self.dim])
@@ -95,8 +130,28 @@ class ShapeConfig:
         d = asdict(self)
         d["variants"] = list(self.variants)
         d["length_scale_range"] = list(self.length_scale_range)
+        # the uniform-only run's identity leaves the field out, so that its stored results (and
+        # their resume) are those of the experiment with fixed uniform points alone
+        if self.strategies == ("uniform",):
+            d.pop("strategies")
+        else:
+            d["strategies"] = list(self.strategies)
         d["experiment"] = "shape-accuracy"
         return d
+
+
+def check_strategies(strategies: Sequence[str]) -> tuple[str, ...]:
+    """The strategy names as a tuple; ValueError naming any unknown one (or an empty list)."""
+    names = tuple(strategies)
+    bad = [n for n in names if n not in SAMPLINGS]
+    if bad:
+        raise ValueError(
+            f"unknown strategy {', '.join(repr(b) for b in bad)}: "
+            f"choose from {', '.join(SAMPLINGS)}"
+        )
+    if not names or len(set(names)) != len(names):
+        raise ValueError(f"strategies must be one or more distinct names, got {list(names)}")
+    return names
 
 
 def make_kernel(name: str, length_scale: float, bounds: np.ndarray) -> gg.Kernel:
@@ -194,6 +249,130 @@ def surface_points(
     return pts, g / np.linalg.norm(g, axis=1, keepdims=True)
 
 
+def true_surface_vertices(true: Any, bounds: np.ndarray, resolution: int) -> np.ndarray:
+    """Vertices (V, d) of the true surface (marching squares / cubes at `resolution`), the
+    starting points for the closest-point search of :func:`simulated_touch`."""
+    if bounds.shape[1] == 2:
+        return np.concatenate(gg.zero_level_set(true, bounds, resolution))
+    return np.asarray(gg.zero_level_set(true, bounds, resolution)[0])
+
+
+def simulated_touch(
+    true: Any,
+    point: np.ndarray,
+    normal: np.ndarray,
+    bounds: np.ndarray,
+    true_vertices: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, str]:
+    """The touch aimed at `point` of the estimated surface along its estimated outward `normal`:
+    (point on the true surface, its true outward unit normal, "ray" or "closest").
+
+    The touch is a guarded move along the line point + t normal: a finger aimed at the estimate's
+    surface, approaching it along -normal and stopping at the contact. The contact ("ray") is the
+    crossing of the true surface on that line (inside the box) nearest to the aimed point among
+    those where the true surface faces the finger (f rises along +normal there, so the true normal
+    agrees in side with the estimated one): t > 0 where the estimate is too small there (the finger
+    meets the object before the aimed point), t < 0 where it is too large (it passes the aimed
+    point first). Nearest, and not the first crossing from the box's border, because the touch is
+    aimed at this part of the surface, not at whatever lies in front of it further out; facing,
+    because a finger cannot touch a surface from inside the object: the nearest crossing of any
+    kind is, where the estimate is too small around a thin part, the already touched far side of
+    that part, which teaches nothing (a variance strategy then chooses the same point forever).
+    Where the line meets no facing true surface (the estimate has a spurious part there) the
+    contact is the true surface point closest to the aimed point ("closest"), so every touch
+    observes the object. Either way the point is refined onto f = 0 by Newton steps, so it lies on
+    the true surface to rounding, and its normal is the true grad f / |grad f|.
+    """
+    c = np.asarray(point, dtype=np.float64)
+    n = np.asarray(normal, dtype=np.float64)
+    n = n / np.linalg.norm(n)
+    diameter = float(np.linalg.norm(bounds[1] - bounds[0]))
+    steps = int(np.ceil(RAY_STEPS_PER_UNIT * diameter))
+    t = np.linspace(-diameter, diameter, 2 * steps + 1)
+    x = c + t[:, None] * n
+    inside_box = np.all((x >= bounds[0]) & (x <= bounds[1]), axis=1)
+    t, x = t[inside_box], x[inside_box]
+    how = "closest"
+    target = None
+    if len(t) >= 2:
+        f = np.asarray(true.predict(x, gradient=False, variance=False).mean)
+        s = np.signbit(f)
+        k = np.flatnonzero(s[:-1] & ~s[1:])  # inside at t, outside at the next t: facing
+        if len(k):
+            j = int(k[np.argmin(np.minimum(np.abs(t[k]), np.abs(t[k + 1])))])
+            lo, hi, flo = t[j], t[j + 1], f[j]
+            for _ in range(60):  # bisection on the bracketing step, to rounding
+                mid = 0.5 * (lo + hi)
+                fm = float(
+                    true.predict((c + mid * n)[None], gradient=False, variance=False).mean[0]
+                )
+                if np.signbit(fm) == np.signbit(flo):
+                    lo, flo = mid, fm
+                else:
+                    hi = mid
+                if hi - lo <= 1e-15 * diameter:
+                    break
+            target = c + 0.5 * (lo + hi) * n
+            how = "ray"
+    if target is None:
+        target = true_vertices[np.argmin(np.sum((true_vertices - c) ** 2, axis=1))]
+    p = project_to_surface(true, target[None])
+    g = np.asarray(true.predict(p, gradient=True, variance=False).gradient)[0]
+    return p[0], g / np.linalg.norm(g), how
+
+
+def estimate_candidates(gp: Any, bounds: np.ndarray) -> Candidates:
+    """Candidate touches on the estimate's surface in the box (2D curve or 3D surface)."""
+    if bounds.shape[1] == 2:
+        return curve_candidates(gp, bounds, CANDIDATE_RESOLUTION[2])
+    return surface_candidates(gp, bounds, CANDIDATE_RESOLUTION[3])
+
+
+def chosen_curve(
+    kernel: gg.Kernel,
+    true: Any,
+    strategy: Strategy,
+    rng: np.random.Generator,
+    uniform_points: np.ndarray,
+    uniform_normals: np.ndarray,
+    use_normals: bool,
+    grid: np.ndarray,
+    true_inside: np.ndarray,
+    bounds: np.ndarray,
+    true_vertices: np.ndarray,
+    normal_scale: float = 1.0,
+) -> list[tuple[int, float, float, str]]:
+    """(count, similarity, IoU, source) after 1..len(uniform_points) observations, each next one
+    the simulated touch at the candidate `strategy` chooses on the current estimate's surface.
+    The first one, and any taken while the estimate has no surface in the box, is the uniform
+    point of that count (source "uniform")."""
+    gp = gg.GPIS(kernel, normal_scale=normal_scale)
+    out = []
+    for c in range(1, len(uniform_points) + 1):
+        source = "uniform"
+        p, nrm = uniform_points[c - 1], uniform_normals[c - 1]
+        if c > 1:
+            try:
+                cand = estimate_candidates(gp, bounds)
+            except ValueError:  # no surface to choose on yet
+                cand = None
+            if cand is not None:
+                i = strategy.select(gp, cand, rng)
+                p, nrm, source = simulated_touch(
+                    true, cand.points[i], cand.normals[i], bounds, true_vertices
+                )
+        gp.add(
+            p[None],
+            normals=nrm[None] if use_normals else None,
+            value_noise=VALUE_NOISE,
+            gradient_noise=GRADIENT_NOISE,
+        )
+        est = gp.predict(grid, gradient=False, variance=False).mean < 0.0
+        s, iou = metrics_from_masks(true_inside, est)
+        out.append((c, float(s), float(iou), source))
+    return out
+
+
 def metrics_from_masks(true_inside: np.ndarray, est_inside: np.ndarray) -> tuple[float, float]:
     """(paper similarity, volume IoU) from boolean inside masks on the same grid."""
     t, e = np.asarray(true_inside, bool), np.asarray(est_inside, bool)
@@ -235,14 +414,17 @@ def accuracy_curve(
 
 
 def shape_task(key: str, params: dict, base_seed: int) -> list[dict]:
-    """One object: every variant's accuracy after 1..max_obs observations (runner task)."""
+    """One object: every variant's accuracy after 1..max_obs observations, for every strategy
+    (runner task)."""
     cfg = ShapeConfig(
         **{
             **params,
             "variants": tuple(params["variants"]),
             "length_scale_range": tuple(params["length_scale_range"]),
+            "strategies": tuple(params.get("strategies", ("uniform",))),
         }
     )
+    check_strategies(cfg.strategies)
     obj = int(key.removeprefix("object-"))
     bounds = cfg.bounds()
     rng = rng_for(base_seed, "object", cfg.dim, obj)
@@ -250,32 +432,64 @@ def shape_task(key: str, params: dict, base_seed: int) -> list[dict]:
     length_scale = float(np.exp(rng.uniform(np.log(lo), np.log(hi))))
     true, inside = random_object(rng, length_scale, bounds, cfg.resolution)
     touch_rng = rng_for(base_seed, "touches", cfg.dim, obj)
-    pts, nrm = surface_points(true, cfg.max_obs, touch_rng, bounds, 200 if cfg.dim == 2 else 48)
+    surface_resolution = 200 if cfg.dim == 2 else 48
+    pts, nrm = surface_points(true, cfg.max_obs, touch_rng, bounds, surface_resolution)
     _, grid = gg.grid_points(bounds, cfg.resolution)
     counts = list(range(1, cfg.max_obs + 1))
+    true_vertices = None
     rows = []
     for variant in cfg.variants:
         kname, use_normals = VARIANTS[variant]
         kernel = make_kernel(kname, length_scale, bounds)
         scale = 1.0 / length_scale if variant in SCALED_NORMALS else 1.0
-        curve = accuracy_curve(
-            kernel, pts, nrm if use_normals else None, grid, inside, counts, normal_scale=scale
-        )
-        for c, s, iou in curve:
-            rows.append(
-                dict(
-                    object=obj,
-                    variant=variant,
-                    kernel=kname,
-                    normals=int(use_normals),
-                    dim=cfg.dim,
-                    length_scale=length_scale,
-                    volume_fraction=float(np.mean(inside)),
-                    count=c,
-                    similarity=s,
-                    iou=iou,
+        for strategy in cfg.strategies:
+            if strategy == "uniform":
+                curve = [
+                    (c, s, iou, "uniform")
+                    for c, s, iou in accuracy_curve(
+                        kernel,
+                        pts,
+                        nrm if use_normals else None,
+                        grid,
+                        inside,
+                        counts,
+                        normal_scale=scale,
+                    )
+                ]
+            else:
+                if true_vertices is None:
+                    true_vertices = true_surface_vertices(true, bounds, surface_resolution)
+                curve = chosen_curve(
+                    kernel,
+                    true,
+                    make_strategy(strategy),
+                    rng_for(base_seed, "strategy", strategy, cfg.dim, obj, variant),
+                    pts,
+                    nrm,
+                    use_normals,
+                    grid,
+                    inside,
+                    bounds,
+                    true_vertices,
+                    normal_scale=scale,
                 )
-            )
+            for c, s, iou, source in curve:
+                rows.append(
+                    dict(
+                        object=obj,
+                        variant=variant,
+                        strategy=strategy,
+                        kernel=kname,
+                        normals=int(use_normals),
+                        dim=cfg.dim,
+                        length_scale=length_scale,
+                        volume_fraction=float(np.mean(inside)),
+                        count=c,
+                        similarity=s,
+                        iou=iou,
+                        source=source,
+                    )
+                )
     return rows
 
 
@@ -291,6 +505,7 @@ def run_shape_experiment(
 ) -> list[dict]:
     """Run (or resume) the experiment, store per-task results in out/results.jsonl, write
     out/accuracy.csv (every row, in object order) and return the rows."""
+    check_strategies(cfg.strategies)
     out.mkdir(parents=True, exist_ok=True)
     params = cfg.meta()
     params.pop("experiment")
@@ -310,9 +525,16 @@ def run_shape_experiment(
         desc="objects",
         client=client,
     )
-    rows = [row for rec in records for row in rec["rows"]]
+    rows = [_with_sampling(row) for rec in records for row in rec["rows"]]
     write_csv(rows, out / "accuracy.csv")
     return rows
+
+
+def _with_sampling(row: dict) -> dict:
+    """A row of a stored uniform-only run, which holds no strategy or source, completed."""
+    if "strategy" not in row:
+        row = {**row, "strategy": "uniform", "source": "uniform"}
+    return row
 
 
 def write_csv(rows: Sequence[dict], path: Path) -> None:
@@ -331,6 +553,8 @@ def read_csv(path: Path) -> list[dict]:
     ints = {"object", "normals", "dim", "count"}
     floats = {"length_scale", "volume_fraction", "similarity", "iou"}
     for r in rows:
+        r.setdefault("strategy", "uniform")
+        r.setdefault("source", "uniform")
         for k in ints:
             r[k] = int(r[k])
         for k in floats:
@@ -338,11 +562,31 @@ def read_csv(path: Path) -> list[dict]:
     return rows
 
 
+def series_name(row: dict) -> str:
+    """A curve's name: the variant for uniform observations, "variant+strategy" otherwise."""
+    strategy = row.get("strategy", "uniform")
+    return row["variant"] if strategy == "uniform" else f"{row['variant']}+{strategy}"
+
+
+def series_label(name: str, several_strategies: bool) -> str:
+    """The legend text of a curve; names the strategy when there are several or it is not
+    uniform."""
+    variant, _, strategy = name.partition("+")
+    label = LABELS.get(variant, variant)
+    if strategy:
+        return f"{label}, {STRATEGY_LABELS.get(strategy, strategy)}"
+    return f"{label}, {STRATEGY_LABELS['uniform']}" if several_strategies else label
+
+
+def _several_strategies(rows: Sequence[dict]) -> bool:
+    return len({r.get("strategy", "uniform") for r in rows}) > 1
+
+
 def quantile_curves(rows: Sequence[dict], metric: str) -> dict[str, dict[str, np.ndarray]]:
-    """variant -> {"count", "median", "q05", "q95"} over objects."""
+    """series (:func:`series_name`) -> {"count", "median", "q05", "q95", "n"} over objects."""
     out: dict[str, dict[str, np.ndarray]] = {}
-    for variant in dict.fromkeys(r["variant"] for r in rows):
-        sel = [r for r in rows if r["variant"] == variant]
+    for variant in dict.fromkeys(series_name(r) for r in rows):
+        sel = [r for r in rows if series_name(r) == variant]
         counts = np.array(sorted({r["count"] for r in sel}))
         by = {c: [] for c in counts}
         for r in sel:
@@ -361,8 +605,10 @@ def quantile_curves(rows: Sequence[dict], metric: str) -> dict[str, dict[str, np
 def summary_table(
     rows: Sequence[dict], counts: Sequence[int] = (1, 5, 10, 20), metric: str = "similarity"
 ) -> str:
-    """A markdown table: median [5%, 95%] of the metric per variant at the given counts."""
+    """A markdown table: median [5%, 95%] of the metric per variant (and strategy) at the given
+    counts."""
     curves = quantile_curves(rows, metric)
+    several = _several_strategies(rows)
     head = "| variant | " + " | ".join(f"{c} obs." for c in counts) + " |"
     lines = [head, "|---|" + "---|" * len(counts)]
     for variant, q in curves.items():
@@ -374,13 +620,64 @@ def summary_table(
                 if len(i) == 0
                 else f"{q['median'][i[0]]:.3f} [{q['q05'][i[0]]:.3f}, {q['q95'][i[0]]:.3f}]"
             )
-        lines.append(f"| {LABELS.get(variant, variant)} | " + " | ".join(cells) + " |")
+        lines.append(f"| {series_label(variant, several)} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def paired_table(
+    rows: Sequence[dict],
+    counts: Sequence[int],
+    metric: str = "similarity",
+    baselines: Sequence[str] = ("random", "uniform"),
+) -> str:
+    """A markdown table comparing each strategy with each baseline on the same objects: the median
+    over objects of (strategy - baseline) and the fraction of objects where the strategy is
+    better / worse, per variant and count. Empty when there is nothing to compare."""
+    value = {
+        (r["variant"], r.get("strategy", "uniform"), r["object"], r["count"]): r[metric]
+        for r in rows
+    }
+    variants = list(dict.fromkeys(r["variant"] for r in rows))
+    strategies = list(dict.fromkeys(r.get("strategy", "uniform") for r in rows))
+    head = "| variant | comparison | " + " | ".join(f"{c} obs." for c in counts) + " |"
+    lines = [head, "|---|---|" + "---|" * len(counts)]
+    for variant in variants:
+        for base in baselines:
+            for strategy in strategies:
+                if strategy == base or base not in strategies:
+                    continue
+                if strategy in baselines and baselines.index(strategy) > baselines.index(base):
+                    continue  # "random - uniform", not also "uniform - random"
+                cells = []
+                for c in counts:
+                    d = np.array(
+                        [
+                            value[(variant, strategy, o, c)] - value[(variant, base, o, c)]
+                            for (v, s, o, k) in value
+                            if v == variant
+                            and s == strategy
+                            and k == c
+                            and (variant, base, o, c) in value
+                        ]
+                    )
+                    cells.append(
+                        "-"
+                        if len(d) == 0
+                        else f"{np.median(d):+.3f} ({np.mean(d > 0):.0%} / {np.mean(d < 0):.0%})"
+                    )
+                lines.append(
+                    f"| {LABELS.get(variant, variant)} | {strategy} - {base} | "
+                    + " | ".join(cells)
+                    + " |"
+                )
+    return "\n".join(lines) if len(lines) > 2 else ""
 
 
 def plot_accuracy(rows: Sequence[dict], path_stem: Path, title: str = "") -> list[Path]:
     """Fig. 6: median and 5%/95% quantiles of similarity and IoU against the number of
-    observations, one line per variant; writes <stem>.png and <stem>.svg."""
+    observations, one line per variant and strategy (coloured by strategy when there is one
+    variant, by variant otherwise with a line style per strategy); writes <stem>.png and
+    <stem>.svg."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -393,12 +690,24 @@ def plot_accuracy(rows: Sequence[dict], path_stem: Path, title: str = "") -> lis
         "matern52-normals": "tab:purple",
         "se-scaled-normals": "tab:orange",
     }
+    strategy_colors = {
+        "uniform": "0.2",
+        "active": "tab:blue",
+        "random": "tab:orange",
+        "expected-reduction": "tab:green",
+    }
+    styles = {"uniform": "-", "active": "--", "random": "-.", "expected-reduction": (0, (5, 1))}
+    several = _several_strategies(rows)
+    by_strategy = several and len({r["variant"] for r in rows}) == 1
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), sharex=True)
     for ax, metric, name in zip(axes, ("similarity", "iou"), ("paper similarity", "volume IoU")):
-        for variant, q in quantile_curves(rows, metric).items():
-            c = colors.get(variant, None)
+        for series, q in quantile_curves(rows, metric).items():
+            variant, _, strategy = series.partition("+")
+            strategy = strategy or "uniform"
+            c = strategy_colors.get(strategy) if by_strategy else colors.get(variant, None)
+            ls = "-" if by_strategy or not several else styles.get(strategy, "--")
             ax.plot(
-                q["count"], q["median"], "-", color=c, lw=1.8, label=LABELS.get(variant, variant)
+                q["count"], q["median"], ls=ls, color=c, lw=1.8, label=series_label(series, several)
             )
             ax.fill_between(q["count"], q["q05"], q["q95"], color=c, alpha=0.12, lw=0)
             ax.plot(q["count"], q["q05"], ":", color=c, lw=0.9)
@@ -454,6 +763,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help=f"comma-separated subset of {', '.join(VARIANTS)} (default: all)",
     )
     p.add_argument(
+        "--strategy",
+        default="uniform",
+        help="comma-separated ways to choose the observations, one curve each: uniform (points "
+        "fixed in advance, the paper's) or a strategy of gpis_grasp.explore choosing each next "
+        f"touch on the current estimate's surface; from {', '.join(SAMPLINGS)} (default: uniform)",
+    )
+    p.add_argument(
         "--full",
         action="store_true",
         help="the paper-sized run: 300 objects, K = 30, 100 x 100 grid",
@@ -485,6 +801,10 @@ def config_from_args(args: argparse.Namespace) -> ShapeConfig:
     bad = [v for v in variants if v not in VARIANTS]
     if bad:
         raise SystemExit(f"unknown variants {bad}: choose from {list(VARIANTS)}")
+    try:
+        strategies = check_strategies(s for s in args.strategy.split(",") if s)
+    except ValueError as e:
+        raise SystemExit(f"--strategy: {e}") from None
     default_res = (100 if args.full else 80) if args.dim == 2 else 32
     return ShapeConfig(
         n_objects=args.objects if args.objects is not None else (300 if args.full else 60),
@@ -493,6 +813,7 @@ def config_from_args(args: argparse.Namespace) -> ShapeConfig:
         resolution=args.resolution or default_res,
         variants=variants,
         seed=args.seed,
+        strategies=strategies,
     )
 
 
@@ -509,7 +830,9 @@ def run(args: argparse.Namespace) -> int:
     )
     seconds = time.perf_counter() - t0
     paths = plot_accuracy(rows, args.out / "accuracy")
-    counts = [c for c in (1, 5, 10, 20, 30) if c <= cfg.max_obs]
+    # the strategies' comparison is reported at powers of two (docs/shape_experiment.md)
+    table_counts = (1, 5, 10, 20, 30) if cfg.strategies == ("uniform",) else (1, 4, 8, 16, 20, 30)
+    counts = [c for c in table_counts if c <= cfg.max_obs]
     text = (
         f"# Shape accuracy ({cfg.n_objects} objects, {cfg.dim}D, grid {cfg.resolution}, "
         f"seed {cfg.seed})\n\nPaper similarity, median [5%, 95%]:\n\n"
@@ -518,6 +841,19 @@ def run(args: argparse.Namespace) -> int:
         + summary_table(rows, counts, "iou")
         + "\n"
     )
+    paired = paired_table(rows, counts, "similarity")
+    if paired:
+        text += (
+            "\nPaper similarity, paired by object: median of the difference (objects better / "
+            "worse):\n\n" + paired + "\n"
+        )
+    sources = {s: sum(r["source"] == s for r in rows) for s in ("uniform", "ray", "closest")}
+    if cfg.strategies != ("uniform",):
+        text += (
+            f"\nLatest observation of the {len(rows)} rows: "
+            + ", ".join(f"{v} {k}" for k, v in sources.items())
+            + "\n"
+        )
     (args.out / "summary.md").write_text(text)
     (args.out / "run.json").write_text(
         json.dumps(
