@@ -8,6 +8,7 @@ from gpis_grasp.explore import (
     ExpectedReduction,
     MaxVariance,
     RandomSurface,
+    curve_candidates,
     make_strategy,
     surface_candidates,
 )
@@ -87,3 +88,66 @@ def test_bad_requests_are_refused_by_name():
         surface_candidates(gp, BOUNDS, min_z=CENTRE[2] + 0.2)
     with pytest.raises(ValueError, match="bounds must be finite"):
         surface_candidates(gp, BOUNDS[::-1])
+
+
+# ------------------------------------------------------------------ 2D candidates (curves)
+
+CENTRE_2D = np.array([0.3, -0.2])
+RADIUS_2D = 0.4
+BOUNDS_2D = np.array([[-0.5, -1.0], [1.0, 0.5]])
+
+
+def _circle(x: np.ndarray) -> np.ndarray:
+    """A signed distance: any potential (here a callable) has candidates."""
+    return np.linalg.norm(x - CENTRE_2D, axis=1) - RADIUS_2D
+
+
+def test_curve_candidates_lie_on_the_curve_with_outward_normals_and_lengths() -> None:
+    c = curve_candidates(_circle, BOUNDS_2D, resolution=80)
+    r = np.linalg.norm(c.points - CENTRE_2D, axis=1)
+    assert c.points.shape[1] == 2 and len(c) > 100
+    assert np.abs(r - RADIUS_2D).max() < 2e-3  # marching squares, a fraction of a grid step
+    radial = (c.points - CENTRE_2D) / r[:, None]
+    np.testing.assert_allclose(np.sum(radial * c.normals, axis=1), 1.0, atol=1e-6)
+    # the lengths add up to the polygon's perimeter, a little under the circle's
+    assert c.areas.sum() == pytest.approx(2 * np.pi * RADIUS_2D, rel=2e-3)
+    few = curve_candidates(_circle, BOUNDS_2D, resolution=80, max_count=25)
+    # a subset stands for the whole curve: its lengths scaled up by how many it stands for
+    assert len(few) == 25 and few.areas.sum() == pytest.approx(c.areas.sum(), rel=0.05)
+    drawn = curve_candidates(_circle, BOUNDS_2D, 80, max_count=25, rng=np.random.default_rng(0))
+    assert len(drawn) == 25 and not np.array_equal(drawn.points, few.points)
+
+
+def test_curve_candidates_of_an_open_curve_weigh_its_ends_by_half_a_segment() -> None:
+    # a line x = 0.25 across the box: one open polyline, its length the box's height
+    c = curve_candidates(lambda x: x[:, 0] - 0.25, BOUNDS_2D, resolution=31)
+    assert c.areas.sum() == pytest.approx(1.5, rel=1e-12)
+    np.testing.assert_allclose(c.normals, np.tile([1.0, 0.0], (len(c), 1)), atol=1e-9)
+
+
+def test_the_active_strategies_choose_the_unseen_side_in_2d() -> None:
+    gp = gg.GPIS(gg.SquaredExponential(0.3))
+    a = np.linspace(-1.2, 1.2, 9)  # touches on the +x side of the circle only
+    u = np.stack([np.cos(a), np.sin(a)], axis=1)
+    touches = CENTRE_2D + RADIUS_2D * u
+    gp.add(touches, normals=u, value_noise=1e-6, gradient_noise=1e-4)
+    c = curve_candidates(gp, BOUNDS_2D, resolution=60)
+    near = np.linalg.norm(c.points[:, None] - touches[None], axis=2).min(axis=1)
+    assert near.min() < 0.02  # the estimate passes through the touches ...
+    rng = np.random.default_rng(0)
+    for strategy in (MaxVariance(), ExpectedReduction()):
+        i = strategy.select(gp, c, rng)
+        # ... and the choice is on its far, unseen side, about the farthest from every touch
+        assert near[i] > 0.9 * near.max() and c.points[i, 0] < 0.4, strategy.name
+    assert 0 <= RandomSurface().select(gp, c, rng) < len(c)
+
+
+def test_curve_candidates_refuse_bad_requests_by_name() -> None:
+    with pytest.raises(ValueError, match="no surface inside bounds"):
+        curve_candidates(_circle, BOUNDS_2D + 5.0)
+    with pytest.raises(ValueError, match=r"bounds must be finite \(2, 2\)"):
+        curve_candidates(_circle, BOUNDS_2D[::-1])
+    with pytest.raises(ValueError, match=r"bounds must be finite \(2, 2\)"):
+        curve_candidates(_circle, BOUNDS)  # a 3D box: surface_candidates' job
+    with pytest.raises(ValueError, match="resolution must be >= 4"):
+        curve_candidates(_circle, BOUNDS_2D, resolution=3)

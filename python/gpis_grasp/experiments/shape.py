@@ -47,6 +47,7 @@ from gpis_grasp.explore import (
 
 __all__ = [
     "SAMPLINGS",
+    "SOURCES",
     "ShapeConfig",
     "VARIANTS",
     "accuracy_curve",
@@ -88,6 +89,9 @@ LABELS = {
 }
 #: where the observations come from: fixed uniform points, or a strategy of gpis_grasp.explore
 SAMPLINGS: tuple[str, ...] = ("uniform", *STRATEGIES)
+#: where a row's latest observation came from: the uniform point of its count, a touch along the
+#: chosen candidate's normal, or the true surface point closest to the candidate
+SOURCES = ("uniform", "ray", "closest")
 #: estimate-surface candidates per axis (2D marching squares, 3D marching cubes over the box)
 CANDIDATE_RESOLUTION = {2: 100, 3: 32}
 #: steps along a touch's line per unit length when looking for the true surface
@@ -847,7 +851,7 @@ def run(args: argparse.Namespace) -> int:
             "\nPaper similarity, paired by object: median of the difference (objects better / "
             "worse):\n\n" + paired + "\n"
         )
-    sources = {s: sum(r["source"] == s for r in rows) for s in ("uniform", "ray", "closest")}
+    sources = {s: sum(r["source"] == s for r in rows) for s in SOURCES}
     if cfg.strategies != ("uniform",):
         text += (
             f"\nLatest observation of the {len(rows)} rows: "
