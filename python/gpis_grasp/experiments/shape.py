@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy import ndimage
 
 import gpis_grasp as gg
 from gpis_grasp.experiments.runner import Task, rng_for, run_tasks
@@ -90,8 +91,9 @@ LABELS = {
 #: where the observations come from: fixed uniform points, or a strategy of gpis_grasp.explore
 SAMPLINGS: tuple[str, ...] = ("uniform", *STRATEGIES)
 #: where a row's latest observation came from: the uniform point of its count, a touch along the
-#: chosen candidate's normal, or the true surface point closest to the candidate
-SOURCES = ("uniform", "ray", "closest")
+#: chosen candidate's normal, the true surface point closest to the candidate, or either of these
+#: landing on an earlier observation
+SOURCES = ("uniform", "ray", "closest", "repeat")
 #: estimate-surface candidates per axis (2D marching squares, 3D marching cubes over the box)
 CANDIDATE_RESOLUTION = {2: 100, 3: 32}
 #: steps along a touch's line per unit length when looking for the true surface
@@ -107,6 +109,7 @@ CSV_FIELDS = [
     "dim",
     "length_scale",
     "volume_fraction",
+    "components",
     "count",
     "similarity",
     "iou",
@@ -344,13 +347,25 @@ def chosen_curve(
     true_inside: np.ndarray,
     bounds: np.ndarray,
     true_vertices: np.ndarray,
+    exclusion_radius: float,
     normal_scale: float = 1.0,
 ) -> list[tuple[int, float, float, str]]:
     """(count, similarity, IoU, source) after 1..len(uniform_points) observations, each next one
     the simulated touch at the candidate `strategy` chooses on the current estimate's surface.
     The first one, and any taken while the estimate has no surface in the box, is the uniform
-    point of that count (source "uniform")."""
+    point of that count (source "uniform").
+
+    A touch that lands on an earlier observation (closer than 2% of `exclusion_radius`; source
+    "repeat") teaches the estimate nothing, so it would be chosen again and again: where the
+    estimate lies inside the object, the line from its surface's inner side meets the true surface
+    only at the far side, already touched. Such an aim is remembered, and later choices are made
+    among the candidates farther than `exclusion_radius` from every remembered aim (all of them if
+    none is), the way a robot would not repeat a touch that found nothing new. The repeated touch
+    still counts as an observation.
+    """
     gp = gg.GPIS(kernel, normal_scale=normal_scale)
+    observed: list[np.ndarray] = []
+    futile: list[np.ndarray] = []  # aims whose touch repeated an earlier observation
     out = []
     for c in range(1, len(uniform_points) + 1):
         source = "uniform"
@@ -361,10 +376,20 @@ def chosen_curve(
             except ValueError:  # no surface to choose on yet
                 cand = None
             if cand is not None:
+                if futile:
+                    gap = np.linalg.norm(cand.points[:, None] - np.array(futile)[None], axis=2)
+                    keep = gap.min(axis=1) > exclusion_radius
+                    if keep.any():
+                        cand = Candidates(cand.points[keep], cand.normals[keep], cand.areas[keep])
                 i = strategy.select(gp, cand, rng)
                 p, nrm, source = simulated_touch(
                     true, cand.points[i], cand.normals[i], bounds, true_vertices
                 )
+                near = np.min(np.linalg.norm(np.array(observed) - p, axis=1))
+                if near < 0.02 * exclusion_radius:
+                    futile.append(cand.points[i])
+                    source = "repeat"
+        observed.append(p)
         gp.add(
             p[None],
             normals=nrm[None] if use_normals else None,
@@ -440,6 +465,9 @@ def shape_task(key: str, params: dict, base_seed: int) -> list[dict]:
     pts, nrm = surface_points(true, cfg.max_obs, touch_rng, bounds, surface_resolution)
     _, grid = gg.grid_points(bounds, cfg.resolution)
     counts = list(range(1, cfg.max_obs + 1))
+    # connected parts of the object on the metric grid (face neighbours): touches chosen on the
+    # estimate's surface can only find a part the estimate already reaches
+    components = int(ndimage.label(inside.reshape((cfg.resolution,) * cfg.dim))[1])
     true_vertices = None
     rows = []
     for variant in cfg.variants:
@@ -475,6 +503,7 @@ def shape_task(key: str, params: dict, base_seed: int) -> list[dict]:
                     inside,
                     bounds,
                     true_vertices,
+                    exclusion_radius=0.5 * length_scale,
                     normal_scale=scale,
                 )
             for c, s, iou, source in curve:
@@ -488,6 +517,7 @@ def shape_task(key: str, params: dict, base_seed: int) -> list[dict]:
                         dim=cfg.dim,
                         length_scale=length_scale,
                         volume_fraction=float(np.mean(inside)),
+                        components=components,
                         count=c,
                         similarity=s,
                         iou=iou,
@@ -535,9 +565,10 @@ def run_shape_experiment(
 
 
 def _with_sampling(row: dict) -> dict:
-    """A row of a stored uniform-only run, which holds no strategy or source, completed."""
+    """A row of a stored uniform-only run written without a strategy, source and component
+    count: the first two filled in, the count left empty."""
     if "strategy" not in row:
-        row = {**row, "strategy": "uniform", "source": "uniform"}
+        row = {"strategy": "uniform", "source": "uniform", "components": "", **row}
     return row
 
 
@@ -554,13 +585,13 @@ def write_csv(rows: Sequence[dict], path: Path) -> None:
 def read_csv(path: Path) -> list[dict]:
     with open(path, newline="") as f:
         rows = list(csv.DictReader(f))
-    ints = {"object", "normals", "dim", "count"}
+    ints = {"object", "normals", "dim", "components", "count"}
     floats = {"length_scale", "volume_fraction", "similarity", "iou"}
     for r in rows:
         r.setdefault("strategy", "uniform")
         r.setdefault("source", "uniform")
         for k in ints:
-            r[k] = int(r[k])
+            r[k] = int(r[k]) if r.get(k, "") != "" else None
         for k in floats:
             r[k] = float(r[k])
     return rows
@@ -680,7 +711,7 @@ def paired_table(
 def plot_accuracy(rows: Sequence[dict], path_stem: Path, title: str = "") -> list[Path]:
     """Fig. 6: median and 5%/95% quantiles of similarity and IoU against the number of
     observations, one line per variant and strategy (coloured by strategy when there is one
-    variant, by variant otherwise with a line style per strategy); writes <stem>.png and
+    variant, by variant otherwise; a line style per strategy); writes <stem>.png and
     <stem>.svg."""
     import matplotlib
 
@@ -709,7 +740,7 @@ def plot_accuracy(rows: Sequence[dict], path_stem: Path, title: str = "") -> lis
             variant, _, strategy = series.partition("+")
             strategy = strategy or "uniform"
             c = strategy_colors.get(strategy) if by_strategy else colors.get(variant, None)
-            ls = "-" if by_strategy or not several else styles.get(strategy, "--")
+            ls = styles.get(strategy, "--") if several else "-"
             ax.plot(
                 q["count"], q["median"], ls=ls, color=c, lw=1.8, label=series_label(series, several)
             )

@@ -108,8 +108,9 @@ def test_the_strategy_option_runs_resumes_and_keeps_the_uniform_rows(
         else:
             # with normals the estimate has a surface after one touch: every later touch is
             # chosen on it; points alone may have none yet and fall back to the uniform point
-            assert r["source"] in (("ray", "closest") if r["normals"] else shape.SOURCES), r
+            assert r["source"] in (shape.SOURCES[1:] if r["normals"] else shape.SOURCES), r
     assert any(r["source"] == "ray" for r in rows)
+    assert all(r["components"] >= 1 for r in rows)
     # one curve per variant and strategy, named in the summary
     assert set(shape.quantile_curves(rows, "iou")) == {
         f"{v}{s}" for v in ("se-normals", "se-values") for s in ("", "+active", "+random")
@@ -159,5 +160,5 @@ def test_3d_objects_take_chosen_touches_on_the_estimated_surface() -> None:
     rows = shape.shape_task("object-0000", params, cfg.seed)
     assert [(r["count"], r["strategy"]) for r in rows] == [(c, "active") for c in (1, 2, 3)]
     assert [r["source"] for r in rows][0] == "uniform"
-    assert all(r["source"] in ("ray", "closest") for r in rows[1:])
+    assert all(r["source"] in shape.SOURCES[1:] for r in rows[1:])
     assert all(0.0 <= r["iou"] <= 1.0 for r in rows)
