@@ -34,6 +34,11 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "gpis_grasp.experiments.shape",
         "accuracy vs number of observations on random objects (paper Fig. 6), on Dask",
     ),
+    "explore": (
+        "gpis_grasp.experiments.exploration",
+        "touches chosen by the estimate (active, random): similarity against touches per "
+        "strategy, the grasp after exploring, an HTML replay",
+    ),
     "reconstruct": (
         "gpis_grasp.reconstruct",
         "a watertight mesh with the posterior std per vertex from a point cloud "

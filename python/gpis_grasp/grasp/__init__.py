@@ -3,7 +3,9 @@
 ``run_grasp(GraspConfig(obj="can", mode="gpis"))`` perceives, estimates, reaches and grasps with
 touch fusion, squeezes, lifts, holds and evaluates (:mod:`gpis_grasp.grasp.episode`); the
 configuration is made of typed parts (:mod:`gpis_grasp.grasp.config`), with one preset per mode
-(:data:`MODE_PRESETS`).
+(:data:`MODE_PRESETS`). With ``explore=ExploreConfig(touches=K)`` the robot first makes K touches
+chosen by the estimate (:mod:`gpis_grasp.grasp.exploration`); :func:`run_exploration` makes them
+and does not grasp.
 """
 
 from __future__ import annotations
@@ -15,7 +17,8 @@ from gpis_grasp.grasp.config import (
     GraspConfig,
     ModePreset,
 )
-from gpis_grasp.grasp.episode import Episode, GraspResult, run_grasp
+from gpis_grasp.grasp.episode import Episode, GraspResult, run_exploration, run_grasp
+from gpis_grasp.grasp.exploration import ExploreConfig
 from gpis_grasp.grasp.phases import FAILURES, LiftConfig, ReachConfig, TriggerConfig
 from gpis_grasp.grasp.recorder import RecordConfig, Recorder, shape_metric
 
@@ -25,6 +28,7 @@ __all__ = [
     "MODES",
     "MODE_PRESETS",
     "Episode",
+    "ExploreConfig",
     "GraspConfig",
     "GraspResult",
     "LiftConfig",
@@ -33,6 +37,7 @@ __all__ = [
     "RecordConfig",
     "Recorder",
     "TriggerConfig",
+    "run_exploration",
     "run_grasp",
     "shape_metric",
 ]

@@ -40,7 +40,7 @@ from gpis_grasp.sensors import RayReading
 from gpis_grasp.sim import Scene, build_scene
 from gpis_grasp.tracking import ObjectTracker
 
-__all__ = ["Episode", "GraspResult", "run_grasp"]
+__all__ = ["Episode", "GraspResult", "run_exploration", "run_grasp"]
 
 
 @dataclass
@@ -231,6 +231,7 @@ def _run(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
         return_to_start(ep, ep.q_start)
         rec.event("explored", touches=len(exploration))
         rec.snapshot("explored")
+        rec.metric("explored")
 
     t_reach = rec.t
     triggered = phases.reach(ep)
@@ -296,10 +297,59 @@ def _run(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
         rec.events,
         {"stereo": stereo.points, "touches": ep.touches()},
         rec.estimates,
-        potential,
+        ep.potential,
         ep.scene if keep_scene else None,
         ep.obj,
     )
+
+
+def run_exploration(cfg: GraspConfig, keep_scene: bool = False) -> GraspResult:
+    """Perceive, estimate, then cfg.explore.touches touch cycles and no grasp (the exploration
+    experiment). The summary holds the exploration's records (one per cycle), the shape metric
+    perceived and after the last touch, the simulated and wall time; ``success`` is None.
+    Single-threaded like :func:`run_grasp`."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1):
+        wall0 = time.perf_counter()
+        ep = Episode(cfg)
+        stereo = ep.perceive()
+        if len(stereo) == 0 or cfg.preset.estimate is None:
+            raise ValueError(
+                "exploration needs a perceived estimate: mode "
+                f"{cfg.mode!r} with {len(stereo)} stereo points"
+            )
+        potential, info = ep.estimate(stereo)
+        ep.start(stereo, potential)
+        records = explore(ep, stereo)
+        rec = ep.recorder
+        rec.snapshot("explored")
+        summary = {
+            "success": None,
+            "exploration": records,
+            "explore_touches": sum(r["status"] == "touched" for r in records),
+            "similarity_perceived": rec.metrics[0]["similarity"],
+            "iou_perceived": rec.metrics[0]["iou"],
+            "similarity_final": rec.metrics[-1]["similarity"],
+            "iou_final": rec.metrics[-1]["iou"],
+            "stereo_points": len(stereo),
+            "simulated_time": rec.t,
+            "object_start": ep.object_start[:3, 3].tolist(),
+            "wall_time": time.perf_counter() - wall0,
+            "config": cfg.describe(),
+            **info,
+        }
+        return GraspResult(
+            summary,
+            rec.arrays(),
+            rec.snapshots,
+            rec.events,
+            {"stereo": stereo.points, "touches": ep.touches()},
+            rec.estimates,
+            ep.potential,
+            ep.scene if keep_scene else None,
+            ep.obj,
+        )
 
 
 def _no_stereo_result(ep: Episode, wall0: float, keep_scene: bool) -> GraspResult:
