@@ -1,0 +1,94 @@
+"""Exploration before the grasp and the ``gpis-grasp explore`` command: touches chosen by the
+estimate make it better, the uncertainty knows what the camera saw, bad input is refused, an
+interrupted run resumes to the same rows."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+from gpis_grasp.cli import main
+from gpis_grasp.grasp import ExploreConfig, GraspConfig, run_exploration
+from gpis_grasp.grasp.episode import Episode
+from gpis_grasp.grasp.exploration import uncertainty_model
+
+
+@pytest.fixture(scope="module")
+def explored():
+    return run_exploration(GraspConfig(obj="can", seed=2, explore=ExploreConfig(touches=2)))
+
+
+def test_two_chosen_touches_make_the_can_estimate_better(explored) -> None:
+    s = explored.summary
+    records = s["exploration"]
+    assert [r["cycle"] for r in records] == [1, 2]
+    touched = [r for r in records if r["status"] == "touched"]
+    assert touched and all(r["fused"] for r in touched)
+    assert all(r["error"] < 0.03 and r["object_displacement"] < 0.01 for r in touched)
+    # the estimate refitted to the view and the touches is closer to the true can
+    assert s["similarity_final"] > s["similarity_perceived"] + 0.05
+    assert len(explored.observations["touches"]) >= len(touched)
+    assert "explore" in explored.log["phase"]
+
+
+def test_the_uncertainty_knows_what_the_camera_saw() -> None:
+    ep = Episode(GraspConfig(obj="can", seed=2))
+    stereo = ep.perceive()
+    estimate, _ = ep.estimate(stereo)
+    model = uncertainty_model(estimate, stereo, ep.cfg.perception.normal_scale)
+    eye = ep.scene.camera.world_T_camera[:3, 3]
+    centre = stereo.points.mean(axis=0)
+    towards = (eye - centre) / np.linalg.norm(eye - centre)
+    towards[2] = 0.0
+    seen = centre + 0.035 * towards / np.linalg.norm(towards)  # the side the camera looks at
+    unseen = centre - 0.035 * towards / np.linalg.norm(towards)
+    v = np.asarray(model.predict(np.stack([seen, unseen]), gradient=False, variance=True).variance)
+    assert v[0] < 0.5 * v[1]
+    # the estimate itself is left as it was (the stereo points stay in its prior only)
+    assert estimate.num_observations == 0
+
+
+def test_explore_config_refuses_bad_input() -> None:
+    with pytest.raises(ValueError, match="touches must be an int >= 0"):
+        ExploreConfig(touches=-1)
+    with pytest.raises(ValueError, match="unknown|expected one of"):
+        ExploreConfig(strategy="closest")
+
+
+def _rows(path) -> list[list[str]]:
+    with open(path) as fh:
+        return list(csv.reader(fh))
+
+
+def test_explore_command_writes_its_table_and_resumes_to_the_same_rows(tmp_path) -> None:
+    out = tmp_path / "explore"
+    args = ["explore", "--objects", "can", "--strategies", "random", "--touches", "1"]
+    args += ["--seeds", "1", "--workers", "0", "--no-replay", "--out", str(out)]
+    assert main(args) == 0
+    rows = _rows(out / "exploration.csv")
+    assert rows[0] == ["strategy", "object", "seed", "touches", "similarity", "iou"]
+    assert [r[:4] for r in rows[1:]] == [["random", "can", "0", "0"], ["random", "can", "0", "1"]]
+    table = json.loads((out / "table.json").read_text())
+    assert table["random"]["can"]["runs"] == 1
+    assert (out / "exploration.png").stat().st_size > 0
+    # resumed: nothing runs again, the same rows
+    before = (out / "results.jsonl").read_text()
+    assert main([*args, "--resume"]) == 0
+    assert (out / "results.jsonl").read_text() == before
+    assert _rows(out / "exploration.csv") == rows
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--touches", "-1"], "--touches must be >= 0"),
+        (["--strategies", "active,closest"], "unknown closest"),
+        (["--objects", "cup"], "unknown cup"),
+        (["--seeds", "0"], "--seeds must be >= 1"),
+    ],
+)
+def test_explore_command_refuses_bad_arguments(tmp_path, extra, message) -> None:
+    with pytest.raises(SystemExit, match=message):
+        main(["explore", "--workers", "0", "--out", str(tmp_path), *extra])

@@ -1,0 +1,124 @@
+"""One fingertip touching one point: the task-variable step (the bound C++ solver) against its
+closed form, touches of an analytic object landing where they were aimed, and the refusals."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from gpis_grasp import _core
+from gpis_grasp.objects import resolve_object
+from gpis_grasp.robot import load_default_robot, start_posture
+from gpis_grasp.scene import DEFAULT_PLACEMENT, TABLE_TOP_Z
+from gpis_grasp.sim import build_scene
+from gpis_grasp.touch import TouchConfig, TouchMotion
+
+
+def test_step_solver_matches_the_closed_form() -> None:
+    rng = np.random.default_rng(5)
+    n = 6
+    tasks, A, b = [], np.diag(np.full(n, 0.3)), np.zeros(n)
+    for d in (3, 2):
+        y, ys, rho, J = (
+            rng.normal(size=d),
+            rng.normal(size=d),
+            rng.uniform(0, 5, d),
+            rng.normal(size=(d, n)),
+        )
+        tasks.append(_core.TaskVariable("t", y, ys, rho, J))
+        A += J.T @ np.diag(rho) @ J
+        b += J.T @ (rho * (ys - y))
+    W = np.full(n, 0.3)
+    np.testing.assert_allclose(_core.StepSolver(n).solve(tasks, W), np.linalg.solve(A, b))
+    # the dynamic form: + (delta - delta_prev)^T H (delta - delta_prev)
+    H, prev = rng.uniform(0, 2, n), rng.normal(size=n)
+    expected = np.linalg.solve(A + np.diag(H), b + H * prev)
+    np.testing.assert_allclose(_core.StepSolver(n).solve(tasks, W, H, prev), expected)
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (("a", np.zeros(2), np.zeros(3), np.ones(2), np.eye(2, 4)), "must agree"),
+        (("a", np.zeros(2), np.zeros(2), -np.ones(2), np.eye(2, 4)), "rho must be >= 0"),
+        (("a", np.full(2, np.nan), np.zeros(2), np.ones(2), np.eye(2, 4)), "finite"),
+    ],
+)
+def test_task_variable_refuses_bad_input(args: tuple, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        _core.TaskVariable(*args)
+
+
+def test_step_solver_refuses_bad_weights_and_sizes() -> None:
+    t = _core.TaskVariable("a", np.zeros(1), np.ones(1), np.ones(1), np.ones((1, 4)))
+    s = _core.StepSolver(4)
+    with pytest.raises(ValueError, match="W must be finite and > 0"):
+        s.solve([t], np.zeros(4))
+    with pytest.raises(ValueError, match="entries"):
+        s.solve([t], np.ones(3))
+    with pytest.raises(ValueError, match="columns"):
+        _core.StepSolver(5).solve([t], np.ones(5))
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return load_default_robot()
+
+
+def _can_scene(robot):
+    obj = resolve_object("can")
+    scene = build_scene(obj, DEFAULT_PLACEMENT, q0=start_posture(robot), settle_steps=200)
+    return scene, obj.potential(DEFAULT_PLACEMENT), obj.bounds(DEFAULT_PLACEMENT, 0.0)
+
+
+@pytest.mark.parametrize(
+    ("name", "normal"),
+    [("side", (0.0, 1.0, 0.0)), ("front", (-1.0, 0.0, 0.0)), ("top", (0.0, 0.0, 1.0))],
+)
+def test_a_touch_of_an_analytic_can_lands_on_its_target(robot, name, normal) -> None:
+    scene, potential, b = _can_scene(robot)
+    c = b.mean(axis=0)
+    n = np.array(normal)
+    radius = 0.5 * (b[1, 0] - b[0, 0])
+    target = c + radius * n if name != "top" else np.array([c[0] + 0.01, c[1], b[1, 2]])
+    if name != "top":
+        target[2] = c[2]
+    motion = TouchMotion(robot, potential, TABLE_TOP_Z)
+    seen = []
+    result = motion.touch(scene.sim, target, n, b[1, 2], scene.body, on_touch=seen.append)
+    assert result.status == "touched", result.reason
+    assert result.error < 0.005, result  # the pads read the contact within 5 mm of the aim
+    assert result.object_displacement < 0.002  # light: the can stays put
+    assert result.duration < 4.0
+    # the reading handed over: one point on the surface, the object's outward normal
+    (reading,) = seen
+    p = reading.touch_points[0]
+    assert abs(float(potential.evaluate(p[None]).value[0])) < 0.05  # f = 10 per metre: 5 mm
+    assert float(reading.touch_normals[0] @ n) > 0.9
+
+
+def test_a_target_in_free_space_is_missed_and_one_out_of_reach_is_unreachable(robot) -> None:
+    scene, potential, b = _can_scene(robot)
+    motion = TouchMotion(robot, potential, TABLE_TOP_Z)
+    # 6 cm in front of the can, facing the robot: the finger passes through air
+    air = np.array([b[0, 0] - 0.06, 0.0, 0.76])
+    result = motion.touch(scene.sim, air, np.array([-1.0, 0.0, 0.0]), b[1, 2], scene.body)
+    assert result.status == "missed"
+    assert "no contact" in result.reason and math.isnan(result.error)
+    t0 = scene.sim.time
+    far = np.array([1.6, 0.0, 0.76])
+    result = motion.touch(scene.sim, far, np.array([1.0, 0.0, 0.0]), b[1, 2], scene.body)
+    assert result.status == "unreachable" and "no finger reaches it" in result.reason
+    assert scene.sim.time == t0  # nothing moved
+
+
+def test_touch_refuses_bad_input(robot) -> None:
+    scene, potential, b = _can_scene(robot)
+    motion = TouchMotion(robot, potential, TABLE_TOP_Z)
+    with pytest.raises(ValueError, match="finite"):
+        motion.touch(scene.sim, np.array([np.nan, 0, 0.8]), np.array([0, 0, 1.0]), 0.8, 2)
+    with pytest.raises(ValueError, match="approach_speed"):
+        TouchConfig(approach_speed=0.0)
+    with pytest.raises(ValueError, match="hand_margin"):
+        TouchConfig(hand_margin=float("nan"))
