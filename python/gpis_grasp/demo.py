@@ -54,6 +54,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
     p.add_argument(
+        "--explore",
+        type=int,
+        default=0,
+        metavar="K",
+        help="K touches chosen by the estimate before the grasp (0: none, the paper's loop)",
+    )
+    p.add_argument(
+        "--strategy",
+        default="active",
+        help="how the --explore touches are chosen: active (largest variance), "
+        "expected-reduction or random",
+    )
+    p.add_argument(
         "--no-noise", action="store_true", help="perfect perception (no stereo depth noise)"
     )
     p.add_argument(
@@ -379,6 +392,8 @@ def outcome_lines(summary: Mapping[str, Any]) -> tuple[str, str]:
     if not ok and not s.get("grasp_triggered"):
         first = s.get("time_to_first_touch")
         parts.append(f"first touch at {first:.2f} s" if _finite(first) else "no touch")
+    if s.get("exploration"):
+        parts.append(f"explored with {s['explore_touches']} of {len(s['exploration'])} touches")
     parts.append(f"touches used {s['touches_used']}")
     if _finite(s.get("lift_height")):
         need = cfg.get("lift", {}).get("min_height")
@@ -398,15 +413,20 @@ def outcome_lines(summary: Mapping[str, Any]) -> tuple[str, str]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from gpis_grasp.grasp import GraspConfig, RecordConfig, run_grasp
+    from gpis_grasp.grasp import ExploreConfig, GraspConfig, RecordConfig, run_grasp
     from gpis_grasp.perception import PerceptionConfig
 
+    try:
+        explore = ExploreConfig(touches=args.explore, strategy=args.strategy)
+    except ValueError as e:
+        raise SystemExit(f"--explore/--strategy: {e}") from None
     cfg = GraspConfig(
         obj=args.object,
         placement=Placement(args.x, args.y, args.yaw),
         mode=args.mode,
         seed=args.seed,
         perception=PerceptionConfig(noise=not args.no_noise),
+        explore=explore,
         record=RecordConfig(capture_estimates=True),
     )
     result = run_grasp(cfg)

@@ -169,6 +169,11 @@ class FusionConfig:
     register_min_touches: int = 1  #: fewer touches in a reading: no registration (the last shift)
     #: fuse the touches of the squeeze too (the fingers close on an object they push)
     squeeze_touches: bool = True
+    #: after the squeeze, fit the estimate anew to the stereo view and all the grasp's touches
+    #: (the view superquadric pinned by them; the controller does not follow the estimate
+    #: after the squeeze, so the grasp is the same): a touch corrects the shape's size and pose,
+    #: not only the surface within a length scale of it
+    refit_after_squeeze: bool = False
 
     def __post_init__(self) -> None:
         _check_finite_fields(self)

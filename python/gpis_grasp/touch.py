@@ -43,7 +43,7 @@ __all__ = ["TOUCH_STATUSES", "TouchConfig", "TouchMotion", "TouchPlan", "TouchRe
 #: there, the finger stands at 30 degrees off the surface instead of lying along it, so its other
 #: links keep clear of the object.
 _DISTAL_LINKS = ("finger_13_link", "finger_23_link", "thumb_3_link")
-_TIP_ANGLE = math.radians(30.0)
+_TIP_ANGLE = math.radians(15.0)
 FACE_AXIS = np.array([math.cos(_TIP_ANGLE), 0.0, math.sin(_TIP_ANGLE)])
 FACE_POINT = np.array([0.0005, 0.0, 0.054]) + 0.0145 * FACE_AXIS
 #: m from a distal pad's texel centres (urdf/sdh_tactile_pads.json) along their normals out to
@@ -66,8 +66,6 @@ class TouchConfig:
     approach_speed: float = 0.03
     overshoot: float = 0.02  #: m past the target before the touch counts as missed
     contact_force: float = 0.05  #: N read by any pad: contact, the approach stops
-    dwell: float = 0.1  #: s the finger rests where the contact stopped it (the touch's reading)
-    press_depth: float = 0.0005  #: m the resting command lies beyond the contact
     settle_time: float = 0.3  #: s at most waited at the pre-touch pose for the joints to arrive
     settle_tolerance: float = 0.01  #: rad: the joints have arrived
     #: f kept at the palm, the finger bases and the other fingers (the estimate's units: the
@@ -91,8 +89,6 @@ class TouchConfig:
             "approach_speed",
             "overshoot",
             "contact_force",
-            "dwell",
-            "press_depth",
             "settle_time",
             "settle_tolerance",
             "tolerance",
@@ -122,7 +118,7 @@ class TouchPlan:
     transit: np.ndarray  #: (T, n) commands
     approach: np.ndarray  #: (A, n) commands
     error: float  #: m, the largest distance of the planned tip from its path
-    steps_per_metre: float = 0.0  #: approach commands per metre along -normal
+    descent: int = 0  #: index in transit where the descent to the pre-touch point begins
 
 
 @dataclass
@@ -489,7 +485,9 @@ class TouchMotion:
             name = FINGERS[k].name
             q_rest = self.rest_posture(q, k)
             transit, approach = self._waypoints(q, k, target, normal, top)
-            qt, err_t = self._run(q, k, transit, q_rest)
+            q_over, err_over = self._run(q, k, transit[:2], q_rest)
+            q_down, err_down = self._run(q_over[-1], k, transit[2:], q_rest)
+            qt, err_t = np.vstack([q_over, q_down]), max(err_over, err_down)
             if err_t > cfg.transit_tolerance:
                 reasons.append(f"{name} {1000 * err_t:.0f} mm off in transit")
                 continue
@@ -503,13 +501,7 @@ class TouchMotion:
             # past the target, inside the estimate: the tip's line only (a contact stops it)
             qo, _ = self._run(qa[-1], k, approach[1:], q_rest, clear=False)
             return TouchPlan(
-                k,
-                target,
-                normal,
-                qt,
-                np.vstack([qa, qo]),
-                max(err_t, err_a),
-                1.0 / (cfg.approach_speed * cfg.control_dt),
+                k, target, normal, qt, np.vstack([qa, qo]), max(err_t, err_a), len(q_over)
             )
         return "no finger reaches it: " + "; ".join(reasons)
 
@@ -526,7 +518,7 @@ class TouchMotion:
     ) -> TouchResult:
         """Plans and runs one touch of target with estimated normal on the object `body` in the
         simulation, from the joints where they stand. on_step(phase, q_cmd, tactile) is called
-        after every control step (phase "transit", "approach", "press" or "retract"), e.g. to
+        after every control step (phase "transit", "approach" or "retract"), e.g. to
         record; on_touch(reading) once with the touch the pads read (one touch point: the
         pressure-weighted centre of the pad that read most, the object's normal opposite the
         pad's), e.g. to fuse it. The hand ends at the safe height above the pre-touch point."""
@@ -542,10 +534,7 @@ class TouchMotion:
         pose0 = sim.body_pose(body)
         st = None
 
-        sent = [sim.q()]
-
         def run(phase: str, q_cmd: np.ndarray) -> TactileState:
-            sent[0] = q_cmd
             sim.set_targets(q_cmd)
             sim.step(n_sub)
             state = sim.tactile()
@@ -553,7 +542,9 @@ class TouchMotion:
                 on_step(phase, q_cmd, state)
             return state
 
-        for q_cmd in plan.transit:
+        sent_index = [0, 0]  # the last transit and approach commands sent
+        for i, q_cmd in enumerate(plan.transit):
+            sent_index[0] = i
             st = run("transit", q_cmd)
             if float(st.force.max()) >= cfg.contact_force:
                 break  # the hand met something on the way: no approach from here
@@ -563,9 +554,8 @@ class TouchMotion:
             if float(np.abs(sim.q() - plan.transit[-1]).max()) < cfg.settle_tolerance:
                 break
             st = run("transit", plan.transit[-1])
-        q_last = sent[0]
-        # the touch as the pads read it: per pad, the pressure-weighted sum of its texels' world
-        # positions and normals over the contact's control steps
+        # the touch as the pads read it at the first contact: per pad, the pressure-weighted
+        # centre of its most pressed texels, moved out to the skin
         weight = np.zeros(len(PAD_ORDER))
         where = np.zeros((len(PAD_ORDER), 3))
         facing = np.zeros((len(PAD_ORDER), 3))
@@ -586,17 +576,12 @@ class TouchMotion:
                 where[i] += w.sum() * (c + SKIN_DEPTH * m)
                 facing[i] += w.sum() * m
 
-        for k, q_cmd in enumerate([] if blocked else plan.approach):
+        for i, q_cmd in enumerate([] if blocked else plan.approach):
+            sent_index[1] = i
             st = run("approach", q_cmd)
-            q_last = q_cmd
             if float(st.force.max()) >= cfg.contact_force:
+                # the first reading, before the finger's push can have moved the object
                 read(st)
-                # rest there, the command press_depth further in: the pads settle on the surface
-                deeper = min(len(plan.approach) - 1, k + plan.steps_per_metre * cfg.press_depth)
-                q_last = plan.approach[int(deeper)]
-                for _ in range(max(1, int(round(cfg.dwell / cfg.control_dt)))):
-                    st = run("press", q_last)
-                    read(st)
                 break
         touched = weight > 0
         contact = pad_normal = None
@@ -617,22 +602,21 @@ class TouchMotion:
             )
             if on_touch is not None:
                 on_touch(reading)
-        # retract: back out along n to the pre-touch point, then up to the safe height (blocked
-        # on the way: straight up from where the hand stands)
-        q_last = sent[0]
-        x, zt = self.face(q_last, plan.finger)
-        pre = target + cfg.standoff * normal
+        # retract: the way the hand came, backwards (commands it has followed, clear of the
+        # object): out along the approach and up the descent to the safe height; blocked in
+        # transit, back to where that leg began
         if blocked:
-            pre = x
+            back = plan.transit[sent_index[0] :: -1]
+            start = plan.descent if sent_index[0] >= plan.descent else 0
+            back = back[: sent_index[0] - start + 1]
         else:
-            zt = -normal
-        up = np.array([pre[0], pre[1], max(top, pre[2]) + cfg.clearance])
-        back = [
-            _Segment.between(x, pre, zt, zt, cfg.transit_speed, cfg.control_dt),
-            _Segment.between(pre, up, zt, zt, cfg.transit_speed, cfg.control_dt),
-        ]
-        q_back, _ = self._run(q_last, plan.finger, back, self.rest_posture(q_last, plan.finger))
-        for q_cmd in q_back:
+            back = np.vstack(
+                [
+                    plan.approach[sent_index[1] :: -3],  # away from the surface: 3x as fast
+                    plan.transit[: plan.descent - 1 : -1],
+                ]
+            )
+        for q_cmd in back:
             st = run("retract", q_cmd)
         moved = float(np.linalg.norm(sim.body_pose(body)[:3, 3] - pose0[:3, 3]))
         duration = sim.time - t0

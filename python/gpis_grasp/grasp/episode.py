@@ -128,7 +128,10 @@ class Episode:
     def refit(self, stereo: RayReading) -> None:
         """The estimate fitted anew to the stereo reading and every touch fused so far (the view
         superquadric pinned by them, the GPIS conditioned on them), in place of the one the
-        controller, the touch fusion, the tracker and the recorder follow."""
+        controller, the touch fusion, the tracker and the recorder follow. Only the gpis mode's
+        estimate about the view superquadric is refitted; others stay as they are."""
+        if self.cfg.preset.estimate != "gpis" or self.cfg.perception.prior_mean != "superquadric":
+            return  # only the view superquadric is fitted to touches
         potential, _ = self.estimate(stereo, self.fusion.used)
         self.potential = potential
         self.fusion.potential = potential
@@ -143,6 +146,7 @@ class Episode:
         """Tracker, controller, touch fusion and recorder on the estimate; time zero."""
         cfg = self.cfg
         self.potential = potential
+        self.stereo = stereo
         if cfg.tracking.enabled:
             self.tracker = ObjectTracker(
                 potential, self.scene.camera, self.scene.body, stereo.points, cfg.tracking

@@ -44,6 +44,13 @@ class ExploreConfig:
     #: candidates whose estimated normal points further down than this (its z) are skipped: a
     #: fingertip cannot reach under the object
     min_normal_z: float = -0.3
+    #: m: candidates where the estimate curves tighter than this (its largest principal
+    #: curvature) are skipped: at an edge the estimated normal is least reliable and a fingertip
+    #: meets the object with its side, unfelt, and pushes it
+    min_radius: float = 0.012
+    #: m: ... and those this close to such an edge (the pad's half width and a margin for the
+    #: edge's error: a corner of the object then meets the pad, not the finger's side)
+    edge_clearance: float = 0.015
     attempts: int = 5  #: candidates tried per cycle before it is given up
     exclusion: float = 0.02  #: m around an unreachable or missed target no longer chosen
     return_time: float = 1.5  #: s to move back to the start posture after the last touch
@@ -56,8 +63,8 @@ class ExploreConfig:
     #: view superquadric pinned by them): a touch then corrects the shape's size and pose, not
     #: only the surface within a length scale of it
     refit: bool = True
-    #: m: the camera's look after a touch that finds the object this far from where it was
-    #: tracked discards the touch
+    #: m: the camera's look after a touch follows the object once it finds it this far from
+    #: where it was tracked (finer than the reach's looks: the hand is out of the way)
     moved_deadband: float = 0.008
     touch: TouchConfig = field(default_factory=TouchConfig)
 
@@ -69,11 +76,20 @@ class ExploreConfig:
                 f"ExploreConfig.strategy is {self.strategy!r}, expected one of "
                 f"{', '.join(STRATEGIES)}"
             )
+        if not (math.isfinite(self.min_radius) and self.min_radius > 0):
+            raise ValueError(f"ExploreConfig.min_radius must be positive, got {self.min_radius!r}")
         if self.attempts < 1 or self.resolution < 4 or self.max_candidates < 1:
             raise ValueError(
                 "ExploreConfig.attempts must be >= 1, resolution >= 4, max_candidates >= 1"
             )
-        for name in ("margin", "min_height", "exclusion", "return_time"):
+        for name in (
+            "margin",
+            "min_height",
+            "exclusion",
+            "return_time",
+            "moved_deadband",
+            "edge_clearance",
+        ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"ExploreConfig.{name} must be finite and >= 0, got {v!r}")
@@ -90,6 +106,19 @@ def _box(stereo_points: np.ndarray, margin: float) -> np.ndarray:
     hi = stereo_points.max(axis=0) + margin
     lo[2] = TABLE_TOP_Z
     return np.stack([lo, hi])
+
+
+def curvature(potential: Any, points: np.ndarray) -> np.ndarray:
+    """(K,) the largest absolute principal curvature (1/m) of the potential's level set at points
+    (K, 3): the shape operator (I - n n^T) H (I - n n^T) / |grad f|, n = grad f / |grad f|."""
+    v = potential.evaluate(points, gradient=True, hessian=True)
+    g = np.asarray(v.gradient)
+    H = np.asarray(v.hessian).reshape(-1, 3, 3)
+    norm = np.maximum(np.linalg.norm(g, axis=1), 1e-12)
+    n = g / norm[:, None]
+    P = np.eye(3)[None] - n[:, :, None] * n[:, None, :]
+    S = P @ H @ P / norm[:, None, None]
+    return np.abs(np.linalg.eigvalsh(0.5 * (S + S.transpose(0, 2, 1)))).max(axis=1)
 
 
 def uncertainty_model(estimate: Any, stereo: Any, normal_scale: float) -> Any:
@@ -163,6 +192,10 @@ def _explore(
             rng=rng,
         )
         keep = cands.normals[:, 2] >= cfg.min_normal_z
+        edge = curvature(estimate, cands.points) > 1.0 / cfg.min_radius
+        if edge.any():
+            d = np.linalg.norm(cands.points[:, None] - cands.points[edge][None], axis=2)
+            keep &= d.min(axis=1) > cfg.edge_clearance
         model = uncertainty_model(estimate, stereo, ep.cfg.perception.normal_scale)
         select_wall = time.perf_counter() - w0
         for _ in range(cfg.attempts):
@@ -189,8 +222,10 @@ def _explore(
             rec.event(f"touch {result.status}", target=target.tolist(), reason=result.reason)
             if result.status in ("missed", "blocked"):
                 break  # the hand moved: the cycle is spent
-        # the camera looks again: a touch during which the object moved is not fused (it is
-        # unknown where the object stood when it was felt); the next ones aim at where it is
+        # the touch was read at its first contact, before the finger could push the object: it
+        # is fused where the object stood then; then the camera looks again, and the next touches
+        # aim at where the object is
+        fused = sum(ep.fuse(r) for r in readings) > 0
         moved = ep.tracker is not None and ep.tracker.look(sim, ep.track_rng, cfg.moved_deadband)
         if moved:
             rec.event("object moved", offset=ep.tracker.offset.tolist())
@@ -203,13 +238,10 @@ def _explore(
             "fused": False,
         }
         if result is not None and result.status == "touched":
-            if moved:
-                rec.event("touch discarded: the object moved", point=result.contact.tolist())
-            else:
-                row["fused"] = any([ep.fuse(r) > 0 for r in readings])
-                rec.event("touched", point=result.contact.tolist(), error=result.error)
-                if row["fused"] and cfg.refit:
-                    ep.refit(stereo)
+            rec.event("touched", point=result.contact.tolist(), error=result.error)
+            row["fused"] = fused
+            if fused and cfg.refit:
+                ep.refit(stereo)
         rec.metric(f"explored {cycle + 1}")
         row["similarity"] = rec.metrics[-1]["similarity"]
         row["iou"] = rec.metrics[-1]["iou"]

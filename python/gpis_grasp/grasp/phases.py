@@ -176,6 +176,9 @@ def squeeze(ep: Episode) -> tuple[np.ndarray, np.ndarray]:
             touches += ep.fuse(st)
         ep.note_first_touch(st)
         rec.step("squeeze", q_sq.copy(), st)
+    if ep.cfg.fusion.refit_after_squeeze and len(ep.touches()):
+        ep.refit(ep.stereo)
+        touches += 1  # a new estimate to measure
     if touches and math.isfinite(ep.cfg.record.metric_every):
         rec.metric("squeezed")
     # a blocked finger keeps pressing but follows the object at most squeeze_follow (sent here
