@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 import numbers
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar, Union
 
@@ -36,6 +36,9 @@ __all__ = [
     "SceneObject",
     "resolve_object",
     "scaled",
+    "convex_decomposition",
+    "decomposition_key",
+    "parts_cache_dir",
     "yaw_rotation",
 ]
 
@@ -434,8 +437,10 @@ class Box(Primitive):
 
 @dataclass
 class MeshObject(SceneObject):
-    """An object given by a triangle mesh (OBJ/STL/PLY ... via trimesh), simulated as its convex
-    hull, or as a compound of convex parts when ``parts`` (list of vertex arrays) is given."""
+    """An object given by a closed triangle mesh (OBJ/STL/PLY ... via trimesh), simulated as its
+    convex hull, or as a compound of convex parts when ``parts`` (a list of vertex arrays, e.g.
+    from :func:`convex_decomposition`) is given: a concave object (a cup's hollow, a bracket's
+    inner corner) needs the parts, its hull would fill them."""
 
     name: str
     vertices: np.ndarray  #: (V, 3) in the object frame, centred at the centre of mass
@@ -443,6 +448,7 @@ class MeshObject(SceneObject):
     mass: float = 0.15
     friction: float = 0.8
     parts: list[np.ndarray] | None = None
+    _distance: _MeshDistance | None = field(default=None, init=False, repr=False, compare=False)
 
     kind: ClassVar[str] = "mesh"
     #: A mesh is approximated by the closest primitive the paper had: the upright cylinder.
@@ -465,6 +471,8 @@ class MeshObject(SceneObject):
                 f"{self.faces.min()}..{self.faces.max()}"
             )
         _check_positive("MeshObject", mass=self.mass)
+        if self.parts is not None:
+            self.parts = _checked_parts(self.parts)
 
     @classmethod
     def load(
@@ -496,12 +504,12 @@ class MeshObject(SceneObject):
         return float(self.vertices[:, 2].min())
 
     def signed_distance(self, points: np.ndarray, placement: Placement) -> np.ndarray:
-        """Signed distance to the convex hull's planes (exact outside faces, a bound elsewhere)."""
-        from scipy.spatial import ConvexHull
-
-        eq = ConvexHull(self.vertices).equations  # n . x + d <= 0 inside
+        """Exact signed distance to the mesh, concave or not; raises ValueError unless the mesh
+        is watertight with outward, consistently oriented triangles."""
         local = self._local(points, placement)
-        return (local @ eq[:, :3].T + eq[:, 3]).max(axis=1)
+        if self._distance is None:
+            self._distance = _MeshDistance(self.vertices, self.faces, self.name)
+        return self._distance(local)
 
     def bounds(self, placement: Placement, margin: float = 0.04) -> np.ndarray:
         r = float(np.linalg.norm(self.vertices[:, :2], axis=1).max())
@@ -531,7 +539,7 @@ class MeshObject(SceneObject):
         return self.vertices, self.faces
 
     def add_body(self, world: _core.World, world_T_object: np.ndarray) -> int:
-        if self.parts:
+        if self.parts is not None:
             verts = np.concatenate(self.parts)
             part = np.concatenate([np.full(len(p), i) for i, p in enumerate(self.parts)])
             return int(
@@ -550,7 +558,258 @@ class MeshObject(SceneObject):
         )
 
     def describe(self) -> dict:
-        return {"kind": "mesh", "name": self.name, "vertices": len(self.vertices)}
+        out = {"kind": "mesh", "name": self.name, "vertices": len(self.vertices)}
+        if self.parts is not None:
+            out["parts"] = len(self.parts)
+        return out
+
+
+class _MeshDistance:
+    """Exact signed distance to a closed, consistently oriented triangle mesh: the distance to the
+    nearest triangle (Ericson's closest point on a triangle), signed by the angle-weighted
+    pseudo-normal of the nearest feature (face, edge or vertex; Baerentzen and Aanaes 2005), which
+    is exact for a watertight mesh. Triangles are pruned by bounding spheres against an upper
+    bound from the nearest of dense surface samples, so each point meets only nearby triangles."""
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, name: str) -> None:
+        from scipy.spatial import cKDTree
+
+        v, f = vertices, faces
+        a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+        cross = np.cross(b - a, c - a)
+        double_area = np.linalg.norm(cross, axis=1)
+        if not (double_area > 0).all():
+            raise ValueError(
+                f"MeshObject {name!r} has {int(np.sum(double_area <= 0))} triangles of zero area: "
+                "its signed distance needs a closed mesh of real triangles"
+            )
+        _check_closed(f, name)
+        # Outward orientation: the divergence theorem gives a positive volume.
+        volume = float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
+        if volume <= 0:
+            raise ValueError(
+                f"MeshObject {name!r} has inward-facing triangles (volume {volume:.3g} m^3): its "
+                "signed distance needs outward faces"
+            )
+        self.a, self.ab, self.ac = a, b - a, c - a
+        self.face_normal = cross / double_area[:, None]
+        # Pseudo-normals of the three edges (ab, ac, bc) of each face: the sum of the normals of
+        # the two faces that share the edge.
+        edges = np.concatenate([f[:, [0, 1]], f[:, [0, 2]], f[:, [1, 2]]])
+        _, inverse = np.unique(np.sort(edges, axis=1), axis=0, return_inverse=True)
+        inverse = inverse.ravel()
+        edge_sum = np.zeros((int(inverse.max()) + 1, 3))
+        np.add.at(edge_sum, inverse, np.tile(self.face_normal, (3, 1)))
+        self.edge_normal = edge_sum[inverse].reshape(3, len(f), 3).transpose(1, 0, 2)
+        # Angle-weighted vertex pseudo-normals.
+        vertex_sum = np.zeros((len(v), 3))
+        corners = ((a, b, c), (b, c, a), (c, a, b))
+        for k, (p, q, r) in enumerate(corners):
+            e1, e2 = q - p, r - p
+            cos = np.einsum("ij,ij->i", e1, e2) / (
+                np.linalg.norm(e1, axis=1) * np.linalg.norm(e2, axis=1)
+            )
+            angle = np.arccos(np.clip(cos, -1.0, 1.0))
+            np.add.at(vertex_sum, f[:, k], angle[:, None] * self.face_normal)
+        self.vertex_normal = vertex_sum[f]  # (F, 3 corners, 3)
+        centroid = (a + b + c) / 3.0
+        self.centroid = centroid
+        self.radius = np.sqrt(
+            np.max([np.sum((x - centroid) ** 2, axis=1) for x in (a, b, c)], axis=0)
+        )
+        # Dense surface samples (vertices, centroids, uniform by area): the nearest one bounds the
+        # distance to the surface from above.
+        rng = np.random.default_rng(0)
+        n = 20000
+        tri = rng.choice(len(f), size=n, p=double_area / double_area.sum())
+        u, w = rng.uniform(size=(2, n))
+        flip = u + w > 1
+        u[flip], w[flip] = 1 - u[flip], 1 - w[flip]
+        samples = a[tri] + u[:, None] * self.ab[tri] + w[:, None] * self.ac[tri]
+        self.tree = cKDTree(np.concatenate([v, centroid, samples]))
+
+    def __call__(self, points: np.ndarray, chunk: int = 512) -> np.ndarray:
+        from scipy.spatial.distance import cdist
+
+        upper, _ = self.tree.query(points)
+        out = np.empty(len(points))
+        for s in range(0, len(points), chunk):
+            p = points[s : s + chunk]
+            bound = upper[s : s + chunk, None] * (1 + 1e-9) + 1e-12
+            i, j = np.nonzero(cdist(p, self.centroid) - self.radius <= bound)
+            q, feature = _closest_on_triangles(p[i], self.a[j], self.ab[j], self.ac[j])
+            d2 = np.sum((p[i] - q) ** 2, axis=1)
+            # the nearest triangle of each point (every point has one within its bound)
+            order = np.lexsort((d2, i))
+            first = order[np.searchsorted(i[order], np.arange(len(p)))]
+            k, fj = feature[first], j[first]
+            normal = np.where(
+                (k == 0)[:, None],
+                self.face_normal[fj],
+                np.where(
+                    (k <= 3)[:, None],
+                    self.vertex_normal[fj, np.clip(k - 1, 0, 2)],
+                    self.edge_normal[fj, np.clip(k - 4, 0, 2)],
+                ),
+            )
+            sign = np.where(np.einsum("ij,ij->i", p - q[first], normal) < 0, -1.0, 1.0)
+            out[s : s + chunk] = sign * np.sqrt(d2[first])
+        return out
+
+
+def _check_closed(faces: np.ndarray, name: str) -> None:
+    """Raises ValueError unless every edge is shared by exactly two faces, in opposite
+    directions (a watertight, consistently oriented mesh)."""
+    directed = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    undirected, count = np.unique(np.sort(directed, axis=1), axis=0, return_counts=True)
+    if (count != 2).any():
+        raise ValueError(
+            f"MeshObject {name!r} is not watertight: {int(np.sum(count != 2))} of its "
+            f"{len(undirected)} edges are not shared by exactly two triangles (its signed "
+            "distance needs a closed mesh)"
+        )
+    if len(np.unique(directed, axis=0)) != len(directed):
+        raise ValueError(
+            f"MeshObject {name!r} has inconsistently oriented triangles: its signed distance "
+            "needs every edge traversed once in each direction"
+        )
+
+
+def _closest_on_triangles(
+    p: np.ndarray, a: np.ndarray, ab: np.ndarray, ac: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Closest points (N, 3) on triangles (a, a + ab, a + ac) to points p (N, 3), row by row,
+    and the feature they lie on: 0 the face, 1-3 the vertices a, b, c, 4-6 the edges ab, ac, bc
+    (Ericson, Real-Time Collision Detection, 5.1.5)."""
+
+    def dot(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        return np.einsum("ij,ij->i", x, y)
+
+    ap = p - a
+    d1, d2 = dot(ab, ap), dot(ac, ap)
+    bp = ap - ab
+    d3, d4 = dot(ab, bp), dot(ac, bp)
+    cp = ap - ac
+    d5, d6 = dot(ab, cp), dot(ac, cp)
+    vc = d1 * d4 - d3 * d2
+    vb = d5 * d2 - d1 * d6
+    va = d3 * d6 - d5 * d4
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_ab = d1 / (d1 - d3)
+        t_ac = d2 / (d2 - d6)
+        t_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        denom = va + vb + vc
+        v_in, w_in = vb / denom, vc / denom
+    conditions = [
+        (d1 <= 0) & (d2 <= 0),
+        (d3 >= 0) & (d4 <= d3),
+        (d6 >= 0) & (d5 <= d6),
+        (vc <= 0) & (d1 >= 0) & (d3 <= 0),
+        (vb <= 0) & (d2 >= 0) & (d6 <= 0),
+        (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0),
+    ]
+    feature = np.select(conditions, [1, 2, 3, 4, 5, 6], default=0)
+    # barycentric weights of b and c per feature
+    v = np.select(conditions[:5], [0.0, 1.0, 0.0, t_ab, 0.0], default=0.0)
+    w = np.select(conditions[:5], [0.0, 0.0, 1.0, 0.0, t_ac], default=0.0)
+    bc = feature == 6
+    v[bc], w[bc] = 1.0 - t_bc[bc], t_bc[bc]
+    face = feature == 0
+    v[face], w[face] = v_in[face], w_in[face]
+    return a + v[:, None] * ab + w[:, None] * ac, feature
+
+
+def _checked_parts(parts: Any) -> list[np.ndarray]:
+    """The convex parts as float arrays (k, 3), k >= 4, each spanning a volume."""
+    if isinstance(parts, np.ndarray) or not isinstance(parts, (list, tuple)):
+        raise ValueError(f"MeshObject.parts must be a list of (k, 3) arrays, got {type(parts)}")
+    if not parts:
+        raise ValueError("MeshObject.parts is empty: give at least one convex part, or None")
+    out = []
+    for k, part in enumerate(parts):
+        a = np.asarray(part, dtype=float)
+        if a.ndim != 2 or a.shape[1] != 3 or len(a) < 4:
+            raise ValueError(f"MeshObject.parts[{k}] must be (k, 3) with k >= 4, got {a.shape}")
+        if not np.isfinite(a).all():
+            raise ValueError(f"MeshObject.parts[{k}] has non-finite entries")
+        if np.linalg.matrix_rank(a[1:] - a[0], tol=1e-9) < 3:
+            raise ValueError(f"MeshObject.parts[{k}] is flat: its vertices span no volume")
+        out.append(a)
+    return out
+
+
+#: Parts computed for the project's own objects, shipped with the package.
+PACKAGED_PARTS = Path(__file__).parent / "data" / "parts"
+#: coacd's concavity threshold (its own default): parts deviate from the mesh by at most about
+#: this share of the mesh's size.
+DECOMPOSITION_THRESHOLD = 0.05
+
+
+def parts_cache_dir() -> Path:
+    """Where computed convex parts are kept: $GPIS_GRASP_CACHE/parts, else
+    ~/.cache/gpis_grasp/parts."""
+    import os
+
+    root = os.environ.get("GPIS_GRASP_CACHE")
+    return (Path(root) if root else Path.home() / ".cache" / "gpis_grasp") / "parts"
+
+
+def decomposition_key(
+    vertices: np.ndarray, faces: np.ndarray, threshold: float = DECOMPOSITION_THRESHOLD
+) -> str:
+    """The cache key of a mesh's convex decomposition: a hash of its vertices (to 0.1 um, so
+    that rounding in how the mesh was built does not matter), faces and the threshold."""
+    import hashlib
+
+    h = hashlib.sha256()
+    h.update(np.round(np.asarray(vertices, dtype=float), 7).astype("<f8").tobytes())
+    h.update(np.asarray(faces, dtype="<i8").tobytes())
+    h.update(f"coacd threshold {threshold:.6g}".encode())
+    return h.hexdigest()[:20]
+
+
+def convex_decomposition(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    threshold: float = DECOMPOSITION_THRESHOLD,
+    cache_dir: str | Path | None = None,
+) -> list[np.ndarray]:
+    """Convex parts (a list of vertex arrays (k, 3)) of a closed mesh, by coacd (approximate
+    convex decomposition; the ``meshes`` extra). Computed once per mesh: looked up by
+    :func:`decomposition_key` in the parts shipped with the package, then in cache_dir (default
+    :func:`parts_cache_dir`), where a computed decomposition is stored."""
+    v = np.asarray(vertices, dtype=float)
+    f = np.asarray(faces, dtype=np.int64)
+    if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3 or not len(f):
+        raise ValueError(f"vertices (V, 3) and faces (F, 3) expected, got {v.shape}, {f.shape}")
+    _check_positive("convex_decomposition", threshold=threshold)
+    key = decomposition_key(v, f, threshold)
+    cache = Path(cache_dir) if cache_dir is not None else parts_cache_dir()
+    for directory in (PACKAGED_PARTS, cache):
+        path = directory / f"{key}.npz"
+        if path.is_file():
+            with np.load(path) as data:
+                points, index = data["vertices"], data["part"]
+            return [points[index == k] for k in range(int(index.max()) + 1)]
+    try:
+        import coacd
+    except ImportError:
+        raise ImportError(
+            "convex_decomposition needs coacd for a mesh without stored parts "
+            f"(key {key}): pip install 'gpis-grasp[meshes]'"
+        ) from None
+    coacd.set_log_level("error")
+    result = coacd.run_coacd(coacd.Mesh(v, f), threshold=threshold, seed=0)
+    parts = [np.asarray(p, dtype=float) for p, _ in result]
+    cache.mkdir(parents=True, exist_ok=True)
+    tmp = cache / f"{key}.tmp.npz"
+    np.savez_compressed(
+        tmp,
+        vertices=np.concatenate(parts),
+        part=np.concatenate([np.full(len(p), k) for k, p in enumerate(parts)]).astype(np.int32),
+    )
+    tmp.replace(cache / f"{key}.npz")
+    return parts
 
 
 def _check_count(count: int) -> None:
@@ -601,5 +860,6 @@ def scaled(obj: ObjectLike, factor: float) -> SceneObject:
     if isinstance(spec, Box):
         return dataclasses.replace(spec, size=tuple(v * factor for v in spec.size), mass=mass)
     if isinstance(spec, MeshObject):
-        return dataclasses.replace(spec, vertices=spec.vertices * factor, mass=mass)
+        parts = None if spec.parts is None else [p * factor for p in spec.parts]
+        return dataclasses.replace(spec, vertices=spec.vertices * factor, mass=mass, parts=parts)
     raise ValueError(f"cannot scale a {type(spec).__name__}")
