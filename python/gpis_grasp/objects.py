@@ -743,6 +743,9 @@ PACKAGED_PARTS = Path(__file__).parent / "data" / "parts"
 #: coacd's concavity threshold (its own default): parts deviate from the mesh by at most about
 #: this share of the mesh's size.
 DECOMPOSITION_THRESHOLD = 0.05
+#: Vertices of a part at most (coacd decimates larger hulls): Bullet's convex-hull collision
+#: cost grows with them.
+PART_VERTICES = 64
 
 
 def parts_cache_dir() -> Path:
@@ -764,7 +767,7 @@ def decomposition_key(
     h = hashlib.sha256()
     h.update(np.round(np.asarray(vertices, dtype=float), 7).astype("<f8").tobytes())
     h.update(np.asarray(faces, dtype="<i8").tobytes())
-    h.update(f"coacd threshold {threshold:.6g}".encode())
+    h.update(f"coacd threshold {threshold:.6g} vertices {PART_VERTICES}".encode())
     return h.hexdigest()[:20]
 
 
@@ -799,8 +802,18 @@ def convex_decomposition(
             f"(key {key}): pip install 'gpis-grasp[meshes]'"
         ) from None
     coacd.set_log_level("error")
-    result = coacd.run_coacd(coacd.Mesh(v, f), threshold=threshold, seed=0)
+    from scipy.spatial import ConvexHull
+
+    result = coacd.run_coacd(
+        coacd.Mesh(v, f),
+        threshold=threshold,
+        decimate=True,
+        max_ch_vertex=PART_VERTICES,
+        seed=0,
+    )
+    # each part as the vertices of its hull: all that the simulator's hull needs
     parts = [np.asarray(p, dtype=float) for p, _ in result]
+    parts = [p[ConvexHull(p).vertices] for p in parts]
     cache.mkdir(parents=True, exist_ok=True)
     tmp = cache / f"{key}.tmp.npz"
     np.savez_compressed(

@@ -1,7 +1,8 @@
 """Experiment B (paper section IV-B): box, can and ball at a grid of table placements and yaws,
 grasped in the simulation with perception noise on; success rate with a Wilson interval, time
 to grasp, touches, the final shape metric. Mesh objects (convex hulls of trimesh-made meshes,
-written as STL and read back) run through the same pipeline.
+written as STL and read back; or concave objects simulated as their convex parts, ``--concave``)
+run through the same pipeline.
 
 Each (object, placement) is one runner task (seeded, resumable, on Dask, progress bar), so an
 interrupted run continues where it stopped (``--resume``).
@@ -77,6 +78,10 @@ def grasp_task(key: str, params: dict, base_seed: int) -> list[dict]:
     obj: Any = params["object"]
     if params.get("mesh_dir"):
         obj = mesh_objects(Path(params["mesh_dir"]))[obj]
+    elif params.get("concave"):
+        from gpis_grasp.experiments.meshes import concave_objects
+
+        obj = concave_objects(names=[obj])[obj]
     if params.get("scale", 1.0) != 1.0:
         obj = scaled(obj, params["scale"])
     seed = int(rng_for(base_seed, key).integers(2**31))
@@ -124,6 +129,7 @@ def make_tasks(
     noise: bool,
     mesh_dir: str | None = None,
     scales: list[float] | None = None,
+    concave: bool = False,
 ) -> list[Task]:
     """One grasp per object and placement; scales (one per placement, or None: all 1) make the
     object that many times as large at that placement."""
@@ -140,6 +146,8 @@ def make_tasks(
             }
             if mesh_dir:
                 params["mesh_dir"] = mesh_dir
+            if concave:
+                params["concave"] = True
             if scales is not None and scales[k] != 1.0:
                 params["scale"] = float(scales[k])
             tasks.append(Task(f"{mode}/{name}/{k:03d}", params))
@@ -236,6 +244,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="grasp the mesh objects (capsule, cone, hexagonal prism) instead of --objects",
     )
+    p.add_argument(
+        "--concave",
+        action="store_true",
+        help="grasp the concave mesh objects (cup, bracket, ring, duck, bunny; simulated as their "
+        "convex parts) instead of --objects",
+    )
     p.add_argument("--nx", type=int, default=3, help="placements along the table's x")
     p.add_argument("--ny", type=int, default=3, help="placements along the table's y")
     p.add_argument(
@@ -307,14 +321,23 @@ def run(args: argparse.Namespace) -> int:
                 float(rng.uniform(1 - args.size_spread, 1 + args.size_spread)) for _ in placements
             ]
     args.out.mkdir(parents=True, exist_ok=True)
+    mesh_dir = None
+    if args.meshes and args.concave:
+        raise SystemExit("--meshes and --concave are two object sets: give one")
     if args.meshes:
         mesh_dir = str((args.out / "meshes").resolve())
         objects = tuple(mesh_objects(Path(mesh_dir)))
+    elif args.concave:
+        from gpis_grasp.experiments.meshes import concave_objects
+
+        objects = tuple(concave_objects())
     else:
-        mesh_dir = None
         objects = tuple(args.objects.split(","))
-    tasks = make_tasks(objects, placements, args.mode, not args.no_noise, mesh_dir, scales)
-    tag = f"{args.mode}{'-meshes' if args.meshes else ''}{'-random' if args.random else ''}"
+    tasks = make_tasks(
+        objects, placements, args.mode, not args.no_noise, mesh_dir, scales, args.concave
+    )
+    meshes = "-meshes" if args.meshes else "-concave" if args.concave else ""
+    tag = f"{args.mode}{meshes}{'-random' if args.random else ''}"
     tag += f"-sizes{args.size_spread:g}" if args.size_spread else ""
     records = run_tasks(
         grasp_task,

@@ -11,6 +11,11 @@ generalised winding number, so no ray library is needed) and the symmetric Chamf
 the largest extent). The estimated surfaces are exported as PLY and OBJ.
 
 Each mesh is one runner task (seeded, resumable, on Dask like the other experiments).
+
+:func:`concave_objects` gives the grasp experiment's concave objects (``grasp-experiment
+--concave``): pybullet_data's duck and bunny and a cup, an L-bracket and a ring the project
+builds, at graspable sizes, each simulated as a compound of its convex parts (coacd, stored with
+the package).
 """
 
 from __future__ import annotations
@@ -26,8 +31,11 @@ import gpis_grasp as gg
 from gpis_grasp.experiments.runner import Task, rng_for, run_tasks
 
 __all__ = [
+    "CONCAVE_OBJECTS",
     "builtin_meshes",
     "chamfer_distance",
+    "concave_meshes",
+    "concave_objects",
     "load_mesh",
     "mesh_sources",
     "mesh_task",
@@ -303,3 +311,78 @@ def _plot(rows: Sequence[dict], stem: Path) -> list[str]:
     fig.savefig(paths[1])
     plt.close(fig)
     return [str(p) for p in paths]
+
+
+# ---- concave objects for the grasp experiment ----
+#: name -> (what it is, mass in kg); sizes in :func:`concave_meshes`.
+CONCAVE_OBJECTS = {
+    "cup": ("an open cup, 7.2 cm across, 9 cm tall, 5 mm wall", 0.12),
+    "bracket": ("an upright L-bracket, legs 6 cm by 2 cm, 9 cm tall", 0.12),
+    "ring": ("a ring lying flat, 9 cm across, 5.6 cm hole, 5 cm tall", 0.12),
+    "duck": ("pybullet_data's duck, 9 cm long", 0.10),
+    "bunny": ("pybullet_data's bunny, 10 cm long", 0.10),
+}
+
+
+def _upright(mesh: Any, length: float) -> Any:
+    """A y-up mesh (pybullet_data's) turned z-up and scaled to the given largest extent."""
+    import trimesh
+
+    mesh = mesh.copy()
+    mesh.merge_vertices(merge_tex=True, merge_norm=True)
+    trimesh.repair.fix_normals(mesh)
+    mesh.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [1, 0, 0]))
+    mesh.apply_scale(length / float(np.max(mesh.extents)))
+    return mesh
+
+
+def concave_meshes(names: Sequence[str] | None = None) -> dict[str, Any]:
+    """name -> closed trimesh.Trimesh of each concave object, or of those named (the duck and
+    the bunny only where pybullet_data is installed)."""
+    import trimesh
+
+    if names is not None and set(names) - set(CONCAVE_OBJECTS):
+        raise ValueError(
+            f"names has {sorted(set(names) - set(CONCAVE_OBJECTS))}, expected some of "
+            f"{list(CONCAVE_OBJECTS)}"
+        )
+    want = list(CONCAVE_OBJECTS) if names is None else list(names)
+
+    r, h, wall, base = 0.036, 0.09, 0.005, 0.006
+    cup = trimesh.creation.revolve(
+        np.array([[0, 0], [r, 0], [r, h], [r - wall, h], [r - wall, base], [0, base], [0, 0]]),
+        sections=48,
+    )
+    leg, thick = 0.06, 0.02
+    outline = np.array([[0, 0], [leg, 0], [leg, thick], [thick, thick], [thick, leg], [0, leg]])
+    # a fan from the inner corner (index 3), which sees the whole L
+    fan = np.array([[3, 4, 5], [3, 5, 0], [3, 0, 1], [3, 1, 2]])
+    bracket = trimesh.creation.extrude_triangulation(outline, fan, 0.09)
+    ring = trimesh.creation.annulus(r_min=0.028, r_max=0.045, height=0.05, sections=48)
+    out = {k: m for k, m in (("cup", cup), ("bracket", bracket), ("ring", ring)) if k in want}
+    try:
+        import pybullet_data
+    except ImportError:
+        return out
+    root = Path(pybullet_data.getDataPath())
+    for name, rel, length in (("duck", "duck.obj", 0.09), ("bunny", "bunny.obj", 0.10)):
+        if name in want and (root / rel).is_file():
+            out[name] = _upright(trimesh.load(str(root / rel), force="mesh"), length)
+    return out
+
+
+def concave_objects(
+    names: Sequence[str] | None = None, cache_dir: str | Path | None = None
+) -> dict[str, Any]:
+    """name -> MeshObject of each of :data:`CONCAVE_OBJECTS` (or of those named) that can be
+    built here, its physics
+    a compound of its convex parts (:func:`gpis_grasp.objects.convex_decomposition`: the parts
+    that ship with the package, else computed once by coacd into cache_dir)."""
+    from gpis_grasp.objects import MeshObject, convex_decomposition
+
+    out = {}
+    for name, mesh in concave_meshes(names).items():
+        obj = MeshObject.from_trimesh(mesh, name, mass=CONCAVE_OBJECTS[name][1])
+        parts = convex_decomposition(obj.vertices, obj.faces, cache_dir=cache_dir)
+        out[name] = MeshObject(name, obj.vertices, obj.faces, obj.mass, obj.friction, parts)
+    return out
