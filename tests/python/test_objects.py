@@ -114,7 +114,7 @@ def test_box_signed_distance_with_yaw() -> None:
     )
 
 
-def test_mesh_signed_distance_is_the_box_distance_on_faces_and_a_bound_off_them() -> None:
+def test_mesh_signed_distance_is_the_box_distance() -> None:
     trimesh = pytest.importorskip("trimesh")
     size = (0.08, 0.05, 0.1)
     mesh = MeshObject.from_trimesh(trimesh.creation.box(extents=size), "box mesh")
@@ -125,16 +125,12 @@ def test_mesh_signed_distance_is_the_box_distance_on_faces_and_a_bound_off_them(
     rng = np.random.default_rng(1058390)
     local = rng.uniform(-0.1, 0.1, size=(2000, 3))
     p = _at(box, YAWED, local)
-    exact, hull = box.signed_distance(p, YAWED), mesh.signed_distance(p, YAWED)
-    # within the slab of every face but one (or inside): the nearest feature is a face, where the
-    # hull's planes give the exact distance
+    # inside, off faces, off edges and off corners alike (concave meshes: test_mesh_objects.py)
     out = np.abs(local) > 0.5 * np.asarray(size)
-    face = out.sum(axis=1) <= 1
-    assert face.sum() > 200 and (~face).sum() > 200
-    np.testing.assert_allclose(hull[face], exact[face], atol=1e-12)
-    # off edges and corners the largest plane distance is a lower bound with the same sign
-    assert np.all(hull <= exact + 1e-12)
-    assert np.all(hull[~face] > 0)
+    assert (out.sum(axis=1) == 0).sum() > 50 and (out.sum(axis=1) >= 2).sum() > 200
+    np.testing.assert_allclose(
+        mesh.signed_distance(p, YAWED), box.signed_distance(p, YAWED), atol=1e-12
+    )
 
 
 # ---- bounds, surface samples, potentials, meshes ----
