@@ -144,7 +144,7 @@ def test_parts_fill_the_mesh_and_leave_its_hollows(concave) -> None:
     # mesh's inside (exact signed distance); the single hull for comparison.
     for name, obj in concave.items():
         lo, hi = obj.vertices.min(axis=0), obj.vertices.max(axis=0)
-        axes = [lo[k] + (np.arange(20) + 0.5) * (hi[k] - lo[k]) / 20 for k in range(3)]
+        axes = [lo[k] + (np.arange(24) + 0.5) * (hi[k] - lo[k]) / 24 for k in range(3)]
         grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
         pl = Placement(0.0, 0.0)
         inside = obj.signed_distance(grid + obj.centre(pl), pl) < 0
@@ -195,3 +195,21 @@ def test_a_cup_of_parts_rests_on_the_table_and_its_hollow_is_empty(concave) -> N
     hit = sc.sim.ray_cast(np.array([[pl.x, pl.y, top + 0.05]]), np.array([[pl.x, pl.y, 0.5]]))
     assert hit["hit"][0] and hit["body"][0] == sc.body
     assert hit["world_p"][0, 2] == pytest.approx(TABLE_TOP_Z + 0.006, abs=3e-3)
+
+
+def test_scaled_scales_the_parts_with_the_mesh(concave) -> None:
+    from gpis_grasp.objects import scaled
+
+    cup = concave["cup"]
+    big = scaled(cup, 1.1)
+    assert big.mass == pytest.approx(cup.mass * 1.1**3)
+    assert len(big.parts) == len(cup.parts)
+    for p, q in zip(cup.parts, big.parts):
+        np.testing.assert_allclose(q, 1.1 * p, rtol=1e-15)
+    # the distance scales too: 1.1 times the cup's at 1.1 times the point
+    pl = Placement(0.0, 0.0)
+    local = np.array([[0.0, 0.0, 0.01], [0.05, 0.0, 0.0], [0.0, 0.034, 0.02]])
+    d = cup.signed_distance(local + cup.centre(pl), pl)
+    np.testing.assert_allclose(
+        big.signed_distance(1.1 * local + big.centre(pl), pl), 1.1 * d, atol=1e-12
+    )
