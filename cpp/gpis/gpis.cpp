@@ -13,6 +13,7 @@
 #include <thread>
 #include <utility>
 
+#include "gpis/exact_gp.hpp"
 #include "gpis/linalg.hpp"
 #include "gpis/memory.hpp"
 
@@ -20,46 +21,11 @@ namespace gpis_grasp::gpis {
 namespace {
 
 using Eigen::Index;
-
-// A new Cholesky pivot whose square is below this fraction of its unknown's noisy prior variance
-// means the new unknown is (numerically) determined by the old ones: duplicate points with little
-// noise. Jitter then starts at kJitterStart and grows tenfold up to kJitterMax (7 tries at most).
-constexpr double kPivotTolerance = 1e-12;
-constexpr double kJitterStart = 1e-10;
-constexpr double kJitterMax = 1e-4;
-// Below this many point pairs (query-observation, or observation-observation when assembling) a
-// loop runs on the calling thread: on a shared 2-core machine waking a team costs more than
-// small loops gain, and idle team threads compete with OpenBLAS's own.
-constexpr Index kParallelPairs = 1 << 16;
-
-/// Per-thread scratch for the streamed prediction, grown on demand and then reused, so the
-/// control loop's calls allocate nothing once warm.
-/// Per-thread scratch of `arrays` arrays of `stride(n)` doubles each, the first at a 64-byte
-/// boundary. The alignment is part of the result: Eigen's vectorised sums peel off the elements
-/// before the first aligned packet, so a buffer that lands at another address mod 32 (malloc
-/// differs from run to run) sums in another order and changes the last bits of f, grad f and the
-/// Hessian, enough to change a closed-loop grasp. Every array starts on a 64-byte boundary.
-struct Workspace {
-  std::vector<double> buf;
-  static Index stride(Index n) { return (n + 7) & ~Index(7); }
-  double* get(Index n, int arrays) {
-    const std::size_t need = static_cast<std::size_t>(stride(n)) * arrays + 8;
-    if (buf.size() < need) buf.resize(need);
-    const auto addr = reinterpret_cast<std::uintptr_t>(buf.data());
-    return buf.data() + ((64 - addr % 64) % 64) / sizeof(double);
-  }
-};
-Workspace& thread_workspace() {
-  thread_local Workspace ws;
-  return ws;
-}
-
-/// A value for a message, readable at any magnitude: "1e-10", "0.0001", "2.5".
-std::string readable(double x) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.3g", x);
-  return buf;
-}
+using exact_gp::kJitterStart;
+using exact_gp::kParallelPairs;
+using exact_gp::readable;
+using exact_gp::thread_workspace;
+using exact_gp::Workspace;
 
 /// Throws unless every coordinate of points is within the kernel's range (Kernel::max_coordinate).
 void check_kernel_range(const Kernel& kernel, const PointsRef& points, const char* name) {
@@ -98,127 +64,35 @@ void check_kernel_support(const Kernel& kernel, const RowMatrixXd& held, const P
   }
 }
 
-/// The weights are finite for observations in range; anything else is reported, not kept.
-void check_weights(const Eigen::VectorXd& alpha) {
-  if (!alpha.allFinite()) {
-    throw std::runtime_error(
-        "the GP's weights overflow: the observations' values (or the prior mean at them) are too "
-        "large for the kernel and noise");
-  }
-}
-
 }  // namespace
 
 Gpis::Gpis(const Kernel& kernel, double bias, std::shared_ptr<const Potential> prior_mean)
-    : kernel_(kernel), bias_(bias), prior_(std::move(prior_mean)) {
-  if (!std::isfinite(bias)) throw std::invalid_argument("prior_mean (bias) must be finite");
-  if (std::abs(bias) > kMaxMagnitude) {
-    throw std::invalid_argument("prior_mean (bias) " + readable(bias) +
-                                " is beyond +-1e150: the GP's weights would overflow");
-  }
-  if (prior_) {
-    dim_ = prior_->dim();
-    if (dim_ < 1 || dim_ > 3) {
-      throw std::invalid_argument("prior_mean has dim " + std::to_string(dim_) +
-                                  ", expected 1, 2 or 3");
-    }
-  }
+    : kernel_(kernel),
+      bias_(bias),
+      prior_(std::move(prior_mean)),
+      dim_(exact_gp::prior_dimension(bias, prior_.get())) {
   offset_.push_back(0);
-}
-
-double Gpis::prior_diag(int component) const {
-  const Radial g = kernel_.radial(0.0);
-  return component == 0 ? g.g0 : -g.g1;
-}
-
-double Gpis::diag_noise(const Observations& o, Index i, int component) const {
-  if (component == 0) return value_noise_scale_ * o.value_noise(i) + o.input_noise(i);
-  return gradient_noise_scale_ * o.gradient_noise(i, component - 1);
-}
-
-void Gpis::evaluate_prior(const double* x, Index n, double* value, double* gradient,
-                          double* hessian) const {
-  if (prior_) {
-    prior_->evaluate_into(x, n, value, gradient, hessian);
-    return;
-  }
-  std::fill(value, value + n, bias_);
-  if (gradient) std::fill(gradient, gradient + n * dim_, 0.0);
-  if (hessian) std::fill(hessian, hessian + n * dim_ * dim_, 0.0);
 }
 
 void Gpis::evaluate_into(const double* x, Index n, double* value, double* gradient,
                          double* hessian) const {
-  evaluate_prior(x, n, value, gradient, hessian);
+  exact_gp::evaluate_prior_mean(prior_.get(), bias_, dim_, x, n, value, gradient, hessian);
   data_term(x, n, value, gradient, hessian);
 }
 
-// Adds the data part k_*^T alpha of the posterior mean (R&W (2006) eq. 2.25) and its derivatives
-// at n queries. With D = q - X (per axis), s = alpha_grad . D and the kernel's radial functions:
-//   mean      += sum_j g0 a_v - g1 s
-//   grad_c    += sum_j (g1 a_v - g2 s) D_c - g1 a_g,c
-//   hess_ce   += sum_j delta_ce (g1 a_v - g2 s) + (g2 a_v - g3 s) D_c D_e - g2 (a_g,c D_e + a_g,e
-//   D_c)
+// Adds the data part of the posterior mean and its derivatives at m queries
+// (exact_gp::add_data_term), in parallel for many query-observation pairs.
 void Gpis::data_term(const double* x, Index m, double* value, double* gradient,
                      double* hessian) const {
   const Index n = num_observations();
   if (n == 0 || m == 0) return;
   const int d = dim_;
-  const bool need_derivs = gradient != nullptr || hessian != nullptr;
-  const bool need_g3 = hessian != nullptr;
-  const Index ns = Workspace::stride(n);
-  const double far_r2 = kernel_.far_squared_distance();
-  using Arr = Eigen::Map<Eigen::ArrayXd>;
-  using CArr = Eigen::Map<const Eigen::ArrayXd>;
-
   auto one_query = [&](Index i, double* scratch) {
-    // scratch layout: D (d arrays), r2, g0, g1, g2, g3, s, u, t, each ns doubles
-    const double* q = x + i * d;
-    Arr r2(scratch + d * ns, n), g0(scratch + (d + 1) * ns, n), g1(scratch + (d + 2) * ns, n),
-        g2(scratch + (d + 3) * ns, n), g3(scratch + (d + 4) * ns, n), s(scratch + (d + 5) * ns, n),
-        u(scratch + (d + 6) * ns, n), t(scratch + (d + 7) * ns, n);
-    r2.setZero();
-    s.setZero();
-    for (int c = 0; c < d; ++c) {
-      Arr D(scratch + c * ns, n);
-      D = q[c] - pts_soa_.col(c).array();
-      r2 += D.square();
-      s += alpha_grad_.col(c).array() * D;
-    }
-    // Far from every observation the data term is exactly 0; computing it would multiply those
-    // zeros by s, which may overflow there (0 * inf).
-    if (r2.minCoeff() > far_r2) return;
-    kernel_.radial(r2.data(), n, g0.data(), g1.data(), g2.data(), need_g3 ? g3.data() : nullptr);
-    const CArr av(alpha_value_.data(), n);
-    value[i] += (g0 * av - g1 * s).sum();
-    if (!need_derivs) return;
-    u = g1 * av - g2 * s;
-    if (gradient) {
-      for (int c = 0; c < d; ++c) {
-        const Arr D(scratch + c * ns, n);
-        gradient[i * d + c] += (u * D - g1 * alpha_grad_.col(c).array()).sum();
-      }
-    }
-    if (hessian) {
-      t = g2 * av - g3 * s;
-      const double usum = u.sum();
-      double* H = hessian + i * d * d;
-      for (int c = 0; c < d; ++c) {
-        const Arr Dc(scratch + c * ns, n);
-        for (int e = c; e < d; ++e) {
-          const Arr De(scratch + e * ns, n);
-          double h = (t * Dc * De -
-                      g2 * (alpha_grad_.col(c).array() * De + alpha_grad_.col(e).array() * Dc))
-                         .sum();
-          if (c == e) h += usum;
-          H[c * d + e] += h;
-          if (e != c) H[e * d + c] += h;
-        }
-      }
-    }
+    exact_gp::add_data_term(kernel_, weights_, x + i * d, scratch, value + i,
+                            gradient ? gradient + i * d : nullptr,
+                            hessian ? hessian + i * d * d : nullptr);
   };
-
-  const int arrays = d + 8;
+  const int arrays = exact_gp::data_term_arrays(d);
   if (m * n < kParallelPairs) {
     double* scratch = thread_workspace().get(n, arrays);
     for (Index i = 0; i < m; ++i) one_query(i, scratch);
@@ -234,11 +108,7 @@ void Gpis::data_term(const double* x, Index m, double* value, double* gradient,
 
 Prediction Gpis::predict(const PointsRef& queries, bool gradient, bool hessian,
                          bool variance) const {
-  if (dim_ == 0) {
-    throw std::invalid_argument(
-        "this GPIS has no observations and no prior-mean potential, so its dimension is unknown; "
-        "add observations first");
-  }
+  exact_gp::require_dimension(dim_);
   const Index m = queries.rows();
   const int d = dim_;
   if (queries.cols() != d) check_points(queries, d, "queries");
@@ -270,12 +140,7 @@ Prediction Gpis::predict(const PointsRef& queries, bool gradient, bool hessian,
   check_kernel_range(kernel_, queries, "queries");
   RowMatrixXd storage;
   const double* x = dense_rows(queries, storage);
-  Prediction p;
-  p.mean.resize(m);
-  if (gradient) p.gradient.resize(m, d);
-  if (hessian) p.hessian.resize(m, d * d);
-  evaluate_into(x, m, p.mean.data(), gradient ? p.gradient.data() : nullptr,
-                hessian ? p.hessian.data() : nullptr);
+  Prediction p = exact_gp::mean_prediction(*this, x, m, gradient, hessian);
 
   if (variance) {
     const double prior_var = kernel_.radial(0.0).g0;
@@ -290,21 +155,8 @@ Prediction Gpis::predict(const PointsRef& queries, bool gradient, bool hessian,
         const bool par = nb * n >= kParallelPairs;
 #pragma omp parallel for schedule(static) if (par)
         for (Index k = 0; k < nb; ++k) {
-          const double* q = x + (q0 + k) * d;
-          for (Index j = 0; j < n; ++j) {
-            double dv[3];
-            double r2 = 0.0;
-            for (int c = 0; c < d; ++c) {
-              dv[c] = q[c] - obs_.points(j, c);
-              r2 += dv[c] * dv[c];
-            }
-            const Radial g = kernel_.radial(r2);
-            const Index o = offset_[j];
-            Ks(o, k) = g.g0;
-            if (obs_.has_normal(j)) {
-              for (int b = 0; b < d; ++b) Ks(o + 1 + b, k) = -g.g1 * dv[b];
-            }
-          }
+          exact_gp::cross_covariance(kernel_, x + (q0 + k) * d, obs_.points, offset_,
+                                     Ks.col(k).data());
         }
         linalg::solve_lower(
             {const_cast<double*>(chol_.data()), int(n_u_), int(n_u_), int(chol_.rows())},
@@ -319,15 +171,6 @@ Prediction Gpis::predict(const PointsRef& queries, bool gradient, bool hessian,
 }
 
 namespace {
-
-/// Offsets of each observation's first unknown, for observations [0, n), plus the total at the end.
-std::vector<Index> unknown_offsets(const Observations& o) {
-  const Index n = o.points.rows();
-  const Index d = o.points.cols();
-  std::vector<Index> off(n + 1, 0);
-  for (Index i = 0; i < n; ++i) off[i + 1] = off[i] + 1 + (o.has_normal(i) ? d : 0);
-  return off;
-}
 
 /// Runs body(begin, end) over chunks of `chunk` indices of [0, n), handed out in order, on
 /// `threads` threads (the calling one among them). Plain threads, not an OpenMP team, for work that
@@ -424,16 +267,6 @@ Index factor_capacity(Index nu, double workspace, const std::string& what) {
   return std::clamp(fits, nu, want);
 }
 
-/// True when every pivot L(u, u), u in [u0, u1), keeps at least kPivotTolerance of its unknown's
-/// variance diag(u - u0): the new unknowns are not (numerically) copies of earlier ones.
-bool pivots_ok(const Eigen::MatrixXd& L, Index u0, Index u1, const Eigen::VectorXd& diag) {
-  for (Index u = u0; u < u1; ++u) {
-    const double p = L(u, u);
-    if (!std::isfinite(p) || p * p < kPivotTolerance * diag(u - u0)) return false;
-  }
-  return true;
-}
-
 }  // namespace
 
 Eigen::VectorXd Gpis::residuals(const Observations& obs, const std::vector<Index>& off,
@@ -443,66 +276,46 @@ Eigen::VectorXd Gpis::residuals(const Observations& obs, const std::vector<Index
   const int d = static_cast<int>(obs.points.cols());
   Eigen::VectorXd m_value(k);
   RowMatrixXd m_grad(k, d);
-  if (prior_) {
-    const RowMatrixXd pts = obs.points.bottomRows(k);
-    prior_->evaluate_into(pts.data(), k, m_value.data(), m_grad.data(), nullptr);
-  } else {
-    m_value.setConstant(bias_);
-    m_grad.setZero();
-  }
+  exact_gp::evaluate_prior_mean(prior_.get(), bias_, d, obs.points.data() + obs_begin * d, k,
+                                m_value.data(), m_grad.data(), nullptr);
   Eigen::VectorXd r(off[n] - off[obs_begin]);
   for (Index i = obs_begin; i < n; ++i) {
-    const Index o = off[i] - off[obs_begin];
-    r(o) = obs.values(i) - m_value(i - obs_begin);
-    if (obs.has_normal(i)) {
-      for (int b = 0; b < d; ++b) {
-        r(o + 1 + b) = normal_scale_ * obs.normals(i, b) - m_grad(i - obs_begin, b);
-      }
-    }
+    exact_gp::residual_targets(obs, i, m_value(i - obs_begin), m_grad.row(i - obs_begin).data(),
+                               scales_.normal_scale, r.data() + off[i] - off[obs_begin]);
   }
   return r;
 }
 
 void Gpis::refit(Observations obs, double start_jitter) {
-  const std::vector<Index> off = unknown_offsets(obs);
+  const std::vector<Index> off = exact_gp::unknown_offsets(obs, nullptr);
   const Index nu = off.back();
   // Beside the factor: the diagonal, residuals, w and alpha (n_u each) and the prediction arrays.
   const double workspace = 8.0 * (4.0 * double(nu) + 2.0 * double(obs.points.size()));
   const Index cap = factor_capacity(nu, workspace, unknowns_phrase(obs, nu) + ": the Gram factor");
   Eigen::MatrixXd L(cap, cap);
-  Eigen::VectorXd diag;
-  double jitter = start_jitter;
-  for (;;) {
-    assemble_lower(kernel_, obs, off, 0, L.data(), cap, [&](Index i, int comp) {
-      return diag_noise(obs, i, comp) + jitter * prior_diag(comp);
-    });
-    diag = L.diagonal().head(nu);
-    const int info = linalg::cholesky_lower({L.data(), int(nu), int(nu), int(cap)});
-    if (info == 0 && pivots_ok(L, 0, nu, diag)) break;
-    jitter = jitter == 0.0 ? kJitterStart : jitter * 10.0;
-    if (jitter > kJitterMax * 1.0001) {
-      throw std::runtime_error(
-          "the Gram matrix is not positive definite even with diagonal jitter " +
-          readable(kJitterMax) +
-          " x prior variance: look for duplicate points with conflicting values or normals and "
-          "zero noise");
-    }
-  }
+  const Hyperparameters h = hyperparameters();
+  const double jitter =
+      exact_gp::factor_with_jitter(start_jitter, "the Gram matrix", [&](double j) {
+        assemble_lower(kernel_, obs, off, 0, L.data(), cap, [&](Index i, int comp) {
+          return exact_gp::diag_noise(obs, i, comp, h) +
+                 j * exact_gp::prior_variance(kernel_, comp);
+        });
+        const Eigen::VectorXd diag = L.diagonal().head(nu);
+        const int info = linalg::cholesky_lower({L.data(), int(nu), int(nu), int(cap)});
+        return info == 0 && exact_gp::pivots_ok(L, 0, nu, diag);
+      });
   Eigen::VectorXd resid = residuals(obs, off, 0);
   Eigen::VectorXd w = resid;
   const linalg::Block Lb{L.data(), int(nu), int(nu), int(cap)};
   linalg::solve_lower(Lb, {w.data(), int(nu), 1, int(std::max<Index>(nu, 1))}, false);
   Eigen::VectorXd alpha = w;
   linalg::solve_lower(Lb, {alpha.data(), int(nu), 1, int(std::max<Index>(nu, 1))}, true);
-  check_weights(alpha);
+  exact_gp::check_weights(alpha);
 
   // An incremental add that fell back to a refit starts above the jitter the GP had: that rise is
   // reported too.
   if (jitter > start_jitter || jitter > jitter_) {
-    warnings_.push_back(
-        "GPIS: the Gram matrix is near-singular (duplicate or near-duplicate "
-        "observations with little noise); added diagonal jitter " +
-        readable(jitter) + " x prior variance");
+    warnings_.push_back(exact_gp::jitter_warning("GPIS: the Gram matrix", jitter));
   }
 
   dim_ = static_cast<int>(obs.points.cols());
@@ -514,11 +327,11 @@ void Gpis::refit(Observations obs, double start_jitter) {
   w_ = std::move(w);
   alpha_ = std::move(alpha);
   jitter_ = jitter;
-  rebuild_prediction_arrays();
+  weights_ = exact_gp::mean_weights(obs_, nullptr, offset_, alpha_);
 }
 
 bool Gpis::try_incremental(Observations& obs, Index obs_begin) {
-  const std::vector<Index> off = unknown_offsets(obs);
+  const std::vector<Index> off = exact_gp::unknown_offsets(obs, nullptr);
   const Index n0 = n_u_;
   const Index nu = off.back();
   const Index m = nu - n0;
@@ -543,8 +356,10 @@ bool Gpis::try_incremental(Observations& obs, Index obs_begin) {
   const int ld = static_cast<int>(chol_.rows());
   // Rows of the new unknowns: [K21 K22]; the old factor L11 is not touched, so a failure below
   // leaves the GP as it was.
+  const Hyperparameters h = hyperparameters();
   assemble_lower(kernel_, obs, off, obs_begin, chol_.data(), ld, [&](Index i, int comp) {
-    return diag_noise(obs, i, comp) + jitter_ * prior_diag(comp);
+    return exact_gp::diag_noise(obs, i, comp, h) +
+           jitter_ * exact_gp::prior_variance(kernel_, comp);
   });
   const Eigen::VectorXd diag = chol_.diagonal().segment(n0, m);
   double* L11 = chol_.data();
@@ -554,7 +369,7 @@ bool Gpis::try_incremental(Observations& obs, Index obs_begin) {
   linalg::solve_lower_right_transpose({L11, int(n0), int(n0), ld}, {L21, int(m), int(n0), ld});
   linalg::subtract_aat_lower({L21, int(m), int(n0), ld}, {L22, int(m), int(m), ld});
   if (linalg::cholesky_lower({L22, int(m), int(m), ld}) != 0) return false;
-  if (!pivots_ok(chol_, n0, nu, diag)) return false;
+  if (!exact_gp::pivots_ok(chol_, n0, nu, diag)) return false;
 
   // w2 = L22^-1 (r2 - L21 w1); alpha = L^-T w.
   Eigen::VectorXd resid(nu), w(nu);
@@ -567,7 +382,7 @@ bool Gpis::try_incremental(Observations& obs, Index obs_begin) {
   linalg::solve_lower({L22, int(m), int(m), ld}, {w.data() + n0, int(m), 1, int(m)}, false);
   Eigen::VectorXd alpha = w;
   linalg::solve_lower({L11, int(nu), int(nu), ld}, {alpha.data(), int(nu), 1, int(nu)}, true);
-  check_weights(alpha);
+  exact_gp::check_weights(alpha);
 
   obs_ = std::move(obs);
   offset_ = off;
@@ -575,22 +390,8 @@ bool Gpis::try_incremental(Observations& obs, Index obs_begin) {
   resid_ = std::move(resid);
   w_ = std::move(w);
   alpha_ = std::move(alpha);
-  rebuild_prediction_arrays();
+  weights_ = exact_gp::mean_weights(obs_, nullptr, offset_, alpha_);
   return true;
-}
-
-void Gpis::rebuild_prediction_arrays() {
-  const Index n = obs_.points.rows();
-  const int d = dim_;
-  pts_soa_ = obs_.points;
-  alpha_value_.resize(n);
-  alpha_grad_.setZero(n, d);
-  for (Index i = 0; i < n; ++i) {
-    alpha_value_(i) = alpha_(offset_[i]);
-    if (obs_.has_normal(i)) {
-      for (int b = 0; b < d; ++b) alpha_grad_(i, b) = alpha_(offset_[i] + 1 + b);
-    }
-  }
 }
 
 void Gpis::add(const PointsRef& points, const std::optional<RowMatrixXd>& normals,
@@ -600,24 +401,9 @@ void Gpis::add(const PointsRef& points, const std::optional<RowMatrixXd>& normal
   check_observation_points(points, dim_);
   check_kernel_range(kernel_, points, "points");
   check_kernel_support(kernel_, obs_.points, points);
-  const Index k = points.rows();
-  const Index d = points.cols();
-  if (k == 0) return;
-  Observations o = make_observations(points, normals, values, value_noise, gradient_noise);
-  if (point_covariance) {
-    check_point_covariance(*point_covariance, k, d);
-    // g: the observed normal, else the current posterior mean gradient (0 for an empty GP with a
-    // constant prior, where the first-order input noise then vanishes).
-    RowMatrixXd g = o.normals;
-    if (!normals && dim_ != 0) {
-      Eigen::VectorXd tmp(k);
-      const RowMatrixXd pts = o.points;
-      evaluate_into(pts.data(), k, tmp.data(), g.data(), nullptr);
-    }
-    o.input_noise = input_noise_variance(*point_covariance, g);
-  }
-
-  condition(o);
+  if (points.rows() == 0) return;
+  condition(exact_gp::observations_to_add(*this, dim_, points, normals, values, value_noise,
+                                          gradient_noise, point_covariance));
 }
 
 std::string Gpis::conflict_warning(const Observations& all, Index obs_begin) const {
@@ -625,6 +411,7 @@ std::string Gpis::conflict_warning(const Observations& all, Index obs_begin) con
   const int d = static_cast<int>(all.points.cols());
   // Points this close (relative to the length scale) are one point to the GP.
   const double tol = 1e-9 * kernel_.length_scale();
+  const Hyperparameters h = hyperparameters();
   std::vector<Index> order(n);
   for (Index i = 0; i < n; ++i) order[i] = i;
   std::sort(order.begin(), order.end(),
@@ -637,7 +424,7 @@ std::string Gpis::conflict_warning(const Observations& all, Index obs_begin) con
   for (Index i = obs_begin; i < n; ++i) {
     const double x = all.points(i, 0);
     const auto first = std::lower_bound(sorted_x.begin(), sorted_x.end(), x - tol);
-    double lo = all.values(i), hi = lo, noise = diag_noise(all, i, 0);
+    double lo = all.values(i), hi = lo, noise = exact_gp::diag_noise(all, i, 0, h);
     Index count = 0;
     for (auto it = first; it != sorted_x.end() && *it <= x + tol; ++it) {
       const Index j = order[it - sorted_x.begin()];
@@ -645,7 +432,7 @@ std::string Gpis::conflict_warning(const Observations& all, Index obs_begin) con
       ++count;
       lo = std::min(lo, all.values(j));
       hi = std::max(hi, all.values(j));
-      noise = std::max(noise, diag_noise(all, j, 0));
+      noise = std::max(noise, exact_gp::diag_noise(all, j, 0, h));
     }
     // Values further apart than three standard deviations of their noise contradict each other.
     if (hi - lo > 3.0 * std::sqrt(2.0 * noise) && hi - lo > worst) {
@@ -735,12 +522,12 @@ Eigen::Matrix<double, 5, 1> Gpis::log_marginal_likelihood_gradient() const {
         }
       }
     }
-    g_vn += (a(oi) * a(oi) - W(oi, oi)) * value_noise_scale_ * obs_.value_noise(i);
+    g_vn += (a(oi) * a(oi) - W(oi, oi)) * scales_.value_noise_scale * obs_.value_noise(i);
     for (Index r = 1; r < ni; ++r) {
-      g_gn += (a(oi + r) * a(oi + r) - W(oi + r, oi + r)) * gradient_noise_scale_ *
+      g_gn += (a(oi + r) * a(oi + r) - W(oi + r, oi + r)) * scales_.gradient_noise_scale *
               obs_.gradient_noise(i, r - 1);
       // The targets depend on the normal scale: dL/dlog s = -alpha^T dy/dlog s, dy = s n.
-      g_ns -= a(oi + r) * normal_scale_ * obs_.normals(i, r - 1);
+      g_ns -= a(oi + r) * scales_.normal_scale * obs_.normals(i, r - 1);
     }
   }
   grad << 0.5 * g_len, 0.5 * g_var, 0.5 * g_vn, 0.5 * g_gn, g_ns;
@@ -748,37 +535,16 @@ Eigen::Matrix<double, 5, 1> Gpis::log_marginal_likelihood_gradient() const {
 }
 
 void Gpis::set_hyperparameters(const Hyperparameters& h) {
-  if (!(h.value_noise_scale > 0.0) || !std::isfinite(h.value_noise_scale)) {
-    throw std::invalid_argument("value_noise_scale must be positive and finite");
-  }
-  if (!(h.gradient_noise_scale > 0.0) || !std::isfinite(h.gradient_noise_scale)) {
-    throw std::invalid_argument("gradient_noise_scale must be positive and finite");
-  }
-  if (!(h.normal_scale > 0.0) || !std::isfinite(h.normal_scale)) {
-    throw std::invalid_argument("normal_scale must be positive and finite");
-  }
-  const Kernel new_kernel = kernel_.with_parameters(h.length_scale, h.variance);
-  check_kernel_range(new_kernel, obs_.points, "the observations' points");
-  const Hyperparameters old = hyperparameters();
-  kernel_ = new_kernel;
-  value_noise_scale_ = h.value_noise_scale;
-  gradient_noise_scale_ = h.gradient_noise_scale;
-  normal_scale_ = h.normal_scale;
-  if (num_observations() == 0) return;
-  try {
-    refit(obs_, 0.0);
-  } catch (...) {
-    kernel_ = kernel_.with_parameters(old.length_scale, old.variance);
-    value_noise_scale_ = old.value_noise_scale;
-    gradient_noise_scale_ = old.gradient_noise_scale;
-    normal_scale_ = old.normal_scale;
-    throw;
-  }
+  exact_gp::check_scales(h);
+  check_kernel_range(kernel_.with_parameters(h.length_scale, h.variance), obs_.points,
+                     "the observations' points");
+  exact_gp::assign_hyperparameters(h, kernel_, scales_, [&] {
+    if (num_observations() > 0) refit(obs_, 0.0);
+  });
 }
 
 Hyperparameters Gpis::hyperparameters() const {
-  return {kernel_.length_scale(), kernel_.variance(), value_noise_scale_, gradient_noise_scale_,
-          normal_scale_};
+  return exact_gp::hyperparameters_of(kernel_, scales_);
 }
 
 Eigen::MatrixXd Gpis::cholesky_factor() const {

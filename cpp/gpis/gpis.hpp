@@ -10,33 +10,13 @@
 #include <string>
 #include <vector>
 
+#include "gpis/exact_gp.hpp"
 #include "gpis/kernel.hpp"
 #include "gpis/memory.hpp"
 #include "gpis/observations.hpp"
 #include "gpis/potential.hpp"
 
 namespace gpis_grasp::gpis {
-
-/// Posterior quantities at M query points of dimension d. Members not asked for are empty.
-struct Prediction {
-  Eigen::VectorXd mean;  ///< E[f(x_i)], shape (M,): the implicit shape potential
-  RowMatrixXd gradient;  ///< grad of the mean, shape (M, d); -gradient is the implicit shape field
-  RowMatrixXd hessian;   ///< Hessian of the mean, row-major d x d per row, shape (M, d*d)
-  Eigen::VectorXd variance;  ///< Var[f(x_i)], shape (M,), clamped to [0, prior variance]
-};
-
-/// Hyperparameters that fit_hyperparameters() tunes: the kernel's two, multipliers on the
-/// per-observation value and gradient noise, and the normal scale: observed normals are unit
-/// vectors, and a gradient observation asserts grad f = normal_scale * n. With 1 (the paper's
-/// choice) f reads as a signed distance near the surface; a kernel whose length scale is much
-/// shorter than the distance over which f returns to its bias wants about bias / length_scale.
-struct Hyperparameters {
-  double length_scale;
-  double variance;
-  double value_noise_scale = 1.0;
-  double gradient_noise_scale = 1.0;
-  double normal_scale = 1.0;
-};
 
 /// A GP implicit surface. Mutable only through add() and set_hyperparameters(); both are atomic:
 /// when they throw, the GP keeps its earlier state. Work that needs more memory than
@@ -104,30 +84,23 @@ class Gpis : public Potential {
   std::vector<std::string> take_warnings() const;
 
  private:
-  void evaluate_prior(const double* x, Eigen::Index n, double* value, double* gradient,
-                      double* hessian) const;
   void data_term(const double* x, Eigen::Index n, double* value, double* gradient,
                  double* hessian) const;
   Eigen::VectorXd residuals(const Observations& obs, const std::vector<Eigen::Index>& offset,
                             Eigen::Index obs_begin) const;
   void refit(Observations obs, double start_jitter);
   bool try_incremental(Observations& obs, Eigen::Index obs_begin);
-  void rebuild_prediction_arrays();
   void condition(const Observations& o);
   /// A warning when observations [obs_begin, n) of `all` share a point (within 1e-9 length
   /// scales) with observations whose values differ by more than their value noise explains; empty
   /// otherwise.
   std::string conflict_warning(const Observations& all, Eigen::Index obs_begin) const;
-  double diag_noise(const Observations& o, Eigen::Index i, int component) const;
-  double prior_diag(int component) const;
 
   Kernel kernel_;
   double bias_;
   std::shared_ptr<const Potential> prior_;
   int dim_ = 0;
-  double value_noise_scale_ = 1.0;
-  double gradient_noise_scale_ = 1.0;
-  double normal_scale_ = 1.0;
+  exact_gp::Scales scales_;
   double jitter_ = 0.0;
 
   Observations obs_;
@@ -138,11 +111,7 @@ class Gpis : public Potential {
   Eigen::VectorXd w_;      ///< L^-1 resid
   Eigen::VectorXd alpha_;  ///< L^-T w
 
-  // Structure-of-arrays copies for the streamed prediction: point coordinates per axis, alpha split
-  // into the value weight and the gradient weights (zero without a normal), each of length n.
-  Eigen::MatrixXd pts_soa_;      ///< (n, d)
-  Eigen::VectorXd alpha_value_;  ///< (n,)
-  Eigen::MatrixXd alpha_grad_;   ///< (n, d)
+  exact_gp::MeanWeights weights_;  ///< alpha laid out for the streamed prediction
   mutable std::vector<std::string> warnings_;
 };
 

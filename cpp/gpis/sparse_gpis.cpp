@@ -14,43 +14,18 @@ namespace {
 
 using Eigen::Index;
 
-// As in Gpis: a pivot whose square is below this fraction of its unknown's noisy variance means a
-// (numerically) duplicated observation; jitter then starts at kJitterStart and grows tenfold up
-// to kJitterMax.
-constexpr double kPivotTolerance = 1e-12;
-constexpr double kJitterStart = 1e-10;
-constexpr double kJitterMax = 1e-4;
+using exact_gp::kJitterStart;
+using exact_gp::kParallelPairs;
+using exact_gp::readable;
+using exact_gp::thread_workspace;
+using exact_gp::Workspace;
+
 // Cell indices per axis are packed in 21 bits each; points must lie within this many cells of the
 // origin (queries beyond it are far from every cell and get the prior).
 constexpr std::int64_t kIndexBias = std::int64_t(1) << 20;
 constexpr double kMaxCells = 0.5 * static_cast<double>(kIndexBias);
-// Below this many query-observation pairs a batch runs on the calling thread.
-constexpr Index kParallelPairs = 1 << 16;
 // Spare rows and columns in a fitted cell's factor: four observations with normals in 3D.
 constexpr Index kSpareUnknowns = 16;
-
-std::string readable(double x) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.3g", x);
-  return buf;
-}
-
-/// Per-thread scratch whose arrays start on 64-byte boundaries, so that Eigen's vectorised sums
-/// run in the same order whatever address malloc gives (see Gpis's workspace).
-struct Workspace {
-  std::vector<double> buf;
-  static Index stride(Index n) { return (n + 7) & ~Index(7); }
-  double* get(Index n, int arrays) {
-    const std::size_t need = static_cast<std::size_t>(stride(n)) * arrays + 8;
-    if (buf.size() < need) buf.resize(need);
-    const auto addr = reinterpret_cast<std::uintptr_t>(buf.data());
-    return buf.data() + ((64 - addr % 64) % 64) / sizeof(double);
-  }
-};
-Workspace& thread_workspace() {
-  thread_local Workspace ws;
-  return ws;
-}
 
 /// The quintic smoothstep s(z) = 10 z^3 - 15 z^4 + 6 z^5 on [0, 1] (0 below, 1 above) and its
 /// first two derivatives: C^2, with s(z) + s(1 - z) = 1.
@@ -66,15 +41,6 @@ inline void smoothstep(double z, double& s, double& ds, double& d2s) {
     ds = 30.0 * z2 * (1.0 - z) * (1.0 - z);
     d2s = 60.0 * z * (1.0 - z) * (1.0 - 2.0 * z);
   }
-}
-
-std::vector<Index> offsets_of(const Observations& o, const std::vector<Index>& members) {
-  const Index d = o.points.cols();
-  std::vector<Index> off(members.size() + 1, 0);
-  for (std::size_t k = 0; k < members.size(); ++k) {
-    off[k + 1] = off[k] + 1 + (o.has_normal(members[k]) ? d : 0);
-  }
-  return off;
 }
 
 /// The noisy Gram matrix's lower block rows of members [row_begin, n) against members [0, i],
@@ -109,12 +75,12 @@ void assemble_rows(const Kernel& kernel, const Observations& o, const std::vecto
 
 SparseGpis::SparseGpis(const Kernel& kernel, double bias, std::shared_ptr<const Potential> prior,
                        SparseGrid grid)
-    : kernel_(kernel), bias_(bias), prior_(std::move(prior)) {
+    : kernel_(kernel),
+      bias_(bias),
+      prior_(std::move(prior)),
+      dim_(exact_gp::prior_dimension(bias, prior_.get())) {
   SparseGrid& grid_ = fine_.grid;
   grid_ = std::move(grid);
-  if (!std::isfinite(bias) || std::abs(bias) > kMaxMagnitude) {
-    throw std::invalid_argument("prior_mean (bias) must be finite, within +-1e150");
-  }
   if (!(grid_.cell_size >= 0.0) || !std::isfinite(grid_.cell_size)) {
     throw std::invalid_argument(
         "cell_size must be positive and finite (or None: chosen from the "
@@ -129,13 +95,6 @@ SparseGpis::SparseGpis(const Kernel& kernel, double bias, std::shared_ptr<const 
     throw std::invalid_argument("margin must be finite (>= 0 cells, or negative: automatic), got " +
                                 readable(grid_.margin));
   }
-  if (prior_) {
-    dim_ = prior_->dim();
-    if (dim_ < 1 || dim_ > 3) {
-      throw std::invalid_argument("prior_mean has dim " + std::to_string(dim_) +
-                                  ", expected 1, 2 or 3");
-    }
-  }
   if (grid_.origin.size() != 0) {
     if (dim_ != 0 && grid_.origin.size() != dim_) {
       throw std::invalid_argument("origin has " + std::to_string(grid_.origin.size()) +
@@ -146,11 +105,6 @@ SparseGpis::SparseGpis(const Kernel& kernel, double bias, std::shared_ptr<const 
       throw std::invalid_argument("origin must hold 1 to 3 finite coordinates");
     }
   }
-}
-
-double SparseGpis::diag_noise(const Observations& o, Index i, int component) const {
-  if (component == 0) return value_noise_scale_ * o.value_noise(i) + o.input_noise(i);
-  return gradient_noise_scale_ * o.gradient_noise(i, component - 1);
 }
 
 std::int64_t SparseGpis::key_of(const std::int64_t* index, int d) {
@@ -212,60 +166,32 @@ SparseGrid SparseGpis::chosen_grid(const PointsRef& points) const {
   return g;
 }
 
-void SparseGpis::evaluate_prior(const double* x, Index n, double* value, double* gradient,
-                                double* hessian) const {
-  if (prior_) {
-    prior_->evaluate_into(x, n, value, gradient, hessian);
-    return;
-  }
-  std::fill(value, value + n, bias_);
-  if (gradient) std::fill(gradient, gradient + n * dim_, 0.0);
-  if (hessian) std::fill(hessian, hessian + n * dim_ * dim_, 0.0);
-}
-
 Eigen::RowVectorXd SparseGpis::residual_row(const Observations& o, Index i, const double* m_value,
                                             const double* m_grad) const {
-  const int d = static_cast<int>(o.points.cols());
-  Eigen::RowVectorXd r = Eigen::RowVectorXd::Zero(1 + d);
-  r(0) = o.values(i) - *m_value;
-  if (o.has_normal(i)) {
-    for (int b = 0; b < d; ++b) r(1 + b) = normal_scale_ * o.normals(i, b) - m_grad[b];
-  }
+  Eigen::RowVectorXd r = Eigen::RowVectorXd::Zero(1 + o.points.cols());
+  exact_gp::residual_targets(o, i, *m_value, m_grad, scales_.normal_scale, r.data());
   return r;
 }
 
 std::string SparseGpis::fit_cell(const Data& data, Cell& c, double start_jitter) const {
   const Observations& o = data.obs;
-  c.offset = offsets_of(o, c.members);
+  c.offset = exact_gp::unknown_offsets(o, &c.members);
   const Index nu = c.offset.back();
-  const Radial g0 = kernel_.radial(0.0);
-  double jitter = start_jitter;
+  const Hyperparameters h = hyperparameters();
   // Room for a few more observations with normals, so that the first touches of a cell extend its
   // factor in place.
   const Index cap = nu + kSpareUnknowns;
-  for (;;) {
-    c.chol.resize(cap, cap);
-    assemble_rows(kernel_, o, c.members, c.offset, 0, c.chol, 0, [&](Index i, int comp) {
-      return diag_noise(o, i, comp) + jitter * (comp == 0 ? g0.g0 : -g0.g1);
-    });
-    const Eigen::VectorXd diag = c.chol.diagonal().head(nu);
-    Eigen::Ref<Eigen::MatrixXd> K = c.chol.topLeftCorner(nu, nu);
-    Eigen::LLT<Eigen::Ref<Eigen::MatrixXd>, Eigen::Lower> llt(K);
-    bool ok = llt.info() == Eigen::Success;
-    for (Index u = 0; ok && u < nu; ++u) {
-      const double p = c.chol(u, u);
-      ok = std::isfinite(p) && p * p >= kPivotTolerance * diag(u);
-    }
-    if (ok) break;
-    jitter = jitter == 0.0 ? kJitterStart : jitter * 10.0;
-    if (jitter > kJitterMax * 1.0001) {
-      throw std::runtime_error(
-          "a cell's Gram matrix is not positive definite even with diagonal jitter " +
-          readable(kJitterMax) +
-          " x prior variance: look for duplicate points with conflicting values or normals and "
-          "zero noise");
-    }
-  }
+  const double jitter =
+      exact_gp::factor_with_jitter(start_jitter, "a cell's Gram matrix", [&](double j) {
+        c.chol.resize(cap, cap);
+        assemble_rows(kernel_, o, c.members, c.offset, 0, c.chol, 0, [&](Index i, int comp) {
+          return exact_gp::diag_noise(o, i, comp, h) + j * exact_gp::prior_variance(kernel_, comp);
+        });
+        const Eigen::VectorXd diag = c.chol.diagonal().head(nu);
+        Eigen::Ref<Eigen::MatrixXd> K = c.chol.topLeftCorner(nu, nu);
+        Eigen::LLT<Eigen::Ref<Eigen::MatrixXd>, Eigen::Lower> llt(K);
+        return llt.info() == Eigen::Success && exact_gp::pivots_ok(c.chol, 0, nu, diag);
+      });
   c.w.resize(nu);
   for (std::size_t k = 0; k < c.members.size(); ++k) {
     c.w.segment(c.offset[k], c.offset[k + 1] - c.offset[k]) =
@@ -276,25 +202,23 @@ std::string SparseGpis::fit_cell(const Data& data, Cell& c, double start_jitter)
   c.jitter = jitter;
   finish_cell(data, c, c.chol);
   if (!raised) return {};
-  return "SparseGPIS: a cell's Gram matrix is near-singular (duplicate or near-duplicate "
-         "observations with little noise); added diagonal jitter " +
-         readable(jitter) + " x prior variance";
+  return exact_gp::jitter_warning("SparseGPIS: a cell's Gram matrix", jitter);
 }
 
 bool SparseGpis::extend_cell(const Data& data, const Cell& old, Cell& c) const {
   const Observations& o = data.obs;
   const std::size_t n_old = old.members.size();
-  const std::vector<Index> off = offsets_of(o, c.members);
+  const std::vector<Index> off = exact_gp::unknown_offsets(o, &c.members);
   const Index n0 = old.offset.back();
   const Index nu = off.back();
   const Index m = nu - n0;
-  const Radial g0 = kernel_.radial(0.0);
+  const Hyperparameters h = hyperparameters();
   c.key = old.key;
   c.jitter = old.jitter;
   // Rows of the new unknowns [K21 K22] against all columns.
   Eigen::MatrixXd rows(m, nu);
   assemble_rows(kernel_, o, c.members, off, n_old, rows, n0, [&](Index i, int comp) {
-    return diag_noise(o, i, comp) + c.jitter * (comp == 0 ? g0.g0 : -g0.g1);
+    return exact_gp::diag_noise(o, i, comp, h) + c.jitter * exact_gp::prior_variance(kernel_, comp);
   });
   const Eigen::VectorXd diag = rows.rightCols(m).diagonal();
   const auto L11 = old.chol.topLeftCorner(n0, n0).triangularView<Eigen::Lower>();
@@ -304,11 +228,7 @@ bool SparseGpis::extend_cell(const Data& data, const Cell& old, Cell& c) const {
   Eigen::MatrixXd S = rows.rightCols(m);
   S.selfadjointView<Eigen::Lower>().rankUpdate(L21t.transpose(), -1.0);
   Eigen::LLT<Eigen::Ref<Eigen::MatrixXd>, Eigen::Lower> llt(S);
-  if (llt.info() != Eigen::Success) return false;
-  for (Index u = 0; u < m; ++u) {
-    const double p = S(u, u);
-    if (!std::isfinite(p) || p * p < kPivotTolerance * diag(u)) return false;
-  }
+  if (llt.info() != Eigen::Success || !exact_gp::pivots_ok(S, 0, m, diag)) return false;
   // The new rows go below the old factor: in its spare capacity when it has enough (the old
   // factor's first n0 rows and columns are not touched, so a later failure leaves the GP as it
   // was), else into a copy with room for more touches.
@@ -337,28 +257,11 @@ bool SparseGpis::extend_cell(const Data& data, const Cell& old, Cell& c) const {
 }
 
 void SparseGpis::finish_cell(const Data& data, Cell& c, const Eigen::MatrixXd& chol) const {
-  const Observations& o = data.obs;
-  const Index n = static_cast<Index>(c.members.size());
   const Index nu = c.offset.back();
-  const int d = static_cast<int>(o.points.cols());
   Eigen::VectorXd alpha = c.w;
   chol.topLeftCorner(nu, nu).triangularView<Eigen::Lower>().transpose().solveInPlace(alpha);
-  if (!alpha.allFinite()) {
-    throw std::runtime_error(
-        "the GP's weights overflow: the observations' values (or the prior mean at them) are too "
-        "large for the kernel and noise");
-  }
-  c.pts.resize(n, d);
-  c.alpha_value.resize(n);
-  c.alpha_grad.setZero(n, d);
-  for (Index k = 0; k < n; ++k) {
-    const Index gk = c.members[k];
-    c.pts.row(k) = o.points.row(gk);
-    c.alpha_value(k) = alpha(c.offset[k]);
-    if (o.has_normal(gk)) {
-      for (int b = 0; b < d; ++b) c.alpha_grad(k, b) = alpha(c.offset[k] + 1 + b);
-    }
-  }
+  exact_gp::check_weights(alpha);
+  c.mean = exact_gp::mean_weights(data.obs, &c.members, c.offset, alpha);
 }
 
 void SparseGpis::add(const PointsRef& points, const std::optional<RowMatrixXd>& normals,
@@ -366,22 +269,9 @@ void SparseGpis::add(const PointsRef& points, const std::optional<RowMatrixXd>& 
                      const Eigen::VectorXd& value_noise, const RowMatrixXd& gradient_noise,
                      const std::optional<RowMatrixXd>& point_covariance) {
   check_observation_points(points, dim_);
-  const Index k = points.rows();
-  const Index d = points.cols();
-  if (k == 0) return;
-  Observations o = make_observations(points, normals, values, value_noise, gradient_noise);
-  if (point_covariance) {
-    check_point_covariance(*point_covariance, k, d);
-    // g: the observed normal, else the current posterior mean gradient.
-    RowMatrixXd g = o.normals;
-    if (!normals && dim_ != 0) {
-      Eigen::VectorXd tmp(k);
-      const RowMatrixXd pts = o.points;
-      evaluate_into(pts.data(), k, tmp.data(), g.data(), nullptr);
-    }
-    o.input_noise = input_noise_variance(*point_covariance, g);
-  }
-  condition(o);
+  if (points.rows() == 0) return;
+  condition(exact_gp::observations_to_add(*this, dim_, points, normals, values, value_noise,
+                                          gradient_noise, point_covariance));
 }
 
 void SparseGpis::add_observations(const Observations& o) {
@@ -543,13 +433,8 @@ void SparseGpis::condition(const Observations& o) {
   {
     Eigen::VectorXd mv(k);
     RowMatrixXd mg(k, d);
-    const RowMatrixXd pts = o.points;
-    if (prior_) {
-      prior_->evaluate_into(pts.data(), k, mv.data(), mg.data(), nullptr);
-    } else {
-      mv.setConstant(bias_);
-      mg.setZero();
-    }
+    exact_gp::evaluate_prior_mean(prior_.get(), bias_, d, o.points.data(), k, mv.data(), mg.data(),
+                                  nullptr);
     m_at << mv, mg;
   }
   // Append to the held arrays' spare rows (an eighth more than needed when they grow, so that
@@ -664,57 +549,15 @@ void SparseGpis::candidates(const SparseGrid& g, const double* q, bool derivs,
   }
 }
 
-// The data part of one expert's posterior mean (R&W (2006) eq. 2.25) and its derivatives, as in
-// Gpis::data_term: with D = q - X, s = alpha_grad . D,
-//   r      = sum_j g0 a_v - g1 s
-//   grad_c = sum_j (g1 a_v - g2 s) D_c - g1 a_g,c
-//   H_ce   = sum_j delta_ce (g1 a_v - g2 s) + (g2 a_v - g3 s) D_c D_e - g2 (a_g,c D_e + a_g,e D_c)
+// One expert's residual mean and its derivatives (exact_gp::add_data_term).
 void SparseGpis::expert(const Cell& c, const double* q, bool derivs, bool hess, double* scratch,
                         double& r, double* g, double* H) const {
-  const Index n = c.pts.rows();
   const int d = dim_;
-  const Index ns = Workspace::stride(n);
-  using Arr = Eigen::Map<Eigen::ArrayXd>;
-  using CArr = Eigen::Map<const Eigen::ArrayXd>;
-  Arr r2(scratch + d * ns, n), g0(scratch + (d + 1) * ns, n), g1(scratch + (d + 2) * ns, n),
-      g2(scratch + (d + 3) * ns, n), g3(scratch + (d + 4) * ns, n), s(scratch + (d + 5) * ns, n),
-      u(scratch + (d + 6) * ns, n), t(scratch + (d + 7) * ns, n);
   r = 0.0;
   if (derivs) std::fill(g, g + d, 0.0);
   if (hess) std::fill(H, H + d * d, 0.0);
-  r2.setZero();
-  s.setZero();
-  for (int a = 0; a < d; ++a) {
-    Arr D(scratch + a * ns, n);
-    D = q[a] - c.pts.col(a).array();
-    r2 += D.square();
-    s += c.alpha_grad.col(a).array() * D;
-  }
-  if (r2.minCoeff() > kernel_.far_squared_distance()) return;
-  kernel_.radial(r2.data(), n, g0.data(), g1.data(), g2.data(), hess ? g3.data() : nullptr);
-  const CArr av(c.alpha_value.data(), n);
-  r = (g0 * av - g1 * s).sum();
-  if (!derivs) return;
-  u = g1 * av - g2 * s;
-  for (int a = 0; a < d; ++a) {
-    const Arr D(scratch + a * ns, n);
-    g[a] = (u * D - g1 * c.alpha_grad.col(a).array()).sum();
-  }
-  if (!hess) return;
-  t = g2 * av - g3 * s;
-  const double usum = u.sum();
-  for (int a = 0; a < d; ++a) {
-    const Arr Da(scratch + a * ns, n);
-    for (int e = a; e < d; ++e) {
-      const Arr De(scratch + e * ns, n);
-      double h =
-          (t * Da * De - g2 * (c.alpha_grad.col(a).array() * De + c.alpha_grad.col(e).array() * Da))
-              .sum();
-      if (a == e) h += usum;
-      H[a * d + e] = h;
-      H[e * d + a] = h;
-    }
-  }
+  exact_gp::add_data_term(kernel_, c.mean, q, scratch, &r, derivs ? g : nullptr,
+                          hess ? H : nullptr);
 }
 
 // F = sum_c w_c r_c, grad F = sum_c (grad w_c r_c + w_c grad r_c),
@@ -823,10 +666,10 @@ void SparseGpis::blend_one(const double* q, double* value, double* gradient, dou
 
 void SparseGpis::evaluate_into(const double* x, Index m, double* value, double* gradient,
                                double* hessian) const {
-  evaluate_prior(x, m, value, gradient, hessian);
+  exact_gp::evaluate_prior_mean(prior_.get(), bias_, dim_, x, m, value, gradient, hessian);
   if (fine_.cells.empty() || m == 0) return;
   const int d = dim_;
-  const int arrays = d + 8;
+  const int arrays = exact_gp::data_term_arrays(d);
   const Index widest = std::max(fine_.max_cell_n, coarse_.max_cell_n);
   auto one = [&](Index i, double* scratch) {
     blend_one(x + i * d, value + i, gradient ? gradient + i * d : nullptr,
@@ -845,6 +688,28 @@ void SparseGpis::evaluate_into(const double* x, Index m, double* value, double* 
   }
 }
 
+template <class Visit>
+void SparseGpis::weighted_cells(const Level& level, const double* q, const Visit& visit) const {
+  const int d = dim_;
+  Candidates cand;
+  candidates(level.grid, q, false, cand);
+  std::int64_t idx[3];
+  for (int i0 = 0; i0 < cand.count[0]; ++i0) {
+    for (int i1 = 0; i1 < cand.count[1]; ++i1) {
+      for (int i2 = 0; i2 < cand.count[2]; ++i2) {
+        const int pick[3] = {i0, i1, i2};
+        double w = 1.0;
+        for (int a = 0; a < d; ++a) {
+          idx[a] = cand.index[a][pick[a]];
+          w *= cand.psi[a][pick[a]];
+        }
+        const auto it = level.index.find(key_of(idx, d));
+        if (it != level.index.end()) visit(it->second, w);
+      }
+    }
+  }
+}
+
 Eigen::VectorXd SparseGpis::level_variance(const Level& level, const double* x, Index m) const {
   const double k0 = kernel_.radial(0.0).g0;
   const int d = dim_;
@@ -859,21 +724,9 @@ Eigen::VectorXd SparseGpis::level_variance(const Level& level, const double* x, 
   };
   std::vector<Pair> pairs;
   for (Index i = 0; i < m; ++i) {
-    Candidates cand;
-    candidates(level.grid, x + i * d, false, cand);
-    std::int64_t idx[3];
-    for (int i0 = 0; i0 < cand.count[0]; ++i0)
-      for (int i1 = 0; i1 < cand.count[1]; ++i1)
-        for (int i2 = 0; i2 < cand.count[2]; ++i2) {
-          const int pick[3] = {i0, i1, i2};
-          double w = 1.0;
-          for (int a = 0; a < d; ++a) {
-            idx[a] = cand.index[a][pick[a]];
-            w *= cand.psi[a][pick[a]];
-          }
-          const auto it = level.index.find(key_of(idx, d));
-          if (it != level.index.end()) pairs.push_back({i, it->second, w});
-        }
+    weighted_cells(level, x + i * d, [&](std::int32_t cell, double w) {
+      pairs.push_back({i, cell, w});
+    });
   }
   const std::size_t n_cells = level.cells.size();
   std::vector<Index> start(n_cells + 1, 0);
@@ -890,28 +743,14 @@ Eigen::VectorXd SparseGpis::level_variance(const Level& level, const double* x, 
   for (std::size_t ci = 0; ci < n_cells; ++ci) {
     const Cell& c = level.cells[ci];
     const Index nu = c.offset.back();
-    const Index n = static_cast<Index>(c.members.size());
     constexpr Index kBlock = 128;
     Eigen::MatrixXd Ks;
     for (Index b0 = start[ci]; b0 < start[ci + 1]; b0 += kBlock) {
       const Index nb = std::min(kBlock, start[ci + 1] - b0);
       Ks.setZero(nu, nb);
       for (Index k = 0; k < nb; ++k) {
-        const double* q = x + pairs[by_cell[b0 + k]].query * d;
-        for (Index j = 0; j < n; ++j) {
-          double dv[3];
-          double r2 = 0.0;
-          for (int a = 0; a < d; ++a) {
-            dv[a] = q[a] - c.pts(j, a);
-            r2 += dv[a] * dv[a];
-          }
-          const Radial g = kernel_.radial(r2);
-          const Index o = c.offset[j];
-          Ks(o, k) = g.g0;
-          if (c.offset[j + 1] - o > 1) {
-            for (int b = 0; b < d; ++b) Ks(o + 1 + b, k) = -g.g1 * dv[b];
-          }
-        }
+        exact_gp::cross_covariance(kernel_, x + pairs[by_cell[b0 + k]].query * d, c.mean.points,
+                                   c.offset, Ks.col(k).data());
       }
       // R&W (2006) eq. 2.26 per expert: Var = k(x, x) - |L^-1 k_*|^2.
       c.chol.topLeftCorner(nu, nu).triangularView<Eigen::Lower>().solveInPlace(Ks);
@@ -929,22 +768,13 @@ Eigen::VectorXd SparseGpis::level_variance(const Level& level, const double* x, 
 
 Prediction SparseGpis::predict(const PointsRef& queries, bool gradient, bool hessian,
                                bool variance) const {
-  if (dim_ == 0) {
-    throw std::invalid_argument(
-        "this GPIS has no observations and no prior-mean potential, so its dimension is unknown; "
-        "add observations first");
-  }
+  exact_gp::require_dimension(dim_);
   check_points(queries, dim_, "queries");
   const Index m = queries.rows();
   const int d = dim_;
   RowMatrixXd storage;
   const double* x = dense_rows(queries, storage);
-  Prediction p;
-  p.mean.resize(m);
-  if (gradient) p.gradient.resize(m, d);
-  if (hessian) p.hessian.resize(m, d * d);
-  evaluate_into(x, m, p.mean.data(), gradient ? p.gradient.data() : nullptr,
-                hessian ? p.hessian.data() : nullptr);
+  Prediction p = exact_gp::mean_prediction(*this, x, m, gradient, hessian);
   if (!variance) return p;
   const double k0 = kernel_.radial(0.0).g0;
   // Var = sum_fine w_c Var_c + (1 - S_fine) V_coarse, where cells without observations have the
@@ -954,21 +784,8 @@ Prediction SparseGpis::predict(const PointsRef& queries, bool gradient, bool hes
     // The fine blend's share of k0 is (1 - S_fine) k0; replace it by (1 - S_fine) V_coarse.
     const Eigen::VectorXd vc = level_variance(coarse_, x, m);
     for (Index i = 0; i < m; ++i) {
-      Candidates cand;
-      candidates(fine_.grid, x + i * d, false, cand);
       double s_fine = 0.0;
-      std::int64_t idx[3];
-      for (int i0 = 0; i0 < cand.count[0]; ++i0)
-        for (int i1 = 0; i1 < cand.count[1]; ++i1)
-          for (int i2 = 0; i2 < cand.count[2]; ++i2) {
-            const int pick[3] = {i0, i1, i2};
-            double w = 1.0;
-            for (int a = 0; a < d; ++a) {
-              idx[a] = cand.index[a][pick[a]];
-              w *= cand.psi[a][pick[a]];
-            }
-            if (fine_.index.count(key_of(idx, d))) s_fine += w;
-          }
+      weighted_cells(fine_, x + i * d, [&](std::int32_t, double w) { s_fine += w; });
       p.variance(i) += (1.0 - s_fine) * (vc(i) - k0);
     }
   }
@@ -977,23 +794,9 @@ Prediction SparseGpis::predict(const PointsRef& queries, bool gradient, bool hes
 }
 
 void SparseGpis::set_hyperparameters(const Hyperparameters& h) {
-  if (!(h.value_noise_scale > 0.0) || !std::isfinite(h.value_noise_scale)) {
-    throw std::invalid_argument("value_noise_scale must be positive and finite");
-  }
-  if (!(h.gradient_noise_scale > 0.0) || !std::isfinite(h.gradient_noise_scale)) {
-    throw std::invalid_argument("gradient_noise_scale must be positive and finite");
-  }
-  if (!(h.normal_scale > 0.0) || !std::isfinite(h.normal_scale)) {
-    throw std::invalid_argument("normal_scale must be positive and finite");
-  }
-  const Kernel new_kernel = kernel_.with_parameters(h.length_scale, h.variance);
-  const Hyperparameters old = hyperparameters();
-  kernel_ = new_kernel;
-  value_noise_scale_ = h.value_noise_scale;
-  gradient_noise_scale_ = h.gradient_noise_scale;
-  normal_scale_ = h.normal_scale;
-  if (num_observations() == 0) return;
-  try {
+  exact_gp::check_scales(h);
+  exact_gp::assign_hyperparameters(h, kernel_, scales_, [&] {
+    if (num_observations() == 0) return;
     // Every cell is refitted: the fine level keeps its cells, the coarse level is rebuilt (its
     // cell follows the length scale).
     const Index n = num_observations();
@@ -1024,18 +827,11 @@ void SparseGpis::set_hyperparameters(const Hyperparameters& h) {
     coarse_ = std::move(coarse);
     data_ = std::move(data);
     for (std::string& w : warn) warnings_.push_back(std::move(w));
-  } catch (...) {
-    kernel_ = kernel_.with_parameters(old.length_scale, old.variance);
-    value_noise_scale_ = old.value_noise_scale;
-    gradient_noise_scale_ = old.gradient_noise_scale;
-    normal_scale_ = old.normal_scale;
-    throw;
-  }
+  });
 }
 
 Hyperparameters SparseGpis::hyperparameters() const {
-  return {kernel_.length_scale(), kernel_.variance(), value_noise_scale_, gradient_noise_scale_,
-          normal_scale_};
+  return exact_gp::hyperparameters_of(kernel_, scales_);
 }
 
 Index SparseGpis::max_cell_observations() const {
@@ -1060,8 +856,7 @@ std::size_t SparseGpis::memory_bytes() const {
   std::size_t b = 0;
   for (const Level* level : {&fine_, &coarse_}) {
     for (const Cell& c : level->cells) {
-      b += sizeof(double) * (c.chol.size() + c.w.size() + c.pts.size() + c.alpha_value.size() +
-                             c.alpha_grad.size()) +
+      b += sizeof(double) * (c.chol.size() + c.w.size()) + c.mean.bytes() +
            sizeof(Index) * (c.members.size() + c.offset.size());
     }
   }

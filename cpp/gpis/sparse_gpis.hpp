@@ -126,11 +126,7 @@ class SparseGpis : public Potential {
     Eigen::MatrixXd chol;  ///< lower Cholesky factor of the noisy Gram matrix, top-left corner
     Eigen::VectorXd w;     ///< L^-1 y
     double jitter = 0.0;
-    // Structure of arrays for the streamed evaluation: coordinates per axis, the value weight and
-    // the gradient weights (zero without a normal) of alpha = L^-T w, per member.
-    Eigen::MatrixXd pts;  ///< (n, d)
-    Eigen::VectorXd alpha_value;
-    Eigen::MatrixXd alpha_grad;  ///< (n, d)
+    exact_gp::MeanWeights mean;  ///< alpha = L^-T w laid out for the streamed evaluation
   };
 
   /// Observations with their residual targets: what the experts are fitted to. Rows [0, n) are
@@ -182,7 +178,6 @@ class SparseGpis : public Potential {
   void candidates(const SparseGrid& g, const double* q, bool derivs, Candidates& out) const;
   Eigen::RowVectorXd residual_row(const Observations& o, Eigen::Index i, const double* m_value,
                                   const double* m_grad) const;
-  double diag_noise(const Observations& o, Eigen::Index i, int component) const;
   /// Fits a cell from scratch (jitter escalation as in Gpis); returns a warning or empty.
   std::string fit_cell(const Data& data, Cell& c, double start_jitter) const;
   /// Cell `old` with more members: c.members is old's followed by the new ones. A Cholesky update
@@ -208,8 +203,6 @@ class SparseGpis : public Potential {
   std::vector<Eigen::Index> thinned(const Level& level, const Observations& o, Eigen::Index begin,
                                     Eigen::Index end, std::vector<std::int64_t>& new_voxels) const;
   void condition(const Observations& o);
-  void evaluate_prior(const double* x, Eigen::Index n, double* value, double* gradient,
-                      double* hessian) const;
   void blend_level(const Level& level, const double* q, bool derivs, bool hess, double* scratch,
                    Blend& b) const;
   /// Adds the blended residual and its derivatives at one query.
@@ -218,6 +211,10 @@ class SparseGpis : public Potential {
   /// An expert's residual mean r, gradient g (d) and Hessian H (d x d) at one query.
   void expert(const Cell& c, const double* q, bool derivs, bool hess, double* scratch, double& r,
               double* g, double* H) const;
+  /// Calls visit(cell slot, weight) for each cell of `level` with observations whose weight is
+  /// positive at q.
+  template <class Visit>
+  void weighted_cells(const Level& level, const double* q, const Visit& visit) const;
   /// Blended variance of one level's cells at queries x (m, d): per query sum_c w_c Var_c + (1 -
   /// sum_c w_c) k(0) over its cells with observations.
   Eigen::VectorXd level_variance(const Level& level, const double* x, Eigen::Index m) const;
@@ -226,9 +223,7 @@ class SparseGpis : public Potential {
   double bias_;
   std::shared_ptr<const Potential> prior_;
   int dim_ = 0;
-  double value_noise_scale_ = 1.0;
-  double gradient_noise_scale_ = 1.0;
-  double normal_scale_ = 1.0;
+  exact_gp::Scales scales_;
 
   Data data_;
   Level fine_;
