@@ -155,15 +155,18 @@ def numpy_section(args: argparse.Namespace, rng: np.random.Generator) -> None:
 def cholesky_section(sizes: list[int], rng: np.random.Generator, repeat: int) -> None:
     """The fit against dpotrf of its own Gram matrix in place, on memory already written: the
     factorisation alone, which the fit (assembly into fresh memory, factorisation, two triangular
-    solves) cannot go below. Best of `repeat`, fits and factorisations interleaved; wall time, and
-    the process's CPU time (all threads), which a machine busy with other work disturbs less."""
-    print(f"fit / Cholesky of the same matrix alone (dpotrf in place, best of {repeat}):")
+    solves) cannot go below. `repeat` pairs, each a fit and then a factorisation right after it
+    (interleaved, so that a change of the machine's load hits both); the ratio is the median over
+    the pairs of fit / dpotrf within a pair, with its quartiles, in wall and in process CPU time
+    (all threads, which a machine busy with other work disturbs less)."""
+    print(f"fit / Cholesky of the same matrix alone (dpotrf in place, {repeat} interleaved pairs):")
     for n in sizes:
         x, nrm = surface(n, rng)
         kern = gg.SquaredExponential(LENGTH_SCALE)
         K = gram_matrix(kern, x)
-        fit, chol, scipy_chol = Timer(), Timer(), Timer()
+        wall, cpu = [], []  # (fit, dpotrf) per pair
         for _ in range(repeat):
+            fit, chol = Timer(), Timer()
             with fit:
                 gg.GPIS(kern).add(
                     x, normals=nrm, value_noise=VALUE_NOISE, gradient_noise=GRADIENT_NOISE
@@ -171,17 +174,16 @@ def cholesky_section(sizes: list[int], rng: np.random.Generator, repeat: int) ->
             A = np.array(K, order="F")
             with chol:
                 _core._cholesky_lower_inplace(A)
-        settle()
-        for _ in range(repeat):
-            A = np.array(K, order="F")
-            with scipy_chol:
-                lapack.dpotrf(A, lower=1, clean=0, overwrite_a=1)
-        settle()
+            wall.append((fit.wall, chol.wall))
+            cpu.append((fit.cpu, chol.cpu))
+        w, c = np.array(wall), np.array(cpu)
+        rw, rc = w[:, 0] / w[:, 1], c[:, 0] / c[:, 1]
+        q = np.percentile(rw, [25, 50, 75])
         print(
-            f"  N = {n:4d} ({4 * n} unknowns): fit {1e3 * fit.wall:7.1f} ms, dpotrf "
-            f"{1e3 * chol.wall:7.1f} ms (the core's OpenBLAS), {1e3 * scipy_chol.wall:7.1f} ms "
-            f"(scipy's); fit / dpotrf {fit.wall / chol.wall:.2f} (CPU time "
-            f"{fit.cpu / chol.cpu:.2f}), against scipy's {fit.wall / scipy_chol.wall:.2f}"
+            f"  N = {n:4d} ({4 * n} unknowns): fit {1e3 * np.median(w[:, 0]):7.1f} ms, dpotrf "
+            f"{1e3 * np.median(w[:, 1]):7.1f} ms (medians); fit / dpotrf {q[1]:.3f} "
+            f"(quartiles {q[0]:.3f}-{q[2]:.3f}; CPU time {np.median(rc):.3f})",
+            flush=True,
         )
 
 
@@ -298,7 +300,7 @@ def main() -> None:
     )
     ap.add_argument("--cholesky-sizes", type=int, nargs="+", default=[500, 1000, 2000])
     ap.add_argument("--mixed-sizes", type=int, nargs="+", default=[500, 1000, 2000])
-    ap.add_argument("--repeat", type=int, default=3, help="best of this many (cholesky section)")
+    ap.add_argument("--repeat", type=int, default=9, help="pairs per size (cholesky section)")
     args = ap.parse_args()
     rng = np.random.default_rng(1058390)
 

@@ -203,6 +203,12 @@ EXPONENT_BOUNDS = (0.25, 1.0)
 #: starts of the exponents (e1, e2), each from the best ellipsoid
 EXPONENT_STARTS = ((1.0, 1.0), (0.5, 0.5), (0.5, 1.0), (1.0, 0.5))
 HYPER_POINTS = 300  #: hyperparameters are fitted to at most this many of the points
+#: With more points than HYPER_POINTS, the fit on HYPER_POINTS starts from the hyperparameters
+#: fitted to this many of them (1/27 of the cost per step) and stops once a step gains less than
+#: HYPER_FTOL of the likelihood: on the tuning objects with 30 000 points, 8-15 steps on 300
+#: points instead of 24-31, within 0.2 nats of the optimum (bench/bench_dense.py, quality).
+WARM_START_POINTS = 100
+HYPER_FTOL = 1e-5
 FIT_POINTS = 200  #: the primitive is fitted to at most this many of the points (evenly chosen)
 
 
@@ -391,11 +397,12 @@ def fit_shape(
     sub = np.unique(np.linspace(0, n - 1, min(n, HYPER_POINTS)).astype(int))
 
     def conditioned(
-        index: np.ndarray, kern: _core.Kernel, h: _core.Hyperparameters | None = None
+        index: np.ndarray,
+        kern: _core.Kernel,
+        h: _core.Hyperparameters | None = None,
+        final: bool = False,
     ) -> GPIS | SparseGPIS:
-        sparse = h is not None and (
-            method == "sparse" or (method == "auto" and len(index) > SPARSE_ABOVE)
-        )
+        sparse = final and (method == "sparse" or (method == "auto" and len(index) > SPARSE_ABOVE))
         gp = SparseGPIS(kern, prior_mean) if sparse else GPIS(kern, prior_mean)
         if h is not None:  # before the points, so that they are factorised once
             gp.set_hyperparameters(h)
@@ -409,13 +416,12 @@ def fit_shape(
         )
         return gp
 
-    gp = conditioned(sub, k)
     lo, hi = LENGTH_SCALE_BOUNDS
     hi = hi * E
     if isinstance(prior_mean, SuperquadricPotential):
         hi = min(hi, THICKNESS_LENGTH_SCALES * float(np.min(prior_mean.semi_axes)))
     slo, shi = SIGMA_BOUNDS
-    gp.fit_hyperparameters(
+    bounds = dict(
         fit_variance=True,
         fit_noise=True,
         noise_scale_bounds=NOISE_SCALE_BOUNDS,
@@ -423,7 +429,15 @@ def fit_shape(
         length_scale_bounds=(lo * E, max(hi, 2.0 * lo * E)),
         variance_bounds=((slo * E) ** 2, (shi * E) ** 2),
     )
+    start = None
+    if n > HYPER_POINTS:  # dense data: a warm start from fewer points (see WARM_START_POINTS)
+        few = sub[np.unique(np.linspace(0, len(sub) - 1, WARM_START_POINTS).astype(int))]
+        warm = conditioned(few, k)
+        warm.fit_hyperparameters(**bounds)
+        start = warm.hyperparameters
+    gp = conditioned(sub, k, start)
+    gp.fit_hyperparameters(**bounds, ftol=None if start is None else HYPER_FTOL)
     if len(sub) < n or method == "sparse":
         h = gp.hyperparameters
-        gp = conditioned(np.arange(n), k.with_parameters(h.length_scale, h.variance), h)
+        gp = conditioned(np.arange(n), k.with_parameters(h.length_scale, h.variance), h, final=True)
     return gp

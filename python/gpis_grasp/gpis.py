@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import warnings
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -262,6 +263,7 @@ class GPIS(_Estimate, _core.GPIS):
         noise_scale_bounds: tuple[float, float] = (1e-3, 1e3),
         normal_scale_bounds: tuple[float, float] = (1e-2, 1e3),
         maxiter: int = 100,
+        ftol: float | None = None,
     ) -> Any:
         """Maximise the log marginal likelihood over the kernel's length scale and, when asked,
         its variance, multipliers on the value and gradient noise, and the normal scale, by
@@ -273,6 +275,8 @@ class GPIS(_Estimate, _core.GPIS):
         observed points' bounding box: the likelihood of surface data prefers length scales over
         which a constant prior mean returns to its bias inside the object (a shell). Every bounds
         pair must be finite with 0 < lo <= hi and maxiter an integer >= 1 (ValueError otherwise).
+        ftol: L-BFGS-B stops when an iteration improves the objective by less than this fraction
+        of it (scipy's default when None).
 
         By default only the length scale is fitted. Surface data say nothing about f far from the
         object, and the likelihood, free to trade the variance, the noise and the normal scale
@@ -285,6 +289,8 @@ class GPIS(_Estimate, _core.GPIS):
 
         if isinstance(maxiter, bool) or not isinstance(maxiter, (int, np.integer)) or maxiter < 1:
             raise ValueError(f"maxiter must be an integer >= 1, got {maxiter!r}")
+        if ftol is not None and not (np.isfinite(ftol) and ftol > 0.0):
+            raise ValueError(f"ftol must be positive and finite (or None), got {ftol!r}")
         for name, b in (
             ("length_scale_bounds", length_scale_bounds),
             ("variance_bounds", variance_bounds),
@@ -342,14 +348,13 @@ class GPIS(_Estimate, _core.GPIS):
                 best.update(f=f, x=x.copy())
             return f, g
 
-        result = minimize(
-            objective,
-            x0,
-            jac=True,
-            method="L-BFGS-B",
-            bounds=log_bounds,
-            options={"maxiter": maxiter},
-        )
+        options: dict[str, Any] = {"maxiter": maxiter}
+        if ftol is not None:
+            options["ftol"] = float(ftol)
+        with _numpy_scipy_blas_on_one_thread():
+            result = minimize(
+                objective, x0, jac=True, method="L-BFGS-B", bounds=log_bounds, options=options
+            )
         if not np.isfinite(best["f"]):  # no trial point could be factorised
             self.set_hyperparameters(h0)
             self._take_warnings()
@@ -362,6 +367,26 @@ class GPIS(_Estimate, _core.GPIS):
         self._emit_warnings()
         result.hyperparameters = self.hyperparameters
         return result
+
+
+def _numpy_scipy_blas_on_one_thread() -> Any:
+    """A threadpoolctl context with numpy's and scipy's own BLAS (the libraries their wheels ship,
+    not the core's) on one thread. Between the core's factorisations L-BFGS-B and the objective
+    make small BLAS calls into them, and their thread pools then keep spinning on the cores the
+    core's next factorisation needs: fit_shape's hyperparameter fit on 300 points took 1.7-2.5 x
+    as long with them free (a shared 2-core machine; the same evaluations and result)."""
+    import scipy
+    from threadpoolctl import ThreadpoolController
+
+    roots = [str(Path(m.__file__).resolve().parent) for m in (np, scipy)]
+    roots += [r + ".libs" for r in roots]
+    controller = ThreadpoolController()
+    own = [
+        lib.filepath
+        for lib in controller.lib_controllers
+        if lib.user_api == "blas" and lib.filepath.startswith(tuple(roots))
+    ]
+    return controller.select(filepath=own).limit(limits=1)
 
 
 def _check_log_bounds(name: str, bounds: Any) -> None:
