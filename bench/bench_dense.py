@@ -4,7 +4,12 @@ reconstruction and against the exact GPIS, on real scanned meshes from pybullet_
 Sections (all by default, or --sections ...):
   quality    30 000 area-uniform points with normals per object: fit_shape(method="sparse") and
              its mean on a 48^3 grid against Poisson (depth 8) on the same points, in this run:
-             times, volume IoU, ratios.
+             times, volume IoU, ratios; then the same without the points on internal walls (the
+             faces where the separate closed parts of a mesh touch, which no scan sees).
+  hyperparameters  30 000 points per object: fit_shape's hyperparameter fit (warm start from
+             100 points, numpy's and scipy's BLAS on one thread) against one fit on 300 points
+             from the default start with those BLAS pools free, alternately, in this run: times,
+             likelihood steps, log likelihood on the 300 points.
   scale      10^5 points in a child process: fit time and peak memory, one touch (a point with
              its normal) added to the estimate, one controller-style evaluation (value, gradient
              and Hessian at one point).
@@ -21,6 +26,7 @@ Needs open3d (Poisson), manifold3d and pybullet (the meshes), as bench_shapes.py
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import resource
 import subprocess
@@ -53,6 +59,32 @@ def _observe(obj: Any, n: int, seed: int = SEED) -> bs.Observations:
     return bs.Observations(pts, nrm, (1e-3 * obj.size) ** 2, 1e-3)
 
 
+def _winding_number(triangles: np.ndarray, x: np.ndarray, chunk: int = 256) -> np.ndarray:
+    """The winding number of a closed mesh (triangles (F, 3, 3)) at points x (M, 3): the sum of
+    the triangles' solid angles over 4 pi (Van Oosterom and Strackee 1983): 1 inside, 0 outside,
+    and 2 inside two touching closed parts' overlap."""
+    out = np.empty(len(x))
+    for a in range(0, len(x), chunk):
+        r = triangles[None] - x[a : a + chunk, None, None, :]
+        A, B, C = r[:, :, 0], r[:, :, 1], r[:, :, 2]
+        la, lb, lc = (np.linalg.norm(v, axis=-1) for v in (A, B, C))
+        det = np.einsum("qfd,qfd->qf", A, np.cross(B, C))
+        dot = lambda u, v: np.einsum("qfd,qfd->qf", u, v)  # noqa: E731
+        den = la * lb * lc + dot(A, B) * lc + dot(A, C) * lb + dot(B, C) * la
+        out[a : a + chunk] = 2.0 * np.arctan2(det, den).sum(axis=1) / (4.0 * np.pi)
+    return out
+
+
+def outer_only(obj: Any, obs: bs.Observations) -> bs.Observations:
+    """obs without the points on internal walls: those whose point a thousandth of the object's
+    size along the normal (outwards) is still inside the mesh. pybullet_data's convex-piece meshes
+    (teddy, random objects) are several closed parts that touch, and area-uniform samples land
+    on the touching faces too (21 % of the teddy's)."""
+    x = obs.points + 1e-3 * obj.size * obs.normals
+    keep = _winding_number(np.asarray(obj.mesh.triangles), x) < 0.5
+    return bs.Observations(obs.points[keep], obs.normals[keep], obs.value_noise, obs.gradient_noise)
+
+
 def _iou(values: np.ndarray, truth: bs.Truth) -> float:
     t = bs._GridValues(np.where(truth.inside, -1.0, 1.0))
     return gg.volume_iou(t, bs._GridValues(values), truth.bounds, truth.resolution)
@@ -69,11 +101,23 @@ def _fit(obs: bs.Observations, method: str) -> Any:
 
 
 def quality(n: int = 30_000, names: tuple[str, ...] = OBJECTS) -> None:
-    print(f"== quality: {n} points, grid {RESOLUTION}^3, Poisson depth {bs.POISSON_DEPTH}")
+    objects = _objects(names)
+    for outer in (False, True):
+        which = "outer walls only" if outer else "all walls"
+        print(
+            f"== quality: {n} points ({which}), grid {RESOLUTION}^3, Poisson depth "
+            f"{bs.POISSON_DEPTH}"
+        )
+        _quality_rows(objects, n, outer)
+
+
+def _quality_rows(objects: list[Any], n: int, outer: bool) -> None:
     rows = []
-    for obj in _objects(names):
+    for obj in objects:
         truth = bs.make_truth(obj, RESOLUTION, SEED)
         obs = _observe(obj, n)
+        if outer:
+            obs = outer_only(obj, obs)
         pois = bs.run_poisson(obs, truth)
         t0 = time.perf_counter()
         gp = _fit(obs, "sparse")
@@ -94,8 +138,9 @@ def quality(n: int = 30_000, names: tuple[str, ...] = OBJECTS) -> None:
         )
         rows.append(r)
         print(
-            f"  {obj.name:8s} {obj.size:5.2f} m  Poisson {r['poisson_s']:5.2f} s IoU "
-            f"{r['poisson_iou']:.4f} | sparse fit {r['fit_s']:5.2f} s + grid {r['grid_s']:5.2f} s"
+            f"  {obj.name:10s} {len(obs.points):5d} {obj.size:5.2f} m  Poisson "
+            f"{r['poisson_s']:5.2f} s IoU {r['poisson_iou']:.4f} | sparse fit {r['fit_s']:5.2f} s"
+            f" + grid {r['grid_s']:5.2f} s"
             f" IoU {r['iou']:.4f} ({r['cells']} + {r['coarse']} cells, <= {r['max_cell']} "
             f"points) | time ratio {(r['fit_s'] + r['grid_s']) / r['poisson_s']:.2f}, IoU ratio "
             f"{r['iou'] / r['poisson_iou']:.4f}",
@@ -104,6 +149,88 @@ def quality(n: int = 30_000, names: tuple[str, ...] = OBJECTS) -> None:
     t = np.median([(r["fit_s"] + r["grid_s"]) / r["poisson_s"] for r in rows])
     q = np.median([r["iou"] / r["poisson_iou"] for r in rows])
     print(f"  median time ratio (fit + grid) / Poisson {t:.2f} (goal <= 2), IoU ratio {q:.4f}")
+
+
+def hyperparameters(n: int = 30_000, names: tuple[str, ...] = OBJECTS, rounds: int = 2) -> None:
+    from gpis_grasp import fit
+    from gpis_grasp import gpis as gpis_module
+
+    print(
+        f"== hyperparameters: {n} points; fit_shape's fit against one on {fit.HYPER_POINTS} "
+        f"points from the default start with numpy's and scipy's BLAS pools free (median of "
+        f"{rounds}, alternately)"
+    )
+    ratios = []
+    for obj in _objects(names):
+        obs = _observe(obj, n)
+        E = float(np.max(np.ptp(obs.points, axis=0)))
+        prior = fit.fit_superquadric(obs.points, obs.normals)
+        sub = np.unique(np.linspace(0, n - 1, fit.HYPER_POINTS).astype(int))
+        options = fit._hyperparameter_options(E, prior)
+        kernel = gg.Matern52(1.0).with_parameters(0.2 * E, (0.05 * E) ** 2)
+
+        def conditioned(index: np.ndarray, h: Any) -> Any:
+            gp = gg.GPIS(kernel, prior)
+            if h is not None:
+                gp.set_hyperparameters(h)
+            return gp.add(
+                obs.points[index],
+                obs.normals[index],
+                value_noise=obs.value_noise,
+                gradient_noise=obs.gradient_noise,
+            )
+
+        def run(warm: bool) -> tuple[float, Any, list[int]]:
+            sizes: list[int] = []  # observations of each likelihood gradient evaluated
+            original = gg.GPIS.log_marginal_likelihood_gradient
+
+            def counted(self: Any) -> Any:
+                sizes.append(self.num_observations)
+                return original(self)
+
+            pools = contextlib.ExitStack()
+            if not warm:
+                free = contextlib.nullcontext
+                pools.enter_context(_patched(gpis_module, "_numpy_scipy_blas_on_one_thread", free))
+            with pools, _patched(gg.GPIS, "log_marginal_likelihood_gradient", counted):
+                t = time.perf_counter()
+                gp = fit._fitted_hyperparameters(conditioned, sub, n, options, warm)
+                seconds = time.perf_counter() - t
+            return seconds, gp, sizes
+
+        times: dict[bool, list[float]] = {False: [], True: []}
+        last: dict[bool, tuple[Any, list[int]]] = {}
+        for _ in range(rounds):
+            for warm in (False, True):
+                seconds, gp, sizes = run(warm)
+                times[warm].append(seconds)
+                last[warm] = (gp, sizes)
+        parts = []
+        for warm in (False, True):
+            gp, sizes = last[warm]
+            h = gp.hyperparameters
+            lml = conditioned(sub, h).log_marginal_likelihood()
+            full = sum(s == len(sub) for s in sizes)
+            few = f" after {len(sizes) - full} on {fit.WARM_START_POINTS}" if warm else ""
+            parts.append(
+                f"{'fit_shape' if warm else 'default'} {np.median(times[warm]):5.2f} s "
+                f"({full} steps on {len(sub)}{few}; l {h.length_scale / E:.3f} E, gradient "
+                f"noise x {h.gradient_noise_scale:.1f}, log likelihood {lml:.2f})"
+            )
+        ratio = np.median(times[False]) / np.median(times[True])
+        ratios.append(ratio)
+        print(f"  {obj.name:10s} " + "; ".join(parts) + f"; {ratio:.1f} x faster", flush=True)
+    print(f"  median {np.median(ratios):.1f} x faster")
+
+
+@contextlib.contextmanager
+def _patched(module: Any, name: str, value: Any) -> Any:
+    old = getattr(module, name)
+    setattr(module, name, value)
+    try:
+        yield
+    finally:
+        setattr(module, name, old)
 
 
 def _peak_rss_gb() -> float:
@@ -237,7 +364,13 @@ def crossover(counts: tuple[int, ...] = (250, 500, 1000, 1500, 2000, 3000)) -> N
         )
 
 
-SECTIONS = {"quality": quality, "scale": scale, "accuracy": accuracy, "crossover": crossover}
+SECTIONS = {
+    "quality": quality,
+    "hyperparameters": hyperparameters,
+    "scale": scale,
+    "accuracy": accuracy,
+    "crossover": crossover,
+}
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -251,7 +384,7 @@ def main(argv: list[str] | None = None) -> None:
         return
     t0 = time.perf_counter()
     for s in args.sections:
-        if s in ("quality", "accuracy"):
+        if s in ("quality", "accuracy", "hyperparameters"):
             SECTIONS[s](names=tuple(args.objects))
         else:
             SECTIONS[s]()

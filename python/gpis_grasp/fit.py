@@ -300,6 +300,40 @@ SIGMA_BOUNDS = (1e-2, 1.0)
 SPARSE_ABOVE = 1000
 
 
+def _hyperparameter_options(extent: float, prior_mean: Any) -> dict[str, Any]:
+    """fit_hyperparameters' arguments for fit_shape: the bounds in units of the extent."""
+    lo, hi = LENGTH_SCALE_BOUNDS
+    hi = hi * extent
+    if isinstance(prior_mean, SuperquadricPotential):
+        hi = min(hi, THICKNESS_LENGTH_SCALES * float(np.min(prior_mean.semi_axes)))
+    slo, shi = SIGMA_BOUNDS
+    return dict(
+        fit_variance=True,
+        fit_noise=True,
+        noise_scale_bounds=NOISE_SCALE_BOUNDS,
+        maxiter=30,
+        length_scale_bounds=(lo * extent, max(hi, 2.0 * lo * extent)),
+        variance_bounds=((slo * extent) ** 2, (shi * extent) ** 2),
+    )
+
+
+def _fitted_hyperparameters(
+    conditioned: Any, sub: np.ndarray, n: int, options: dict[str, Any], warm_start: bool = True
+) -> GPIS:
+    """The exact GP on points `sub` (of n) with its hyperparameters fitted; conditioned(index,
+    hyperparameters or None) makes a GPIS on points `index`. With n > HYPER_POINTS (and
+    warm_start) the fit starts from one on WARM_START_POINTS of them."""
+    start = None
+    if warm_start and n > HYPER_POINTS:
+        few = sub[np.unique(np.linspace(0, len(sub) - 1, WARM_START_POINTS).astype(int))]
+        warm = conditioned(few, None)
+        warm.fit_hyperparameters(**options)
+        start = warm.hyperparameters
+    gp = conditioned(sub, start)
+    gp.fit_hyperparameters(**options, ftol=None if start is None else HYPER_FTOL)
+    return gp
+
+
 def _checked(name: str, x: ArrayLike, shape: tuple[int | None, ...]) -> np.ndarray:
     a = np.asarray(x, dtype=np.float64)
     if a.ndim != len(shape) or any(s is not None and s != t for s, t in zip(shape, a.shape)):
@@ -416,27 +450,9 @@ def fit_shape(
         )
         return gp
 
-    lo, hi = LENGTH_SCALE_BOUNDS
-    hi = hi * E
-    if isinstance(prior_mean, SuperquadricPotential):
-        hi = min(hi, THICKNESS_LENGTH_SCALES * float(np.min(prior_mean.semi_axes)))
-    slo, shi = SIGMA_BOUNDS
-    bounds = dict(
-        fit_variance=True,
-        fit_noise=True,
-        noise_scale_bounds=NOISE_SCALE_BOUNDS,
-        maxiter=30,
-        length_scale_bounds=(lo * E, max(hi, 2.0 * lo * E)),
-        variance_bounds=((slo * E) ** 2, (shi * E) ** 2),
+    gp = _fitted_hyperparameters(
+        lambda index, h: conditioned(index, k, h), sub, n, _hyperparameter_options(E, prior_mean)
     )
-    start = None
-    if n > HYPER_POINTS:  # dense data: a warm start from fewer points (see WARM_START_POINTS)
-        few = sub[np.unique(np.linspace(0, len(sub) - 1, WARM_START_POINTS).astype(int))]
-        warm = conditioned(few, k)
-        warm.fit_hyperparameters(**bounds)
-        start = warm.hyperparameters
-    gp = conditioned(sub, k, start)
-    gp.fit_hyperparameters(**bounds, ftol=None if start is None else HYPER_FTOL)
     if len(sub) < n or method == "sparse":
         h = gp.hyperparameters
         gp = conditioned(np.arange(n), k.with_parameters(h.length_scale, h.variance), h, final=True)
