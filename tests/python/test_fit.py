@@ -234,3 +234,49 @@ def test_bad_input_is_refused_naming_the_argument(kwargs, message):
 def test_superquadric_potential_refuses_bad_parameters(semi_axes, exponents, message):
     with pytest.raises(ValueError, match=message):
         SuperquadricPotential(CENTRE, np.eye(3), semi_axes, exponents)
+
+
+def test_dense_hyperparameters_start_from_fewer_points_and_reach_the_same_fit():
+    """Above HYPER_POINTS the fit on 300 points starts from one on 100 of them: the likelihood on
+    the 300 points ends within a fraction of a nat of the fit from the default start."""
+    from gpis_grasp import fit
+
+    rng = np.random.default_rng(1058391)
+    half = np.array([0.05, 0.03, 0.02])
+    x, nrm = superquadric_surface(900, rng, half, 0.6, 0.8)
+    x = x + CENTRE
+    prior = fit_superquadric(x, nrm)
+    E = float(np.max(np.ptp(x, axis=0)))
+    sub = np.unique(np.linspace(0, len(x) - 1, fit.HYPER_POINTS).astype(int))
+    kernel = gg.Matern52(0.2 * E, (0.05 * E) ** 2)
+
+    def conditioned(index, h):
+        gp = gg.GPIS(kernel, prior)
+        if h is not None:
+            gp.set_hyperparameters(h)
+        return gp.add(x[index], nrm[index], value_noise=(1e-3 * E) ** 2, gradient_noise=1e-3)
+
+    options = fit._hyperparameter_options(E, prior)
+    steps = []
+    original = gg.GPIS.log_marginal_likelihood_gradient
+
+    def counted(self):
+        steps.append(self.num_observations)
+        return original(self)
+
+    gg.GPIS.log_marginal_likelihood_gradient = counted
+    try:
+        warm = fit._fitted_hyperparameters(conditioned, sub, len(x), options)
+        warm_steps = list(steps)
+        steps.clear()
+        cold = fit._fitted_hyperparameters(conditioned, sub, len(x), options, warm_start=False)
+    finally:
+        gg.GPIS.log_marginal_likelihood_gradient = original
+    assert set(warm_steps) == {fit.WARM_START_POINTS, len(sub)}
+    assert set(steps) == {len(sub)}
+    lml_warm = conditioned(sub, warm.hyperparameters).log_marginal_likelihood()
+    lml_cold = conditioned(sub, cold.hyperparameters).log_marginal_likelihood()
+    assert lml_warm > lml_cold - 0.5
+    assert warm.hyperparameters.length_scale == pytest.approx(
+        cold.hyperparameters.length_scale, 0.05
+    )

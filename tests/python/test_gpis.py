@@ -541,6 +541,8 @@ def test_prior_mean_and_normal_scale_must_be_real_numbers() -> None:
         ({"maxiter": 0}, "maxiter"),
         ({"maxiter": 2.5}, "maxiter"),
         ({"maxiter": True}, "maxiter"),
+        ({"ftol": 0.0}, "ftol must be positive and finite"),
+        ({"ftol": np.nan}, "ftol"),
     ],
 )
 def test_fit_hyperparameters_refuses_bad_bounds_and_iterations(kwargs, match) -> None:
@@ -666,3 +668,33 @@ def test_adds_beyond_the_available_memory_raise_memory_error_and_keep_the_state(
     assert gp.num_observations == 10
     np.testing.assert_array_equal(gp.alpha, alpha)
     np.testing.assert_allclose(gp.predict(x).mean, 0.0, atol=1e-2)
+
+
+def test_fit_hyperparameters_runs_numpy_and_scipy_blas_on_one_thread_and_restores_them() -> None:
+    import scipy.optimize  # noqa: F401 - loads scipy's BLAS
+    from gpis_grasp.gpis import _numpy_scipy_blas_on_one_thread
+    from threadpoolctl import threadpool_info
+
+    def theirs() -> dict[str, int]:
+        roots = ("numpy", "scipy")
+        return {
+            i["filepath"]: i["num_threads"]
+            for i in threadpool_info()
+            if i["user_api"] == "blas" and any(f"/{r}" in i["filepath"] for r in roots)
+        }
+
+    before = theirs()
+    with _numpy_scipy_blas_on_one_thread():
+        inside = theirs()
+    assert set(inside) == set(before)
+    assert all(n == 1 for n in inside.values())
+    assert theirs() == before
+    # The fit itself finds the same hyperparameters with either ftol on an easy problem.
+    rng = np.random.default_rng(1058390)
+    gp = gg.GPIS(gg.SquaredExponential(0.3)).add(*sphere(30, rng))
+    loose = gp.copy()
+    gp.fit_hyperparameters()
+    loose.fit_hyperparameters(ftol=1e-5)
+    assert loose.hyperparameters.length_scale == pytest.approx(
+        gp.hyperparameters.length_scale, 1e-2
+    )
