@@ -289,7 +289,10 @@ class GPIS(_Estimate, _core.GPIS):
 
         if isinstance(maxiter, bool) or not isinstance(maxiter, (int, np.integer)) or maxiter < 1:
             raise ValueError(f"maxiter must be an integer >= 1, got {maxiter!r}")
-        if ftol is not None and not (np.isfinite(ftol) and ftol > 0.0):
+        real = isinstance(ftol, (int, float, np.integer, np.floating)) and not isinstance(
+            ftol, bool
+        )
+        if ftol is not None and not (real and np.isfinite(ftol) and ftol > 0.0):
             raise ValueError(f"ftol must be positive and finite (or None), got {ftol!r}")
         for name, b in (
             ("length_scale_bounds", length_scale_bounds),
@@ -373,8 +376,8 @@ def _numpy_scipy_blas_on_one_thread() -> Any:
     """A threadpoolctl context with numpy's and scipy's own BLAS (the libraries their wheels ship,
     not the core's) on one thread. Between the core's factorisations L-BFGS-B and the objective
     make small BLAS calls into them, and their thread pools then keep spinning on the cores the
-    core's next factorisation needs: fit_shape's hyperparameter fit on 300 points took 1.7-2.5 x
-    as long with them free (a shared 2-core machine; the same evaluations and result)."""
+    core's next factorisation needs: fit_shape's hyperparameter fit on 300 points took 1.3-3 x as
+    long with them free (a shared 2-core machine; the same evaluations and result)."""
     import scipy
     from threadpoolctl import ThreadpoolController
 
@@ -384,7 +387,7 @@ def _numpy_scipy_blas_on_one_thread() -> Any:
     own = [
         lib.filepath
         for lib in controller.lib_controllers
-        if lib.user_api == "blas" and lib.filepath.startswith(tuple(roots))
+        if lib.user_api == "blas" and str(Path(lib.filepath).resolve()).startswith(tuple(roots))
     ]
     return controller.select(filepath=own).limit(limits=1)
 

@@ -543,6 +543,7 @@ def test_prior_mean_and_normal_scale_must_be_real_numbers() -> None:
         ({"maxiter": True}, "maxiter"),
         ({"ftol": 0.0}, "ftol must be positive and finite"),
         ({"ftol": np.nan}, "ftol"),
+        ({"ftol": "1e-5"}, "ftol"),
     ],
 )
 def test_fit_hyperparameters_refuses_bad_bounds_and_iterations(kwargs, match) -> None:
