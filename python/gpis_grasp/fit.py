@@ -203,6 +203,12 @@ EXPONENT_BOUNDS = (0.25, 1.0)
 #: starts of the exponents (e1, e2), each from the best ellipsoid
 EXPONENT_STARTS = ((1.0, 1.0), (0.5, 0.5), (0.5, 1.0), (1.0, 0.5))
 HYPER_POINTS = 300  #: hyperparameters are fitted to at most this many of the points
+#: With more points than HYPER_POINTS, the fit on HYPER_POINTS starts from the hyperparameters
+#: fitted to this many of them (1/27 of the cost per step) and stops once a step gains less than
+#: HYPER_FTOL of the likelihood: on the tuning objects with 30 000 points, 8-15 steps on 300
+#: points instead of 24-31, within 0.2 nats of the optimum (bench/bench_dense.py, quality).
+WARM_START_POINTS = 100
+HYPER_FTOL = 1e-5
 FIT_POINTS = 200  #: the primitive is fitted to at most this many of the points (evenly chosen)
 
 
@@ -292,6 +298,40 @@ SIGMA_BOUNDS = (1e-2, 1.0)
 #: 4.2-4.3 x less at 2000) and its mean within 3e-4 of the object's size of the exact one on the
 #: surface.
 SPARSE_ABOVE = 1000
+
+
+def _hyperparameter_options(extent: float, prior_mean: Any) -> dict[str, Any]:
+    """fit_hyperparameters' arguments for fit_shape: the bounds in units of the extent."""
+    lo, hi = LENGTH_SCALE_BOUNDS
+    hi = hi * extent
+    if isinstance(prior_mean, SuperquadricPotential):
+        hi = min(hi, THICKNESS_LENGTH_SCALES * float(np.min(prior_mean.semi_axes)))
+    slo, shi = SIGMA_BOUNDS
+    return dict(
+        fit_variance=True,
+        fit_noise=True,
+        noise_scale_bounds=NOISE_SCALE_BOUNDS,
+        maxiter=30,
+        length_scale_bounds=(lo * extent, max(hi, 2.0 * lo * extent)),
+        variance_bounds=((slo * extent) ** 2, (shi * extent) ** 2),
+    )
+
+
+def _fitted_hyperparameters(
+    conditioned: Any, sub: np.ndarray, n: int, options: dict[str, Any], warm_start: bool = True
+) -> GPIS:
+    """The exact GP on points `sub` (of n) with its hyperparameters fitted; conditioned(index,
+    hyperparameters or None) makes a GPIS on points `index`. With n > HYPER_POINTS (and
+    warm_start) the fit starts from one on WARM_START_POINTS of them."""
+    start = None
+    if warm_start and n > HYPER_POINTS:
+        few = sub[np.unique(np.linspace(0, len(sub) - 1, WARM_START_POINTS).astype(int))]
+        warm = conditioned(few, None)
+        warm.fit_hyperparameters(**options)
+        start = warm.hyperparameters
+    gp = conditioned(sub, start)
+    gp.fit_hyperparameters(**options, ftol=None if start is None else HYPER_FTOL)
+    return gp
 
 
 def _checked(name: str, x: ArrayLike, shape: tuple[int | None, ...]) -> np.ndarray:
@@ -391,11 +431,12 @@ def fit_shape(
     sub = np.unique(np.linspace(0, n - 1, min(n, HYPER_POINTS)).astype(int))
 
     def conditioned(
-        index: np.ndarray, kern: _core.Kernel, h: _core.Hyperparameters | None = None
+        index: np.ndarray,
+        kern: _core.Kernel,
+        h: _core.Hyperparameters | None = None,
+        final: bool = False,
     ) -> GPIS | SparseGPIS:
-        sparse = h is not None and (
-            method == "sparse" or (method == "auto" and len(index) > SPARSE_ABOVE)
-        )
+        sparse = final and (method == "sparse" or (method == "auto" and len(index) > SPARSE_ABOVE))
         gp = SparseGPIS(kern, prior_mean) if sparse else GPIS(kern, prior_mean)
         if h is not None:  # before the points, so that they are factorised once
             gp.set_hyperparameters(h)
@@ -409,21 +450,10 @@ def fit_shape(
         )
         return gp
 
-    gp = conditioned(sub, k)
-    lo, hi = LENGTH_SCALE_BOUNDS
-    hi = hi * E
-    if isinstance(prior_mean, SuperquadricPotential):
-        hi = min(hi, THICKNESS_LENGTH_SCALES * float(np.min(prior_mean.semi_axes)))
-    slo, shi = SIGMA_BOUNDS
-    gp.fit_hyperparameters(
-        fit_variance=True,
-        fit_noise=True,
-        noise_scale_bounds=NOISE_SCALE_BOUNDS,
-        maxiter=30,
-        length_scale_bounds=(lo * E, max(hi, 2.0 * lo * E)),
-        variance_bounds=((slo * E) ** 2, (shi * E) ** 2),
+    gp = _fitted_hyperparameters(
+        lambda index, h: conditioned(index, k, h), sub, n, _hyperparameter_options(E, prior_mean)
     )
     if len(sub) < n or method == "sparse":
         h = gp.hyperparameters
-        gp = conditioned(np.arange(n), k.with_parameters(h.length_scale, h.variance), h)
+        gp = conditioned(np.arange(n), k.with_parameters(h.length_scale, h.variance), h, final=True)
     return gp
