@@ -6,7 +6,7 @@ import collections.abc
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['BoxPotential', 'ConstantPotential', 'CylinderPotential', 'GPIS', 'Hyperparameters', 'Kernel', 'Matern52', 'Potential', 'PotentialValues', 'REACH_GRASP_GAIN_NAMES', 'ReachGraspController', 'ReachGraspGains', 'RobotModel', 'ShapeKind', 'ShapePotential', 'SparseGPIS', 'SpherePotential', 'SquaredExponential', 'TASK_PARAMETER_NAMES', 'TactilePadSpec', 'TaskParameters', 'TaskVariable', 'ThinPlate', 'TranslatedPotential', 'World', 'WorldOptions', 'potential_profile']
+__all__: list[str] = ['BoxPotential', 'ConstantPotential', 'CylinderPotential', 'GPIS', 'Hyperparameters', 'Kernel', 'Matern52', 'Potential', 'PotentialValues', 'REACH_GRASP_GAIN_NAMES', 'ReachGraspController', 'ReachGraspGains', 'RobotModel', 'ShapeKind', 'ShapePotential', 'SparseGPIS', 'SpherePotential', 'SquaredExponential', 'StepSolver', 'TASK_PARAMETER_NAMES', 'TactilePadSpec', 'TaskParameters', 'TaskVariable', 'ThinPlate', 'TranslatedPotential', 'World', 'WorldOptions', 'potential_profile']
 class Kernel:
     """
     A stationary isotropic covariance k(x, x') = variance * psi(|x - x'| / length_scale), with the derivatives gradient observations need.
@@ -449,6 +449,10 @@ class TaskVariable:
     """
     One task variable at the current q (copies).
     """
+    def __init__(self, name: str, y: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"], y_target: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"], rho: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"], J: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"]) -> None:
+        """
+        A task variable y (d,) with target y_target (d,), precisions rho (d,) >= 0 and Jacobian J (d, n).
+        """
     @property
     def J(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
         """
@@ -466,6 +470,16 @@ class TaskVariable:
     @property
     def y_target(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
         ...
+class StepSolver:
+    """
+    The per-step operational-space solve of the reach-and-grasp controller for any task variables: the minimiser delta of sum rho (y* - y - J delta)^2 + delta^T W delta + (delta - delta_prev)^T H (delta - delta_prev).
+    """
+    def __init__(self, n: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
+    def solve(self, tasks: collections.abc.Sequence[TaskVariable], W: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"], H: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"] | None = None, delta_prev: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"] | None = None) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        """
+        tasks (list of TaskVariable), W (n,) > 0, H (n,) >= 0 or None, delta_prev (n,) or None -> delta (n,).
+        """
 class ReachGraspGains:
     """
     Precisions and step parameters of the reach-grasp controller.
