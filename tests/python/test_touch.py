@@ -73,10 +73,16 @@ def _can_scene(robot):
 
 
 @pytest.mark.parametrize(
-    ("name", "normal"),
-    [("side", (0.0, 1.0, 0.0)), ("front", (-1.0, 0.0, 0.0)), ("top", (0.0, 0.0, 1.0))],
+    ("name", "normal", "tolerance"),
+    # on the curved side the reading is within half a millimetre; on the flat top the contact
+    # spreads over texels 3.4 mm apart
+    [
+        ("side", (0.0, 1.0, 0.0), 0.002),
+        ("front", (-1.0, 0.0, 0.0), 0.002),
+        ("top", (0.0, 0.0, 1.0), 0.006),
+    ],
 )
-def test_a_touch_of_an_analytic_can_lands_on_its_target(robot, name, normal) -> None:
+def test_a_touch_of_an_analytic_can_lands_on_its_target(robot, name, normal, tolerance) -> None:
     scene, potential, b = _can_scene(robot)
     c = b.mean(axis=0)
     n = np.array(normal)
@@ -88,7 +94,7 @@ def test_a_touch_of_an_analytic_can_lands_on_its_target(robot, name, normal) -> 
     seen = []
     result = motion.touch(scene.sim, target, n, b[1, 2], scene.body, on_touch=seen.append)
     assert result.status == "touched", result.reason
-    assert result.error < 0.005, result  # the pads read the contact within 5 mm of the aim
+    assert result.error < tolerance, result  # where the pads read the contact: at the aim
     assert result.object_displacement < 0.002  # light: the can stays put
     assert result.duration < 4.0
     # the reading handed over: one point on the surface, the object's outward normal

@@ -34,6 +34,8 @@ SUMMARY_KEYS = {
     "touches_used",
     "gpis_size",
     "stereo_points",
+    "explore_touches",
+    "exploration",
     "track_moves",
     "track_offset",
     "drift",
