@@ -15,11 +15,10 @@ import argparse
 import statistics
 import time
 
-import numpy as np
-from threadpoolctl import threadpool_limits
-
 import gpis_grasp as gg
+import numpy as np
 from gpis_grasp.explore import make_strategy, surface_candidates
+from threadpoolctl import threadpool_limits
 
 
 def estimate(n: int, rng: np.random.Generator) -> gg.GPIS:
