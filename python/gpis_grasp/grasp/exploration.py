@@ -66,6 +66,9 @@ class ExploreConfig:
     #: m: the camera's look after a touch follows the object once it finds it this far from
     #: where it was tracked (finer than the reach's looks: the hand is out of the way)
     moved_deadband: float = 0.008
+    #: m: a cycle after which the camera finds the object this much further away ends the
+    #: exploration (a touch that pushes that far may next tip the object over)
+    stop_moved: float = 0.02
     touch: TouchConfig = field(default_factory=TouchConfig)
 
     def __post_init__(self) -> None:
@@ -89,6 +92,7 @@ class ExploreConfig:
             "return_time",
             "moved_deadband",
             "edge_clearance",
+            "stop_moved",
         ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
@@ -226,9 +230,11 @@ def _explore(
         # is fused where the object stood then; then the camera looks again, and the next touches
         # aim at where the object is
         fused = sum(ep.fuse(r) for r in readings) > 0
+        before = ep.offset()
         moved = ep.tracker is not None and ep.tracker.look(sim, ep.track_rng, cfg.moved_deadband)
         if moved:
             rec.event("object moved", offset=ep.tracker.offset.tolist())
+        pushed = float(np.linalg.norm(ep.offset() - before)) > cfg.stop_moved
         row: dict[str, Any] = {
             "cycle": cycle + 1,
             "candidates": len(cands),
@@ -246,6 +252,9 @@ def _explore(
         row["similarity"] = rec.metrics[-1]["similarity"]
         row["iou"] = rec.metrics[-1]["iou"]
         records.append(row)
+        if pushed:
+            rec.event("exploration stopped: a touch pushed the object", offset=ep.offset().tolist())
+            break
     return records
 
 
