@@ -10,7 +10,8 @@ then grasps the object on the refined estimate (Algorithm 1, lift, hold) and the
 Writes to OUT:
 
 - ``exploration.csv``: one row per (strategy, object, seed, touches): ``strategy, object, seed,
-  touches, similarity, iou`` (touches 0: the stereo estimate);
+  touches, similarity, iou`` (touches 0: the stereo estimate; an exploration that stopped early,
+  after a touch pushed the object more than 2 cm, keeps its last estimate);
 - ``touches.csv``: one row per touch cycle: its status, finger, the contact's distance from the
   target, the object's displacement (the simulation's truth), simulated time, selection wall time;
 - ``grasps.csv`` (``--grasp``): the grasp after exploring: success, failure, final shape;
@@ -37,7 +38,7 @@ import numpy as np
 
 from gpis_grasp.experiments.runner import Task, run_tasks
 
-__all__ = ["add_arguments", "exploration_task", "make_tasks", "run", "summarise"]
+__all__ = ["add_arguments", "exploration_task", "make_tasks", "padded", "run", "summarise"]
 
 OBJECT_NAMES = ("ball", "can", "box")
 #: touch counts the table reports (those <= K)
@@ -111,6 +112,15 @@ def exploration_task(key: str, params: dict, base_seed: int) -> list[dict]:
             for k in ("success", "failure", "similarity_final", "iou_final", "time_to_grasp")
         }
     return [record]
+
+
+def padded(record: dict, touches: int) -> dict:
+    """The record with its curve carried on to `touches` cycles: an exploration that stopped
+    early (a touch pushed the object, no candidate left) keeps the estimate it had."""
+    curve = list(record["curve"])
+    while len(curve) <= touches:
+        curve.append({**curve[-1], "touches": len(curve)})
+    return {**record, "curve": curve}
 
 
 def make_tasks(
@@ -429,7 +439,7 @@ def run(args: argparse.Namespace) -> int:
         resume=args.resume,
         desc="explorations",
     )
-    records = [row for rec in stored for row in rec["rows"]]
+    records = [padded(row, args.touches) for rec in stored for row in rec["rows"]]
     write_csvs(records, args.out)
     table = summarise(records)
     (args.out / "table.json").write_text(json.dumps(table, indent=2))
