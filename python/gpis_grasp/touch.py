@@ -4,23 +4,28 @@ A touch of a target point p with estimated outward normal n (both in world) by o
 
 1. **transit**: the tip rises to a safe height (``clearance`` above the estimate's top), moves over
    the pre-touch point p + standoff n and descends to it, turning its contact face to -n;
-2. **approach** along -n at ``approach_speed`` until the finger's pads read contact, at most
-   ``overshoot`` beyond p (no contact by then: the touch *missed*);
-3. **retract** to the pre-touch point and up to the safe height.
+2. **approach** along -n at ``approach_speed`` until a pad reads ``contact_force``, at most
+   ``overshoot`` beyond p (no contact by then: the touch *missed*; a pad contact already in
+   transit: *blocked*, no approach);
+3. **retract** the way the hand came: the commands it followed, backwards, out along the
+   approach and up the descent.
 
 Every control step is one solve of the task-variable controller's step (the C++
 :class:`~gpis_grasp._core.StepSolver`, the same per-step solve as Algorithm 1) for the task
 variables of a touch: the tip's position on its path, its contact normal, the other fingers and the
 palm kept off the estimated surface (a hinge on f, as the reach controller keeps its palm off),
-every hand point above the table, the joint limits, the other joints near their posture. The
+every hand point above the table, the joint limits, the other fingers opened out of the way. The
 whole motion is first run kinematically (:meth:`TouchMotion.plan`): a finger that cannot follow
 the path within ``tolerance`` is not used, and a target no finger reaches is *unreachable* (a
 :class:`TouchResult` says so; nothing moves).
 
 The simulation then runs the same commands on the physics at the control rate, and stops the
-approach at the first pad contact. :class:`TouchResult` reports what happened: the contact point
-the pads read, its distance from the target, how far the object moved (measured in the
-simulation, for evaluation: the robot does not know it) and the simulated time.
+approach at the first pad contact. The touch is what the pads read then, before the finger's push
+can have moved the object: the pressure-weighted centre of the most pressed texels, moved out to
+the skin (:data:`SKIN_DEPTH`). :class:`TouchResult` reports what happened: that contact point,
+its distance from the target, how far the object moved (measured in the simulation, for
+evaluation: the robot does not know it) and the simulated time. Why each choice:
+docs/exploration.md.
 """
 
 from __future__ import annotations

@@ -2,14 +2,18 @@
 paper's closing idea, sensing where the GPIS is least certain).
 
 Each touch cycle: candidates on the current estimate's surface
-(:func:`~gpis_grasp.explore.surface_candidates`, above the table, not facing it), one chosen by
-the strategy (:mod:`gpis_grasp.explore`), touched by one fingertip (:class:`~gpis_grasp.touch.
-TouchMotion`), the touch the pads read fused into the estimate (the grasp's
-:class:`~gpis_grasp.perception.TouchFusion`: its noise, its registration, the tracker's frame),
-then the camera looks again (the tracker follows an object the touch moved). A target no finger
-reaches is reported and the next candidate tried, its neighbourhood excluded; a touch that
-missed counts as a cycle (the hand moved) and its neighbourhood is excluded too. Then the arm
-returns to the start posture and Algorithm 1 runs on the refined estimate.
+(:func:`~gpis_grasp.explore.surface_candidates`: above the table, not facing it, away from
+estimated edges), one chosen by the strategy (:mod:`gpis_grasp.explore`) from the variance of
+the estimate conditioned on the stereo view too (:func:`uncertainty_model`), touched by one
+fingertip (:class:`~gpis_grasp.touch.TouchMotion`), the touch the pads read fused into the
+estimate (the grasp's :class:`~gpis_grasp.perception.TouchFusion`: its noise, the tracker's
+frame; registration off) and the estimate refitted to the view and every touch
+(:meth:`~gpis_grasp.grasp.episode.Episode.refit`); then the camera looks again (the tracker
+follows an object the touch moved). A target no finger reaches is reported and the next
+candidate tried, its neighbourhood excluded; a touch that missed or was blocked counts as a
+cycle (the hand moved) and its neighbourhood is excluded too; a touch that pushed the object
+more than ``stop_moved`` ends the exploration. Then the arm returns to the start posture and
+Algorithm 1 runs on the refined estimate. Why each choice: docs/exploration.md.
 """
 
 from __future__ import annotations
