@@ -65,7 +65,7 @@ class TouchConfig:
 
     standoff: float = 0.02  #: m, the pre-touch point's distance from the target along n
     clearance: float = 0.04  #: m, the transit's height above the estimate's top
-    transit_speed: float = 0.3  #: m/s of the fingertip in transit
+    transit_speed: float = 0.4  #: m/s of the fingertip in transit
     #: m/s along -n: the pads read contact within a control step, so the tip presses at most
     #: a few tenths of a millimetre further before it stops
     approach_speed: float = 0.03
@@ -617,8 +617,9 @@ class TouchMotion:
         else:
             back = np.vstack(
                 [
-                    plan.approach[sent_index[1] :: -3],  # away from the surface: 3x as fast
-                    plan.transit[: plan.descent - 1 : -1],
+                    # away from the surface: the approach 3x and the descent 2x as fast
+                    plan.approach[sent_index[1] :: -3],
+                    plan.transit[: plan.descent - 1 : -2],
                 ]
             )
         for q_cmd in back:
