@@ -306,6 +306,7 @@ def figure(records: list[dict], path: Path) -> list[Path]:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
     objects = sorted({r["object"] for r in records})
     strategies = sorted({r["strategy"] for r in records})
@@ -323,6 +324,7 @@ def figure(records: list[dict], path: Path) -> list[Path]:
             ax.fill_between(ks, p5, p95, color=line.get_color(), alpha=0.2)
         ax.set_title(obj)
         ax.set_xlabel("touches")
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.set_ylim(0.0, 1.0)
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("similarity (median, 5-95%)")
