@@ -48,6 +48,27 @@ class Candidates:
         return len(self.points)
 
 
+def _check_box(bounds: ArrayLike, dim: int, resolution: int, max_count: int) -> np.ndarray:
+    """bounds as a finite (2, dim) array with low < high; resolution >= 4, max_count >= 1."""
+    b = real_array("bounds", bounds)
+    if b.shape != (2, dim) or not np.all(np.isfinite(b)) or not np.all(b[1] > b[0]):
+        raise ValueError(f"bounds must be finite (2, {dim}) with low < high, got {b.tolist()}")
+    if int(resolution) < 4 or int(max_count) < 1:
+        raise ValueError(
+            f"resolution must be >= 4 and max_count >= 1, got {resolution!r}, {max_count!r}"
+        )
+    return b
+
+
+def _at_most(idx: np.ndarray, count: int, rng: np.random.Generator | None) -> np.ndarray:
+    """At most count of the indices: drawn uniformly (rng), or evenly spaced without one."""
+    if len(idx) <= count:
+        return idx
+    if rng is None:
+        return idx[np.linspace(0, len(idx) - 1, count).astype(int)]
+    return np.sort(rng.choice(idx, size=count, replace=False))
+
+
 def surface_candidates(
     gp: Any,
     bounds: ArrayLike,
@@ -62,13 +83,7 @@ def surface_candidates(
     ones without). Raises ValueError when the estimate has no surface in the box (above min_z)."""
     from gpis_grasp.levelset import zero_level_set
 
-    b = real_array("bounds", bounds)
-    if b.shape != (2, 3) or not np.all(np.isfinite(b)) or not np.all(b[1] > b[0]):
-        raise ValueError(f"bounds must be finite (2, 3) with low < high, got {b.tolist()}")
-    if int(resolution) < 4 or int(max_count) < 1:
-        raise ValueError(
-            f"resolution must be >= 4 and max_count >= 1, got {resolution!r}, {max_count!r}"
-        )
+    b = _check_box(bounds, 3, resolution, max_count)
     verts, faces, normals = zero_level_set(gp, b, int(resolution))
     if len(faces) == 0:
         raise ValueError("the estimate has no surface inside bounds: nothing to touch")
@@ -83,11 +98,7 @@ def surface_candidates(
     idx = np.flatnonzero(keep)
     if len(idx) == 0:
         raise ValueError(f"the estimate has no surface above z = {min_z}: nothing to touch")
-    if len(idx) > max_count:
-        if rng is None:
-            idx = idx[np.linspace(0, len(idx) - 1, max_count).astype(int)]
-        else:
-            idx = np.sort(rng.choice(idx, size=max_count, replace=False))
+    idx = _at_most(idx, max_count, rng)
     n = normals[idx]
     n = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
     return Candidates(verts[idx].copy(), n, area[idx] * (keep.sum() / len(idx)))
@@ -108,13 +119,7 @@ def curve_candidates(
     estimate has no curve in the box."""
     from gpis_grasp.levelset import potential_values, zero_level_set
 
-    b = real_array("bounds", bounds)
-    if b.shape != (2, 2) or not np.all(np.isfinite(b)) or not np.all(b[1] > b[0]):
-        raise ValueError(f"bounds must be finite (2, 2) with low < high, got {b.tolist()}")
-    if int(resolution) < 4 or int(max_count) < 1:
-        raise ValueError(
-            f"resolution must be >= 4 and max_count >= 1, got {resolution!r}, {max_count!r}"
-        )
+    b = _check_box(bounds, 2, resolution, max_count)
     points, lengths = [], []
     for line in zero_level_set(gp, b, int(resolution)):
         closed = len(line) > 2 and np.array_equal(line[0], line[-1])
@@ -136,12 +141,7 @@ def curve_candidates(
     keep = np.flatnonzero(length > 0)
     if len(keep) == 0:
         raise ValueError("the estimate has no surface inside bounds: nothing to touch")
-    idx = keep
-    if len(idx) > max_count:
-        if rng is None:
-            idx = idx[np.linspace(0, len(idx) - 1, max_count).astype(int)]
-        else:
-            idx = np.sort(rng.choice(idx, size=max_count, replace=False))
+    idx = _at_most(keep, max_count, rng)
     p = pts[idx]
     h = 1e-6 * float(np.linalg.norm(b[1] - b[0]))
     grad = np.empty_like(p)

@@ -47,15 +47,11 @@ TABLE_TOUCHES = (0, 2, 4, 8, 16)
 
 def _placement(base_seed: int, obj: str, seed: int) -> tuple[Any, int]:
     """The placement and the sensor-noise seed of (object, seed): shared by every strategy."""
+    from gpis_grasp.experiments.grasp_experiment import random_placement
     from gpis_grasp.experiments.runner import rng_for
-    from gpis_grasp.scene import Placement
 
     rng = rng_for(base_seed, "scene", obj, seed)
-    placement = Placement(
-        float(rng.uniform(0.43, 0.57)),
-        float(rng.uniform(-0.13, 0.13)),
-        float(rng.uniform(0.0, 2 * math.pi)),
-    )
+    placement = random_placement(rng)
     return placement, int(rng.integers(2**31))
 
 
@@ -395,6 +391,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _names(option: str, text: str, allowed: tuple[str, ...]) -> tuple[str, ...]:
+    """The comma-separated names of an option, each one of allowed (SystemExit otherwise)."""
+    names = tuple(n for n in text.split(",") if n)
+    unknown = [n for n in names if n not in allowed]
+    if unknown or not names:
+        raise SystemExit(
+            f"{option}: unknown {', '.join(unknown) or '(none given)'}; "
+            f"expected some of {', '.join(allowed)}"
+        )
+    return names
+
+
 def run(args: argparse.Namespace) -> int:
     from gpis_grasp.explore import STRATEGIES
 
@@ -402,28 +410,17 @@ def run(args: argparse.Namespace) -> int:
         raise SystemExit(f"--touches must be >= 0, got {args.touches}")
     if args.seeds < 1:
         raise SystemExit(f"--seeds must be >= 1, got {args.seeds}")
-    strategies = tuple(s for s in args.strategies.split(",") if s)
-    unknown = [s for s in strategies if s not in STRATEGIES]
-    if unknown or not strategies:
-        raise SystemExit(
-            f"--strategies: unknown {', '.join(unknown) or '(none given)'}; "
-            f"expected some of {', '.join(STRATEGIES)}"
-        )
-    args.out.mkdir(parents=True, exist_ok=True)
+    strategies = _names("--strategies", args.strategies, tuple(STRATEGIES))
     if args.meshes:
         from gpis_grasp.experiments.grasp_experiment import mesh_objects
 
+        args.out.mkdir(parents=True, exist_ok=True)
         mesh_dir = str((args.out / "meshes").resolve())
         objects = tuple(mesh_objects(Path(mesh_dir)))
     else:
         mesh_dir = None
-        objects = tuple(o for o in args.objects.split(",") if o)
-        bad = [o for o in objects if o not in OBJECT_NAMES]
-        if bad or not objects:
-            raise SystemExit(
-                f"--objects: unknown {', '.join(bad) or '(none given)'}; "
-                f"expected some of {', '.join(OBJECT_NAMES)}"
-            )
+        objects = _names("--objects", args.objects, OBJECT_NAMES)
+    args.out.mkdir(parents=True, exist_ok=True)
     tasks = make_tasks(strategies, objects, args.seeds, args.touches, args.grasp, mesh_dir)
     stored = run_tasks(
         exploration_task,

@@ -25,6 +25,7 @@ __all__ = [
     "add_arguments",
     "grasp_task",
     "make_tasks",
+    "random_placement",
     "random_placements",
     "run",
     "summarise",
@@ -286,20 +287,22 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
+def random_placement(rng: np.random.Generator) -> Placement:
+    """One placement over the table's reachable middle: x 0.43-0.57 m, y -0.13-0.13 m, any yaw."""
+    return Placement(
+        float(rng.uniform(0.43, 0.57)),
+        float(rng.uniform(-0.13, 0.13)),
+        float(rng.uniform(0.0, 2 * math.pi)),
+    )
+
+
 def random_placements(
     n: int, seed: int, size_spread: float = 0.0
 ) -> tuple[list[Placement], list[float]]:
     """n placements over the table's reachable middle (x 0.43-0.57 m, y -0.13-0.13 m, any yaw)
     and a size factor for each (uniform in 1 +- size_spread), drawn from seed."""
     rng = np.random.default_rng([seed, 1207])
-    placements = [
-        Placement(
-            float(rng.uniform(0.43, 0.57)),
-            float(rng.uniform(-0.13, 0.13)),
-            float(rng.uniform(0.0, 2 * math.pi)),
-        )
-        for _ in range(n)
-    ]
+    placements = [random_placement(rng) for _ in range(n)]
     scales = [float(rng.uniform(1 - size_spread, 1 + size_spread)) for _ in range(n)]
     return placements, scales
 

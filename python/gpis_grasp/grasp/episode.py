@@ -199,6 +199,22 @@ class Episode:
             self.recorder.event("first touch")
             self.recorder.snapshot("first touch")
 
+    def result(self, summary: dict, stereo: RayReading, keep_scene: bool) -> GraspResult:
+        """The run's result: the summary with the recorder's log, frames and events, what was
+        observed, the estimate followed at the end (refitted by the touches) and the scene."""
+        rec = self.recorder
+        return GraspResult(
+            summary,
+            rec.arrays(),
+            rec.snapshots,
+            rec.events,
+            {"stereo": stereo.points, "touches": self.touches()},
+            rec.estimates,
+            self.potential,
+            self.scene if keep_scene else None,
+            self.obj,
+        )
+
     def palm_T_obj(self) -> np.ndarray:
         """(4, 4) the object's pose in the palm centre's frame (the drift measure)."""
         return np.linalg.inv(self.sim.link_pose("palm_centre")) @ self.scene.object_pose()
@@ -294,17 +310,7 @@ def _run(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
         **info,
     }
     assert success == (summary["failure"] is None)
-    return GraspResult(
-        summary,
-        rec.arrays(),
-        rec.snapshots,
-        rec.events,
-        {"stereo": stereo.points, "touches": ep.touches()},
-        rec.estimates,
-        ep.potential,
-        ep.scene if keep_scene else None,
-        ep.obj,
-    )
+    return ep.result(summary, stereo, keep_scene)
 
 
 def run_exploration(cfg: GraspConfig, keep_scene: bool = False) -> GraspResult:
@@ -343,17 +349,7 @@ def run_exploration(cfg: GraspConfig, keep_scene: bool = False) -> GraspResult:
             "config": cfg.describe(),
             **info,
         }
-        return GraspResult(
-            summary,
-            rec.arrays(),
-            rec.snapshots,
-            rec.events,
-            {"stereo": stereo.points, "touches": ep.touches()},
-            rec.estimates,
-            ep.potential,
-            ep.scene if keep_scene else None,
-            ep.obj,
-        )
+        return ep.result(summary, stereo, keep_scene)
 
 
 def _no_stereo_result(ep: Episode, wall0: float, keep_scene: bool) -> GraspResult:
