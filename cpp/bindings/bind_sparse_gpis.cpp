@@ -35,6 +35,20 @@ SparseGrid make_grid(double cell_size, double overlap, double margin,
 }  // namespace
 
 void bind_sparse_gpis(py::module_& m) {
+  m.def(
+      "_check_add",
+      [](const PointsRef& points, const std::optional<RowMatrixXd>& normals,
+         const std::optional<Eigen::VectorXd>& values, const Eigen::VectorXd& value_noise,
+         const RowMatrixXd& gradient_noise, const std::optional<RowMatrixXd>& point_covariance) {
+        check_observation_points(points, 0);
+        make_observations(points, normals, values, value_noise, gradient_noise);
+        if (point_covariance) {
+          check_point_covariance(*point_covariance, points.rows(), points.cols());
+        }
+      },
+      "points"_a, "normals"_a, "values"_a, "value_noise"_a, "gradient_noise"_a,
+      "point_covariance"_a, py::call_guard<py::gil_scoped_release>(),
+      "Raises ValueError for what an add of these observations would refuse (nothing is kept).");
   py::class_<SparseGpis, Potential, py::smart_holder>(
       m, "SparseGPIS",
       "GPIS of local exact GPs on a grid of cells blended by a smooth partition of unity (C++ "
@@ -139,5 +153,27 @@ void bind_sparse_gpis(py::module_& m) {
           "points"_a, "normals"_a, "has_normal"_a, "values"_a, "value_noise"_a, "gradient_noise"_a,
           "input_noise"_a,
           "Conditions on observations as observations() returns them (for restoring a saved GPIS).")
-      .def("_take_warnings", &SparseGpis::take_warnings);
+      .def("_take_warnings", &SparseGpis::take_warnings)
+      .def(
+          "_chosen_grid",
+          [](const SparseGpis& g, const PointsRef& points) {
+            const bool dim_ok =
+                g.dim() > 0 ? points.cols() == g.dim() : points.cols() >= 1 && points.cols() <= 3;
+            if (points.rows() == 0 || !dim_ok) {
+              throw std::invalid_argument("points must be (N, dim) with N >= 1");
+            }
+            if (!points.allFinite()) throw std::invalid_argument("points holds NaN or inf");
+            const SparseGrid c = g.chosen_grid(points);
+            return py::make_tuple(c.cell_size, c.overlap, c.margin, c.origin);
+          },
+          "points"_a,
+          "The grid (cell_size, overlap, margin, origin) a first add of these points fixes.")
+      .def(
+          "_coarse_grid",
+          [](const SparseGpis& g) {
+            const SparseGrid c = g.coarse_grid(g.grid());
+            return py::make_tuple(c.cell_size, c.overlap, c.margin);
+          },
+          "The coarse level's (cell_size, overlap, margin) for this GP's grid and hyperparameters "
+          "(cell_size 0: no coarse level); its thinning voxel is a third of its cell.");
 }

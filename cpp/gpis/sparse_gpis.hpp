@@ -118,6 +118,13 @@ class SparseGpis : public Potential {
   std::size_t memory_bytes() const;
   std::vector<std::string> take_warnings() const;
 
+  /// The grid a first add of `points` fixes: the constructor's grid with what it left to choose
+  /// (cell size, margin, origin) chosen as add() does.
+  SparseGrid chosen_grid(const PointsRef& points) const;
+  /// The coarse level's grid for fine grid g (under the current hyperparameters), or cell_size 0
+  /// when the fine cells are large enough. Its thinning voxel is a third of its cell.
+  SparseGrid coarse_grid(const SparseGrid& g) const;
+
  private:
   struct Cell {
     std::int64_t key = 0;
@@ -166,9 +173,6 @@ class SparseGpis : public Potential {
     double HF[9], HS[9];
   };
 
-  SparseGrid chosen_grid(const PointsRef& points) const;
-  /// The coarse level's grid for fine grid g, or cell_size 0 when the fine cells are large enough.
-  SparseGrid coarse_grid(const SparseGrid& g) const;
   /// Packs d cell indices (each within +-2^20) into one key.
   static std::int64_t key_of(const std::int64_t* index, int d);
   /// Cells along `axis` whose box grown by `grow` cells holds coordinate t: [lo, hi] (empty when

@@ -18,6 +18,7 @@ from numpy.typing import ArrayLike
 from gpis_grasp import _core
 from gpis_grasp.gpis import GPIS
 from gpis_grasp.sparse_gpis import SparseGPIS
+from gpis_grasp.tiled_gpis import TiledGPIS
 
 __all__ = ["SuperquadricPotential", "fit_shape", "fit_superquadric"]
 
@@ -298,6 +299,9 @@ SIGMA_BOUNDS = (1e-2, 1.0)
 #: 4.2-4.3 x less at 2000) and its mean within 3e-4 of the object's size of the exact one on the
 #: surface.
 SPARSE_ABOVE = 1000
+#: ... and with a TiledGPIS above this many, which no process holds whole: one SparseGPIS of
+#: 10^5 surface points with normals holds 2.6 GB of experts (bench/bench_dense.py, scale).
+TILED_ABOVE = 200_000
 
 
 def _hyperparameter_options(extent: float, prior_mean: Any) -> dict[str, Any]:
@@ -365,7 +369,7 @@ def fit_shape(
     prior: str | _core.Potential = "auto",
     kernel: _core.Kernel | None = None,
     method: str = "auto",
-) -> GPIS | SparseGPIS:
+) -> GPIS | SparseGPIS | TiledGPIS:
     """A solid, closed shape estimate from 3D surface points, with its hyperparameters chosen.
 
     points (N, 3), N >= 3, in any unit (metres for the rest of the project); normals (N, 3)
@@ -377,9 +381,11 @@ def fit_shape(
     normals), "ellipsoid" (its exponents fixed at 1), or any Potential that is negative inside.
     kernel: the covariance's kind (default Matern52); its hyperparameters are refitted.
     method: "exact" conditions on all points with a GPIS, "sparse" with a SparseGPIS (local
-    exact GPs blended smoothly: same model, memory and time linear in N), "auto" (the default)
-    with the exact one up to SPARSE_ABOVE points and the sparse one above. The hyperparameters
-    are fitted with the exact GP on at most 300 of the points either way.
+    exact GPs blended smoothly: same model, memory and time linear in N), "tiled" with a
+    TiledGPIS (the SparseGPIS cut into tiles fitted when a prediction needs them, here or on a
+    Dask cluster), "auto" (the default) with the exact one up to SPARSE_ABOVE points, the sparse
+    one up to TILED_ABOVE and the tiled one above. The hyperparameters are fitted with the exact
+    GP on at most 300 of the points either way.
 
     The returned GPIS has the prior as its mean, so f is negative inside far from the data too,
     and f reads as a signed distance near the surface (slope 1 along the normals). The length
@@ -390,8 +396,8 @@ def fit_shape(
     see docs/shape_fitting.md for how well calibrated it is. Raises ValueError naming the argument
     for NaN or inf, mismatched shapes, fewer than 3 points, or points that are all the same.
     """
-    if method not in ("auto", "exact", "sparse"):
-        raise ValueError(f"method must be 'auto', 'exact' or 'sparse', got {method!r}")
+    if method not in ("auto", "exact", "sparse", "tiled"):
+        raise ValueError(f"method must be 'auto', 'exact', 'sparse' or 'tiled', got {method!r}")
     pts = _checked("points", points, (None, 3))
     n = len(pts)
     if n < 3:
@@ -435,9 +441,15 @@ def fit_shape(
         kern: _core.Kernel,
         h: _core.Hyperparameters | None = None,
         final: bool = False,
-    ) -> GPIS | SparseGPIS:
-        sparse = final and (method == "sparse" or (method == "auto" and len(index) > SPARSE_ABOVE))
-        gp = SparseGPIS(kern, prior_mean) if sparse else GPIS(kern, prior_mean)
+    ) -> GPIS | SparseGPIS | TiledGPIS:
+        kind = method
+        if not final:
+            kind = "exact"
+        elif method == "auto":
+            m = len(index)
+            kind = "exact" if m <= SPARSE_ABOVE else "sparse" if m <= TILED_ABOVE else "tiled"
+        model = {"exact": GPIS, "sparse": SparseGPIS, "tiled": TiledGPIS}[kind]
+        gp = model(kern, prior_mean)
         if h is not None:  # before the points, so that they are factorised once
             gp.set_hyperparameters(h)
         g = gn if gn.ndim == 0 else gn[index]
@@ -453,7 +465,7 @@ def fit_shape(
     gp = _fitted_hyperparameters(
         lambda index, h: conditioned(index, k, h), sub, n, _hyperparameter_options(E, prior_mean)
     )
-    if len(sub) < n or method == "sparse":
+    if len(sub) < n or method in ("sparse", "tiled"):
         h = gp.hyperparameters
         gp = conditioned(np.arange(n), k.with_parameters(h.length_scale, h.variance), h, final=True)
     return gp

@@ -569,6 +569,28 @@ def _evaluate(
     (the potential sent once to each) or, with client None, here."""
     from tqdm.auto import tqdm
 
+    from gpis_grasp.tiled_gpis import TiledGPIS
+
+    if isinstance(potential, TiledGPIS):
+        # Tile by tile (each fitted where it is evaluated), not chunk by chunk.
+        with tqdm(
+            total=len(points),
+            desc=desc,
+            unit="pt",
+            unit_scale=True,
+            disable=not progress,
+            leave=False,
+        ) as bar:
+            p = potential.predict(
+                points,
+                gradient=False,
+                variance=fn is _std_chunk,
+                client=client,
+                progress=bar.update,
+            )
+        if fn is _std_chunk:
+            return np.sqrt(np.maximum(p.variance, 0.0))
+        return p.mean
     starts = list(range(0, len(points), CHUNK))
     chunks = [np.ascontiguousarray(points[s : s + CHUNK]) for s in starts]
     out: list[np.ndarray | None] = [None] * len(chunks)
@@ -738,10 +760,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--method",
-        choices=("auto", "exact", "sparse"),
+        choices=("auto", "exact", "sparse", "tiled"),
         default="auto",
-        help="GP: exact, sparse (local GPs blended, for large clouds) or auto (sparse above "
-        "1000 points)",
+        help="GP: exact, sparse (local GPs blended, for large clouds), tiled (the sparse one "
+        "in tiles fitted apart, for clouds one process cannot hold) or auto (sparse above "
+        "1000 points, tiled above 200000)",
     )
     p.add_argument(
         "--resolution",
@@ -761,14 +784,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--workers",
         type=int,
         default=1,
-        help="grid evaluation on a Dask LocalCluster of this many processes when > 1 "
-        "(1: in this process)",
+        help="grid evaluation (and a tiled GP's tiles) on a Dask LocalCluster of this many "
+        "processes when > 1 (1: in this process)",
     )
     p.add_argument(
         "--scheduler",
         default=None,
         help="address of a running Dask scheduler (e.g. tcp://HOST:8786) for the grid "
-        "evaluation (default: --workers decides)",
+        "evaluation and a tiled GP's tiles (default: --workers decides)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.epilog = (
