@@ -32,6 +32,7 @@ from gpis_grasp.objects import OBJECTS, Ball, Box, Can, MeshObject, Placement  #
 from gpis_grasp.robot import Robot, load_default_robot  # noqa: E402
 from gpis_grasp.shapes import BoxPotential, CylinderPotential, SpherePotential  # noqa: E402
 from gpis_grasp.sparse_gpis import SparseGPIS  # noqa: E402
+from gpis_grasp.tiled_gpis import TiledGPIS  # noqa: E402
 
 __all__ = [
     "GPIS",
@@ -45,6 +46,7 @@ __all__ = [
     "Placement",
     "ReachGraspController",
     "SparseGPIS",
+    "TiledGPIS",
     "SpherePotential",
     "rollout",
     "ConstantPotential",

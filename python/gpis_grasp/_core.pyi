@@ -293,6 +293,14 @@ class SparseGPIS(Potential):
         """
         Conditions on observations as observations() returns them (for restoring a saved GPIS).
         """
+    def _chosen_grid(self, points: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"]) -> tuple[float, float, float, typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]]:
+        """
+        The grid (cell_size, overlap, margin, origin) a first add of these points fixes.
+        """
+    def _coarse_grid(self) -> tuple[float, float, float]:
+        """
+        The coarse level's (cell_size, overlap, margin) for this GP's grid and hyperparameters (cell_size 0: no coarse level); its thinning voxel is a third of its cell.
+        """
     def _take_warnings(self) -> list[str]:
         ...
     def predict(self, queries: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], gradient: bool = True, hessian: bool = False, variance: bool = True) -> typing.Any:
@@ -1096,6 +1104,10 @@ class World:
     @property
     def velocity_limits(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
         ...
+def _check_add(points: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], normals: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"] | None, values: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"] | None, value_noise: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"], gradient_noise: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"], point_covariance: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"] | None) -> None:
+    """
+    Raises ValueError for what an add of these observations would refuse (nothing is kept).
+    """
 def _cholesky_lower_inplace(a: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.writeable", "flags.f_contiguous"]) -> int:
     """
     The GP's own Cholesky (LAPACK dpotrf, lower) in place on a Fortran-ordered float64 array; returns LAPACK's info. For benchmarks.

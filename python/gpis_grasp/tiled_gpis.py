@@ -426,8 +426,16 @@ class TiledGPIS:
             return out
         from distributed import as_completed
 
+        # Each tile's observations go to the cluster as data, not inside the task graph (a list:
+        # scatter names the futures of a dict by its keys, the same for every tile).
         futures = [
-            client.submit(_fit_and_predict, self._spec(t), q[idx], flags, pure=False)
+            client.submit(
+                _fit_and_predict,
+                client.scatter([self._spec(t)], hash=False)[0],
+                q[idx],
+                flags,
+                pure=False,
+            )  # fmt: skip
             for t, idx in groups
         ]
         where = {f.key: idx for f, (_, idx) in zip(futures, groups)}

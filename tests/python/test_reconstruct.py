@@ -231,3 +231,22 @@ def test_malformed_files_are_refused_naming_them(tmp_path: Path, capsys) -> None
     data = (tmp_path / "short.pcd").read_bytes()
     (tmp_path / "short.pcd").write_bytes(data[:-100])
     assert "short.pcd: PCD file ends early" in _bad(tmp_path, capsys, "short.pcd")
+
+
+def test_tiled_method_writes_the_sparse_methods_mesh(tmp_path: Path) -> None:
+    """--method tiled evaluates the grid and the std tile by tile: the same mesh and std as the
+    sparse GP of all points."""
+    import trimesh
+
+    pts, nrm = _sphere(1500)
+    write_cloud(tmp_path / "s.npy", Cloud(pts, nrm))
+    for method in ("sparse", "tiled"):
+        assert main(["reconstruct", str(tmp_path / "s.npy"), "-o", str(tmp_path / f"{method}.ply"),
+                     "--method", method, "--resolution", "24", "--no-progress"]) == 0  # fmt: skip
+    a, b = (trimesh.load(tmp_path / f"{m}.ply") for m in ("sparse", "tiled"))
+    np.testing.assert_array_equal(a.vertices, b.vertices)
+    np.testing.assert_allclose(
+        _ply_vertex_property(tmp_path / "tiled.ply", "std"),
+        _ply_vertex_property(tmp_path / "sparse.ply", "std"),
+        rtol=1e-12,
+    )
