@@ -43,12 +43,13 @@ from gpis_grasp.sim import SimWorld, TactileState
 __all__ = ["TOUCH_STATUSES", "TouchConfig", "TouchMotion", "TouchPlan", "TouchResult"]
 
 #: The distal links of fingers 1, 2 and the thumb, and on each the touching point: on the rounded
-#: fingertip, where its surface normal is 30 degrees from the flat face's towards the tip (the
-#: distal pad wraps that far), with that normal (link coordinates, urdf/lwa3_sdh.urdf). Touching
-#: there, the finger stands at 30 degrees off the surface instead of lying along it, so its other
-#: links keep clear of the object.
+#: fingertip, where its surface normal is 10 degrees from the flat face's towards the tip, with
+#: that normal (link coordinates, urdf/lwa3_sdh.urdf). The finger stands off the surface, so its
+#: other links keep clear of the object, and the pad's full six texel columns lie next to it, so a
+#: flat face met by the fingertip's side edge (an estimated normal a few degrees off) is felt:
+#: docs/exploration.md.
 _DISTAL_LINKS = ("finger_13_link", "finger_23_link", "thumb_3_link")
-_TIP_ANGLE = math.radians(15.0)
+_TIP_ANGLE = math.radians(10.0)
 FACE_AXIS = np.array([math.cos(_TIP_ANGLE), 0.0, math.sin(_TIP_ANGLE)])
 FACE_POINT = np.array([0.0005, 0.0, 0.054]) + 0.0145 * FACE_AXIS
 #: m from a distal pad's texel centres (urdf/sdh_tactile_pads.json) along their normals out to

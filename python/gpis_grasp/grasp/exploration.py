@@ -56,7 +56,9 @@ class ExploreConfig:
     #: edge's error: a corner of the object then meets the pad, not the finger's side)
     edge_clearance: float = 0.015
     attempts: int = 5  #: candidates tried per cycle before it is given up
-    exclusion: float = 0.02  #: m around an unreachable or missed target no longer chosen
+    #: m around a target no longer chosen: one unreachable or missed, or touched farther than
+    #: this from where the contact was read (another part of the hand met the object first)
+    exclusion: float = 0.02
     return_time: float = 1.5  #: s to move back to the start posture after the last touch
     #: the exploration's touches fused with their normals (the pad's at the contact), or value only
     normals: bool = False
@@ -224,6 +226,8 @@ def _explore(
                 sim, target, cands.normals[i], top, ep.scene.body, on_step, readings.append
             )
             if result.status == "touched":
+                if result.error > cfg.exclusion:
+                    excluded = np.vstack([excluded, cands.points[i]])
                 break
             excluded = np.vstack([excluded, cands.points[i]])
             skipped.append(result.as_row())
