@@ -75,6 +75,12 @@ class ExploreConfig:
     #: m: a cycle after which the camera finds the object this much further away ends the
     #: exploration (a touch that pushes that far may next tip the object over)
     stop_moved: float = 0.02
+    #: the approach goes on past the target for this many posterior standard deviations of the
+    #: surface's position there (the uncertainty model's, in m: sd of f over the normal scale),
+    #: at least touch.overshoot and at most max_overshoot: where the estimate is unsure, the
+    #: object may lie deeper than the estimated surface (0: always touch.overshoot)
+    search_sd: float = 0.0
+    max_overshoot: float = 0.06
     touch: TouchConfig = field(default_factory=TouchConfig)
 
     def __post_init__(self) -> None:
@@ -99,10 +105,16 @@ class ExploreConfig:
             "moved_deadband",
             "edge_clearance",
             "stop_moved",
+            "search_sd",
         ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"ExploreConfig.{name} must be finite and >= 0, got {v!r}")
+        if not (math.isfinite(self.max_overshoot) and self.max_overshoot >= self.touch.overshoot):
+            raise ValueError(
+                f"ExploreConfig.max_overshoot must be finite and >= touch.overshoot "
+                f"({self.touch.overshoot}), got {self.max_overshoot!r}"
+            )
         if not isinstance(self.touch, TouchConfig):
             raise ValueError("ExploreConfig.touch must be a TouchConfig")
 
@@ -219,6 +231,11 @@ def _explore(
             w1 = time.perf_counter()
             i = idx[strategy.select(model, sub, rng)]
             select_wall += time.perf_counter() - w1
+            if cfg.search_sd > 0.0:
+                var = float(model.predict(cands.points[i][None], False, False, True).variance[0])
+                sd = math.sqrt(max(var, 0.0)) / ep.cfg.perception.normal_scale
+                depth = float(np.clip(cfg.search_sd * sd, cfg.touch.overshoot, cfg.max_overshoot))
+                motion.cfg = replace(cfg.touch, overshoot=depth)
             offset = ep.offset()
             target = cands.points[i] + offset
             top = float(cands.points[:, 2].max() + offset[2])

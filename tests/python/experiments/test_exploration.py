@@ -55,6 +55,10 @@ def test_explore_config_refuses_bad_input() -> None:
         ExploreConfig(touches=-1)
     with pytest.raises(ValueError, match="unknown|expected one of"):
         ExploreConfig(strategy="closest")
+    with pytest.raises(ValueError, match="search_sd"):
+        ExploreConfig(search_sd=float("nan"))
+    with pytest.raises(ValueError, match="max_overshoot"):
+        ExploreConfig(max_overshoot=0.01)  # below the touch's own overshoot
 
 
 def _rows(path) -> list[list[str]]:
