@@ -2,10 +2,10 @@
 reconstruction and against the exact GPIS, on real scanned meshes from pybullet_data.
 
 Sections (all by default, or --sections ...):
-  quality    30 000 area-uniform points with normals per object: fit_shape(method="sparse") and
-             its mean on a 48^3 grid against Poisson (depth 8) on the same points, in this run:
-             times, volume IoU, ratios; then the same without the points on internal walls (the
-             faces where the separate closed parts of a mesh touch, which no scan sees).
+  quality    30 000 scanned points with normals per object (first hits of rays from 32
+             viewpoints all round; --ray-noise adds noise along the rays): fit_shape (its
+             default method, SparseGPIS at this size) and its mean on a 48^3 grid against Poisson
+             (depth 8) on the same points, in this run: times, volume IoU, ratios.
   hyperparameters  30 000 points per object: fit_shape's hyperparameter fit (warm start from
              100 points, numpy's and scipy's BLAS on one thread) against one fit on 300 points
              from the default start with those BLAS pools free, alternately, in this run: times,
@@ -41,10 +41,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import bench_shapes as bs  # noqa: E402
 import gpis_grasp as gg  # noqa: E402
+from gpis_grasp.experiments.meshes import scan_surface  # noqa: E402
 
 OBJECTS = ("bunny", "duck", "teddy")  #: scanned meshes of pybullet_data
 RESOLUTION = 48
 SEED = 2011
+SCAN_VIEWS = 32  #: viewpoints of the scanned clouds
 
 
 def _objects(names: tuple[str, ...] = OBJECTS) -> list[Any]:
@@ -52,37 +54,29 @@ def _objects(names: tuple[str, ...] = OBJECTS) -> list[Any]:
 
 
 def _observe(obj: Any, n: int, seed: int = SEED) -> bs.Observations:
-    """n area-uniform points with normals and the noise bench_shapes tells the GPs for noiseless
-    points."""
+    """n area-uniform points with normals (every section but quality) and the noise bench_shapes
+    tells the GPs for noiseless points."""
     rng = bs.rng_for(seed, "dense", obj.name, n)
     pts, nrm = bs.surface_samples(obj.mesh, n, rng)
     return bs.Observations(pts, nrm, (1e-3 * obj.size) ** 2, 1e-3)
 
 
-def _winding_number(triangles: np.ndarray, x: np.ndarray, chunk: int = 256) -> np.ndarray:
-    """The winding number of a closed mesh (triangles (F, 3, 3)) at points x (M, 3): the sum of
-    the triangles' solid angles over 4 pi (Van Oosterom and Strackee 1983): 1 inside, 0 outside,
-    and 2 inside two touching closed parts' overlap."""
-    out = np.empty(len(x))
-    for a in range(0, len(x), chunk):
-        r = triangles[None] - x[a : a + chunk, None, None, :]
-        A, B, C = r[:, :, 0], r[:, :, 1], r[:, :, 2]
-        la, lb, lc = (np.linalg.norm(v, axis=-1) for v in (A, B, C))
-        det = np.einsum("qfd,qfd->qf", A, np.cross(B, C))
-        dot = lambda u, v: np.einsum("qfd,qfd->qf", u, v)  # noqa: E731
-        den = la * lb * lc + dot(A, B) * lc + dot(A, C) * lb + dot(B, C) * la
-        out[a : a + chunk] = 2.0 * np.arctan2(det, den).sum(axis=1) / (4.0 * np.pi)
-    return out
-
-
-def outer_only(obj: Any, obs: bs.Observations) -> bs.Observations:
-    """obs without the points on internal walls: those whose point a thousandth of the object's
-    size along the normal (outwards) is still inside the mesh. pybullet_data's convex-piece meshes
-    (teddy, random objects) are several closed parts that touch, and area-uniform samples land
-    on the touching faces too (21 % of the teddy's)."""
-    x = obs.points + 1e-3 * obj.size * obs.normals
-    keep = _winding_number(np.asarray(obj.mesh.triangles), x) < 0.5
-    return bs.Observations(obs.points[keep], obs.normals[keep], obs.value_noise, obs.gradient_noise)
+def scanned(obj: Any, n: int, ray_noise: float = 0.0, seed: int = SEED) -> bs.Observations:
+    """n points with normals that a scanner sees from outside (gpis_grasp.experiments.meshes.
+    scan_surface: first hits of rays from SCAN_VIEWS viewpoints all round at 3 sizes, normals
+    blended from bench_shapes' corner normals), each moved along its ray by Gaussian noise of sd
+    ray_noise sizes. The GP is told the noise: value variance (max(ray_noise, 1e-3) size)^2 and
+    gradient noise 1e-3. The touching walls of pybullet_data's convex-piece meshes (teddy,
+    random objects), which area-uniform samples would cover too, are hidden from every ray."""
+    rng = bs.rng_for(seed, "scan", obj.name, n)
+    scan = scan_surface(
+        obj.mesh, n, rng, views=SCAN_VIEWS, corner_normals=bs.corner_normals(obj.mesh)
+    )
+    pts = scan.points
+    if ray_noise > 0.0:
+        pts = pts + rng.normal(scale=ray_noise * obj.size, size=(n, 1)) * scan.rays
+    sigma = max(ray_noise, 1e-3) * obj.size
+    return bs.Observations(pts, scan.normals, sigma**2, 1e-3)
 
 
 def _iou(values: np.ndarray, truth: bs.Truth) -> float:
@@ -100,27 +94,19 @@ def _fit(obs: bs.Observations, method: str) -> Any:
     )
 
 
-def quality(n: int = 30_000, names: tuple[str, ...] = OBJECTS) -> None:
-    objects = _objects(names)
-    for outer in (False, True):
-        which = "outer walls only" if outer else "all walls"
-        print(
-            f"== quality: {n} points ({which}), grid {RESOLUTION}^3, Poisson depth "
-            f"{bs.POISSON_DEPTH}"
-        )
-        _quality_rows(objects, n, outer)
-
-
-def _quality_rows(objects: list[Any], n: int, outer: bool) -> None:
+def quality(n: int = 30_000, names: tuple[str, ...] = OBJECTS, ray_noise: float = 0.0) -> None:
+    noise = f", noise {ray_noise:g} sizes along the rays" if ray_noise > 0.0 else ""
+    print(
+        f"== quality: {n} scanned points ({SCAN_VIEWS} viewpoints{noise}), grid {RESOLUTION}^3, "
+        f"Poisson depth {bs.POISSON_DEPTH}"
+    )
     rows = []
-    for obj in objects:
+    for obj in _objects(names):
         truth = bs.make_truth(obj, RESOLUTION, SEED)
-        obs = _observe(obj, n)
-        if outer:
-            obs = outer_only(obj, obs)
+        obs = scanned(obj, n, ray_noise)
         pois = bs.run_poisson(obs, truth)
         t0 = time.perf_counter()
-        gp = _fit(obs, "sparse")
+        gp = _fit(obs, "auto")
         t1 = time.perf_counter()
         f = np.asarray(gp.predict(truth.grid, gradient=False, variance=False).mean)
         t2 = time.perf_counter()
@@ -138,9 +124,8 @@ def _quality_rows(objects: list[Any], n: int, outer: bool) -> None:
         )
         rows.append(r)
         print(
-            f"  {obj.name:10s} {len(obs.points):5d} {obj.size:5.2f} m  Poisson "
-            f"{r['poisson_s']:5.2f} s IoU {r['poisson_iou']:.4f} | sparse fit {r['fit_s']:5.2f} s"
-            f" + grid {r['grid_s']:5.2f} s"
+            f"  {obj.name:10s} {obj.size:5.2f} m  Poisson {r['poisson_s']:5.2f} s IoU "
+            f"{r['poisson_iou']:.4f} | fit_shape {r['fit_s']:5.2f} s + grid {r['grid_s']:5.2f} s"
             f" IoU {r['iou']:.4f} ({r['cells']} + {r['coarse']} cells, <= {r['max_cell']} "
             f"points) | time ratio {(r['fit_s'] + r['grid_s']) / r['poisson_s']:.2f}, IoU ratio "
             f"{r['iou'] / r['poisson_iou']:.4f}",
@@ -377,6 +362,9 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--sections", nargs="*", choices=list(SECTIONS), default=list(SECTIONS))
     ap.add_argument("--objects", nargs="*", default=list(OBJECTS), help="for quality, accuracy")
+    ap.add_argument(
+        "--ray-noise", type=float, default=0.0, help="quality: noise along the rays, in sizes"
+    )
     ap.add_argument("--scale-child", type=int, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.scale_child:
@@ -384,7 +372,9 @@ def main(argv: list[str] | None = None) -> None:
         return
     t0 = time.perf_counter()
     for s in args.sections:
-        if s in ("quality", "accuracy", "hyperparameters"):
+        if s == "quality":
+            quality(names=tuple(args.objects), ray_noise=args.ray_noise)
+        elif s in ("accuracy", "hyperparameters"):
             SECTIONS[s](names=tuple(args.objects))
         else:
             SECTIONS[s]()

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import csv
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -32,15 +33,19 @@ from gpis_grasp.experiments.runner import Task, rng_for, run_tasks
 
 __all__ = [
     "CONCAVE_OBJECTS",
+    "SurfaceScan",
     "builtin_meshes",
     "chamfer_distance",
     "concave_meshes",
     "concave_objects",
+    "first_hits",
     "load_mesh",
     "mesh_sources",
     "mesh_task",
     "run_mesh_study",
     "sample_surface",
+    "scan_surface",
+    "scan_viewpoints",
     "winding_number",
 ]
 
@@ -134,6 +139,174 @@ def winding_number(mesh: Any, points: np.ndarray, chunk: int = 4096) -> np.ndarr
         )
         out[s : s + chunk] = np.sum(np.arctan2(det, den), axis=1) / (2.0 * np.pi)
     return out
+
+
+def first_hits(
+    triangles: np.ndarray, eye: np.ndarray, directions: np.ndarray, rays_per_tile: int = 16
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """First hits of rays eye + t d (d: directions (R, 3), unit) on triangles (F, 3, 3), by
+    Moeller-Trumbore: t (R,) (inf for a miss), the face hit (R,) (-1 for a miss) and its
+    barycentric coordinates (R, 2). The rays share their origin: rays and triangles are binned
+    by their central projection onto a plane facing the rays' mean direction (a grid of tiles of
+    about rays_per_tile rays), and each ray is tested against the triangles whose projection
+    overlaps its tile (those reaching behind the eye: against every ray). Raises ValueError when
+    the rays do not lie within 85 degrees of their mean direction."""
+    tri = np.asarray(triangles, dtype=np.float64)
+    d = np.asarray(directions, dtype=np.float64)
+    eye = np.asarray(eye, dtype=np.float64).reshape(3)
+    w = d.mean(axis=0)
+    w /= max(float(np.linalg.norm(w)), 1e-300)
+    dw = d @ w
+    if np.any(dw < np.cos(np.radians(85.0))):
+        raise ValueError("directions must lie within 85 degrees of their mean direction")
+    a = np.cross(w, [1.0, 0.0, 0.0] if abs(w[0]) < 0.9 else [0.0, 1.0, 0.0])
+    a /= np.linalg.norm(a)
+    b = np.cross(w, a)
+    ray_uv = np.column_stack([d @ a, d @ b]) / dw[:, None]
+    q = tri - eye
+    depth = q @ w  # (F, 3)
+    front = np.all(depth > 1e-12 * max(float(np.max(np.abs(q))), 1e-300), axis=1)
+    tri_uv = np.stack([q @ a, q @ b], axis=-1) / np.where(front[:, None], depth, 1.0)[..., None]
+    lo, hi = ray_uv.min(axis=0), ray_uv.max(axis=0)
+    tiles = max(1, int(np.sqrt(len(d) / max(rays_per_tile, 1))))
+    step = np.maximum((hi - lo) / tiles, 1e-300)
+
+    def cell(uv: np.ndarray) -> np.ndarray:
+        return np.clip(np.floor((uv - lo) / step).astype(np.int64), 0, tiles - 1)
+
+    ray_tile = cell(ray_uv) @ [tiles, 1]
+    # each front triangle's tiles: those overlapping the bounding box of its projection
+    tlo, thi = tri_uv.min(axis=1), tri_uv.max(axis=1)
+    seen = front & np.all(thi >= lo, axis=1) & np.all(tlo <= hi, axis=1)
+    f_seen = np.flatnonzero(seen)
+    c0, c1 = cell(tlo[f_seen]), cell(thi[f_seen])
+    ni, nj = c1[:, 0] - c0[:, 0] + 1, c1[:, 1] - c0[:, 1] + 1
+    count = ni * nj
+    owner = np.repeat(np.arange(len(f_seen)), count)
+    k = np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count)
+    pair_tile = (c0[owner, 0] + k // nj[owner]) * tiles + c0[owner, 1] + k % nj[owner]
+    order = np.argsort(pair_tile, kind="stable")
+    pair_tile, pair_face = pair_tile[order], f_seen[owner[order]]
+    behind = np.flatnonzero(~front)  # tested against every ray
+    ray_order = np.argsort(ray_tile, kind="stable")
+    t_out = np.full(len(d), np.inf)
+    f_out = np.full(len(d), -1, dtype=np.int64)
+    uv_out = np.zeros((len(d), 2))
+    starts = np.searchsorted(ray_tile[ray_order], np.arange(tiles * tiles + 1))
+    pstarts = np.searchsorted(pair_tile, np.arange(tiles * tiles + 1))
+    v0, e1, e2 = tri[:, 0], tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    s_all = eye - v0
+    q_all = np.cross(s_all, e1)
+    for c in range(tiles * tiles):
+        rays = ray_order[starts[c] : starts[c + 1]]
+        faces = np.concatenate([pair_face[pstarts[c] : pstarts[c + 1]], behind])
+        if len(rays) == 0 or len(faces) == 0:
+            continue
+        dr = d[rays]
+        p = np.cross(dr[:, None, :], e2[faces][None])  # (r, f, 3)
+        det = np.einsum("fd,rfd->rf", e1[faces], p)
+        ok = np.abs(det) > 1e-300
+        inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+        u = np.einsum("fd,rfd->rf", s_all[faces], p) * inv
+        v = np.einsum("rd,fd->rf", dr, q_all[faces]) * inv
+        t = np.einsum("fd,fd->f", e2[faces], q_all[faces])[None] * inv
+        hit = ok & (u >= 0.0) & (v >= 0.0) & (u + v <= 1.0) & (t > 0.0)
+        t = np.where(hit, t, np.inf)
+        best = np.argmin(t, axis=1)
+        r = np.arange(len(rays))
+        tb = t[r, best]
+        got = np.isfinite(tb)
+        t_out[rays[got]] = tb[got]
+        f_out[rays[got]] = faces[best[got]]
+        uv_out[rays[got]] = np.column_stack([u[r, best], v[r, best]])[got]
+    return t_out, f_out, uv_out
+
+
+@dataclass
+class SurfaceScan:
+    """Points a scanner sees: points (N, 3) on the mesh, unit normals (N, 3), the unit direction
+    of the ray that hit each (N, 3), the viewpoint it came from (N, 3) and the face hit (N,)."""
+
+    points: np.ndarray
+    normals: np.ndarray
+    rays: np.ndarray
+    eyes: np.ndarray
+    faces: np.ndarray
+
+
+def scan_viewpoints(views: int, rng: np.random.Generator) -> np.ndarray:
+    """views unit directions spread evenly over the sphere (a Fibonacci lattice), turned by a
+    random rotation."""
+    if views < 1:
+        raise ValueError(f"views must be at least 1, got {views}")
+    k = np.arange(views) + 0.5
+    z = 1.0 - 2.0 * k / views
+    phi = np.pi * (1.0 + np.sqrt(5.0)) * k
+    r = np.sqrt(1.0 - z * z)
+    u = np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
+    Q, R = np.linalg.qr(rng.normal(size=(3, 3)))
+    Q = Q * np.sign(np.diag(R))
+    return u @ Q.T
+
+
+def scan_surface(
+    mesh: Any,
+    n: int,
+    rng: np.random.Generator,
+    views: int = 32,
+    distance: float = 3.0,
+    corner_normals: np.ndarray | None = None,
+) -> SurfaceScan:
+    """n points a scanner sees of a closed, outward-oriented mesh: pinhole viewpoints at
+    `distance` largest extents from the mesh's bounding-box centre in `views` directions
+    (scan_viewpoints), each casting rays aimed uniformly over the disc of the bounding sphere
+    facing it, in rounds until there are at least n first hits; then n of the hits drawn at
+    random (in random order). Surfaces no ray reaches from outside (the faces where separate
+    closed parts touch, the inner walls of closed cavities) give no points. Normals: the hit
+    face's outward normal, or the barycentric blend of corner_normals (F, 3, 3) at the hit,
+    normalised."""
+    if n < 1:
+        raise ValueError(f"n must be at least 1, got {n}")
+    if not distance > 0.0:
+        raise ValueError(f"distance must be positive, got {distance}")
+    tri = np.asarray(mesh.triangles, dtype=np.float64)
+    centre = np.asarray(mesh.bounds, dtype=np.float64).mean(axis=0)
+    extent = float(np.max(mesh.extents))
+    radius = 0.5 * float(np.linalg.norm(mesh.extents))
+    if distance * extent <= radius:
+        raise ValueError("distance must put the viewpoints outside the mesh's bounding sphere")
+    dirs = scan_viewpoints(views, rng)
+    frames = []
+    for v in dirs:
+        a = np.cross(v, [1.0, 0.0, 0.0] if abs(v[0]) < 0.9 else [0.0, 1.0, 0.0])
+        a /= np.linalg.norm(a)
+        frames.append((centre + v * distance * extent, a, np.cross(v, a)))
+    parts: list[tuple[np.ndarray, ...]] = []
+    have = 0
+    while have < n:
+        m = int(np.ceil(1.5 * (n - have) / views)) + 16  # rays per view this round
+        for eye, a, b in frames:
+            r = radius * np.sqrt(rng.uniform(size=m))
+            phi = rng.uniform(0.0, 2.0 * np.pi, m)
+            aim = centre + (r * np.cos(phi))[:, None] * a + (r * np.sin(phi))[:, None] * b
+            d = aim - eye
+            d /= np.linalg.norm(d, axis=1, keepdims=True)
+            t, f, uv = first_hits(tri, eye, d)
+            hit = np.isfinite(t)
+            parts.append(
+                (eye + t[hit, None] * d[hit], d[hit], np.tile(eye, (hit.sum(), 1)), f[hit], uv[hit])
+            )
+            have += int(hit.sum())
+    pts, rays, eyes, faces, uv = (np.concatenate([p[i] for p in parts]) for i in range(5))
+    pick = rng.choice(len(pts), size=n, replace=False)
+    pts, rays, eyes, faces, uv = pts[pick], rays[pick], eyes[pick], faces[pick], uv[pick]
+    if corner_normals is None:
+        nrm = np.asarray(mesh.face_normals, dtype=np.float64)[faces]
+    else:
+        w = np.column_stack([1.0 - uv.sum(axis=1), uv])
+        nrm = np.einsum("nk,nkd->nd", w, np.asarray(corner_normals)[faces])
+        nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+    return SurfaceScan(pts, nrm, rays, eyes, faces)
 
 
 def chamfer_distance(a: np.ndarray, b: np.ndarray) -> float:
