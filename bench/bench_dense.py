@@ -2,8 +2,8 @@
 reconstruction and against the exact GPIS, on real scanned meshes from pybullet_data.
 
 Sections (all by default, or --sections ...):
-  quality    30 000 scanned points with normals per object (first hits of rays from 32
-             viewpoints all round; --ray-noise adds noise along the rays): fit_shape (its
+  quality    30 000 scanned points per object (first hits of rays from 32 viewpoints all
+             round, the hit faces' normals; --ray-noise adds noise along the rays): fit_shape (its
              default method, SparseGPIS at this size) and its mean on a 48^3 grid against Poisson
              (depth 8) on the same points, in this run: times, volume IoU, ratios.
   hyperparameters  30 000 points per object: fit_shape's hyperparameter fit (warm start from
@@ -63,15 +63,13 @@ def _observe(obj: Any, n: int, seed: int = SEED) -> bs.Observations:
 
 def scanned(obj: Any, n: int, ray_noise: float = 0.0, seed: int = SEED) -> bs.Observations:
     """n points with normals that a scanner sees from outside (gpis_grasp.experiments.meshes.
-    scan_surface: first hits of rays from SCAN_VIEWS viewpoints all round at 3 sizes, normals
-    blended from bench_shapes' corner normals), each moved along its ray by Gaussian noise of sd
-    ray_noise sizes. The GP is told the noise: value variance (max(ray_noise, 1e-3) size)^2 and
-    gradient noise 1e-3. The touching walls of pybullet_data's convex-piece meshes (teddy,
-    random objects), which area-uniform samples would cover too, are hidden from every ray."""
+    scan_surface: first hits of rays from SCAN_VIEWS viewpoints all round at 3 sizes, the normal
+    of the face hit), each moved along its ray by Gaussian noise of sd ray_noise sizes. The GP
+    is told the noise: value variance (max(ray_noise, 1e-3) size)^2, gradient noise 1e-3. The
+    touching walls of pybullet_data's convex-piece meshes (teddy, random objects), which
+    area-uniform samples would cover too, are hidden from every ray."""
     rng = bs.rng_for(seed, "scan", obj.name, n)
-    scan = scan_surface(
-        obj.mesh, n, rng, views=SCAN_VIEWS, corner_normals=bs.corner_normals(obj.mesh)
-    )
+    scan = scan_surface(obj.mesh, n, rng, views=SCAN_VIEWS)
     pts = scan.points
     if ray_noise > 0.0:
         pts = pts + rng.normal(scale=ray_noise * obj.size, size=(n, 1)) * scan.rays

@@ -298,6 +298,14 @@ SIGMA_BOUNDS = (1e-2, 1.0)
 #: 4.2-4.3 x less at 2000) and its mean within 3e-4 of the object's size of the exact one on the
 #: surface.
 SPARSE_ABOVE = 1000
+#: Above SPARSE_ABOVE points the SparseGPIS on all points takes as its prior mean the exact GP
+#: on the hyperparameter points (whose residual reaches about three length scales off its data,
+#: where the sparse one's reaches a coarse cell or two: concave regions far from the data then
+#: follow the exact GP, not the convex superquadric), and this fraction of the fitted length
+#: scale (the fit on HYPER_POINTS points sees no detail at the spacing of many more). On the
+#: tuning objects with 30 000 scanned points (bench/bench_dense.py, quality) both raised the
+#: volume IoU; 0.5 of the length scale rounded sharp edges the wrong way (random object 008).
+DENSE_LENGTH_SCALE = 0.7
 
 
 def _hyperparameter_options(extent: float, prior_mean: Any) -> dict[str, Any]:
@@ -379,7 +387,9 @@ def fit_shape(
     method: "exact" conditions on all points with a GPIS, "sparse" with a SparseGPIS (local
     exact GPs blended smoothly: same model, memory and time linear in N), "auto" (the default)
     with the exact one up to SPARSE_ABOVE points and the sparse one above. The hyperparameters
-    are fitted with the exact GP on at most 300 of the points either way.
+    are fitted with the exact GP on at most 300 of the points either way. Above SPARSE_ABOVE
+    points the sparse GP's prior mean is that exact GP on the 300 points (so its reach decides
+    far from the data) and its length scale DENSE_LENGTH_SCALE of theirs.
 
     The returned GPIS has the prior as its mean, so f is negative inside far from the data too,
     and f reads as a signed distance near the surface (slope 1 along the normals). The length
@@ -430,14 +440,19 @@ def fit_shape(
     k = (kernel or _core.Matern52(1.0)).with_parameters(0.2 * E, (0.05 * E) ** 2)
     sub = np.unique(np.linspace(0, n - 1, min(n, HYPER_POINTS)).astype(int))
 
+    sparse = method == "sparse" or (method == "auto" and n > SPARSE_ABOVE)
+
     def conditioned(
         index: np.ndarray,
         kern: _core.Kernel,
         h: _core.Hyperparameters | None = None,
         final: bool = False,
+        prior_of_final: _core.Potential | None = None,
     ) -> GPIS | SparseGPIS:
-        sparse = final and (method == "sparse" or (method == "auto" and len(index) > SPARSE_ABOVE))
-        gp = SparseGPIS(kern, prior_mean) if sparse else GPIS(kern, prior_mean)
+        if final and sparse:
+            gp = SparseGPIS(kern, prior_mean if prior_of_final is None else prior_of_final)
+        else:
+            gp = GPIS(kern, prior_mean)
         if h is not None:  # before the points, so that they are factorised once
             gp.set_hyperparameters(h)
         g = gn if gn.ndim == 0 else gn[index]
@@ -455,5 +470,15 @@ def fit_shape(
     )
     if len(sub) < n or method == "sparse":
         h = gp.hyperparameters
+        if sparse and n > SPARSE_ABOVE:  # dense: on the exact GP of the hyperparameter points
+            d = _core.Hyperparameters(
+                DENSE_LENGTH_SCALE * h.length_scale,
+                h.variance,
+                h.value_noise_scale,
+                h.gradient_noise_scale,
+                h.normal_scale,
+            )
+            kern = k.with_parameters(d.length_scale, d.variance)
+            return conditioned(np.arange(n), kern, d, final=True, prior_of_final=gp)
         gp = conditioned(np.arange(n), k.with_parameters(h.length_scale, h.variance), h, final=True)
     return gp

@@ -63,6 +63,10 @@ class SparseGPIS(_Estimate, _core.SparseGPIS):
             super().__init__(kernel, prior_mean, h, overlap, margin, o)
         else:
             super().__init__(kernel, real_scalar("prior_mean", prior_mean), h, overlap, margin, o)
+        # The prior mean's Python object, held so that prior_mean returns it (a GPIS with its
+        # Python methods and pickling) rather than a new bare core object once the caller's
+        # reference is gone.
+        self._prior_object = prior_mean
         normal_scale = real_scalar("normal_scale", normal_scale)
         if normal_scale != 1.0:
             self.set_hyperparameters(
@@ -118,6 +122,7 @@ class SparseGPIS(_Estimate, _core.SparseGPIS):
         """An independent copy (the experts' factors are copied, not recomputed)."""
         new = type(self).__new__(type(self))
         _core.SparseGPIS.__init__(new, self)
+        new._prior_object = getattr(self, "_prior_object", None)
         return new
 
     def __reduce__(self) -> tuple:

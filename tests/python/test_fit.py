@@ -280,3 +280,50 @@ def test_dense_hyperparameters_start_from_fewer_points_and_reach_the_same_fit():
     assert warm.hyperparameters.length_scale == pytest.approx(
         cold.hyperparameters.length_scale, 0.05
     )
+
+
+def test_dense_fit_follows_a_concave_corner_beyond_the_sparse_reach():
+    """Above SPARSE_ABOVE points the sparse GP's prior mean is the exact GP of the hyperparameter
+    points: in an L's inner corner, where the convex superquadric is inside and the sparse GP's
+    residual does not reach, the estimate is outside."""
+    from gpis_grasp import fit
+
+    rng = np.random.default_rng(7)
+    s = 0.1
+    boxes = [(np.zeros(3), np.array([0.5, 0.15, 0.1]) * s)]
+    boxes.append((np.array([0.4, 0.0, 0.25]) * s, np.array([0.1, 0.15, 0.35]) * s))
+    pts, nrm = [], []
+    for i, (c, h) in enumerate(boxes):  # each box's faces outside the other box
+        x, n = box_surface(2000, rng, h)
+        oc, oh = boxes[1 - i]
+        keep = box_distance(x + c - oc, oh) > -1e-12
+        pts.append(x[keep] + c)
+        nrm.append(n[keep])
+    perm = rng.permutation(sum(len(p) for p in pts))
+    x, n = np.vstack(pts)[perm], np.vstack(nrm)[perm]
+    assert len(x) > fit.SPARSE_ABOVE
+    gp = gg.fit_shape(x, n)
+    assert type(gp) is gg.SparseGPIS and type(gp.prior_mean) is gg.GPIS
+    corner = (
+        np.array(
+            [
+                [a, b, c]
+                for a in np.linspace(-0.3, 0.2, 11)
+                for b in (-0.1, 0.0, 0.1)
+                for c in np.linspace(0.15, 0.5, 8)
+            ]
+        )
+        * s
+    )
+    outside = np.mean(gp.predict(corner, variance=False).mean > 0.0)
+    superquadric = gp.prior_mean.prior_mean
+    assert np.all(superquadric.evaluate(corner).value < 0.0)
+    alone = gg.SparseGPIS(gp.prior_mean.kernel, superquadric)
+    alone.set_hyperparameters(gp.prior_mean.hyperparameters)
+    alone.add(x, n, value_noise=(1e-3 * np.max(np.ptp(x, axis=0))) ** 2, gradient_noise=1e-2)
+    outside_alone = np.mean(alone.predict(corner, variance=False).mean > 0.0)
+    assert outside > 0.85 and outside_alone < 0.75, (outside, outside_alone)
+    again = pickle.loads(pickle.dumps(gp))  # the prior GPIS goes with it
+    assert type(again.prior_mean) is gg.GPIS
+    f = gp.predict(corner, variance=False).mean
+    np.testing.assert_allclose(again.predict(corner, variance=False).mean, f, rtol=1e-9, atol=0)

@@ -213,7 +213,13 @@ def test_fit_shape_chooses_the_method_by_size(monkeypatch):
     assert type(exact) is gg.GPIS
     sparse = gg.fit_shape(pts[:200], nrm[:200], method="sparse")
     assert type(sparse) is gg.SparseGPIS and sparse.num_observations == 200
-    # Same prior mean and hyperparameters: the two agree on the surface.
+    assert type(sparse.prior_mean) is fit.SuperquadricPotential
+    # Above SPARSE_ABOVE: on the exact GP of the hyperparameter points, a shorter length scale;
+    # both interpolate the points.
+    assert type(auto.prior_mean) is gg.GPIS and auto.prior_mean.num_observations == 60
+    assert auto.hyperparameters.length_scale == pytest.approx(
+        fit.DENSE_LENGTH_SCALE * auto.prior_mean.hyperparameters.length_scale, rel=1e-12
+    )
     np.testing.assert_allclose(auto.predict(pts).mean, exact.predict(pts).mean, atol=1e-5)
     with pytest.raises(ValueError, match="method must be"):
         gg.fit_shape(pts, nrm, method="dense")
