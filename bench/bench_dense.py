@@ -77,6 +77,20 @@ def scanned(obj: Any, n: int, ray_noise: float = 0.0, seed: int = SEED) -> bs.Ob
     return bs.Observations(pts, scan.normals, sigma**2, 1e-3)
 
 
+def _near_data(obs: bs.Observations, truth: bs.Truth) -> np.ndarray:
+    """Grid points within 1.5 voxels of an observed point."""
+    from scipy.spatial import cKDTree
+
+    voxel = float(np.max(truth.bounds[1] - truth.bounds[0])) / (truth.resolution - 1)
+    return cKDTree(obs.points).query(truth.grid, distance_upper_bound=1.5 * voxel)[0] < np.inf
+
+
+def _wrong(values: np.ndarray, truth: bs.Truth, near: np.ndarray) -> str:
+    """Grid points on the wrong side, near the points / farther."""
+    bad = (values < 0.0) != truth.inside
+    return f"{np.count_nonzero(bad & near)} / {np.count_nonzero(bad & ~near)}"
+
+
 def _iou(values: np.ndarray, truth: bs.Truth) -> float:
     t = bs._GridValues(np.where(truth.inside, -1.0, 1.0))
     return gg.volume_iou(t, bs._GridValues(values), truth.bounds, truth.resolution)
@@ -108,6 +122,7 @@ def quality(n: int = 30_000, names: tuple[str, ...] = OBJECTS, ray_noise: float 
         t1 = time.perf_counter()
         f = np.asarray(gp.predict(truth.grid, gradient=False, variance=False).mean)
         t2 = time.perf_counter()
+        near = _near_data(obs, truth)
         r = dict(
             obj=obj.name,
             size=obj.size,
@@ -121,12 +136,14 @@ def quality(n: int = 30_000, names: tuple[str, ...] = OBJECTS, ray_noise: float 
             max_cell=gp.max_cell_observations,
         )
         rows.append(r)
+        wrong = {k: _wrong(v, truth, near) for k, v in (("fit", f), ("poisson", pois.grid_values))}
         print(
             f"  {obj.name:10s} {obj.size:5.2f} m  Poisson {r['poisson_s']:5.2f} s IoU "
             f"{r['poisson_iou']:.4f} | fit_shape {r['fit_s']:5.2f} s + grid {r['grid_s']:5.2f} s"
             f" IoU {r['iou']:.4f} ({r['cells']} + {r['coarse']} cells, <= {r['max_cell']} "
             f"points) | time ratio {(r['fit_s'] + r['grid_s']) / r['poisson_s']:.2f}, IoU ratio "
-            f"{r['iou'] / r['poisson_iou']:.4f}",
+            f"{r['iou'] / r['poisson_iou']:.4f} | wrong voxels near / far from the points: "
+            f"fit_shape {wrong['fit']}, Poisson {wrong['poisson']}",
             flush=True,
         )
     t = np.median([(r["fit_s"] + r["grid_s"]) / r["poisson_s"] for r in rows])
