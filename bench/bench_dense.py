@@ -49,8 +49,35 @@ SEED = 2011
 SCAN_VIEWS = 32  #: viewpoints of the scanned clouds
 
 
+#: More report objects (pybullet_data meshes that bench_shapes.py does not use), sized 1 cm to
+#: 1 m in turn and placed as bench_shapes places its objects.
+EXTRA_OBJECTS = {
+    "random_020": "random_urdfs/020/020.obj",
+    "random_040": "random_urdfs/040/040.obj",
+    "random_060": "random_urdfs/060/060.obj",
+    "random_080": "random_urdfs/080/080.obj",
+    "random_100": "random_urdfs/100/100.obj",
+    "panda_link3": "franka_panda/meshes/collision/link3.obj",
+    "concave_box": "toys/concave_box.obj",
+    "shape_sorter": "toys/shape_sorter.obj",
+    "soccerball": "soccerball.obj",
+}
+
+
 def _objects(names: tuple[str, ...] = OBJECTS) -> list[Any]:
-    return bs.build_objects(["tune", "report"], list(names))
+    out = bs.build_objects(["tune", "report"], [n for n in names if n not in EXTRA_OBJECTS])
+    if any(n in EXTRA_OBJECTS for n in names):
+        import pybullet_data
+        from gpis_grasp.experiments.meshes import load_mesh
+
+        root = Path(pybullet_data.getDataPath())
+        for k, (name, rel) in enumerate(EXTRA_OBJECTS.items()):
+            if name in names:
+                size = bs.SIZES[k % len(bs.SIZES)]
+                mesh = bs._union_of_parts(load_mesh(root / rel))
+                placed = bs._placed(mesh, size, bs.rng_for(1058390, "place", name))
+                out.append(bs.ShapeObject(name, "report", placed, size, "package mesh"))
+    return out
 
 
 def _observe(obj: Any, n: int, seed: int = SEED) -> bs.Observations:
