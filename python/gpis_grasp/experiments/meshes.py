@@ -16,6 +16,10 @@ Each mesh is one runner task (seeded, resumable, on Dask like the other experime
 --concave``): pybullet_data's duck and bunny and a cup, an L-bracket and a ring the project
 builds, at graspable sizes, each simulated as a compound of its convex parts (coacd, stored with
 the package).
+
+:func:`scan_surface` gives what a scanner sees of a closed mesh (first hits of rays from
+viewpoints all round, :func:`first_hits`): faces no ray reaches from outside, such as the walls
+where a convex decomposition's parts touch, give no points (``bench/bench_dense.py`` uses it).
 """
 
 from __future__ import annotations
