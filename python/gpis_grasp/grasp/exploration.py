@@ -78,8 +78,10 @@ class ExploreConfig:
     #: the approach goes on past the target for this many posterior standard deviations of the
     #: surface's position there (the uncertainty model's, in m: sd of f over the normal scale),
     #: at least touch.overshoot and at most max_overshoot: where the estimate is unsure, the
-    #: object may lie deeper than the estimated surface (0: always touch.overshoot)
-    search_sd: float = 0.0
+    #: object may lie deeper than the estimated surface (0: always touch.overshoot). On the
+    #: tuning set (base seed 7, 12 boxes, 8 active touches) 2 cut the misses from 28% to 16% and
+    #: raised the worst similarity from 0.29 to 0.69 (docs/exploration.md)
+    search_sd: float = 2.0
     max_overshoot: float = 0.06
     touch: TouchConfig = field(default_factory=TouchConfig)
 
