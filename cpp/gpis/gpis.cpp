@@ -286,13 +286,25 @@ Eigen::VectorXd Gpis::residuals(const Observations& obs, const std::vector<Index
   return r;
 }
 
-void Gpis::refit(Observations obs, double start_jitter) {
+void Gpis::refit(Observations obs, double start_jitter, bool in_place) {
   const std::vector<Index> off = exact_gp::unknown_offsets(obs, nullptr);
   const Index nu = off.back();
   // Beside the factor: the diagonal, residuals, w and alpha (n_u each) and the prediction arrays.
   const double workspace = 8.0 * (4.0 * double(nu) + 2.0 * double(obs.points.size()));
-  const Index cap = factor_capacity(nu, workspace, unknowns_phrase(obs, nu) + ": the Gram factor");
-  Eigen::MatrixXd L(cap, cap);
+  Eigen::MatrixXd fresh;
+  if (in_place) {
+    require_memory(workspace, memory_for(workspace),
+                   "refitting " + std::to_string(nu) + " unknowns in place", kFewerPoints);
+  } else {
+    const Index cap =
+        factor_capacity(nu, workspace, unknowns_phrase(obs, nu) + ": the Gram factor");
+    fresh.resize(cap, cap);
+  }
+  Eigen::MatrixXd& L = in_place ? chol_ : fresh;
+  const Index cap = L.rows();
+  // Everything that may throw before the factor is written comes first.
+  Eigen::VectorXd resid = residuals(obs, off, 0);
+  Eigen::VectorXd diag(nu);
   const Hyperparameters h = hyperparameters();
   const double jitter =
       exact_gp::factor_with_jitter(start_jitter, "the Gram matrix", [&](double j) {
@@ -300,11 +312,10 @@ void Gpis::refit(Observations obs, double start_jitter) {
           return exact_gp::diag_noise(obs, i, comp, h) +
                  j * exact_gp::prior_variance(kernel_, comp);
         });
-        const Eigen::VectorXd diag = L.diagonal().head(nu);
+        diag = L.diagonal().head(nu);
         const int info = linalg::cholesky_lower({L.data(), int(nu), int(nu), int(cap)});
         return info == 0 && exact_gp::pivots_ok(L, 0, nu, diag);
       });
-  Eigen::VectorXd resid = residuals(obs, off, 0);
   Eigen::VectorXd w = resid;
   const linalg::Block Lb{L.data(), int(nu), int(nu), int(cap)};
   linalg::solve_lower(Lb, {w.data(), int(nu), 1, int(std::max<Index>(nu, 1))}, false);
@@ -322,12 +333,23 @@ void Gpis::refit(Observations obs, double start_jitter) {
   obs_ = std::move(obs);
   offset_ = off;
   n_u_ = nu;
-  chol_ = std::move(L);
+  if (!in_place) chol_ = std::move(fresh);
+  refit_storage_ = chol_.data();
   resid_ = std::move(resid);
   w_ = std::move(w);
   alpha_ = std::move(alpha);
   jitter_ = jitter;
   weights_ = exact_gp::mean_weights(obs_, nullptr, offset_, alpha_);
+}
+
+void Gpis::recompute_factor() {
+  const Index cap = chol_.rows();
+  const Hyperparameters h = hyperparameters();
+  assemble_lower(kernel_, obs_, offset_, 0, chol_.data(), cap, [&](Index i, int comp) {
+    return exact_gp::diag_noise(obs_, i, comp, h) +
+           jitter_ * exact_gp::prior_variance(kernel_, comp);
+  });
+  linalg::cholesky_lower({chol_.data(), int(n_u_), int(n_u_), int(cap)});
 }
 
 bool Gpis::try_incremental(Observations& obs, Index obs_begin) {
@@ -347,6 +369,7 @@ bool Gpis::try_incremental(Observations& obs, Index obs_begin) {
     grown.topLeftCorner(n0, n0).triangularView<Eigen::Lower>() =
         chol_.topLeftCorner(n0, n0).triangularView<Eigen::Lower>();
     chol_.swap(grown);
+    refit_storage_ = nullptr;
   } else {
     require_memory(workspace, memory_for(workspace),
                    "adding " + std::to_string(obs.points.rows() - obs_begin) +
@@ -387,6 +410,7 @@ bool Gpis::try_incremental(Observations& obs, Index obs_begin) {
   obs_ = std::move(obs);
   offset_ = off;
   n_u_ = nu;
+  refit_storage_ = nullptr;
   resid_ = std::move(resid);
   w_ = std::move(w);
   alpha_ = std::move(alpha);
@@ -538,9 +562,21 @@ void Gpis::set_hyperparameters(const Hyperparameters& h) {
   exact_gp::check_scales(h);
   check_kernel_range(kernel_.with_parameters(h.length_scale, h.variance), obs_.points,
                      "the observations' points");
-  exact_gp::assign_hyperparameters(h, kernel_, scales_, [&] {
-    if (num_observations() > 0) refit(obs_, 0.0);
-  });
+  // A factor that a refit computed in chol_'s storage is refitted there, without allocating and
+  // faulting in a fresh storage: when that refit fails, the earlier factor is recomputed in place
+  // (bit for bit, with the earlier hyperparameters restored). Another factor (one that incremental
+  // adds changed) is refitted in a fresh storage, as it could not be recomputed.
+  const bool in_place = num_observations() > 0 && refit_storage_ == chol_.data();
+  try {
+    exact_gp::assign_hyperparameters(h, kernel_, scales_, [&] {
+      if (num_observations() > 0) refit(obs_, 0.0, in_place);
+    });
+  } catch (const InsufficientMemory&) {
+    throw;  // refused before anything was written
+  } catch (...) {
+    if (in_place) recompute_factor();
+    throw;
+  }
 }
 
 Hyperparameters Gpis::hyperparameters() const {

@@ -88,7 +88,12 @@ class Gpis : public Potential {
                  double* hessian) const;
   Eigen::VectorXd residuals(const Observations& obs, const std::vector<Eigen::Index>& offset,
                             Eigen::Index obs_begin) const;
-  void refit(Observations obs, double start_jitter);
+  /// Fits obs from scratch, the jitter escalating from start_jitter. In a fresh storage, or with
+  /// in_place in chol_'s (which then no longer holds the earlier factor when this throws).
+  void refit(Observations obs, double start_jitter, bool in_place = false);
+  /// Recomputes in chol_ the factor that the last refit computed there (refit_storage_), with the
+  /// current hyperparameters and jitter: the same arithmetic on the same data, so the same bits.
+  void recompute_factor();
   bool try_incremental(Observations& obs, Eigen::Index obs_begin);
   void condition(const Observations& o);
   /// A warning when observations [obs_begin, n) of `all` share a point (within 1e-9 length
@@ -107,6 +112,9 @@ class Gpis : public Potential {
   std::vector<Eigen::Index> offset_;  ///< first unknown of each observation, plus n_u at the end
   Eigen::Index n_u_ = 0;
   Eigen::MatrixXd chol_;   ///< lower factor in the top-left n_u x n_u corner; capacity = rows()
+  /// chol_'s storage when a refit computed the factor in it, null once an incremental add changed
+  /// it (or in a copy): set_hyperparameters refits in place only there.
+  const double* refit_storage_ = nullptr;
   Eigen::VectorXd resid_;  ///< y - m(X) per unknown
   Eigen::VectorXd w_;      ///< L^-1 resid
   Eigen::VectorXd alpha_;  ///< L^-T w

@@ -304,6 +304,54 @@ TEST(Gpis, RejectedAddKeepsTheEarlierState) {
   EXPECT_TRUE(matrices_near(gp.alpha(), alpha, 0.0));
 }
 
+TEST(Gpis, RefitsWithOtherHyperparametersEqualFreshFitsBitForBit) {
+  auto gen = seeded_rng();
+  for (const Kernel& k : kernels()) {
+    Data d = sphere_data(gen, 40);
+    Gpis gp = fitted(d, k);
+    // Twice: the second refit starts from a factor that a refit computed.
+    for (double factor : {1.3, 0.9}) {
+      Hyperparameters h = gp.hyperparameters();
+      h.length_scale *= factor;
+      h.value_noise_scale = factor;
+      gp.set_hyperparameters(h);
+      Gpis fresh(k.with_parameters(h.length_scale, h.variance), 1.0);
+      fresh.set_hyperparameters(h);
+      fresh.add(d.points, d.normals, d.values, d.vnoise, d.gnoise, std::nullopt);
+      EXPECT_TRUE(matrices_near(gp.cholesky_factor(), fresh.cholesky_factor(), 0.0)) << k.name();
+      EXPECT_TRUE(matrices_near(gp.alpha(), fresh.alpha(), 0.0)) << k.name();
+    }
+  }
+}
+
+TEST(Gpis, FailedRefitKeepsTheFactorBitForBit) {
+  // A thin-plate radius far below the data's diameter: the Gram matrix is indefinite even with
+  // the largest jitter, so set_hyperparameters throws after writing the factor's storage.
+  auto gen = seeded_rng();
+  Data d = sphere_data(gen, 40);
+  Gpis gp = fitted(d, ThinPlate(1.5, 1.0));
+  Hyperparameters h = gp.hyperparameters();
+  h.length_scale = 2.0;
+  gp.set_hyperparameters(h);  // a factor that a refit computed: refitted in its storage
+  Data more = sphere_data(gen, 3);
+  Gpis grown = gp;
+  grown.add(more.points, more.normals, more.values, more.vnoise, more.gnoise, std::nullopt);
+  for (Gpis* g : {&gp, &grown}) {  // grown's factor comes from an incremental add
+    const Eigen::MatrixXd L = g->cholesky_factor();
+    const Eigen::VectorXd alpha = g->alpha();
+    const Prediction before = g->predict(d.points, false, false, true);
+    Hyperparameters bad = h;
+    bad.length_scale = 0.05;
+    EXPECT_THROW(g->set_hyperparameters(bad), std::runtime_error);
+    EXPECT_EQ(g->hyperparameters().length_scale, 2.0);
+    EXPECT_TRUE(matrices_near(g->cholesky_factor(), L, 0.0));
+    EXPECT_TRUE(matrices_near(g->alpha(), alpha, 0.0));
+    const Prediction after = g->predict(d.points, false, false, true);
+    EXPECT_TRUE(matrices_near(after.mean, before.mean, 0.0));
+    EXPECT_TRUE(matrices_near(after.variance, before.variance, 0.0));
+  }
+}
+
 TEST(Gpis, LogMarginalLikelihoodGradientMatchesCentralDifferences) {
   auto gen = seeded_rng();
   for (const Kernel& k : kernels()) {
