@@ -220,8 +220,22 @@ void assemble_lower(const Kernel& kernel, const Observations& o, const std::vect
           dv[c] = o.points(i, c) - o.points(j, c);
           r2 += dv[c] * dv[c];
         }
-        covariance_block(kernel.radial(r2), dv, d, o.has_normal(i) != 0, grad_j, column + off[i],
-                         ld);
+        const Radial g = kernel.radial(r2);
+        double* out = column + off[i];
+        if (d == 3 && grad_j && o.has_normal(i)) {
+          // covariance_block's expressions for the common case, written here where the compiler
+          // sees the block's shape: the same operations, so the same bits.
+          out[0] = g.g0;
+          for (int a = 0; a < 3; ++a) out[1 + a] = g.g1 * dv[a];
+          for (int b = 0; b < 3; ++b) {
+            double* col = out + (1 + b) * ld;
+            col[0] = -g.g1 * dv[b];
+            for (int a = 0; a < 3; ++a)
+              col[1 + a] = -((a == b ? g.g1 : 0.0) + g.g2 * dv[a] * dv[b]);
+          }
+        } else {
+          covariance_block(g, dv, d, o.has_normal(i) != 0, grad_j, out, ld);
+        }
       }
       if (j >= obs_begin) {
         for (Index u = off[j]; u < off[j + 1]; ++u) K[u + u * ld] += diag_extra(j, int(u - off[j]));
