@@ -155,36 +155,48 @@ def numpy_section(args: argparse.Namespace, rng: np.random.Generator) -> None:
 def cholesky_section(sizes: list[int], rng: np.random.Generator, repeat: int) -> None:
     """The fit against dpotrf of its own Gram matrix in place, on memory already written: the
     factorisation alone, which the fit (assembly into fresh memory, factorisation, two triangular
-    solves) cannot go below. `repeat` pairs, each a fit and then a factorisation right after it
-    (interleaved, so that a change of the machine's load hits both); the ratio is the median over
-    the pairs of fit / dpotrf within a pair, with its quartiles, in wall and in process CPU time
-    (all threads, which a machine busy with other work disturbs less)."""
-    print(f"fit / Cholesky of the same matrix alone (dpotrf in place, {repeat} interleaved pairs):")
+    solves) cannot go below. Then a refit of the same GP (set_hyperparameters, as
+    fit_hyperparameters() calls it, here to the same hyperparameters, so the same matrix) in the
+    storage it holds. `repeat` rounds, each a fit, a factorisation right after it, and a refit
+    (interleaved, so that a change of the machine's load hits all three); the ratios are the
+    medians over the rounds of fit / dpotrf and refit / dpotrf within a round, with quartiles, in
+    wall and in process CPU time (all threads, which a machine busy with other work disturbs less).
+    Each round starts after settle(): OpenBLAS's worker keeps spinning for about 0.1 s after a call
+    and would take a core from the fit's assembly, which a fit meets only right after other BLAS
+    work; the refit meets it, as in the hyperparameter search. The GPs are freed outside the
+    timings, as the factorised matrix is."""
+    print(f"fit and refit / Cholesky of the same matrix alone (dpotrf in place, {repeat} rounds):")
     for n in sizes:
         x, nrm = surface(n, rng)
         kern = gg.SquaredExponential(LENGTH_SCALE)
         K = gram_matrix(kern, x)
-        wall, cpu = [], []  # (fit, dpotrf) per pair
+        wall, cpu = [], []  # (fit, dpotrf, refit) per round
         for _ in range(repeat):
-            fit, chol = Timer(), Timer()
+            settle()
+            fit, chol, refit = Timer(), Timer(), Timer()
             with fit:
-                gg.GPIS(kern).add(
+                gp = gg.GPIS(kern).add(
                     x, normals=nrm, value_noise=VALUE_NOISE, gradient_noise=GRADIENT_NOISE
                 )
             A = np.array(K, order="F")
             with chol:
                 _core._cholesky_lower_inplace(A)
-            wall.append((fit.wall, chol.wall))
-            cpu.append((fit.cpu, chol.cpu))
+            h = gp.hyperparameters
+            with refit:
+                gp.set_hyperparameters(h)
+            del gp
+            wall.append((fit.wall, chol.wall, refit.wall))
+            cpu.append((fit.cpu, chol.cpu, refit.cpu))
         w, c = np.array(wall), np.array(cpu)
-        rw, rc = w[:, 0] / w[:, 1], c[:, 0] / c[:, 1]
-        q = np.percentile(rw, [25, 50, 75])
-        print(
-            f"  N = {n:4d} ({4 * n} unknowns): fit {1e3 * np.median(w[:, 0]):7.1f} ms, dpotrf "
-            f"{1e3 * np.median(w[:, 1]):7.1f} ms (medians); fit / dpotrf {q[1]:.3f} "
-            f"(quartiles {q[0]:.3f}-{q[2]:.3f}; CPU time {np.median(rc):.3f})",
-            flush=True,
-        )
+        for name, col in [("fit", 0), ("refit", 2)]:
+            rw, rc = w[:, col] / w[:, 1], c[:, col] / c[:, 1]
+            q = np.percentile(rw, [25, 50, 75])
+            print(
+                f"  N = {n:4d} ({4 * n} unknowns): {name:<5} {1e3 * np.median(w[:, col]):7.1f} ms, "
+                f"dpotrf {1e3 * np.median(w[:, 1]):7.1f} ms (medians); {name} / dpotrf "
+                f"{q[1]:.3f} (quartiles {q[0]:.3f}-{q[2]:.3f}; CPU time {np.median(rc):.3f})",
+                flush=True,
+            )
 
 
 def pcg(K: np.ndarray, R: np.ndarray, precondition, tol: np.ndarray, max_iter: int):
