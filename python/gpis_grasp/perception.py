@@ -495,12 +495,14 @@ def view_superquadric(
     scale: float = 1.0,
     saturate: bool = False,
     touches: np.ndarray | None = None,
+    free: np.ndarray | None = None,
 ) -> Any:
     """An upright superquadric standing on the table fitted to one view of an object: stereo
     points (N >= 5) seen from eye (3,), and touches (K, 3) of its surface if any. Shape-agnostic
     (a ball, a can and a box are each one of its shapes), it closes the unseen back by the
     shape's symmetry; touches (a fingertip's, accurate to a millimetre) pin it where they are,
-    each weighted as VIEW_TOUCH_WEIGHT**2 stereo points.
+    each weighted as VIEW_TOUCH_WEIGHT**2 stereo points. free (M, 3): points known outside the
+    object (a fingertip's path that met nothing), kept outside as the rays' free space is.
 
     Least squares (soft L1, 5 mm) on the points' radial distances, with the silhouette's width
     across the view as two strong residuals, hinges that keep the rays' free space before each
@@ -521,7 +523,10 @@ def view_superquadric(
     x = pts[keep]
     ray = eye - x
     ray /= np.linalg.norm(ray, axis=1, keepdims=True)
-    free = np.concatenate([x + d * ray for d in VIEW_FREE_DISTANCES])
+    free_rays = np.concatenate([x + d * ray for d in VIEW_FREE_DISTANCES])
+    if free is not None and len(free):
+        free_rays = np.concatenate([free_rays, real_array("free", free).reshape(-1, 3)])
+    free = free_rays
     weight = 0.02 * math.sqrt(len(x))
     iso_weight = VIEW_ISOTROPY * math.sqrt(len(x))
     # The silhouette's extent across the view (horizontal, perpendicular to it): the noisy arc of
@@ -640,6 +645,7 @@ def estimate_shape(
     length_scale: float = 0.05,
     touches: np.ndarray | None = None,
     touch_noise: float = 1e-4,
+    free: np.ndarray | None = None,
 ) -> tuple[Any, dict]:
     """The controller's potential from a stereo reading seen from eye (3,) (module docstring).
 
@@ -647,7 +653,8 @@ def estimate_shape(
     "gpis+primitive"; kernel_variance and length_scale: the GPIS kernel's, unless cfg sets them.
     touches (K, 3): surface points felt so far (the estimate refitted with them): the view
     superquadric is fitted to them too, and a GPIS conditioned on them (value 0, value noise
-    touch_noise). Returns the potential and info: the fitted primitive (if any) and observation
+    touch_noise); free (M, 3): points known outside the object, kept outside the view
+    superquadric. Returns the potential and info: the fitted primitive (if any) and observation
     counts. ValueError when a GPIS about a constant prior mean gets no stereo point (nothing to
     fit)."""
     info: dict = {}
@@ -675,7 +682,7 @@ def estimate_shape(
             gp = _new_gpis(cfg, sphere_prior(stereo, eye, cfg), *kernel)
         elif cfg.prior_mean == "superquadric" and len(stereo) >= 5:
             prior = view_superquadric(
-                stereo, eye, scale=cfg.normal_scale, saturate=True, touches=touches
+                stereo, eye, scale=cfg.normal_scale, saturate=True, touches=touches, free=free
             )
             info["superquadric"] = {
                 "centre": prior.centre.tolist(),

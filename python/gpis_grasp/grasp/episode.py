@@ -101,9 +101,15 @@ class Episode:
         stereo = camera.observe(self.sim, self.noise_rng, body=self.scene.body)
         return stereo.thinned(self.cfg.perception.stereo_points, self.rng)
 
-    def estimate(self, stereo: RayReading, touches: np.ndarray | None = None) -> tuple[Any, dict]:
+    def estimate(
+        self,
+        stereo: RayReading,
+        touches: np.ndarray | None = None,
+        free: np.ndarray | None = None,
+    ) -> tuple[Any, dict]:
         """The potential of the mode from the stereo reading (and the touches (K, 3) felt so
-        far, in the estimate's frame), and what was fitted."""
+        far and points (M, 3) known outside the object, in the estimate's frame), and what was
+        fitted."""
         cfg = self.cfg
         if cfg.preset.estimate is None:  # the exact shape: not perception
             if not isinstance(self.obj, Primitive):
@@ -123,16 +129,17 @@ class Episode:
             touches=touches,
             touch_noise=cfg.fusion.value_noise
             + (cfg.perception.normal_scale * cfg.fusion.point_sigma) ** 2,
+            free=free,
         )
 
-    def refit(self, stereo: RayReading) -> None:
+    def refit(self, stereo: RayReading, free: np.ndarray | None = None) -> None:
         """The estimate fitted anew to the stereo reading and every touch fused so far (the view
         superquadric pinned by them, the GPIS conditioned on them), in place of the one the
         controller, the touch fusion, the tracker and the recorder follow. Only the gpis mode's
         estimate about the view superquadric is refitted; others stay as they are."""
         if self.cfg.preset.estimate != "gpis" or self.cfg.perception.prior_mean != "superquadric":
             return  # only the view superquadric is fitted to touches
-        potential, _ = self.estimate(stereo, self.fusion.used)
+        potential, _ = self.estimate(stereo, self.fusion.used, free)
         self.potential = potential
         self.fusion.potential = potential
         self.recorder.potential = potential

@@ -82,6 +82,12 @@ class ExploreConfig:
     #: tuning set (base seed 7, 12 boxes, 8 active touches) 2 cut the misses from 28% to 16% and
     #: raised the worst similarity from 0.29 to 0.69 (docs/exploration.md)
     search_sd: float = 2.0
+    #: a missed touch's path (the touching point's, from the pre-touch point to as deep as it
+    #: went) is kept outside the refitted view superquadric when the camera's look after it
+    #: finds the object where it was: nothing was there. On two tuning sets of 12 boxes (base
+    #: seeds 7 and 11, 8 active touches) the median similarity stayed (0.86, 0.84) and the 5%
+    #: tail rose (0.69 -> 0.70, 0.52 -> 0.64; docs/exploration.md)
+    misses_as_free_space: bool = True
     max_overshoot: float = 0.06
     touch: TouchConfig = field(default_factory=TouchConfig)
 
@@ -199,12 +205,14 @@ def _explore(
     cfg = ep.cfg.explore
     rec, sim = ep.recorder, ep.sim
     excluded = np.zeros((0, 3))
+    free = np.zeros((0, 3))  # the estimate's frame: where missed touches found nothing
     records: list[dict] = []
     for cycle in range(cfg.touches):
         estimate = ep.potential  # the estimate's frame (refitted after every touch)
         motion.potential = ep.tracker.potential if ep.tracker is not None else estimate
         skipped: list[dict] = []
         result = None
+        missed_path = None
         readings: list[Any] = []
         w0 = time.perf_counter()
         cands = surface_candidates(
@@ -249,6 +257,10 @@ def _explore(
                     excluded = np.vstack([excluded, cands.points[i]])
                 break
             excluded = np.vstack([excluded, cands.points[i]])
+            if result.status == "missed":
+                p, n = cands.points[i], cands.normals[i]
+                depth = np.arange(-motion.cfg.standoff, motion.cfg.overshoot + 1e-9, 0.005)
+                missed_path = p[None] - depth[:, None] * n[None]
             skipped.append(result.as_row())
             rec.event(f"touch {result.status}", target=target.tolist(), reason=result.reason)
             if result.status in ("missed", "blocked"):
@@ -270,11 +282,16 @@ def _explore(
             **(result.as_row() if result is not None else {"status": "no candidate left"}),
             "fused": False,
         }
+        refit = False
+        if cfg.misses_as_free_space and missed_path is not None and not moved:
+            free = np.vstack([free, missed_path])
+            refit = cfg.refit
         if result is not None and result.status == "touched":
             rec.event("touched", point=result.contact.tolist(), error=result.error)
             row["fused"] = fused
-            if fused and cfg.refit:
-                ep.refit(stereo)
+            refit |= fused and cfg.refit
+        if refit:
+            ep.refit(stereo, free)
         rec.metric(f"explored {cycle + 1}")
         row["similarity"] = rec.metrics[-1]["similarity"]
         row["iou"] = rec.metrics[-1]["iou"]
