@@ -109,6 +109,26 @@ def test_view_superquadric_recovers_each_shape_from_one_side(obj, placement, exp
     )
 
 
+def test_view_superquadric_keeps_free_points_out():
+    # A fingertip's path that met nothing, through the back half of the view's superquadric:
+    # refitted with it, the superquadric draws back from those points (a hinge like the rays'
+    # free space, weighed against the stereo points) and shrinks.
+    _, stereo, eye = _view("box", Placement(0.58, 0.12, 0.6))
+    sq0 = view_superquadric(stereo, eye, scale=10.0)
+    away = sq0.centre - eye
+    away[2] = 0.0
+    away /= np.linalg.norm(away)
+    across = np.array([-away[1], away[0], 0.0])
+    mid = sq0.centre + 0.5 * sq0.semi_axes.min() * away
+    free = mid[None] + np.linspace(-0.02, 0.02, 9)[:, None] * across[None]
+    before = sq0.radial_distance(free)
+    assert np.all(before < -0.005)  # well inside
+    sq1 = view_superquadric(stereo, eye, scale=10.0, free=free)
+    after = sq1.radial_distance(free)
+    assert np.all(after > before) and np.mean(after - before) > 0.005
+    assert np.prod(sq1.semi_axes) < 0.9 * np.prod(sq0.semi_axes)
+
+
 def test_view_superquadric_refuses_too_few_points(ball_stereo):
     _, stereo, eye = ball_stereo
     with pytest.raises(ValueError, match="stereo has 4 points"):

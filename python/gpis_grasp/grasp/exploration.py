@@ -77,18 +77,18 @@ class ExploreConfig:
     stop_moved: float = 0.02
     #: the approach goes on past the target for this many posterior standard deviations of the
     #: surface's position there (the uncertainty model's, in m: sd of f over the normal scale),
-    #: at least touch.overshoot and at most max_overshoot: where the estimate is unsure, the
+    #: at least touch.overshoot and at most max_overshoot (m): where the estimate is unsure, the
     #: object may lie deeper than the estimated surface (0: always touch.overshoot). On the
     #: tuning set (base seed 7, 12 boxes, 8 active touches) 2 cut the misses from 28% to 16% and
-    #: raised the worst similarity from 0.29 to 0.69 (docs/exploration.md)
+    #: raised the 5% tail of the similarity from 0.29 to 0.69 (docs/exploration.md)
     search_sd: float = 2.0
+    max_overshoot: float = 0.06
     #: a missed touch's path (the touching point's, from the pre-touch point to as deep as it
     #: went) is kept outside the refitted view superquadric when the camera's look after it
     #: finds the object where it was: nothing was there. On two tuning sets of 12 boxes (base
     #: seeds 7 and 11, 8 active touches) the median similarity stayed (0.86, 0.84) and the 5%
     #: tail rose (0.69 -> 0.70, 0.52 -> 0.64; docs/exploration.md)
     misses_as_free_space: bool = True
-    max_overshoot: float = 0.06
     touch: TouchConfig = field(default_factory=TouchConfig)
 
     def __post_init__(self) -> None:
