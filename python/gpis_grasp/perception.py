@@ -496,7 +496,6 @@ def view_superquadric(
     saturate: bool = False,
     touches: np.ndarray | None = None,
     free: np.ndarray | None = None,
-    start: Any = None,
 ) -> Any:
     """An upright superquadric standing on the table fitted to one view of an object: stereo
     points (N >= 5) seen from eye (3,), and touches (K, 3) of its surface if any. Shape-agnostic
@@ -504,7 +503,6 @@ def view_superquadric(
     shape's symmetry; touches (a fingertip's, accurate to a millimetre) pin it where they are,
     each weighted as VIEW_TOUCH_WEIGHT**2 stereo points. free (M, 3): points known outside the
     object (a fingertip's path that met nothing), kept outside as the rays' free space is.
-    start: an earlier fit (an upright SuperquadricPotential) tried as one more start.
 
     Least squares (soft L1, 5 mm) on the points' radial distances, with the silhouette's width
     across the view as two strong residuals, hinges that keep the rays' free space before each
@@ -578,22 +576,16 @@ def view_superquadric(
     hi = np.r_[guess.centre[0] + 0.15, guess.centre[1] + 0.15, np.inf, np.log(np.full(3, 0.4))]
     lo = np.r_[lo, np.full(2, VIEW_EXPONENT_BOUNDS[0])]
     hi = np.r_[hi, np.full(2, VIEW_EXPONENT_BOUNDS[1])]
-    starts = [
-        np.r_[guess.centre[:2], yaw0, np.log([r, r, half_height]), e0]
-        for e0 in VIEW_EXPONENT_STARTS
-        for yaw0 in (0.0, math.pi / 4)
-    ]
-    if start is not None:  # the previous fit, as one more start
-        yaw = math.atan2(start.rotation[1, 0], start.rotation[0, 0])
-        starts.append(np.r_[start.centre[:2], yaw, np.log(start.semi_axes), start.exponents])
     best = None
-    for th0 in starts:
-        th0 = np.clip(th0, lo + 1e-9, hi - 1e-9)
-        res = least_squares(
-            residual, th0, loss="soft_l1", f_scale=0.005, bounds=(lo, hi), max_nfev=80
-        )
-        if best is None or res.cost < best.cost:
-            best = res
+    for e0 in VIEW_EXPONENT_STARTS:
+        for yaw0 in (0.0, math.pi / 4):
+            th0 = np.r_[guess.centre[:2], yaw0, np.log([r, r, half_height]), e0]
+            th0 = np.clip(th0, lo + 1e-9, hi - 1e-9)
+            res = least_squares(
+                residual, th0, loss="soft_l1", f_scale=0.005, bounds=(lo, hi), max_nfev=80
+            )
+            if best is None or res.cost < best.cost:
+                best = res
     sq = shape(best.x)
     return SuperquadricPotential(
         sq.centre, sq.rotation, sq.semi_axes, sq.exponents, scale, saturate
@@ -654,7 +646,6 @@ def estimate_shape(
     touches: np.ndarray | None = None,
     touch_noise: float = 1e-4,
     free: np.ndarray | None = None,
-    start: Any = None,
 ) -> tuple[Any, dict]:
     """The controller's potential from a stereo reading seen from eye (3,) (module docstring).
 
@@ -663,9 +654,9 @@ def estimate_shape(
     touches (K, 3): surface points felt so far (the estimate refitted with them): the view
     superquadric is fitted to them too, and a GPIS conditioned on them (value 0, value noise
     touch_noise); free (M, 3): points known outside the object, kept outside the view
-    superquadric; start: an earlier view superquadric, one more start of its fit. Returns the
-    potential and info: the fitted primitive (if any) and observation counts. ValueError when a
-    GPIS about a constant prior mean gets no stereo point (nothing to fit)."""
+    superquadric. Returns the potential and info: the fitted primitive (if any) and observation
+    counts. ValueError when a GPIS about a constant prior mean gets no stereo point (nothing to
+    fit)."""
     info: dict = {}
     if cfg.kernel_variance is not None:
         kernel_variance = cfg.kernel_variance
@@ -691,13 +682,7 @@ def estimate_shape(
             gp = _new_gpis(cfg, sphere_prior(stereo, eye, cfg), *kernel)
         elif cfg.prior_mean == "superquadric" and len(stereo) >= 5:
             prior = view_superquadric(
-                stereo,
-                eye,
-                scale=cfg.normal_scale,
-                saturate=True,
-                touches=touches,
-                free=free,
-                start=start,
+                stereo, eye, scale=cfg.normal_scale, saturate=True, touches=touches, free=free
             )
             info["superquadric"] = {
                 "centre": prior.centre.tolist(),

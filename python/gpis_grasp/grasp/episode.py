@@ -27,7 +27,6 @@ from typing import Any
 import numpy as np
 
 from gpis_grasp.controller import ReachGraspController
-from gpis_grasp.fit import SuperquadricPotential
 from gpis_grasp.grasp import phases
 from gpis_grasp.grasp.config import GraspConfig
 from gpis_grasp.grasp.exploration import explore, return_to_start
@@ -107,7 +106,6 @@ class Episode:
         stereo: RayReading,
         touches: np.ndarray | None = None,
         free: np.ndarray | None = None,
-        start: Any = None,
     ) -> tuple[Any, dict]:
         """The potential of the mode from the stereo reading (and the touches (K, 3) felt so
         far and points (M, 3) known outside the object, in the estimate's frame), and what was
@@ -132,7 +130,6 @@ class Episode:
             touch_noise=cfg.fusion.value_noise
             + (cfg.perception.normal_scale * cfg.fusion.point_sigma) ** 2,
             free=free,
-            start=start,
         )
 
     def refit(self, stereo: RayReading, free: np.ndarray | None = None) -> None:
@@ -142,11 +139,7 @@ class Episode:
         estimate about the view superquadric is refitted; others stay as they are."""
         if self.cfg.preset.estimate != "gpis" or self.cfg.perception.prior_mean != "superquadric":
             return  # only the view superquadric is fitted to touches
-        # the fit so far as one more start: a touch moves the optimum, it should not make the
-        # fit jump to another of the starts' basins
-        prior = getattr(self.potential, "prior_mean", None)
-        start = prior if isinstance(prior, SuperquadricPotential) else None
-        potential, _ = self.estimate(stereo, self.fusion.used, free, start)
+        potential, _ = self.estimate(stereo, self.fusion.used, free)
         self.potential = potential
         self.fusion.potential = potential
         self.recorder.potential = potential
