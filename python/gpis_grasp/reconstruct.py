@@ -13,7 +13,7 @@ import argparse
 import os
 import tempfile
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -548,64 +548,53 @@ def write_preview(
 # --- evaluation ------------------------------------------------------------------------------
 
 
-def _mean_chunk(potential: Any, points: np.ndarray) -> np.ndarray:
-    return np.asarray(potential.predict(points, gradient=False, variance=False).mean)
+def _values(prediction: Any, std: bool) -> np.ndarray:
+    """The prediction's mean, or its standard deviation (std)."""
+    if std:
+        return np.sqrt(np.maximum(np.asarray(prediction.variance), 0.0))
+    return np.asarray(prediction.mean)
 
 
-def _std_chunk(potential: Any, points: np.ndarray) -> np.ndarray:
-    var = np.asarray(potential.predict(points, gradient=False, variance=True).variance)
-    return np.sqrt(np.maximum(var, 0.0))
+def _chunk(potential: Any, points: np.ndarray, std: bool) -> np.ndarray:
+    return _values(potential.predict(points, gradient=False, variance=std), std)
 
 
 def _evaluate(
-    fn: Callable[[Any, np.ndarray], np.ndarray],
     potential: Any,
     points: np.ndarray,
+    std: bool,
     client: Any,
     desc: str,
     progress: bool,
 ) -> np.ndarray:
-    """fn(potential, chunk) over chunks of points, concatenated; on the Dask client's workers
-    (the potential sent once to each) or, with client None, here."""
+    """The potential's posterior mean (or, with std, standard deviation) at points: in chunks,
+    on the Dask client's workers (the potential sent once to each) or, with client None, here;
+    a TiledGPIS tile by tile (each tile fitted where it is evaluated)."""
     from tqdm.auto import tqdm
 
     from gpis_grasp.tiled_gpis import TiledGPIS
 
-    if isinstance(potential, TiledGPIS):
-        # Tile by tile (each fitted where it is evaluated), not chunk by chunk.
-        with tqdm(
-            total=len(points),
-            desc=desc,
-            unit="pt",
-            unit_scale=True,
-            disable=not progress,
-            leave=False,
-        ) as bar:
-            p = potential.predict(
-                points,
-                gradient=False,
-                variance=fn is _std_chunk,
-                client=client,
-                progress=bar.update,
-            )
-        if fn is _std_chunk:
-            return np.sqrt(np.maximum(p.variance, 0.0))
-        return p.mean
-    starts = list(range(0, len(points), CHUNK))
-    chunks = [np.ascontiguousarray(points[s : s + CHUNK]) for s in starts]
-    out: list[np.ndarray | None] = [None] * len(chunks)
     with tqdm(
         total=len(points), desc=desc, unit="pt", unit_scale=True, disable=not progress, leave=False
     ) as bar:
+        if isinstance(potential, TiledGPIS):
+            p = potential.predict(
+                points, gradient=False, variance=std, client=client, progress=bar.update
+            )
+            return _values(p, std)
+        starts = range(0, len(points), CHUNK)
+        chunks = [np.ascontiguousarray(points[s : s + CHUNK]) for s in starts]
+        out: list[np.ndarray | None] = [None] * len(chunks)
         if client is None:
             for i, c in enumerate(chunks):
-                out[i] = fn(potential, c)
+                out[i] = _chunk(potential, c, std)
                 bar.update(len(c))
         else:
             from distributed import as_completed
 
             remote = client.scatter(potential, broadcast=True)
-            futures = client.map(fn, [remote] * len(chunks), chunks, pure=False)
+            n = len(chunks)
+            futures = client.map(_chunk, [remote] * n, chunks, [std] * n, pure=False)
             index = {f.key: i for i, f in enumerate(futures)}
             for fut in as_completed(futures):
                 i = index[fut.key]
@@ -699,7 +688,7 @@ def reconstruct(
     axes = grid_for(p, resolution)
     mesh = np.meshgrid(*axes, indexing="ij")
     grid = np.stack([m.ravel() for m in mesh], axis=1)
-    values = _evaluate(_mean_chunk, gp, grid, client, "grid", progress)
+    values = _evaluate(gp, grid, False, client, "grid", progress)
     values = values.reshape([len(a) for a in axes])
     # The box's faces are made outside, so the level set is closed even where the estimate
     # crosses the box (there the mesh follows the box).
@@ -723,7 +712,7 @@ def reconstruct(
     verts, faces = np.asarray(tm.vertices), np.asarray(tm.faces, dtype=np.int64)
     done("mesh", "std at the vertices")
 
-    std = _evaluate(_std_chunk, gp, np.ascontiguousarray(verts), client, "std", progress)
+    std = _evaluate(gp, np.ascontiguousarray(verts), True, client, "std", progress)
     done("std", "")
     steps.close()
     return Result(verts, faces, std, gp, estimated, bool(tm.is_watertight), seconds)

@@ -200,22 +200,22 @@ def test_grid_chunks_on_dask_equal_the_in_process_evaluation() -> None:
 
     from distributed import Client, LocalCluster
     from gpis_grasp.fit import fit_shape
-    from gpis_grasp.reconstruct import CHUNK, _evaluate, _mean_chunk
+    from gpis_grasp.reconstruct import CHUNK, _evaluate
 
     pts, nrm = _sphere(100)
     gp = fit_shape(pts, nrm)
     copy = pickle.loads(pickle.dumps(gp))
     rng = np.random.default_rng(5)
     queries = pts.mean(axis=0) + rng.uniform(-0.08, 0.08, size=(2 * CHUNK + 17, 3))
-    here = _evaluate(_mean_chunk, gp, queries, None, "grid", False)
-    np.testing.assert_array_equal(_evaluate(_mean_chunk, copy, queries, None, "grid", False), here)
+    here = _evaluate(gp, queries, False, None, "grid", False)
+    np.testing.assert_array_equal(_evaluate(copy, queries, False, None, "grid", False), here)
     with (
         LocalCluster(
             n_workers=1, threads_per_worker=2, processes=False, dashboard_address=":0"
         ) as cluster,
         Client(cluster) as client,
     ):
-        there = _evaluate(_mean_chunk, gp, queries, client, "grid", False)
+        there = _evaluate(gp, queries, False, client, "grid", False)
     np.testing.assert_array_equal(there, here)
 
 
