@@ -440,7 +440,13 @@ class TouchMotion:
 
     # ---- planning ----
     def _waypoints(
-        self, q: np.ndarray, finger: int, target: np.ndarray, normal: np.ndarray, top: float
+        self,
+        q: np.ndarray,
+        finger: int,
+        target: np.ndarray,
+        normal: np.ndarray,
+        top: float,
+        overshoot: float,
     ) -> tuple[list[_Segment], list[_Segment]]:
         cfg = self.cfg
         x0, z0 = self.face(q, finger)
@@ -455,19 +461,25 @@ class TouchMotion:
             _Segment.between(w1, w2, z0, zt, sp, dt),
             _Segment.between(w2, pre, zt, zt, sp, dt),
         ]
-        end = target - cfg.overshoot * normal
+        end = target - overshoot * normal
         step = cfg.approach_speed * dt  # linear timing: constant speed
         approach = [
             _Segment(pre, target, zt, zt, max(1, int(math.ceil(cfg.standoff / step)))),
-            _Segment(target, end, zt, zt, max(1, int(math.ceil(cfg.overshoot / step)))),
+            _Segment(target, end, zt, zt, max(1, int(math.ceil(overshoot / step)))),
         ]
         return transit, approach
 
     def plan(
-        self, q: np.ndarray, target: np.ndarray, normal: np.ndarray, top: float
+        self,
+        q: np.ndarray,
+        target: np.ndarray,
+        normal: np.ndarray,
+        top: float,
+        overshoot: float | None = None,
     ) -> TouchPlan | str:
         """The motion that touches target (3,) with estimated outward normal (3,) from joints q
-        (n,), the transit above height top (m; the estimate's highest point): the plan of the
+        (n,), the transit above height top (m; the estimate's highest point), the approach going
+        on overshoot (m; default cfg.overshoot) past the target: the plan of the
         first finger (the one whose pre-touch pose is closest in joint space) that follows its
         path within cfg.transit_tolerance and reaches the target within cfg.tolerance; or, when
         none can, the reason (a str)."""
@@ -477,6 +489,7 @@ class TouchMotion:
             raise ValueError(f"target and normal must be finite, got {target}, {normal}")
         q = np.clip(np.asarray(q, dtype=float), self.lo, self.hi)
         cfg = self.cfg
+        overshoot = cfg.overshoot if overshoot is None else overshoot
         pre = target + cfg.standoff * normal
         # rank the fingers by how far the joints move to put each at the pre-touch pose
         ranked = []
@@ -490,7 +503,7 @@ class TouchMotion:
         for _, _, k in sorted(ranked):
             name = FINGERS[k].name
             q_rest = self.rest_posture(q, k)
-            transit, approach = self._waypoints(q, k, target, normal, top)
+            transit, approach = self._waypoints(q, k, target, normal, top, overshoot)
             q_over, err_over = self._run(q, k, transit[:2], q_rest)
             q_down, err_down = self._run(q_over[-1], k, transit[2:], q_rest)
             qt, err_t = np.vstack([q_over, q_down]), max(err_over, err_down)
@@ -521,11 +534,13 @@ class TouchMotion:
         body: int,
         on_step: Callable[[str, np.ndarray, TactileState], None] | None = None,
         on_touch: Callable[[TactileState], None] | None = None,
+        overshoot: float | None = None,
     ) -> TouchResult:
         """Plans and runs one touch of target with estimated normal on the object `body` in the
-        simulation, from the joints where they stand. on_step(phase, q_cmd, tactile) is called
-        after every control step (phase "transit", "approach" or "retract"), e.g. to
-        record; on_touch(reading) once with the touch the pads read (one touch point: the
+        simulation, from the joints where they stand, the approach going on overshoot (m; default
+        cfg.overshoot) past the target before the touch counts as missed. on_step(phase, q_cmd,
+        tactile) is called after every control step (phase "transit", "approach" or "retract"),
+        e.g. to record; on_touch(reading) once with the touch the pads read (one touch point: the
         pressure-weighted centre of the pad that read most, the object's normal opposite the
         pad's), e.g. to fuse it. The hand ends at the safe height above the pre-touch point."""
         cfg = self.cfg
@@ -533,7 +548,10 @@ class TouchMotion:
         normal = _unit(np.asarray(normal, dtype=float).reshape(3))
         n_sub = max(1, int(round(cfg.control_dt / sim.time_step)))
         t0 = sim.time
-        plan = self.plan(sim.q(), target, normal, top)
+        overshoot = cfg.overshoot if overshoot is None else float(overshoot)
+        if not (math.isfinite(overshoot) and overshoot > 0.0):
+            raise ValueError(f"overshoot must be positive and finite, got {overshoot!r}")
+        plan = self.plan(sim.q(), target, normal, top, overshoot)
         if isinstance(plan, str):
             return TouchResult("unreachable", target, normal, reason=plan)
         finger = FINGERS[plan.finger]
@@ -645,7 +663,7 @@ class TouchMotion:
                 finger.name,
                 object_displacement=moved,
                 duration=duration,
-                reason=f"no contact within {1000 * cfg.overshoot:.0f} mm past the target",
+                reason=f"no contact within {1000 * overshoot:.0f} mm past the target",
             )
         return TouchResult(
             "touched",

@@ -119,11 +119,28 @@ def test_a_target_in_free_space_is_missed_and_one_out_of_reach_is_unreachable(ro
     assert scene.sim.time == t0  # nothing moved
 
 
+def test_a_deeper_search_finds_a_surface_beyond_the_default_overshoot(robot) -> None:
+    # The estimated surface 3 cm in front of the can's: the default 2 cm past the target stop
+    # short, 5 cm find it.
+    scene, potential, b = _can_scene(robot)
+    c = b.mean(axis=0)
+    n = np.array([0.0, 1.0, 0.0])
+    target = np.array([c[0], b[1, 1] + 0.03, c[2]])
+    motion = TouchMotion(robot, potential, TABLE_TOP_Z)
+    short = motion.touch(scene.sim, target, n, b[1, 2], scene.body)
+    assert short.status == "missed" and "20 mm" in short.reason
+    deep = motion.touch(scene.sim, target, n, b[1, 2], scene.body, overshoot=0.05)
+    assert deep.status == "touched", deep.reason
+    assert abs(deep.error - 0.03) < 0.004  # read on the true surface, 3 cm beyond the target
+
+
 def test_touch_refuses_bad_input(robot) -> None:
     scene, potential, b = _can_scene(robot)
     motion = TouchMotion(robot, potential, TABLE_TOP_Z)
     with pytest.raises(ValueError, match="finite"):
         motion.touch(scene.sim, np.array([np.nan, 0, 0.8]), np.array([0, 0, 1.0]), 0.8, 2)
+    with pytest.raises(ValueError, match="overshoot"):
+        motion.touch(scene.sim, b.mean(axis=0), np.array([0, 0, 1.0]), 0.8, 2, overshoot=-0.01)
     with pytest.raises(ValueError, match="approach_speed"):
         TouchConfig(approach_speed=0.0)
     with pytest.raises(ValueError, match="hand_margin"):

@@ -241,16 +241,16 @@ def _explore(
             w1 = time.perf_counter()
             i = idx[strategy.select(model, sub, rng)]
             select_wall += time.perf_counter() - w1
+            depth = cfg.touch.overshoot
             if cfg.search_sd > 0.0:
                 var = float(model.predict(cands.points[i][None], False, False, True).variance[0])
                 sd = math.sqrt(max(var, 0.0)) / ep.cfg.perception.normal_scale
                 depth = float(np.clip(cfg.search_sd * sd, cfg.touch.overshoot, cfg.max_overshoot))
-                motion.cfg = replace(cfg.touch, overshoot=depth)
             offset = ep.offset()
             target = cands.points[i] + offset
             top = float(cands.points[:, 2].max() + offset[2])
             result = motion.touch(
-                sim, target, cands.normals[i], top, ep.scene.body, on_step, readings.append
+                sim, target, cands.normals[i], top, ep.scene.body, on_step, readings.append, depth
             )
             if result.status == "touched":
                 if result.error > cfg.exclusion:
@@ -259,8 +259,8 @@ def _explore(
             excluded = np.vstack([excluded, cands.points[i]])
             if result.status == "missed":
                 p, n = cands.points[i], cands.normals[i]
-                depth = np.arange(-motion.cfg.standoff, motion.cfg.overshoot + 1e-9, 0.005)
-                missed_path = p[None] - depth[:, None] * n[None]
+                along = np.arange(-cfg.touch.standoff, depth + 1e-9, 0.005)
+                missed_path = p[None] - along[:, None] * n[None]
             skipped.append(result.as_row())
             rec.event(f"touch {result.status}", target=target.tolist(), reason=result.reason)
             if result.status in ("missed", "blocked"):
