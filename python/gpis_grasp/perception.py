@@ -523,10 +523,10 @@ def view_superquadric(
     x = pts[keep]
     ray = eye - x
     ray /= np.linalg.norm(ray, axis=1, keepdims=True)
-    free_rays = np.concatenate([x + d * ray for d in VIEW_FREE_DISTANCES])
-    if free is not None and len(free):
-        free_rays = np.concatenate([free_rays, real_array("free", free).reshape(-1, 3)])
-    free = free_rays
+    outside = [x + d * ray for d in VIEW_FREE_DISTANCES]  # before each stereo point
+    if free is not None:
+        outside.append(real_array("free", free).reshape(-1, 3))
+    free = np.concatenate(outside)
     weight = 0.02 * math.sqrt(len(x))
     iso_weight = VIEW_ISOTROPY * math.sqrt(len(x))
     # The silhouette's extent across the view (horizontal, perpendicular to it): the noisy arc of
