@@ -9,7 +9,7 @@
 #include <stdexcept>
 #include <string>
 
-#include "bindings/numpy_views.hpp"
+#include "bindings/gp_bindings.hpp"
 #include "gpis/gpis.hpp"
 #include "gpis/kernel.hpp"
 #include "gpis/linalg.hpp"
@@ -18,7 +18,9 @@
 
 namespace py = pybind11;
 using namespace py::literals;
-using gpis_grasp::bindings::to_numpy;
+using gpis_grasp::bindings::def_gp_methods;
+using gpis_grasp::bindings::hessian_view;
+using gpis_grasp::bindings::matrix_view;
 using namespace gpis_grasp::gpis;
 using gpis_grasp::PointsRef;
 using gpis_grasp::RowMatrixXd;
@@ -64,26 +66,6 @@ class PyPotential : public Potential, public py::trampoline_self_life_support {
     take(res[2], hessian, n * d * d, "hessian");
   }
 };
-
-// What was asked for is an array, even of an empty batch (shape (0, ...)); what was not is None.
-// Matrices that were not asked for have no columns (d >= 1 otherwise).
-py::object hessian_view(RowMatrixXd&& h, int d) {
-  if (h.cols() == 0) return py::none();
-  const auto m = h.rows();
-  return to_numpy(std::move(h), {m, d, d}, false);
-}
-
-py::object vector_view(Eigen::VectorXd&& v, bool requested) {
-  if (!requested) return py::none();
-  const auto m = v.size();
-  return to_numpy(std::move(v), {m}, false);
-}
-
-py::object matrix_view(RowMatrixXd&& g) {
-  if (g.cols() == 0) return py::none();
-  const auto r = g.rows(), c = g.cols();
-  return to_numpy(std::move(g), {r, c}, false);
-}
 
 /// radial() takes a finite squared distance r2 >= 0, within the kernel's range (the thin plate's
 /// r^3 overflows beyond Kernel::max_coordinate()).
@@ -222,11 +204,11 @@ void bind_gpis(py::module_& m) {
                ", normal_scale=" + readable(h.normal_scale) + ")";
       });
 
-  py::class_<Gpis, Potential, py::smart_holder>(
+  py::class_<Gpis, Potential, py::smart_holder> gpis(
       m, "GPIS",
       "Gaussian-process implicit surface (C++ core). Use gpis_grasp.GPIS, which adds argument "
-      "broadcasting, warnings and hyperparameter fitting.")
-      .def(py::init<const Kernel&, double>(), "kernel"_a, "prior_mean"_a = 1.0)
+      "broadcasting, warnings and hyperparameter fitting.");
+  gpis.def(py::init<const Kernel&, double>(), "kernel"_a, "prior_mean"_a = 1.0)
       .def(py::init([](const Kernel& k, std::shared_ptr<Potential> prior) {
              if (!prior) throw std::invalid_argument("prior_mean must be a number or a Potential");
              return std::make_shared<Gpis>(k, 0.0, std::move(prior));
@@ -236,24 +218,6 @@ void bind_gpis(py::module_& m) {
            "A copy of another GPIS.")
       .def("_add", &Gpis::add, "points"_a, "normals"_a, "values"_a, "value_noise"_a,
            "gradient_noise"_a, "point_covariance"_a, py::call_guard<py::gil_scoped_release>())
-      .def(
-          "predict",
-          [](const Gpis& g, const PointsRef& queries, bool gradient, bool hessian, bool variance) {
-            Prediction p;
-            {
-              py::gil_scoped_release release;
-              p = g.predict(queries, gradient, hessian, variance);
-            }
-            py::object out = py::module_::import("types").attr("SimpleNamespace")();
-            out.attr("mean") = vector_view(std::move(p.mean), true);
-            out.attr("gradient") = matrix_view(std::move(p.gradient));
-            out.attr("hessian") = hessian_view(std::move(p.hessian), g.dim());
-            out.attr("variance") = vector_view(std::move(p.variance), variance);
-            return out;
-          },
-          "queries"_a, "gradient"_a = true, "hessian"_a = false, "variance"_a = true,
-          "Posterior mean (M,), gradient (M, d), Hessian (M, d, d) and variance (M,) at queries "
-          "(M, d); what was not asked for is None.")
       .def("log_marginal_likelihood", &Gpis::log_marginal_likelihood,
            py::call_guard<py::gil_scoped_release>(), "log p(y | X, theta), R&W eq. 2.30.")
       .def("log_marginal_likelihood_gradient", &Gpis::log_marginal_likelihood_gradient,
@@ -263,52 +227,13 @@ void bind_gpis(py::module_& m) {
       .def("set_hyperparameters", &Gpis::set_hyperparameters, "hyperparameters"_a,
            py::call_guard<py::gil_scoped_release>(), "Refit with other hyperparameters.")
       .def_property_readonly("hyperparameters", &Gpis::hyperparameters)
-      .def_property_readonly("kernel",
-                             [](const Gpis& g) -> py::object {
-                               // As its concrete class (SquaredExponential, ...), not the base.
-                               const Kernel& k = g.kernel();
-                               return py::module_::import("gpis_grasp._core")
-                                   .attr(k.name().c_str())(k.length_scale(), k.variance());
-                             })
-      .def_property_readonly("prior_mean",
-                             [](const Gpis& g) -> py::object {
-                               if (g.prior_mean()) return py::cast(g.prior_mean());
-                               return py::float_(g.bias());
-                             })
       .def_property_readonly("num_observations", &Gpis::num_observations)
       .def_property_readonly("num_unknowns", &Gpis::num_unknowns)
       .def_property_readonly("dim", &Gpis::dim)
       .def_property_readonly("jitter", &Gpis::jitter)
       .def_property_readonly("alpha", &Gpis::alpha)
-      .def("cholesky_factor", &Gpis::cholesky_factor)
-      .def_property_readonly("observations",
-                             [](const Gpis& g) {
-                               const Observations& o = g.observations();
-                               py::dict d;
-                               d["points"] = o.points;
-                               d["normals"] = o.normals;
-                               d["has_normal"] = Eigen::VectorXi(o.has_normal).cast<bool>().eval();
-                               d["values"] = o.values;
-                               d["value_noise"] = o.value_noise;
-                               d["gradient_noise"] = o.gradient_noise;
-                               d["input_noise"] = o.input_noise;
-                               return d;
-                             })
-      .def(
-          "_add_observations",
-          [](Gpis& g, const RowMatrixXd& points, const RowMatrixXd& normals,
-             const Eigen::VectorXi& has_normal, const Eigen::VectorXd& values,
-             const Eigen::VectorXd& value_noise, const RowMatrixXd& gradient_noise,
-             const Eigen::VectorXd& input_noise) {
-            Observations o{points,      normals,        has_normal, values,
-                           value_noise, gradient_noise, input_noise};
-            py::gil_scoped_release release;
-            g.add_observations(o);
-          },
-          "points"_a, "normals"_a, "has_normal"_a, "values"_a, "value_noise"_a, "gradient_noise"_a,
-          "input_noise"_a,
-          "Conditions on observations as observations() returns them (for restoring a saved GPIS).")
-      .def("_take_warnings", &Gpis::take_warnings);
+      .def("cholesky_factor", &Gpis::cholesky_factor);
+  def_gp_methods<Gpis>(gpis);
 
   m.def(
       "_cholesky_lower_inplace",

@@ -10,12 +10,12 @@
 #include <string>
 #include <utility>
 
-#include "bindings/numpy_views.hpp"
+#include "bindings/gp_bindings.hpp"
 #include "gpis/sparse_gpis.hpp"
 
 namespace py = pybind11;
 using namespace py::literals;
-using gpis_grasp::bindings::to_numpy;
+using gpis_grasp::bindings::def_gp_methods;
 using namespace gpis_grasp::gpis;
 using gpis_grasp::PointsRef;
 using gpis_grasp::RowMatrixXd;
@@ -49,10 +49,11 @@ void bind_sparse_gpis(py::module_& m) {
       "points"_a, "normals"_a, "values"_a, "value_noise"_a, "gradient_noise"_a,
       "point_covariance"_a, py::call_guard<py::gil_scoped_release>(),
       "Raises ValueError for what an add of these observations would refuse (nothing is kept).");
-  py::class_<SparseGpis, Potential, py::smart_holder>(
+  py::class_<SparseGpis, Potential, py::smart_holder> sparse(
       m, "SparseGPIS",
       "GPIS of local exact GPs on a grid of cells blended by a smooth partition of unity (C++ "
-      "core). Use gpis_grasp.SparseGPIS, which adds argument broadcasting and warnings.")
+      "core). Use gpis_grasp.SparseGPIS, which adds argument broadcasting and warnings.");
+  sparse
       .def(py::init([](const Kernel& k, double bias, double cell_size, double overlap,
                        double margin, const std::optional<Eigen::VectorXd>& origin) {
              return std::make_shared<SparseGpis>(k, bias, nullptr,
@@ -73,41 +74,9 @@ void bind_sparse_gpis(py::module_& m) {
            "other"_a, "A copy of another SparseGPIS.")
       .def("_add", &SparseGpis::add, "points"_a, "normals"_a, "values"_a, "value_noise"_a,
            "gradient_noise"_a, "point_covariance"_a, py::call_guard<py::gil_scoped_release>())
-      .def(
-          "predict",
-          [](const SparseGpis& g, const PointsRef& queries, bool gradient, bool hessian,
-             bool variance) {
-            Prediction p;
-            {
-              py::gil_scoped_release release;
-              p = g.predict(queries, gradient, hessian, variance);
-            }
-            const auto n = static_cast<py::ssize_t>(p.mean.size());
-            const py::ssize_t d = g.dim();
-            py::object out = py::module_::import("types").attr("SimpleNamespace")();
-            out.attr("mean") = to_numpy(std::move(p.mean), {n});
-            out.attr("gradient") = to_numpy(std::move(p.gradient), {n, d});
-            out.attr("hessian") = to_numpy(std::move(p.hessian), {n, d, d});
-            out.attr("variance") = to_numpy(std::move(p.variance), {n});
-            return out;
-          },
-          "queries"_a, "gradient"_a = true, "hessian"_a = false, "variance"_a = true,
-          "Posterior mean (M,), gradient (M, d), Hessian (M, d, d) and variance (M,) at queries "
-          "(M, d); what was not asked for is None.")
       .def("set_hyperparameters", &SparseGpis::set_hyperparameters, "hyperparameters"_a,
            py::call_guard<py::gil_scoped_release>(), "Refit every cell with other hyperparameters.")
       .def_property_readonly("hyperparameters", &SparseGpis::hyperparameters)
-      .def_property_readonly("kernel",
-                             [](const SparseGpis& g) -> py::object {
-                               const Kernel& k = g.kernel();
-                               return py::module_::import("gpis_grasp._core")
-                                   .attr(k.name().c_str())(k.length_scale(), k.variance());
-                             })
-      .def_property_readonly("prior_mean",
-                             [](const SparseGpis& g) -> py::object {
-                               if (g.prior_mean()) return py::cast(g.prior_mean());
-                               return py::float_(g.bias());
-                             })
       .def_property_readonly("cell_size", [](const SparseGpis& g) { return g.grid().cell_size; })
       .def_property_readonly("overlap", [](const SparseGpis& g) { return g.grid().overlap; })
       .def_property_readonly("margin", [](const SparseGpis& g) { return g.grid().margin; })
@@ -126,34 +95,6 @@ void bind_sparse_gpis(py::module_& m) {
       .def_property_readonly("memory_bytes", &SparseGpis::memory_bytes)
       .def_property_readonly("dim", &SparseGpis::dim)
       .def_property_readonly("jitter", &SparseGpis::jitter)
-      .def_property_readonly("observations",
-                             [](const SparseGpis& g) {
-                               const Observations& o = g.observations();
-                               py::dict d;
-                               d["points"] = o.points;
-                               d["normals"] = o.normals;
-                               d["has_normal"] = Eigen::VectorXi(o.has_normal).cast<bool>().eval();
-                               d["values"] = o.values;
-                               d["value_noise"] = o.value_noise;
-                               d["gradient_noise"] = o.gradient_noise;
-                               d["input_noise"] = o.input_noise;
-                               return d;
-                             })
-      .def(
-          "_add_observations",
-          [](SparseGpis& g, const RowMatrixXd& points, const RowMatrixXd& normals,
-             const Eigen::VectorXi& has_normal, const Eigen::VectorXd& values,
-             const Eigen::VectorXd& value_noise, const RowMatrixXd& gradient_noise,
-             const Eigen::VectorXd& input_noise) {
-            Observations o{points,      normals,        has_normal, values,
-                           value_noise, gradient_noise, input_noise};
-            py::gil_scoped_release release;
-            g.add_observations(o);
-          },
-          "points"_a, "normals"_a, "has_normal"_a, "values"_a, "value_noise"_a, "gradient_noise"_a,
-          "input_noise"_a,
-          "Conditions on observations as observations() returns them (for restoring a saved GPIS).")
-      .def("_take_warnings", &SparseGpis::take_warnings)
       .def(
           "_chosen_grid",
           [](const SparseGpis& g, const PointsRef& points) {
@@ -174,6 +115,8 @@ void bind_sparse_gpis(py::module_& m) {
             const SparseGrid c = g.coarse_grid(g.grid());
             return py::make_tuple(c.cell_size, c.overlap, c.margin);
           },
-          "The coarse level's (cell_size, overlap, margin) for this GP's grid and hyperparameters "
+          "The coarse level's (cell_size, overlap, margin) for this GP's grid and "
+          "hyperparameters "
           "(cell_size 0: no coarse level); its thinning voxel is a third of its cell.");
+  def_gp_methods<SparseGpis>(sparse);
 }

@@ -246,3 +246,15 @@ def test_the_reach_grasp_controller_steps_on_it_as_on_the_exact_gp():
         np.testing.assert_allclose(ReachGraspController(robot, one).step(q), a, rtol=0, atol=1e-9)
         assert np.all(np.isfinite(ReachGraspController(robot, small).step(q)))
         q = a
+
+
+def test_an_empty_batch_of_queries_gives_empty_arrays_as_the_exact_gp_does():
+    x = np.random.default_rng(3).normal(size=(50, 3)) * 0.05
+    for model in (gg.GPIS, gg.SparseGPIS):
+        p = model(gg.Matern52(0.05)).add(x).predict(np.zeros((0, 3)), hessian=True)
+        assert p.mean.shape == (0,) and p.variance.shape == (0,), model
+        assert p.gradient.shape == (0, 3) and p.hessian.shape == (0, 3, 3), model
+        assert (
+            model(gg.Matern52(0.05)).add(x).predict(np.zeros((0, 3)), variance=False).variance
+            is None
+        )
