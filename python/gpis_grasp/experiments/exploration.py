@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from gpis_grasp.experiments.runner import Task, run_tasks
+from gpis_grasp.experiments.runner import Task, add_cluster_arguments, run_tasks
 
 __all__ = ["add_arguments", "exploration_task", "make_tasks", "padded", "run", "summarise"]
 
@@ -374,21 +374,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--grasp", action="store_true", help="grasp the object after exploring (grasps.csv)"
     )
     p.add_argument("--no-replay", action="store_true", help="skip replay/ (one run again)")
-    p.add_argument(
-        "--workers", type=int, default=2, help="Dask worker processes (0: run in this process)"
-    )
-    p.add_argument(
-        "--scheduler",
-        default=None,
-        help="address of a running Dask scheduler, e.g. tcp://HOST:8786 (default: a "
-        "LocalCluster of --workers processes)",
-    )
     p.add_argument("--seed", type=int, default=2018, help="base seed of placements and noise")
-    p.add_argument(
-        "--resume",
-        action="store_true",
-        help="keep the finished runs in OUT/results.jsonl and run only the rest",
-    )
+    add_cluster_arguments(p, "keep the finished runs in OUT/results.jsonl and run only the rest")
 
 
 def _names(option: str, text: str, allowed: tuple[str, ...]) -> tuple[str, ...]:

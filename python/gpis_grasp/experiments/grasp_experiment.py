@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from gpis_grasp.experiments.runner import Task, run_tasks
+from gpis_grasp.experiments.runner import Task, add_cluster_arguments, run_tasks
 from gpis_grasp.scene import Placement, placement_grid
 
 __all__ = [
@@ -275,15 +275,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--no-noise", action="store_true", help="perfect perception (no stereo depth noise)"
     )
     p.add_argument(
-        "--workers", type=int, default=2, help="Dask worker processes (0: run in this process)"
-    )
-    p.add_argument(
         "--seed", type=int, default=2011, help="base seed; each grasp's seed derives from it"
     )
-    p.add_argument(
-        "--resume",
-        action="store_true",
-        help="keep the finished grasps in OUT/results-MODE.jsonl and run only the rest",
+    add_cluster_arguments(
+        p, "keep the finished grasps in OUT/results-MODE.jsonl and run only the rest"
     )
 
 
@@ -357,6 +352,7 @@ def run(args: argparse.Namespace) -> int:
             "noise": not args.no_noise,
         },
         workers=args.workers,
+        scheduler=args.scheduler,
         resume=args.resume,
         desc=f"grasps ({tag})",
     )

@@ -29,6 +29,7 @@ large tasks.
 
 from __future__ import annotations
 
+import argparse
 import hashlib
 import json
 import os
@@ -194,6 +195,25 @@ def _make_client(
         kwargs["env"] = env
     cluster = LocalCluster(**kwargs)
     return Client(cluster), cluster
+
+
+def add_cluster_arguments(parser: argparse.ArgumentParser, resume_help: str) -> None:
+    """The options every experiment's command shares: --workers and --scheduler (where
+    run_tasks runs the tasks) and --resume (what run_tasks keeps; resume_help says which file)."""
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=2,
+        help="LocalCluster worker processes, which share the cores' BLAS/OpenMP threads (0: run "
+        "in this process without Dask)",
+    )
+    parser.add_argument(
+        "--scheduler",
+        default=None,
+        help="address of a running Dask scheduler, e.g. tcp://HOST:8786 (default: a "
+        "LocalCluster of --workers processes)",
+    )
+    parser.add_argument("--resume", action="store_true", help=resume_help)
 
 
 def run_tasks(

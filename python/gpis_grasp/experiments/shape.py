@@ -36,7 +36,7 @@ import numpy as np
 from scipy import ndimage
 
 import gpis_grasp as gg
-from gpis_grasp.experiments.runner import Task, rng_for, run_tasks
+from gpis_grasp.experiments.runner import Task, add_cluster_arguments, rng_for, run_tasks
 from gpis_grasp.explore import (
     STRATEGIES,
     Candidates,
@@ -810,24 +810,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="the paper-sized run: 300 objects, K = 30, 100 x 100 grid",
     )
     p.add_argument("--seed", type=int, default=ShapeConfig.seed, help="base seed")
-    p.add_argument(
-        "--workers",
-        type=int,
-        default=2,
-        help="LocalCluster worker processes, one BLAS/OpenMP thread each on 2 cores "
-        "(0: run in this process without Dask)",
-    )
-    p.add_argument(
-        "--scheduler",
-        default=None,
-        help="address of a running Dask scheduler, e.g. tcp://HOST:8786 (default: a "
-        "LocalCluster of --workers processes)",
-    )
-    p.add_argument(
-        "--resume",
-        action="store_true",
-        help="keep the finished tasks in OUT/results.jsonl and run only the rest",
-    )
+    add_cluster_arguments(p, "keep the finished tasks in OUT/results.jsonl and run only the rest")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 

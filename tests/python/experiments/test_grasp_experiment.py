@@ -203,3 +203,26 @@ def test_scaled_objects_grow_in_every_direction_and_weigh_by_volume() -> None:
         scaled("ball", 0.0)
     tasks = ge.make_tasks(("ball",), [pl, pl], "gpis", True, None, [1.0, 1.1])
     assert "scale" not in tasks[0].params and tasks[1].params["scale"] == 1.1
+
+
+def test_the_command_runs_on_a_running_scheduler_as_in_this_process(tmp_path: Path) -> None:
+    from distributed import LocalCluster
+
+    argv = ["grasp-experiment", "--mode", "primitive", "--objects", "ball", "--nx", "1"]
+    argv += ["--ny", "1", "--yaws", "0.6", "--seed", "7"]
+    assert main(argv + ["--out", str(tmp_path / "here"), "--workers", "0"]) == 0
+    with LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=False, dashboard_address=":0"
+    ) as cluster:
+        out = tmp_path / "there"
+        argv_there = argv + ["--out", str(out), "--scheduler", cluster.scheduler_address]
+        assert main(argv_there + ["--workers", "0"]) == 0
+        assert cluster.scheduler.task_prefixes  # the grasp ran there, not in this process
+
+    def rows(d: Path) -> list[dict]:
+        lines = (d / "results-primitive.jsonl").read_text().splitlines()[1:]
+        return [
+            {k: v for k, v in json.loads(x)["rows"][0].items() if k != "wall_time"} for x in lines
+        ]
+
+    assert rows(out) == rows(tmp_path / "here")
