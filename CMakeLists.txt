@@ -193,6 +193,7 @@ if(GPIS_GRASP_BUILD_TESTS)
 
   add_executable(bench_control bench/bench_control.cpp)
   target_link_libraries(bench_control PRIVATE controller gpis)
+  target_include_directories(bench_control PRIVATE tests/cpp)  # the tests' ball GPIS
   target_compile_options(bench_control PRIVATE ${GPIS_GRASP_WARNINGS})
   target_compile_definitions(bench_control PRIVATE GPIS_GRASP_URDF_DIR="${PROJECT_SOURCE_DIR}/urdf")
 endif()

@@ -3,8 +3,6 @@
 // solvers (ChainFkSolverPos_recursive + ChainJntToJacSolver) measured in the same run.
 //
 // Usage: bench_kinematics [path/to/robot.urdf]
-#include <algorithm>
-#include <chrono>
 #include <cstdio>
 #include <kdl/chain.hpp>
 #include <kdl/chainfksolverpos_recursive.hpp>
@@ -15,25 +13,13 @@
 #include <vector>
 
 #include "controller/robot_model.hpp"
+#include "timing.hpp"
 
+using gpis_grasp::bench::us_per_call;
 using gpis_grasp::controller::RobotModel;
 using gpis_grasp::controller::RobotWorkspace;
 
 namespace {
-
-/// Median over `repeats` runs of the time per call in microseconds.
-template <class F>
-double us_per_call(F&& call, int iterations, int repeats = 7) {
-  std::vector<double> runs;
-  for (int r = 0; r < repeats; ++r) {
-    const auto t0 = std::chrono::steady_clock::now();
-    for (int i = 0; i < iterations; ++i) call(i);
-    const auto t1 = std::chrono::steady_clock::now();
-    runs.push_back(std::chrono::duration<double, std::micro>(t1 - t0).count() / iterations);
-  }
-  std::sort(runs.begin(), runs.end());
-  return runs[runs.size() / 2];
-}
 
 /// One KDL chain from the root to a frame, its solvers and buffers, built once. Held by pointer:
 /// KDL's solvers keep a reference to the chain, so a KdlChain must never move.
@@ -50,7 +36,8 @@ struct KdlChain {
 std::unique_ptr<KdlChain> make_chain(const RobotModel& model, const std::string& frame) {
   auto owner = std::make_unique<KdlChain>();
   KdlChain& c = *owner;
-  if (!model.tree().getChain("world", frame, c.chain)) throw std::runtime_error("no chain to " + frame);
+  if (!model.tree().getChain("world", frame, c.chain))
+    throw std::runtime_error("no chain to " + frame);
   for (const KDL::Segment& seg : c.chain.segments) {
     if (seg.getJoint().getType() != KDL::Joint::Fixed) {
       c.tree_q.push_back(model.tree_joint_index(seg.getJoint().getName()));
@@ -75,10 +62,13 @@ int main(int argc, char** argv) {
   std::vector<Eigen::VectorXd> qs(1024, Eigen::VectorXd(n));
   for (auto& q : qs) {
     for (int i = 0; i < n; ++i) {
-      q[i] = std::uniform_real_distribution<double>(model.lower_limits()[i], model.upper_limits()[i])(rng);
+      q[i] = std::uniform_real_distribution<double>(model.lower_limits()[i],
+                                                    model.upper_limits()[i])(rng);
     }
   }
-  auto q_at = [&](int i) -> const Eigen::VectorXd& { return qs[static_cast<std::size_t>(i) & 1023u]; };
+  auto q_at = [&](int i) -> const Eigen::VectorXd& {
+    return qs[static_cast<std::size_t>(i) & 1023u];
+  };
 
   const std::vector<std::string> tips = {"finger_13_pad", "finger_23_pad", "thumb_3_pad"};
   const std::vector<std::string> proximal = {"finger_12_pad", "finger_22_pad", "thumb_2_pad"};
@@ -140,11 +130,14 @@ int main(int argc, char** argv) {
   }
   std::printf("robot %s: %d actuated joints, %d tree joints, %zu frames\n", model.name().c_str(), n,
               model.num_tree_joints(), model.frame_names().size());
-  std::printf("median of 7 runs x %d calls, q cycled over 1024 random joint vectors\n\n", iterations);
+  std::printf("median of 7 runs x %d calls, q cycled over 1024 random joint vectors\n\n",
+              iterations);
   std::printf("%-66s %8s\n", "per call", "us");
-  std::printf("%-66s %8.3f\n", "ours: FK + point J of palm centre, 3 tip pads, 3 proximal pads", t_points);
+  std::printf("%-66s %8.3f\n", "ours: FK + point J of palm centre, 3 tip pads, 3 proximal pads",
+              t_points);
   std::printf("%-66s %8.3f\n", "ours, full: the above + z-axis J of the 6 pads", t_full);
-  std::printf("%-66s %8.3f\n", "KDL chains: FK + J of the 3 world->fingertip-pad chains", t_kdl_tips);
+  std::printf("%-66s %8.3f\n", "KDL chains: FK + J of the 3 world->fingertip-pad chains",
+              t_kdl_tips);
   std::printf("%-66s %8.3f\n", "KDL chains: FK + J of all 7 world->frame chains", t_kdl_all);
   std::printf("\nratio KDL (3 tip chains) / ours full:   %6.2f\n", t_kdl_tips / t_full);
   std::printf("ratio KDL (7 chains) / ours (same work): %6.2f\n", t_kdl_all / t_points);
