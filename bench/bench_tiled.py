@@ -63,14 +63,16 @@ def equal_child(kind: str, n: int, out: str) -> dict[str, float]:
     if kind == "sparse":
         gp = gg.SparseGPIS(tiled.kernel, tiled.prior_mean)
         gp.set_hyperparameters(tiled.hyperparameters)
-        gp.add(obs.points, obs.normals, value_noise=obs.value_noise,
-               gradient_noise=obs.gradient_noise)  # fmt: skip
+        gp.add(
+            obs.points, obs.normals, value_noise=obs.value_noise, gradient_noise=obs.gradient_noise
+        )
         extra = dict(cells=gp.num_cells, model_gb=gp.memory_bytes / 2**30)
     else:
         gp = TiledGPIS(tiled.kernel, tiled.prior_mean, tile_points=n // 4, cache_bytes=0)
         gp.set_hyperparameters(tiled.hyperparameters)
-        gp.add(obs.points, obs.normals, value_noise=obs.value_noise,
-               gradient_noise=obs.gradient_noise)  # fmt: skip
+        gp.add(
+            obs.points, obs.normals, value_noise=obs.value_noise, gradient_noise=obs.gradient_noise
+        )
         reads = gp.tile_observations()
         extra = dict(tiles=gp.num_tiles, reads=float(reads.sum()) / n, most=float(reads.max()))
     f = np.asarray(gp.predict(truth.grid, gradient=False, variance=False).mean)
@@ -87,8 +89,10 @@ def equal(n: int = 200_000) -> None:
             path = str(Path(tmp) / f"{kind}.npy")
             run = subprocess.run(
                 [sys.executable, __file__, "--child", kind, str(n), path],
-                capture_output=True, text=True, check=True,
-            )  # fmt: skip
+                capture_output=True,
+                text=True,
+                check=True,
+            )
             rows[kind] = json.loads(run.stdout.strip().splitlines()[-1])
             rows[kind]["mean"] = np.load(path)
     s, t = rows["sparse"], rows["tiled"]
@@ -129,9 +133,11 @@ def million(n: int = 1_000_000, workers: int = 2) -> None:
     ):
         t0 = time.perf_counter()
         gp = gg.fit_shape(
-            obs.points, obs.normals, value_noise=obs.value_noise,
+            obs.points,
+            obs.normals,
+            value_noise=obs.value_noise,
             gradient_noise=obs.gradient_noise,
-        )  # fmt: skip
+        )
         t1 = time.perf_counter()
         f = np.asarray(gp.predict(truth.grid, gradient=False, variance=False, client=client).mean)
         t2 = time.perf_counter()

@@ -435,7 +435,7 @@ class TiledGPIS:
                 q[idx],
                 flags,
                 pure=False,
-            )  # fmt: skip
+            )
             for t, idx in groups
         ]
         where = {f.key: idx for f, (_, idx) in zip(futures, groups)}

@@ -112,8 +112,10 @@ def test_command_end_to_end_on_a_sphere(tmp_path: Path, capsys) -> None:
     cloud = tmp_path / "sphere.xyz"
     write_cloud(cloud, Cloud(pts))
     mesh = tmp_path / "sphere.ply"
-    assert main(["reconstruct", str(cloud), "-o", str(mesh), "--resolution", "40",
-                 "--no-progress"]) == 0  # fmt: skip
+    assert (
+        main(["reconstruct", str(cloud), "-o", str(mesh), "--resolution", "40", "--no-progress"])
+        == 0
+    )
     assert "watertight" in capsys.readouterr().out
     m = trimesh.load(mesh)
     assert m.is_watertight
@@ -241,8 +243,22 @@ def test_tiled_method_writes_the_sparse_methods_mesh(tmp_path: Path) -> None:
     pts, nrm = _sphere(1500)
     write_cloud(tmp_path / "s.npy", Cloud(pts, nrm))
     for method in ("sparse", "tiled"):
-        assert main(["reconstruct", str(tmp_path / "s.npy"), "-o", str(tmp_path / f"{method}.ply"),
-                     "--method", method, "--resolution", "24", "--no-progress"]) == 0  # fmt: skip
+        assert (
+            main(
+                [
+                    "reconstruct",
+                    str(tmp_path / "s.npy"),
+                    "-o",
+                    str(tmp_path / f"{method}.ply"),
+                    "--method",
+                    method,
+                    "--resolution",
+                    "24",
+                    "--no-progress",
+                ]
+            )
+            == 0
+        )
     a, b = (trimesh.load(tmp_path / f"{m}.ply") for m in ("sparse", "tiled"))
     np.testing.assert_array_equal(a.vertices, b.vertices)
     np.testing.assert_allclose(
