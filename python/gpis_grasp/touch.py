@@ -439,6 +439,13 @@ class TouchMotion:
         return float(np.asarray(self.potential.evaluate(pts).value).min())
 
     # ---- planning ----
+    def _overshoot(self, overshoot: float | None) -> float:
+        """m the approach goes past the target: overshoot, or by default cfg.overshoot."""
+        v = self.cfg.overshoot if overshoot is None else float(overshoot)
+        if not (math.isfinite(v) and v > 0.0):
+            raise ValueError(f"overshoot must be positive and finite, got {overshoot!r}")
+        return v
+
     def _waypoints(
         self,
         q: np.ndarray,
@@ -489,7 +496,7 @@ class TouchMotion:
             raise ValueError(f"target and normal must be finite, got {target}, {normal}")
         q = np.clip(np.asarray(q, dtype=float), self.lo, self.hi)
         cfg = self.cfg
-        overshoot = cfg.overshoot if overshoot is None else overshoot
+        overshoot = self._overshoot(overshoot)
         pre = target + cfg.standoff * normal
         # rank the fingers by how far the joints move to put each at the pre-touch pose
         ranked = []
@@ -548,9 +555,7 @@ class TouchMotion:
         normal = _unit(np.asarray(normal, dtype=float).reshape(3))
         n_sub = max(1, int(round(cfg.control_dt / sim.time_step)))
         t0 = sim.time
-        overshoot = cfg.overshoot if overshoot is None else float(overshoot)
-        if not (math.isfinite(overshoot) and overshoot > 0.0):
-            raise ValueError(f"overshoot must be positive and finite, got {overshoot!r}")
+        overshoot = self._overshoot(overshoot)
         plan = self.plan(sim.q(), target, normal, top, overshoot)
         if isinstance(plan, str):
             return TouchResult("unreachable", target, normal, reason=plan)

@@ -141,6 +141,8 @@ def test_touch_refuses_bad_input(robot) -> None:
         motion.touch(scene.sim, np.array([np.nan, 0, 0.8]), np.array([0, 0, 1.0]), 0.8, 2)
     with pytest.raises(ValueError, match="overshoot"):
         motion.touch(scene.sim, b.mean(axis=0), np.array([0, 0, 1.0]), 0.8, 2, overshoot=-0.01)
+    with pytest.raises(ValueError, match="overshoot"):
+        motion.plan(scene.sim.q(), b.mean(axis=0), np.array([0, 0, 1.0]), 0.8, overshoot=np.nan)
     with pytest.raises(ValueError, match="approach_speed"):
         TouchConfig(approach_speed=0.0)
     with pytest.raises(ValueError, match="hand_margin"):
