@@ -122,7 +122,7 @@ class SparseGPIS(_Estimate, _core.SparseGPIS):
         """An independent copy (the experts' factors are copied, not recomputed)."""
         new = type(self).__new__(type(self))
         _core.SparseGPIS.__init__(new, self)
-        new._prior_object = getattr(self, "_prior_object", None)
+        new._prior_object = self._prior_object
         return new
 
     def __reduce__(self) -> tuple:
