@@ -123,6 +123,7 @@ class ObjectTracker:
         self.potential = _core.TranslatedPotential(estimate, np.zeros(3))
         self.looks = 0
         self.moves = 0
+        self.seen = len(pts)  #: points of the object the last look saw
 
     def set_estimate(self, estimate: Any) -> None:
         """Follows another estimate (in the same frame, e.g. refitted), keeping the offset."""
@@ -153,12 +154,36 @@ class ObjectTracker:
             sim, rng, body=self.body, pixels=pixels[::stride], max_range=reach
         )
         self.looks += 1
+        self.seen = len(obs)
         if len(obs) < cfg.min_points:
             return False
-        pts = obs.points
+        return self._follow(obs.points, rng, offset[:2], deadband)
+
+    def find(self, sim: Any, rng: np.random.Generator | None) -> bool:
+        """Looks for the object in the camera's whole view (a push may have rolled it out of the
+        region of interest) and follows it there; returns False when fewer than
+        config.min_points of it are in sight (it has left the table or the view: lost)."""
+        obs = self.camera.observe(sim, rng, body=self.body)
+        self.looks += 1
+        self.seen = len(obs)
+        if len(obs) < self.config.min_points:
+            return False
+        # from where the points' centre moved: a roll of decimetres is beyond Gauss-Newton's
+        # reach from the last offset
+        shift = obs.points.mean(axis=0) - self.centre
+        self._follow(obs.points, rng, shift[:2], self.config.deadband)
+        return True
+
+    def _follow(
+        self, pts: np.ndarray, rng: np.random.Generator | None, start: np.ndarray, deadband: float
+    ) -> bool:
+        """Fits the translation to the points (N, 3) from start (2,); moves the potential when it
+        differs from the current offset by more than deadband. Returns whether it moved."""
+        cfg = self.config
+        offset = self.offset
         if rng is not None and len(pts) > cfg.points:
             pts = pts[rng.choice(len(pts), cfg.points, replace=False)]
-        t, _ = estimate_translation(self.estimate, pts, offset[:2])
+        t, _ = estimate_translation(self.estimate, pts, start)
         if float(np.linalg.norm(t - offset[:2])) <= deadband:
             return False
         self.potential.offset = np.array([t[0], t[1], 0.0])

@@ -119,6 +119,27 @@ def test_tracker_follows_an_object_moved_in_the_world(mode):
     scene.sim.world.set_body_pose(scene.body, pose(T[:3, 3] + [0.0, 2.0, 0.0]))
     assert not tracker.look(scene.sim, rng)
     np.testing.assert_array_equal(tracker.offset, before)
+    assert tracker.seen == 0
+    assert not tracker.find(scene.sim, rng)  # nowhere in the camera's view: lost
+    np.testing.assert_array_equal(tracker.offset, before)
+
+
+def test_tracker_finds_an_object_rolled_out_of_its_region_of_interest():
+    """A push rolls the can 20 cm: the region of interest around the estimate sees nothing of
+    it, the camera's whole view finds it and the potential follows it there."""
+    scene = build_scene("can", Placement(0.5, -0.05), settle_steps=50)
+    rng = np.random.default_rng(5)
+    cam = scene.camera
+    stereo = cam.observe(scene.sim, rng, body=scene.body).thinned(250, rng)
+    eye = cam.world_T_camera[:3, 3]
+    est, _ = estimate_shape(stereo, eye, PerceptionConfig(), estimate="gpis", primitive="can")
+    tracker = ObjectTracker(est, cam, scene.body, stereo.points)
+    T = scene.object_pose()
+    scene.sim.world.set_body_pose(scene.body, pose(T[:3, 3] + [0.0, 0.2, 0.0]))
+    assert not tracker.look(scene.sim, rng) and tracker.seen < tracker.config.min_points
+    assert tracker.find(scene.sim, rng)
+    assert np.linalg.norm(tracker.offset - [0.0, 0.2, 0.0]) < 0.006, tracker.offset
+    assert tracker.seen >= tracker.config.min_points
 
 
 def test_tracker_counts_its_looks_and_moves():

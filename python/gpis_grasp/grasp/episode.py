@@ -87,6 +87,8 @@ class Episode:
         self.flexion_joints = np.concatenate(self.finger_joints)
         self.first_touch: float | None = None
         self.tracker: ObjectTracker | None = None
+        #: the camera lost sight of the object during the exploration (off the table)
+        self.lost = False
         self.track_rng: np.random.Generator | None = None
 
     @property
@@ -261,11 +263,13 @@ def _run(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
         rec.metric("explored")
 
     t_reach = rec.t
-    triggered = phases.reach(ep)
+    triggered = False
+    if not ep.lost:  # nothing to reach for
+        triggered = phases.reach(ep)
+        rec.event("grasp" if triggered else "timeout")
+        rec.snapshot("grasp" if triggered else "timeout")
+        rec.metric("grasp")
     t_grasp = rec.t - t_reach if triggered else float("nan")
-    rec.event("grasp" if triggered else "timeout")
-    rec.snapshot("grasp" if triggered else "timeout")
-    rec.metric("grasp")
     outcome = LiftOutcome.missing()
     if triggered:
         q_hold, q_hand = phases.squeeze(ep)
@@ -286,7 +290,9 @@ def _run(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
     summary = {
         "success": success,
         #: None, or why the grasp failed (phases.FAILURES)
-        "failure": phases.failure_reason(triggered, outcome, lift_cfg),
+        "failure": "lost in the exploration"
+        if ep.lost
+        else phases.failure_reason(triggered, outcome, lift_cfg),
         "grasp_triggered": triggered,
         "time_to_grasp": t_grasp,
         "time_to_first_touch": ep.first_touch if ep.first_touch is not None else float("nan"),

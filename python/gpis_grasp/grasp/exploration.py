@@ -12,8 +12,10 @@ frame; registration off) and the estimate refitted to the view and every touch
 follows an object the touch moved). A target no finger reaches is reported and the next
 candidate tried, its neighbourhood excluded; a touch that missed or was blocked counts as a
 cycle (the hand moved) and its neighbourhood is excluded too; a touch that pushed the object
-more than ``stop_moved`` ends the exploration. Then the arm returns to the start posture and
-Algorithm 1 runs on the refined estimate. Why each choice: docs/exploration.md.
+more than ``stop_moved`` ends the exploration, and so does one after which the camera finds the
+object nowhere in its view (knocked off the table: the episode is ``lost``, no grasp follows).
+Then the arm returns to the start posture and Algorithm 1 runs on the refined estimate. Why each
+choice: docs/exploration.md.
 """
 
 from __future__ import annotations
@@ -46,8 +48,12 @@ class ExploreConfig:
     margin: float = 0.05  #: m around the stereo points' extent: the candidates' box
     min_height: float = 0.03  #: m above the table top a candidate keeps (the fingertip below it)
     #: candidates whose estimated normal points further down than this (its z) are skipped: a
-    #: fingertip cannot reach under the object
-    min_normal_z: float = -0.3
+    #: fingertip cannot reach under the object, and on the way down to the lower half of a ball
+    #: it passes the widest part at the standoff from the estimate, which a one-view estimate
+    #: may put too far in. On the tuning sets (base seeds 7 and 11, 10 balls each, 8 active
+    #: touches, then the grasp) -0.3 grasped 17 of 20 balls (two were met by the descending
+    #: fingertip and rolled off the table), -0.1 all 20 (docs/exploration.md)
+    min_normal_z: float = -0.1
     #: m: candidates where the estimate curves tighter than this (its largest principal
     #: curvature) are skipped: at an edge the estimated normal is least reliable and a fingertip
     #: meets the object with its side, unfelt, and pushes it
@@ -271,6 +277,11 @@ def _explore(
         fused = sum(ep.fuse(r) for r in readings) > 0
         before = ep.offset()
         moved = ep.tracker is not None and ep.tracker.look(sim, ep.track_rng, cfg.moved_deadband)
+        lost = False
+        if ep.tracker is not None and ep.tracker.seen < ep.tracker.config.min_points:
+            # out of the region of interest: rolled away, or off the table
+            lost = not ep.tracker.find(sim, ep.track_rng)
+            moved = bool(np.any(ep.offset() != before))
         if moved:
             rec.event("object moved", offset=ep.tracker.offset.tolist())
         pushed = float(np.linalg.norm(ep.offset() - before)) > cfg.stop_moved
@@ -296,6 +307,10 @@ def _explore(
         row["similarity"] = rec.metrics[-1]["similarity"]
         row["iou"] = rec.metrics[-1]["iou"]
         records.append(row)
+        if lost:
+            ep.lost = True
+            rec.event("exploration stopped: the object is out of the camera's view")
+            break
         if pushed:
             rec.event("exploration stopped: a touch pushed the object", offset=ep.offset().tolist())
             break

@@ -10,7 +10,7 @@ import json
 import numpy as np
 import pytest
 from gpis_grasp.cli import main
-from gpis_grasp.grasp import ExploreConfig, GraspConfig, run_exploration
+from gpis_grasp.grasp import ExploreConfig, GraspConfig, run_exploration, run_grasp
 from gpis_grasp.grasp.episode import Episode
 from gpis_grasp.grasp.exploration import uncertainty_model
 
@@ -31,6 +31,28 @@ def test_two_chosen_touches_make_the_can_estimate_better(explored) -> None:
     assert s["similarity_final"] > s["similarity_perceived"] + 0.05
     assert len(explored.observations["touches"]) >= len(touched)
     assert "explore" in explored.log["phase"]
+
+
+def test_an_object_knocked_off_the_table_ends_the_exploration_and_the_grasp(monkeypatch) -> None:
+    """The camera finds the object nowhere after a touch: no more touches of empty space and no
+    reach for it; the grasp fails as lost."""
+    import gpis_grasp.grasp.episode as episode_module
+
+    real_explore = episode_module.explore
+
+    def knocked_off(ep, stereo):
+        T = ep.scene.object_pose().copy()
+        T[1, 3] += 2.0  # beside the table, out of the camera's view
+        ep.sim.world.set_body_pose(ep.scene.body, T)
+        return real_explore(ep, stereo)
+
+    monkeypatch.setattr(episode_module, "explore", knocked_off)
+    r = run_grasp(GraspConfig(obj="can", seed=2, explore=ExploreConfig(touches=4)))
+    s = r.summary
+    assert len(s["exploration"]) == 1 and s["exploration"][0]["status"] != "touched"
+    assert s["failure"] == "lost in the exploration" and not s["success"]
+    assert not s["grasp_triggered"] and "reach" not in r.log["phase"]
+    assert any(e["event"].startswith("exploration stopped") for e in r.events)
 
 
 def test_the_uncertainty_knows_what_the_camera_saw() -> None:
