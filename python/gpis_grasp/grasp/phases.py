@@ -103,12 +103,6 @@ class LiftConfig:
 
     squeeze: float = 0.2  #: rad added to the flexion joints' targets: closes the free fingers
     squeeze_time: float = 0.4  #: s
-    #: rad: after the squeeze, each finger whose pads read less than feel_pressure goes on
-    #: closing at feel_rate (rad/s on its flexion joints' targets) until they do, at most this
-    #: much further (0: off)
-    feel_closing: float = 0.0
-    feel_rate: float = 1.0
-    feel_pressure: float = 0.02
     #: rad: after the squeeze, each flexion joint's target is held at most this far beyond where
     #: the joint stands (math.inf: the squeeze's whole offset stays): a blocked finger still
     #: presses at its motor's limit but follows an object moving in the hand only this far
@@ -122,8 +116,6 @@ class LiftConfig:
     def __post_init__(self) -> None:
         _check_non_negative(self, "squeeze", "squeeze_time", "lift_height", "lift_time")
         _check_non_negative(self, "hold_time", "max_drift", "min_height")
-        _check_non_negative(self, "feel_closing", "feel_pressure")
-        _check_positive(self, "feel_rate")
         if not self.squeeze_follow >= 0:
             raise ValueError(
                 f"LiftConfig.squeeze_follow must be >= 0 (inf: off), got {self.squeeze_follow!r}"
@@ -184,7 +176,6 @@ def squeeze(ep: Episode) -> tuple[np.ndarray, np.ndarray]:
             touches += ep.fuse(st)
         ep.note_first_touch(st)
         rec.step("squeeze", q_sq.copy(), st)
-    touches += _close_until_felt(ep, q_sq)
     if ep.cfg.fusion.refit_after_squeeze and len(ep.touches()):
         ep.refit(ep.stereo)
         touches += 1  # a new estimate to measure
@@ -195,36 +186,6 @@ def squeeze(ep: Episode) -> tuple[np.ndarray, np.ndarray]:
     q_sq[idx] = np.minimum(q_sq[idx], sim.q()[idx] + cfg.squeeze_follow)
     sim.set_targets(q_sq)
     return q_hold, q_sq
-
-
-def _close_until_felt(ep: Episode, q_sq: np.ndarray) -> int:
-    """Closes each finger whose pads read less than cfg.feel_pressure further, at cfg.feel_rate,
-    until they do or it has closed cfg.feel_closing more (q_sq, the targets, in place). Returns
-    the touches fused meanwhile."""
-    cfg, sim, rec = ep.cfg.lift, ep.sim, ep.recorder
-    dt = ep.cfg.reach.control_dt
-    closed = np.zeros(len(FINGERS))
-    touches = 0
-    st = sim.tactile()
-    while True:
-        free = [
-            k
-            for k, finger in enumerate(FINGERS)
-            if st.totals[list(finger.pad_indices)].sum() < cfg.feel_pressure
-            and closed[k] < cfg.feel_closing
-        ]
-        if not free:
-            return touches
-        for k in free:
-            step = min(cfg.feel_rate * dt, cfg.feel_closing - closed[k])
-            closed[k] += step
-            q_sq[ep.finger_joints[k]] += step
-        sim.set_targets(q_sq)
-        sim.step(ep.n_sub)
-        st = sim.tactile()
-        if ep.cfg.fusion.squeeze_touches:
-            touches += ep.fuse(st)
-        rec.step("squeeze", q_sq.copy(), st)
 
 
 def lift(ep: Episode, q_hold: np.ndarray, q_hand: np.ndarray) -> np.ndarray:

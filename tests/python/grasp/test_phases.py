@@ -109,7 +109,8 @@ def test_failure_reason(triggered: bool, outcome: dict, reason: str | None) -> N
 
 
 def test_every_failure_has_its_outcome() -> None:
-    # failure_reason gives each of FAILURES but the stereo case (the episode's, test_episode)
+    # failure_reason gives each of FAILURES but the stereo and the lost cases (the episode's:
+    # test_episode, test_exploration)
     cases = [
         (False, OK),
         (True, {**OK, "height": 0.02, "lift_drift": 0.08}),
@@ -119,7 +120,7 @@ def test_every_failure_has_its_outcome() -> None:
         (True, {**OK, "drift": 0.03, "hold_drift": 0.025}),
     ]
     reasons = {failure_reason(t, LiftOutcome(**o), LiftConfig()) for t, o in cases}
-    assert reasons | {"no stereo points"} == set(FAILURES)
+    assert reasons | {"no stereo points", "lost in the exploration"} == set(FAILURES)
     assert len(FAILURES) == len(set(FAILURES))
     assert failure_reason(True, LiftOutcome.missing(), LiftConfig()) == "dropped in the lift"
 
