@@ -70,6 +70,7 @@ add_library(gpis STATIC
   cpp/gpis/gpis.cpp
   cpp/gpis/sparse_gpis.cpp
   cpp/gpis/shapes.cpp
+  cpp/gpis/winding.cpp
 )
 target_link_libraries(gpis PUBLIC potential PRIVATE PkgConfig::OPENBLAS OpenMP::OpenMP_CXX)
 target_compile_options(gpis PRIVATE ${GPIS_GRASP_WARNINGS})
@@ -155,6 +156,7 @@ if(GPIS_GRASP_BUILD_TESTS)
     tests/cpp/gpis/test_gpis.cpp
     tests/cpp/gpis/test_potential.cpp
     tests/cpp/gpis/test_shapes.cpp
+    tests/cpp/gpis/test_winding.cpp
   )
   target_link_libraries(test_gpis PRIVATE gpis)
 

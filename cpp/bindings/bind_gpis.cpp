@@ -15,6 +15,7 @@
 #include "gpis/linalg.hpp"
 #include "gpis/potential.hpp"
 #include "gpis/shapes.hpp"
+#include "gpis/winding.hpp"
 
 namespace py = pybind11;
 using namespace py::literals;
@@ -250,6 +251,13 @@ void bind_gpis(py::module_& m) {
       "a"_a.noconvert(),
       "The GP's own Cholesky (LAPACK dpotrf, lower) in place on a Fortran-ordered float64 array; "
       "returns LAPACK's info. For benchmarks.");
+
+  // ---- oriented point clouds (cpp/gpis/winding.hpp) ----
+  m.def("winding_numbers", &winding_numbers, "points"_a, "normals"_a, "areas"_a, "queries"_a,
+        py::call_guard<py::gil_scoped_release>(),
+        "Generalised winding numbers (M,) at queries (M, 3) of points (N, 3) with outward normals "
+        "(N, 3), each standing for areas (N,) of surface: about 1 inside a closed, densely "
+        "sampled surface and 0 outside (Barill et al. 2018).");
 
   // ---- analytic shape potentials (cpp/gpis/shapes.hpp): the paper's parametric ISP ----
   m.def(

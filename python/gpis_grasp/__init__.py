@@ -22,6 +22,7 @@ from gpis_grasp._core import (  # noqa: E402
     SquaredExponential,
     ThinPlate,
     TranslatedPotential,
+    winding_numbers,
 )
 from gpis_grasp.controller import ReachGraspController, rollout  # noqa: E402
 from gpis_grasp.fit import fit_shape  # noqa: E402
@@ -65,6 +66,7 @@ __all__ = [
     "sample_prior_shape",
     "shape_similarity",
     "volume_iou",
+    "winding_numbers",
     "zero_level_set",
 ]
 

@@ -6,7 +6,7 @@ import collections.abc
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['BoxPotential', 'ConstantPotential', 'CylinderPotential', 'GPIS', 'Hyperparameters', 'Kernel', 'Matern52', 'Potential', 'PotentialValues', 'REACH_GRASP_GAIN_NAMES', 'ReachGraspController', 'ReachGraspGains', 'RobotModel', 'ShapeKind', 'ShapePotential', 'SparseGPIS', 'SpherePotential', 'SquaredExponential', 'StepSolver', 'TASK_PARAMETER_NAMES', 'TactilePadSpec', 'TaskParameters', 'TaskVariable', 'ThinPlate', 'TranslatedPotential', 'World', 'WorldOptions', 'potential_profile']
+__all__: list[str] = ['BoxPotential', 'ConstantPotential', 'CylinderPotential', 'GPIS', 'Hyperparameters', 'Kernel', 'Matern52', 'Potential', 'PotentialValues', 'REACH_GRASP_GAIN_NAMES', 'ReachGraspController', 'ReachGraspGains', 'RobotModel', 'ShapeKind', 'ShapePotential', 'SparseGPIS', 'SpherePotential', 'SquaredExponential', 'StepSolver', 'TASK_PARAMETER_NAMES', 'TactilePadSpec', 'TaskParameters', 'TaskVariable', 'ThinPlate', 'TranslatedPotential', 'World', 'WorldOptions', 'potential_profile', 'winding_numbers']
 class Kernel:
     """
     A stationary isotropic covariance k(x, x') = variance * psi(|x - x'| / length_scale), with the derivatives gradient observations need.
@@ -1115,6 +1115,10 @@ def _cholesky_lower_inplace(a: typing.Annotated[numpy.typing.NDArray[numpy.float
 def potential_profile(u: typing.SupportsFloat | typing.SupportsIndex) -> tuple[float, float, float]:
     """
     (phi, dphi/du, d2phi/du2) of phi(u) = 1 - exp(0.5 - 0.5 (u + 1)^2).
+    """
+def winding_numbers(points: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], normals: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], areas: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], queries: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+    """
+    Generalised winding numbers (M,) at queries (M, 3) of points (N, 3) with outward normals (N, 3), each standing for areas (N,) of surface: about 1 inside a closed, densely sampled surface and 0 outside (Barill et al. 2018).
     """
 REACH_GRASP_GAIN_NAMES: tuple = ('dt', 'palm_position', 'palm_step', 'palm_depth', 'palm_gradient_ref', 'hand_axis', 'tip_surface', 'tip_palm_near', 'opposition', 'opposition_floor', 'tip_alignment', 'proximal_alignment', 'joint_limits', 'table_collision', 'object_collision', 'finger_collision', 'posture', 'tactile', 'tactile_target', 'tactile_near', 'tip_press', 'tip_press_near', 'max_step', 'dynamic', 'acceleration_weight', 'W')
 TASK_PARAMETER_NAMES: tuple = ('joint_limit_margin', 'table_margin', 'object_margin', 'finger_distance', 'tactile_stiffness', 'hand_axis_up', 'thumb_opposition', 'posture_target')

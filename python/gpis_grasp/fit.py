@@ -10,6 +10,7 @@ points' extent, so the estimate does not depend on the unit or the size.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -310,6 +311,73 @@ TILED_ABOVE = 200_000
 #: tuning objects with 30 000 scanned points (bench/bench_dense.py, quality) both raised the
 #: volume IoU; 0.5 of the length scale rounded sharp edges the wrong way (random object 008).
 DENSE_LENGTH_SCALE = 0.7
+#: Above SPARSE_ABOVE points with normals, that prior GP is told which side of the surface it
+#: is on far from the points: on a grid of FAR_SIDE_GRID points along the longest side, at those
+#: farther than FAR_SIDE_DISTANCE extents from every point where the points' generalised winding
+#: number (_core.winding_numbers of FAR_SIDE_SOURCES of them, each standing for its share of the
+#: area) is clear (> 0.8 inside, < 0.2 outside) and the GP's mean is on the other side or
+#: shallower than FAR_SIDE_DEPTH of the distance to the nearest point, a value observation of
+#: that distance with the winding number's sign (sd a quarter of it), at most FAR_SIDE_MAX of
+#: them. The convex superquadric under the GP fills hollows, and where the GP's inside is shallow
+#: the sparse GP's coarse level can lift it above zero. With 30 000 scanned points
+#: (bench/bench_dense.py, quality) the tuning set's L-bracket went from 0.877 to 0.997 and the
+#: other nine tuning objects stayed within 0.0002 or rose (docs/sparse_gpis.md)
+FAR_SIDE_GRID = 32
+FAR_SIDE_DISTANCE = 0.03
+FAR_SIDE_SOURCES = 4000
+FAR_SIDE_MAX = 1000
+FAR_SIDE_DEPTH = 0.5
+FAR_SIDE_NEAREST = 20_000
+
+
+def _far_side_corrected(gp: GPIS, pts: np.ndarray, nrm: np.ndarray, extent: float) -> GPIS:
+    """gp (the prior GP of a dense fit) with value observations where its mean is on the wrong
+    side of the surface far from the surface points pts (N, 3) with outward normals nrm, or too
+    shallow, by their winding number (FAR_SIDE_GRID)."""
+    from scipy.spatial import cKDTree
+
+    if FAR_SIDE_MAX <= 0:
+        return gp
+    tree = cKDTree(pts)
+    lo = pts.min(axis=0) - 0.05 * extent
+    hi = pts.max(axis=0) + 0.05 * extent
+    longest = float(np.max(hi - lo))
+    axes = [
+        np.linspace(lo[k], hi[k], max(2, int(round(FAR_SIDE_GRID * (hi[k] - lo[k]) / longest))))
+        for k in range(3)
+    ]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    # a search bounded by the distance is fast; an unbounded one from far inside a dense cloud
+    # visits much of it (20 s for a 32^3 grid in 10^6 points on a sphere)
+    far = ~np.isfinite(tree.query(grid, distance_upper_bound=FAR_SIDE_DISTANCE * extent)[0])
+    probes = grid[far]
+    if not len(probes):
+        return gp
+    n = len(pts)
+    rng = np.random.default_rng(0)
+    # their distance to the points from at most FAR_SIDE_NEAREST of them (long by about their
+    # spacing, a few thousandths of the extent)
+    near = pts if n <= FAR_SIDE_NEAREST else pts[rng.choice(n, FAR_SIDE_NEAREST, replace=False)]
+    dist = cKDTree(near).query(probes)[0]
+    src = np.arange(n)
+    if n > FAR_SIDE_SOURCES:
+        src = np.sort(rng.choice(n, FAR_SIDE_SOURCES, replace=False))
+    # the area about a source: a disc out to its 8th neighbour holds 8 points; each of the
+    # sources, drawn uniformly, stands for n / len(src) points
+    area = math.pi * tree.query(pts[src], k=min(9, n))[0][:, -1] ** 2 / 8.0
+    w = _core.winding_numbers(pts[src], nrm[src], area * (n / len(src)), probes)
+    mean = np.asarray(gp.predict(probes, gradient=False, variance=False).mean)
+    # +1 outside, -1 inside where the winding number is clear; the mean should be about the
+    # distance there, with that sign: wrong or shallow (under half of it) gets an observation
+    side = np.where(w < 0.2, 1.0, np.where(w > 0.8, -1.0, 0.0))
+    wrong = np.flatnonzero((side != 0.0) & (side * mean < FAR_SIDE_DEPTH * dist))
+    if not len(wrong):
+        return gp
+    if len(wrong) > FAR_SIDE_MAX:
+        wrong = np.sort(rng.choice(wrong, FAR_SIDE_MAX, replace=False))
+    d = dist[wrong]
+    gp.add(probes[wrong], values=side[wrong] * d, value_noise=(0.25 * d) ** 2)
+    return gp
 
 
 def _hyperparameter_options(extent: float, prior_mean: Any) -> dict[str, Any]:
@@ -394,8 +462,10 @@ def fit_shape(
     Dask cluster), "auto" (the default) with the exact one up to SPARSE_ABOVE points, the sparse
     one up to TILED_ABOVE and the tiled one above. The hyperparameters are fitted with the exact
     GP on at most 300 of the points either way. Above SPARSE_ABOVE points the sparse or tiled
-    GP's prior mean is that exact GP on the 300 points (so its reach decides far from the data)
-    and its length scale DENSE_LENGTH_SCALE of theirs.
+    GP's prior mean is that exact GP on the 300 points (so its reach decides far from the data),
+    told the side of the surface by the points' winding number where it is wrong or shallow far
+    from them when normals are given (FAR_SIDE_GRID), and its length scale DENSE_LENGTH_SCALE of
+    theirs.
 
     The returned GPIS has the prior as its mean, so f is negative inside far from the data too,
     and f reads as a signed distance near the surface (slope 1 along the normals). The length
@@ -487,6 +557,10 @@ def fit_shape(
                 h.normal_scale,
             )
             kern = k.with_parameters(d.length_scale, d.variance)
+            if nrm is not None:
+                on = np.ones(n, bool) if vals is None else vals == 0.0  # surface points
+                if np.count_nonzero(on) >= 3:
+                    gp = _far_side_corrected(gp, pts[on], nrm[on], E)
             return conditioned(np.arange(n), kern, d, final=True, prior_of_final=gp)
         gp = conditioned(np.arange(n), k.with_parameters(h.length_scale, h.variance), h, final=True)
     return gp

@@ -327,3 +327,57 @@ def test_dense_fit_follows_a_concave_corner_beyond_the_sparse_reach():
     assert type(again.prior_mean) is gg.GPIS
     f = gp.predict(corner, variance=False).mean
     np.testing.assert_allclose(again.predict(corner, variance=False).mean, f, rtol=1e-9, atol=0)
+
+
+def test_dense_fit_takes_the_side_the_winding_number_gives_far_from_the_points(monkeypatch):
+    """An L with long thin arms: far out in its inner corner the exact GP of the hyperparameter
+    points (over the convex superquadric) stays inside in places; the points' winding number
+    says outside, and the fit follows it there."""
+    from gpis_grasp import fit
+
+    rng = np.random.default_rng(3)
+    s = 0.1
+    boxes = [(np.zeros(3), np.array([0.5, 0.15, 0.05]) * s)]
+    boxes.append((np.array([0.45, 0.0, 0.55]) * s, np.array([0.05, 0.15, 0.5]) * s))
+    pts, nrm = [], []
+    for i, (c, h) in enumerate(boxes):
+        x, n = box_surface(3000, rng, h)
+        oc, oh = boxes[1 - i]
+        keep = box_distance(x + c - oc, oh) > -1e-12
+        pts.append(x[keep] + c)
+        nrm.append(n[keep])
+    perm = rng.permutation(sum(len(p) for p in pts))
+    x, n = np.vstack(pts)[perm], np.vstack(nrm)[perm]
+    corner = (
+        np.array(
+            [
+                [a, b, c]
+                for a in np.linspace(-0.4, 0.3, 8)
+                for b in (-0.1, 0.0, 0.1)
+                for c in np.linspace(0.15, 0.9, 8)
+            ]
+        )
+        * s
+    )
+    gp = gg.fit_shape(x, n)
+    assert gp.prior_mean.num_observations > fit.HYPER_POINTS  # the winding number's values
+    assert np.all(gp.predict(corner, variance=False).mean > 0.0)
+    monkeypatch.setattr(fit, "FAR_SIDE_MAX", 0)
+    plain = gg.fit_shape(x, n)
+    assert plain.prior_mean.num_observations == fit.HYPER_POINTS
+    assert np.mean(plain.predict(corner, variance=False).mean > 0.0) < 0.95
+
+
+def test_winding_numbers_of_a_sampled_sphere_and_bad_input_by_name():
+    rng = np.random.default_rng(0)
+    v = rng.normal(size=(5000, 3))
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    areas = np.full(len(v), 4.0 * np.pi / len(v))
+    w = gg.winding_numbers(v, v, areas, np.array([[0.0, 0.0, 0.0], [0.5, 0.3, 0.0], [1.5, 0, 0]]))
+    np.testing.assert_allclose(w, [1.0, 1.0, 0.0], atol=0.02)
+    with pytest.raises(ValueError, match="queries row 1 holds NaN"):
+        gg.winding_numbers(v, v, areas, np.array([[0.0, 0, 0], [np.nan, 0, 0]]))
+    with pytest.raises(ValueError, match="areas 4999 entries"):
+        gg.winding_numbers(v, v, areas[1:], np.zeros((1, 3)))
+    with pytest.raises(ValueError, match="areas must be finite and non-negative"):
+        gg.winding_numbers(v, v, -areas, np.zeros((1, 3)))

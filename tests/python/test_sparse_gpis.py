@@ -214,13 +214,16 @@ def test_fit_shape_chooses_the_method_by_size(monkeypatch):
     sparse = gg.fit_shape(pts[:200], nrm[:200], method="sparse")
     assert type(sparse) is gg.SparseGPIS and sparse.num_observations == 200
     assert type(sparse.prior_mean) is fit.SuperquadricPotential
-    # Above SPARSE_ABOVE: on the exact GP of the hyperparameter points, a shorter length scale;
-    # both interpolate the points.
-    assert type(auto.prior_mean) is gg.GPIS and auto.prior_mean.num_observations == 60
+    # Above SPARSE_ABOVE: on the exact GP of the hyperparameter points (and the winding
+    # number's values far from them), a shorter length scale; both interpolate the points.
+    assert type(auto.prior_mean) is gg.GPIS
+    has_normal = auto.prior_mean.observations["has_normal"]
+    assert np.count_nonzero(has_normal) == 60 and np.all(has_normal[:60])
     assert auto.hyperparameters.length_scale == pytest.approx(
         fit.DENSE_LENGTH_SCALE * auto.prior_mean.hyperparameters.length_scale, rel=1e-12
     )
-    np.testing.assert_allclose(auto.predict(pts).mean, exact.predict(pts).mean, atol=1e-5)
+    # (within a fifth of the value noise's sd, 1e-4: the priors differ)
+    np.testing.assert_allclose(auto.predict(pts).mean, exact.predict(pts).mean, atol=2e-5)
     with pytest.raises(ValueError, match="method must be"):
         gg.fit_shape(pts, nrm, method="dense")
 
