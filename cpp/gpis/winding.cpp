@@ -38,8 +38,8 @@ Eigen::VectorXd winding_numbers(const PointsRef& points, const PointsRef& normal
     for (Eigen::Index i = 0; i < n; ++i) {
       const double rx = px[i] - qx, ry = py[i] - qy, rz = pz[i] - qz;
       const double r2 = rx * rx + ry * ry + rz * rz;
-      const double term = (rx * nx[i] + ry * ny[i] + rz * nz[i]) / (r2 * std::sqrt(r2));
-      sum += r2 > 1e-24 ? term : 0.0;
+      const double inv = r2 > 1e-24 ? 1.0 / (r2 * std::sqrt(r2)) : 0.0;
+      sum += (rx * nx[i] + ry * ny[i] + rz * nz[i]) * inv;
     }
     w[j] = sum;
   }

@@ -47,6 +47,25 @@ def box_distance(x: np.ndarray, half: np.ndarray) -> np.ndarray:
     return np.linalg.norm(np.maximum(q, 0.0), axis=1) + np.minimum(q.max(axis=1), 0.0)
 
 
+def l_surface(
+    rng: np.random.Generator, per_box: int, base_half, post_centre, post_half, scale: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Points with normals on an L: a base box about the origin and a post box, each box's
+    faces outside the other (per_box drawn on each before that), in random order; sizes times
+    scale."""
+    boxes = [(np.zeros(3), np.asarray(base_half) * scale)]
+    boxes.append((np.asarray(post_centre) * scale, np.asarray(post_half) * scale))
+    pts, nrm = [], []
+    for i, (c, h) in enumerate(boxes):
+        x, n = box_surface(per_box, rng, h)
+        oc, oh = boxes[1 - i]
+        keep = box_distance(x + c - oc, oh) > -1e-12
+        pts.append(x[keep] + c)
+        nrm.append(n[keep])
+    perm = rng.permutation(sum(len(p) for p in pts))
+    return np.vstack(pts)[perm], np.vstack(nrm)[perm]
+
+
 def iou(truth, estimate, half: np.ndarray) -> float:
     """Volume IoU on a 32^3 grid over the shape's box grown by 30 %: voxels of 1/20 of the
     smallest dimension or finer, so discretisation alone costs a few per cent at most."""
@@ -288,19 +307,10 @@ def test_dense_fit_follows_a_concave_corner_beyond_the_sparse_reach():
     residual does not reach, the estimate is outside."""
     from gpis_grasp import fit
 
-    rng = np.random.default_rng(7)
     s = 0.1
-    boxes = [(np.zeros(3), np.array([0.5, 0.15, 0.1]) * s)]
-    boxes.append((np.array([0.4, 0.0, 0.25]) * s, np.array([0.1, 0.15, 0.35]) * s))
-    pts, nrm = [], []
-    for i, (c, h) in enumerate(boxes):  # each box's faces outside the other box
-        x, n = box_surface(2000, rng, h)
-        oc, oh = boxes[1 - i]
-        keep = box_distance(x + c - oc, oh) > -1e-12
-        pts.append(x[keep] + c)
-        nrm.append(n[keep])
-    perm = rng.permutation(sum(len(p) for p in pts))
-    x, n = np.vstack(pts)[perm], np.vstack(nrm)[perm]
+    x, n = l_surface(
+        np.random.default_rng(7), 2000, [0.5, 0.15, 0.1], [0.4, 0.0, 0.25], [0.1, 0.15, 0.35], s
+    )
     assert len(x) > fit.SPARSE_ABOVE
     gp = gg.fit_shape(x, n)
     assert type(gp) is gg.SparseGPIS and type(gp.prior_mean) is gg.GPIS
@@ -335,30 +345,12 @@ def test_dense_fit_takes_the_side_the_winding_number_gives_far_from_the_points(m
     says outside, and the fit follows it there."""
     from gpis_grasp import fit
 
-    rng = np.random.default_rng(3)
     s = 0.1
-    boxes = [(np.zeros(3), np.array([0.5, 0.15, 0.05]) * s)]
-    boxes.append((np.array([0.45, 0.0, 0.55]) * s, np.array([0.05, 0.15, 0.5]) * s))
-    pts, nrm = [], []
-    for i, (c, h) in enumerate(boxes):
-        x, n = box_surface(3000, rng, h)
-        oc, oh = boxes[1 - i]
-        keep = box_distance(x + c - oc, oh) > -1e-12
-        pts.append(x[keep] + c)
-        nrm.append(n[keep])
-    perm = rng.permutation(sum(len(p) for p in pts))
-    x, n = np.vstack(pts)[perm], np.vstack(nrm)[perm]
-    corner = (
-        np.array(
-            [
-                [a, b, c]
-                for a in np.linspace(-0.4, 0.3, 8)
-                for b in (-0.1, 0.0, 0.1)
-                for c in np.linspace(0.15, 0.9, 8)
-            ]
-        )
-        * s
+    x, n = l_surface(
+        np.random.default_rng(3), 3000, [0.5, 0.15, 0.05], [0.45, 0.0, 0.55], [0.05, 0.15, 0.5], s
     )
+    axes = np.linspace(-0.4, 0.3, 8), np.array([-0.1, 0.0, 0.1]), np.linspace(0.15, 0.9, 8)
+    corner = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3) * s
     gp = gg.fit_shape(x, n)
     assert gp.prior_mean.num_observations > fit.HYPER_POINTS  # the winding number's values
     assert np.all(gp.predict(corner, variance=False).mean > 0.0)
