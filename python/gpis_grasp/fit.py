@@ -311,73 +311,96 @@ TILED_ABOVE = 200_000
 #: tuning objects with 30 000 scanned points (bench/bench_dense.py, quality) both raised the
 #: volume IoU; 0.5 of the length scale rounded sharp edges the wrong way (random object 008).
 DENSE_LENGTH_SCALE = 0.7
-#: Above SPARSE_ABOVE points with normals, that prior GP is told which side of the surface it
-#: is on far from the points: on a grid of FAR_SIDE_GRID points along the longest side, at those
-#: farther than FAR_SIDE_DISTANCE extents from every point where the points' generalised winding
-#: number (_core.winding_numbers of FAR_SIDE_SOURCES of them, each standing for its share of the
-#: area) is clear (> 0.8 inside, < 0.2 outside) and the GP's mean is on the other side or
-#: shallower than FAR_SIDE_DEPTH of the distance to the nearest point, a value observation of
-#: that distance with the winding number's sign (sd a quarter of it), at most FAR_SIDE_MAX of
-#: them. The convex superquadric under the GP fills hollows, and where the GP's inside is shallow
-#: the sparse GP's coarse level can lift it above zero. With 30 000 scanned points
+#: Above SPARSE_ABOVE points with normals, the dense fit is told which side of the surface it is
+#: on where it is wrong, by the points' generalised winding number (_core.winding_numbers of
+#: SIDE_SOURCES of them, each standing for its share of the area; > 0.8 inside, < 0.2 outside):
+#: at grid points (SIDE_FAR_GRID or SIDE_NEAR_GRID along the longest side) whose mean is on the
+#: other side, or shallower than SIDE_DEPTH of the distance to the nearest point, a value
+#: observation of that distance with the winding number's sign (sd a quarter of it). First the
+#: prior GP, at grid points farther than SIDE_FAR extents from every point (at most SIDE_FAR_MAX
+#: of them): its convex superquadric fills hollows, and where its inside is shallow the sparse
+#: GP's coarse level lifts it above zero. Then a SparseGPIS itself (not a TiledGPIS, whose tiles
+#: are fitted where a prediction needs them), at grid points SIDE_NEAR extents from the points:
+#: there its length scale merges the two faces of a thin wall. With 30 000 scanned points
 #: (bench/bench_dense.py, quality) the tuning set's L-bracket went from 0.877 to 0.997 and the
-#: other nine tuning objects stayed within 0.0002 or rose (docs/sparse_gpis.md)
-FAR_SIDE_GRID = 32
-FAR_SIDE_DISTANCE = 0.03
-FAR_SIDE_SOURCES = 4000
-FAR_SIDE_MAX = 1000
-FAR_SIDE_DEPTH = 0.5
-FAR_SIDE_NEAREST = 20_000
+#: other nine tuning objects stayed within 0.0001 or rose; the report set's thin concave box
+#: from 0.275 to 0.994 (docs/sparse_gpis.md)
+SIDE_SOURCES = 4000
+SIDE_DEPTH = 0.5
+SIDE_FAR_GRID = 32
+SIDE_FAR = 0.03
+SIDE_FAR_MAX = 1000
+SIDE_NEAR_GRID = 64
+SIDE_NEAR = (0.015, 0.05)
+#: the far grid points' distance is taken to at most this many of the points (long by about
+#: their spacing, a few thousandths of the extent)
+SIDE_NEAREST = 20_000
 
 
-def _far_side_corrected(gp: GPIS, pts: np.ndarray, nrm: np.ndarray, extent: float) -> GPIS:
-    """gp (the prior GP of a dense fit) with value observations where its mean is on the wrong
-    side of the surface far from the surface points pts (N, 3) with outward normals nrm, or too
-    shallow, by their winding number (FAR_SIDE_GRID)."""
+def _side_observations(
+    gp: Any,
+    pts: np.ndarray,
+    nrm: np.ndarray,
+    extent: float,
+    resolution: int,
+    band: tuple[float, float],
+    most: int | None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The value observations (points, values, value noise; docstring of SIDE_SOURCES) at the
+    points of a grid of `resolution` along the longest side of the box of surface points pts
+    (N, 3) (outward normals nrm) and 0.05 extents around, whose distance to the points lies in
+    band (extents, the upper end inf or not; the lower one at least twice the points' spacing, so
+    that no grid point lies on the surface between them), where gp's mean is on the wrong side
+    or shallow: at most `most` of them. None when there are none."""
     from scipy.spatial import cKDTree
 
-    if FAR_SIDE_MAX <= 0:
-        return gp
+    if most is not None and most <= 0:
+        return None
     tree = cKDTree(pts)
+    n = len(pts)
+    rng = np.random.default_rng(0)
+    src = np.arange(n)
+    if n > SIDE_SOURCES:
+        src = np.sort(rng.choice(n, SIDE_SOURCES, replace=False))
+    # the area about a source: a disc out to its 8th neighbour holds 8 points; each of the
+    # sources, drawn uniformly, stands for n / len(src) points
+    area = math.pi * tree.query(pts[src], k=min(9, n))[0][:, -1] ** 2 / 8.0
+    near = max(band[0] * extent, 2.0 * math.sqrt(float(np.median(area))))
+    far = band[1] * extent
+    if not near < far:
+        return None
     lo = pts.min(axis=0) - 0.05 * extent
     hi = pts.max(axis=0) + 0.05 * extent
     longest = float(np.max(hi - lo))
     axes = [
-        np.linspace(lo[k], hi[k], max(2, int(round(FAR_SIDE_GRID * (hi[k] - lo[k]) / longest))))
+        np.linspace(lo[k], hi[k], max(2, int(round(resolution * (hi[k] - lo[k]) / longest))))
         for k in range(3)
     ]
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
     # a search bounded by the distance is fast; an unbounded one from far inside a dense cloud
     # visits much of it (20 s for a 32^3 grid in 10^6 points on a sphere)
-    far = ~np.isfinite(tree.query(grid, distance_upper_bound=FAR_SIDE_DISTANCE * extent)[0])
-    probes = grid[far]
+    if math.isfinite(far):
+        dist = tree.query(grid, distance_upper_bound=far)[0]
+        keep = np.isfinite(dist) & (dist > near)
+        probes, dist = grid[keep], dist[keep]
+    else:
+        probes = grid[~np.isfinite(tree.query(grid, distance_upper_bound=near)[0])]
+        few = pts if n <= SIDE_NEAREST else pts[rng.choice(n, SIDE_NEAREST, replace=False)]
+        dist = cKDTree(few).query(probes)[0]
     if not len(probes):
-        return gp
-    n = len(pts)
-    rng = np.random.default_rng(0)
-    # their distance to the points from at most FAR_SIDE_NEAREST of them (long by about their
-    # spacing, a few thousandths of the extent)
-    near = pts if n <= FAR_SIDE_NEAREST else pts[rng.choice(n, FAR_SIDE_NEAREST, replace=False)]
-    dist = cKDTree(near).query(probes)[0]
-    src = np.arange(n)
-    if n > FAR_SIDE_SOURCES:
-        src = np.sort(rng.choice(n, FAR_SIDE_SOURCES, replace=False))
-    # the area about a source: a disc out to its 8th neighbour holds 8 points; each of the
-    # sources, drawn uniformly, stands for n / len(src) points
-    area = math.pi * tree.query(pts[src], k=min(9, n))[0][:, -1] ** 2 / 8.0
+        return None
     w = _core.winding_numbers(pts[src], nrm[src], area * (n / len(src)), probes)
     mean = np.asarray(gp.predict(probes, gradient=False, variance=False).mean)
     # +1 outside, -1 inside where the winding number is clear; the mean should be about the
-    # distance there, with that sign: wrong or shallow (under half of it) gets an observation
+    # distance there, with that sign
     side = np.where(w < 0.2, 1.0, np.where(w > 0.8, -1.0, 0.0))
-    wrong = np.flatnonzero((side != 0.0) & (side * mean < FAR_SIDE_DEPTH * dist))
+    wrong = np.flatnonzero((side != 0.0) & (side * mean < SIDE_DEPTH * dist))
     if not len(wrong):
-        return gp
-    if len(wrong) > FAR_SIDE_MAX:
-        wrong = np.sort(rng.choice(wrong, FAR_SIDE_MAX, replace=False))
+        return None
+    if most is not None and len(wrong) > most:
+        wrong = np.sort(rng.choice(wrong, most, replace=False))
     d = dist[wrong]
-    gp.add(probes[wrong], values=side[wrong] * d, value_noise=(0.25 * d) ** 2)
-    return gp
+    return probes[wrong], side[wrong] * d, (0.25 * d) ** 2
 
 
 def _hyperparameter_options(extent: float, prior_mean: Any) -> dict[str, Any]:
@@ -445,6 +468,7 @@ def fit_shape(
     prior: str | _core.Potential = "auto",
     kernel: _core.Kernel | None = None,
     method: str = "auto",
+    winding: bool = True,
 ) -> GPIS | SparseGPIS | TiledGPIS:
     """A solid, closed shape estimate from 3D surface points, with its hyperparameters chosen.
 
@@ -463,9 +487,11 @@ def fit_shape(
     one up to TILED_ABOVE and the tiled one above. The hyperparameters are fitted with the exact
     GP on at most 300 of the points either way. Above SPARSE_ABOVE points the sparse or tiled
     GP's prior mean is that exact GP on the 300 points (so its reach decides far from the data),
-    told the side of the surface by the points' winding number where it is wrong or shallow far
-    from them when normals are given (FAR_SIDE_GRID), and its length scale DENSE_LENGTH_SCALE of
-    theirs.
+    and its length scale DENSE_LENGTH_SCALE of theirs. With normals and `winding`, both are then
+    told the side of the surface by the points' winding number where they are wrong or shallow
+    off the surface (SIDE_SOURCES): the returned GP holds those value observations after the
+    points. The winding number needs every normal pointing out: pass winding=False for normals
+    whose orientation may flip (estimated ones on thin parts).
 
     The returned GPIS has the prior as its mean, so f is negative inside far from the data too,
     and f reads as a signed distance near the surface (slope 1 along the normals). The length
@@ -557,10 +583,22 @@ def fit_shape(
                 h.normal_scale,
             )
             kern = k.with_parameters(d.length_scale, d.variance)
-            if nrm is not None:
-                on = np.ones(n, bool) if vals is None else vals == 0.0  # surface points
-                if np.count_nonzero(on) >= 3:
-                    gp = _far_side_corrected(gp, pts[on], nrm[on], E)
-            return conditioned(np.arange(n), kern, d, final=True, prior_of_final=gp)
+            on = np.ones(n, bool) if vals is None else vals == 0.0  # surface points
+            near = winding and nrm is not None and np.count_nonzero(on) >= 3
+            if near:
+                far = (SIDE_FAR, math.inf)
+                side = _side_observations(gp, pts[on], nrm[on], E, SIDE_FAR_GRID, far, SIDE_FAR_MAX)
+                if side is not None:
+                    gp.add(side[0], values=side[1], value_noise=side[2])
+            final = conditioned(np.arange(n), kern, d, final=True, prior_of_final=gp)
+            if near and kind == "sparse":
+                # next to the points, where the sparse GP merges close faces (not a TiledGPIS:
+                # reading its mean there would fit every tile in this process)
+                side = _side_observations(
+                    final, pts[on], nrm[on], E, SIDE_NEAR_GRID, SIDE_NEAR, None
+                )
+                if side is not None:
+                    final.add(side[0], values=side[1], value_noise=side[2])
+            return final
         gp = conditioned(np.arange(n), k.with_parameters(h.length_scale, h.variance), h, final=True)
     return gp

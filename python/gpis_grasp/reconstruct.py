@@ -682,7 +682,9 @@ def reconstruct(
     sigma = np.maximum(sigma, 1e-3 * spacing + 1e-12)
     done("normals", f"fit ({len(p)} points, {method})")
 
-    gp = fit_shape(p, normals, value_noise=np.square(sigma), method=method)
+    # estimated normals may point in on a thin part, where the winding number would then say
+    # the wrong side: the dense fit is not told the side from them
+    gp = fit_shape(p, normals, value_noise=np.square(sigma), method=method, winding=not estimated)
     done("fit", "grid")
 
     axes = grid_for(p, resolution)

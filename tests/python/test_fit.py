@@ -339,7 +339,7 @@ def test_dense_fit_follows_a_concave_corner_beyond_the_sparse_reach():
     np.testing.assert_allclose(again.predict(corner, variance=False).mean, f, rtol=1e-9, atol=0)
 
 
-def test_dense_fit_takes_the_side_the_winding_number_gives_far_from_the_points(monkeypatch):
+def test_dense_fit_takes_the_side_the_winding_number_gives_far_from_the_points():
     """An L with long thin arms: far out in its inner corner the exact GP of the hyperparameter
     points (over the convex superquadric) stays inside in places; the points' winding number
     says outside, and the fit follows it there."""
@@ -354,8 +354,7 @@ def test_dense_fit_takes_the_side_the_winding_number_gives_far_from_the_points(m
     gp = gg.fit_shape(x, n)
     assert gp.prior_mean.num_observations > fit.HYPER_POINTS  # the winding number's values
     assert np.all(gp.predict(corner, variance=False).mean > 0.0)
-    monkeypatch.setattr(fit, "FAR_SIDE_MAX", 0)
-    plain = gg.fit_shape(x, n)
+    plain = gg.fit_shape(x, n, winding=False)
     assert plain.prior_mean.num_observations == fit.HYPER_POINTS
     assert np.mean(plain.predict(corner, variance=False).mean > 0.0) < 0.95
 
@@ -373,3 +372,25 @@ def test_winding_numbers_of_a_sampled_sphere_and_bad_input_by_name():
         gg.winding_numbers(v, v, areas[1:], np.zeros((1, 3)))
     with pytest.raises(ValueError, match="areas must be finite and non-negative"):
         gg.winding_numbers(v, v, -areas, np.zeros((1, 3)))
+
+
+def test_dense_fit_keeps_a_thin_plate_thin(monkeypatch):
+    """A plate 8 % of its length thick: at the dense length scale the sparse GP merges its two
+    faces and swells it; told the side by the winding number next to the faces, much less."""
+    from gpis_grasp import fit
+
+    rng = np.random.default_rng(5)
+    half = np.array([0.5, 0.4, 0.04]) * 0.1
+    x, n = box_surface(6000, rng, half)
+    q = rng.uniform(-1.2 * half, 1.2 * half, size=(20000, 3))
+    q[:, 2] = rng.uniform(-3.0 * half[2], 3.0 * half[2], 20000)
+    inside = box_distance(q, half) < 0.0
+    gp = gg.fit_shape(x, n)
+    assert gp.num_observations > len(x)  # the winding number's values after the points
+    np.testing.assert_array_equal(gp.observations["points"][: len(x)], x)
+    wrong = np.mean((gp.predict(q, variance=False).mean < 0.0) != inside)
+    monkeypatch.setattr(fit, "SIDE_NEAR", (10.0, 10.5))  # no grid point that far: off
+    plain = gg.fit_shape(x, n)
+    assert plain.num_observations == len(x)
+    wrong_plain = np.mean((plain.predict(q, variance=False).mean < 0.0) != inside)
+    assert wrong < 0.08 and wrong_plain > 0.12, (wrong, wrong_plain)

@@ -222,8 +222,7 @@ def test_fit_shape_chooses_the_method_by_size(monkeypatch):
     assert auto.hyperparameters.length_scale == pytest.approx(
         fit.DENSE_LENGTH_SCALE * auto.prior_mean.hyperparameters.length_scale, rel=1e-12
     )
-    # (within a fifth of the value noise's sd, 1e-4: the priors differ)
-    np.testing.assert_allclose(auto.predict(pts).mean, exact.predict(pts).mean, atol=2e-5)
+    np.testing.assert_allclose(auto.predict(pts).mean, exact.predict(pts).mean, atol=1e-5)
     with pytest.raises(ValueError, match="method must be"):
         gg.fit_shape(pts, nrm, method="dense")
 

@@ -8,7 +8,7 @@ import pickle
 
 import numpy as np
 import pytest
-from gpis_grasp import SparseGPIS, _core
+from gpis_grasp import SparseGPIS, _core, fit
 from gpis_grasp.fit import SuperquadricPotential, fit_shape
 from gpis_grasp.tiled_gpis import TiledGPIS
 
@@ -151,10 +151,14 @@ def test_pickled_and_empty() -> None:
     assert "TiledGPIS" in repr(tiled) and "2400 points" in repr(tiled)
 
 
-def test_fit_shape_tiled_agrees_with_sparse() -> None:
+def test_fit_shape_tiled_agrees_with_sparse(monkeypatch) -> None:
     pts, nrm = _ellipsoid(3000, 8)
-    sparse = fit_shape(pts, nrm, method="sparse")
     tiled = fit_shape(pts, nrm, method="tiled")
+    assert tiled.num_observations == len(pts)
+    # the sparse GP's own winding-number observations next to the points (fit.SIDE_NEAR),
+    # which a TiledGPIS does not take, off: the same model on the same observations
+    monkeypatch.setattr(fit, "SIDE_NEAR", (10.0, 10.5))
+    sparse = fit_shape(pts, nrm, method="sparse")
     assert isinstance(tiled, TiledGPIS)
     q = np.random.default_rng(2).uniform(-1.2, 1.2, size=(500, 3)) * SEMI_AXES
     np.testing.assert_allclose(tiled.predict(q).mean, sparse.predict(q).mean, rtol=0, atol=1e-12)
