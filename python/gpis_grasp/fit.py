@@ -321,7 +321,9 @@ DENSE_LENGTH_SCALE = 0.7
 #: of them): its convex superquadric fills hollows, and where its inside is shallow the sparse
 #: GP's coarse level lifts it above zero. Then a SparseGPIS itself (not a TiledGPIS, whose tiles
 #: are fitted where a prediction needs them), at grid points SIDE_NEAR extents from the points:
-#: there its length scale merges the two faces of a thin wall. With 30 000 scanned points
+#: there its length scale merges the two faces of a thin wall. Neither comes closer to the
+#: points than twice their spacing (a grid point there may be on the surface between them); with
+#: fit_shape(winding=False), neither runs. With 30 000 scanned points
 #: (bench/bench_dense.py, quality) the tuning set's L-bracket went from 0.877 to 0.997 and the
 #: other nine tuning objects stayed within 0.0001 or rose; the report set's thin concave box
 #: from 0.275 to 0.994 (docs/sparse_gpis.md)
