@@ -586,14 +586,14 @@ def fit_shape(
             )
             kern = k.with_parameters(d.length_scale, d.variance)
             on = np.ones(n, bool) if vals is None else vals == 0.0  # surface points
-            near = winding and nrm is not None and np.count_nonzero(on) >= 3
-            if near:
+            sided = winding and nrm is not None and np.count_nonzero(on) >= 3
+            if sided:
                 far = (SIDE_FAR, math.inf)
                 side = _side_observations(gp, pts[on], nrm[on], E, SIDE_FAR_GRID, far, SIDE_FAR_MAX)
                 if side is not None:
                     gp.add(side[0], values=side[1], value_noise=side[2])
             final = conditioned(np.arange(n), kern, d, final=True, prior_of_final=gp)
-            if near and kind == "sparse":
+            if sided and kind == "sparse":
                 # next to the points, where the sparse GP merges close faces (not a TiledGPIS:
                 # reading its mean there would fit every tile in this process)
                 side = _side_observations(
