@@ -18,6 +18,7 @@ from numpy.typing import ArrayLike
 
 from gpis_grasp import _core
 from gpis_grasp.gpis import GPIS
+from gpis_grasp.levelset import grid_points
 from gpis_grasp.sparse_gpis import SparseGPIS
 from gpis_grasp.tiled_gpis import TiledGPIS
 
@@ -371,14 +372,10 @@ def _side_observations(
     far = band[1] * extent
     if not near < far:
         return None
-    lo = pts.min(axis=0) - 0.05 * extent
-    hi = pts.max(axis=0) + 0.05 * extent
-    longest = float(np.max(hi - lo))
-    axes = [
-        np.linspace(lo[k], hi[k], max(2, int(round(resolution * (hi[k] - lo[k]) / longest))))
-        for k in range(3)
-    ]
-    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    box = np.stack([pts.min(axis=0) - 0.05 * extent, pts.max(axis=0) + 0.05 * extent])
+    sides = box[1] - box[0]
+    counts = np.maximum(2, np.round(resolution * sides / sides.max())).astype(int)
+    grid = grid_points(box, counts)[1]
     # a search bounded by the distance is fast; an unbounded one from far inside a dense cloud
     # visits much of it (20 s for a 32^3 grid in 10^6 points on a sphere)
     if math.isfinite(far):
