@@ -63,6 +63,7 @@ find_package(OpenMP REQUIRED COMPONENTS CXX)
 # OpenBLAS carries both BLAS and LAPACK: the Cholesky and triangular solves of the GP go to it.
 pkg_check_modules(OPENBLAS REQUIRED IMPORTED_TARGET openblas)
 add_library(gpis STATIC
+  cpp/gpis/factor_storage.cpp
   cpp/gpis/kernel.cpp
   cpp/gpis/linalg.cpp
   cpp/gpis/memory.cpp
@@ -149,6 +150,7 @@ if(GPIS_GRASP_BUILD_TESTS)
   target_link_libraries(test_robot PRIVATE robot)
 
   gpis_grasp_test(test_gpis
+    tests/cpp/gpis/test_factor_storage.cpp
     tests/cpp/gpis/test_kernel.cpp
     tests/cpp/gpis/test_linalg.cpp
     tests/cpp/gpis/test_memory.cpp

@@ -154,49 +154,60 @@ def numpy_section(args: argparse.Namespace, rng: np.random.Generator) -> None:
 
 def cholesky_section(sizes: list[int], rng: np.random.Generator, repeat: int) -> None:
     """The fit against dpotrf of its own Gram matrix in place, on memory already written: the
-    factorisation alone, which the fit (assembly into fresh memory, factorisation, two triangular
-    solves) cannot go below. Then a refit of the same GP (set_hyperparameters, as
+    factorisation alone, which the fit (assembly, factorisation, two triangular solves) cannot go
+    below. The fit twice: into fresh memory (the first fit of a process, which faults in every
+    page it writes), and into the storage a freed GP of the same size left (any later fit of a
+    factor of 32 MiB or more). Then a refit of the same GP (set_hyperparameters, as
     fit_hyperparameters() calls it, here to the same hyperparameters, so the same matrix) in the
-    storage it holds. `repeat` rounds, each a fit, a factorisation right after it, and a refit
-    (interleaved, so that a change of the machine's load hits all three); the ratios are the
-    medians over the rounds of fit / dpotrf and refit / dpotrf within a round, with quartiles, in
-    wall and in process CPU time (all threads, which a machine busy with other work disturbs less).
-    Each round starts after settle(): OpenBLAS's worker keeps spinning for about 0.1 s after a call
-    and would take a core from the fit's assembly, which a fit meets only right after other BLAS
-    work; the refit meets it, as in the hyperparameter search. The GPs are freed outside the
-    timings, as the factorised matrix is."""
+    storage it holds. `repeat` rounds, each the four in turn (interleaved, so that a change of the
+    machine's load hits them all); the ratios are the medians over the rounds of each / dpotrf
+    within a round, with quartiles, in wall and in process CPU time (all threads, which a machine
+    busy with other work disturbs less). The fits start after settle(): OpenBLAS's worker keeps
+    spinning for about 0.1 s after a call and would take a core from the fit's assembly, which a
+    fit meets only right after other BLAS work; the refit meets it, as in the hyperparameter
+    search. The GPs are freed outside the timings, as the factorised matrix is."""
     print(f"fit and refit / Cholesky of the same matrix alone (dpotrf in place, {repeat} rounds):")
     for n in sizes:
         x, nrm = surface(n, rng)
         kern = gg.SquaredExponential(LENGTH_SCALE)
         K = gram_matrix(kern, x)
-        wall, cpu = [], []  # (fit, dpotrf, refit) per round
+        rows = {"fit, fresh memory": 0, "fit, recycled storage": 1, "refit in place": 3}
+        wall, cpu = [], []  # (fresh fit, recycled fit, dpotrf, refit) per round
         for _ in range(repeat):
+            gg.release_recycled_memory()
+            timers = [Timer() for _ in range(4)]
             settle()
-            fit, chol, refit = Timer(), Timer(), Timer()
-            with fit:
+            with timers[0]:
+                gp = gg.GPIS(kern).add(
+                    x, normals=nrm, value_noise=VALUE_NOISE, gradient_noise=GRADIENT_NOISE
+                )
+            del gp
+            settle()
+            with timers[1]:
                 gp = gg.GPIS(kern).add(
                     x, normals=nrm, value_noise=VALUE_NOISE, gradient_noise=GRADIENT_NOISE
                 )
             A = np.array(K, order="F")
-            with chol:
+            with timers[2]:
                 _core._cholesky_lower_inplace(A)
             h = gp.hyperparameters
-            with refit:
+            with timers[3]:
                 gp.set_hyperparameters(h)
-            del gp
-            wall.append((fit.wall, chol.wall, refit.wall))
-            cpu.append((fit.cpu, chol.cpu, refit.cpu))
+            del gp, A
+            wall.append([t.wall for t in timers])
+            cpu.append([t.cpu for t in timers])
         w, c = np.array(wall), np.array(cpu)
-        for name, col in [("fit", 0), ("refit", 2)]:
-            rw, rc = w[:, col] / w[:, 1], c[:, col] / c[:, 1]
+        dpotrf = 1e3 * np.median(w[:, 2])
+        print(f"  N = {n:4d} ({4 * n} unknowns): dpotrf {dpotrf:7.1f} ms (median)")
+        for name, col in rows.items():
+            rw, rc = w[:, col] / w[:, 2], c[:, col] / c[:, 2]
             q = np.percentile(rw, [25, 50, 75])
             print(
-                f"  N = {n:4d} ({4 * n} unknowns): {name:<5} {1e3 * np.median(w[:, col]):7.1f} ms, "
-                f"dpotrf {1e3 * np.median(w[:, 1]):7.1f} ms (medians); {name} / dpotrf "
-                f"{q[1]:.3f} (quartiles {q[0]:.3f}-{q[2]:.3f}; CPU time {np.median(rc):.3f})",
+                f"    {name:<22} {1e3 * np.median(w[:, col]):7.1f} ms; / dpotrf {q[1]:.3f} "
+                f"(quartiles {q[0]:.3f}-{q[2]:.3f}; CPU time {np.median(rc):.3f})",
                 flush=True,
             )
+    gg.release_recycled_memory()
 
 
 def pcg(K: np.ndarray, R: np.ndarray, precondition, tol: np.ndarray, max_iter: int):

@@ -10,6 +10,7 @@
 #include <string>
 
 #include "bindings/gp_bindings.hpp"
+#include "gpis/factor_storage.hpp"
 #include "gpis/gpis.hpp"
 #include "gpis/kernel.hpp"
 #include "gpis/linalg.hpp"
@@ -251,6 +252,15 @@ void bind_gpis(py::module_& m) {
       "a"_a.noconvert(),
       "The GP's own Cholesky (LAPACK dpotrf, lower) in place on a Fortran-ordered float64 array; "
       "returns LAPACK's info. For benchmarks.");
+
+  // ---- the factor storage kept for reuse (cpp/gpis/factor_storage.hpp) ----
+  m.def("recycled_memory_bytes", &recycled_storage_bytes,
+        "Bytes of the Cholesky factor storage that a freed dense GPIS left for the next fit to "
+        "write into (one storage of at least 32 MiB at most; 0 when none is kept).");
+  m.def("release_recycled_memory", &release_recycled_storage,
+        py::call_guard<py::gil_scoped_release>(),
+        "Frees the factor storage kept for the next fit (recycled_memory_bytes()) and returns its "
+        "bytes. Work that would not fit beside it frees it by itself.");
 
   // ---- oriented point clouds (cpp/gpis/winding.hpp) ----
   m.def("winding_numbers", &winding_numbers, "points"_a, "normals"_a, "areas"_a, "queries"_a,

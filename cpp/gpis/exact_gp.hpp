@@ -229,7 +229,8 @@ inline std::vector<Index> unknown_offsets(const Observations& o,
 
 /// True when every pivot L(u, u), u in [u0, u1), keeps at least kPivotTolerance of its unknown's
 /// variance diag(u - u0): the new unknowns are not (numerically) copies of earlier ones.
-inline bool pivots_ok(const Eigen::MatrixXd& L, Index u0, Index u1, const Eigen::VectorXd& diag) {
+template <class Matrix>
+bool pivots_ok(const Matrix& L, Index u0, Index u1, const Eigen::VectorXd& diag) {
   for (Index u = u0; u < u1; ++u) {
     const double p = L(u, u);
     if (!std::isfinite(p) || p * p < kPivotTolerance * diag(u - u0)) return false;

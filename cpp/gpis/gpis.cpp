@@ -281,6 +281,23 @@ Index factor_capacity(Index nu, double workspace, const std::string& what) {
   return std::clamp(fits, nu, want);
 }
 
+/// Whether a refit of nu unknowns in storage of capacity cap computes w = L^-1 r within the
+/// factorisation: the residuals r appended as row nu of the matrix make row nu of its factor w^T
+/// (the Cholesky factor of [K, r; r^T, c] is [L, 0; w^T, sqrt(c - w^T w)]), which saves the
+/// separate forward solve, a pass over the factor (1-3 % of a fit). Only for factors from
+/// kRecycledBytes up (over 1600 unknowns): the summation order differs from dtrsv's in the last
+/// bits, and the smaller GPs of the simulated grasps, which are chaotic, keep dtrsv's.
+bool folds_residuals(Index nu, Index cap) {
+  return cap > nu && storage_bytes(cap) >= static_cast<double>(kRecycledBytes);
+}
+
+/// Writes r^T as row nu of the lower triangle (columns 0..nu-1) and a corner c so large that
+/// c - w^T w is c: the last pivot is positive whatever w is, and stays far from overflow.
+void append_residual_row(const Eigen::VectorXd& r, Index nu, double* K, Index ld) {
+  for (Index u = 0; u < nu; ++u) K[nu + u * ld] = r(u);
+  K[nu + nu * ld] = 1e200;
+}
+
 }  // namespace
 
 Eigen::VectorXd Gpis::residuals(const Observations& obs, const std::vector<Index>& off,
@@ -305,34 +322,42 @@ void Gpis::refit(Observations obs, double start_jitter, bool in_place) {
   const Index nu = off.back();
   // Beside the factor: the diagonal, residuals, w and alpha (n_u each) and the prediction arrays.
   const double workspace = 8.0 * (4.0 * double(nu) + 2.0 * double(obs.points.size()));
-  Eigen::MatrixXd fresh;
+  FactorStorage fresh;
   if (in_place) {
     require_memory(workspace, memory_for(workspace),
                    "refitting " + std::to_string(nu) + " unknowns in place", kFewerPoints);
   } else {
     const Index cap =
         factor_capacity(nu, workspace, unknowns_phrase(obs, nu) + ": the Gram factor");
-    fresh.resize(cap, cap);
+    fresh = FactorStorage(cap);
   }
-  Eigen::MatrixXd& L = in_place ? chol_ : fresh;
+  FactorStorage& L = in_place ? chol_ : fresh;
   const Index cap = L.rows();
   // Everything that may throw before the factor is written comes first.
   Eigen::VectorXd resid = residuals(obs, off, 0);
   Eigen::VectorXd diag(nu);
   const Hyperparameters h = hyperparameters();
+  const bool folded = folds_residuals(nu, cap);
   const double jitter =
       exact_gp::factor_with_jitter(start_jitter, "the Gram matrix", [&](double j) {
         assemble_lower(kernel_, obs, off, 0, L.data(), cap, [&](Index i, int comp) {
           return exact_gp::diag_noise(obs, i, comp, h) +
                  j * exact_gp::prior_variance(kernel_, comp);
         });
-        diag = L.diagonal().head(nu);
-        const int info = linalg::cholesky_lower({L.data(), int(nu), int(nu), int(cap)});
-        return info == 0 && exact_gp::pivots_ok(L, 0, nu, diag);
+        if (folded) append_residual_row(resid, nu, L.data(), cap);
+        diag = L.matrix().diagonal().head(nu);
+        const int info =
+            linalg::cholesky_lower({L.data(), int(nu + folded), int(nu + folded), int(cap)});
+        return info == 0 && exact_gp::pivots_ok(L.matrix(), 0, nu, diag);
       });
-  Eigen::VectorXd w = resid;
   const linalg::Block Lb{L.data(), int(nu), int(nu), int(cap)};
-  linalg::solve_lower(Lb, {w.data(), int(nu), 1, int(std::max<Index>(nu, 1))}, false);
+  Eigen::VectorXd w;
+  if (folded) {
+    w = L.matrix().row(nu).head(nu).transpose();
+  } else {
+    w = resid;
+    linalg::solve_lower(Lb, {w.data(), int(nu), 1, int(std::max<Index>(nu, 1))}, false);
+  }
   Eigen::VectorXd alpha = w;
   linalg::solve_lower(Lb, {alpha.data(), int(nu), 1, int(std::max<Index>(nu, 1))}, true);
   exact_gp::check_weights(alpha);
@@ -363,7 +388,10 @@ void Gpis::recompute_factor() {
     return exact_gp::diag_noise(obs_, i, comp, h) +
            jitter_ * exact_gp::prior_variance(kernel_, comp);
   });
-  linalg::cholesky_lower({chol_.data(), int(n_u_), int(n_u_), int(cap)});
+  // Factorised as the refit did, with the residual row where it had one: the same bits.
+  const bool folded = folds_residuals(n_u_, cap);
+  if (folded) append_residual_row(resid_, n_u_, chol_.data(), cap);
+  linalg::cholesky_lower({chol_.data(), int(n_u_ + folded), int(n_u_ + folded), int(cap)});
 }
 
 bool Gpis::try_incremental(Observations& obs, Index obs_begin) {
@@ -379,9 +407,9 @@ bool Gpis::try_incremental(Observations& obs, Index obs_begin) {
     const Index cap = factor_capacity(
         nu, workspace,
         unknowns_phrase(obs, nu) + ": the Gram factor, grown beside the current one,");
-    Eigen::MatrixXd grown(cap, cap);
-    grown.topLeftCorner(n0, n0).triangularView<Eigen::Lower>() =
-        chol_.topLeftCorner(n0, n0).triangularView<Eigen::Lower>();
+    FactorStorage grown(cap);
+    grown.matrix().topLeftCorner(n0, n0).triangularView<Eigen::Lower>() =
+        chol_.matrix().topLeftCorner(n0, n0).triangularView<Eigen::Lower>();
     chol_.swap(grown);
     refit_storage_ = nullptr;
   } else {
@@ -398,7 +426,7 @@ bool Gpis::try_incremental(Observations& obs, Index obs_begin) {
     return exact_gp::diag_noise(obs, i, comp, h) +
            jitter_ * exact_gp::prior_variance(kernel_, comp);
   });
-  const Eigen::VectorXd diag = chol_.diagonal().segment(n0, m);
+  const Eigen::VectorXd diag = chol_.matrix().diagonal().segment(n0, m);
   double* L11 = chol_.data();
   double* L21 = chol_.data() + n0;
   double* L22 = chol_.data() + n0 + n0 * ld;
@@ -406,7 +434,7 @@ bool Gpis::try_incremental(Observations& obs, Index obs_begin) {
   linalg::solve_lower_right_transpose({L11, int(n0), int(n0), ld}, {L21, int(m), int(n0), ld});
   linalg::subtract_aat_lower({L21, int(m), int(n0), ld}, {L22, int(m), int(m), ld});
   if (linalg::cholesky_lower({L22, int(m), int(m), ld}) != 0) return false;
-  if (!exact_gp::pivots_ok(chol_, n0, nu, diag)) return false;
+  if (!exact_gp::pivots_ok(chol_.matrix(), n0, nu, diag)) return false;
 
   // w2 = L22^-1 (r2 - L21 w1); alpha = L^-T w.
   Eigen::VectorXd resid(nu), w(nu);
@@ -513,7 +541,7 @@ void Gpis::add_observations(const Observations& o) {
 
 double Gpis::log_marginal_likelihood() const {
   if (n_u_ == 0) return 0.0;
-  const double log_det_half = chol_.diagonal().head(n_u_).array().log().sum();
+  const double log_det_half = chol_.matrix().diagonal().head(n_u_).array().log().sum();
   return -0.5 * w_.head(n_u_).squaredNorm() - log_det_half -
          0.5 * static_cast<double>(n_u_) * std::log(2.0 * M_PI);
 }
@@ -526,7 +554,7 @@ Eigen::Matrix<double, 5, 1> Gpis::log_marginal_likelihood_gradient() const {
                  "the log marginal likelihood's gradient at " + std::to_string(n_u_) +
                      " unknowns: the inverse Gram matrix",
                  kFewerPoints);
-  Eigen::MatrixXd W = chol_.topLeftCorner(n_u_, n_u_);
+  Eigen::MatrixXd W = chol_.matrix().topLeftCorner(n_u_, n_u_);
   if (linalg::inverse_from_cholesky(linalg::block_of(W, int(n_u_), int(n_u_))) != 0) {
     throw std::runtime_error("log_marginal_likelihood_gradient: inverting the Gram matrix failed");
   }
@@ -601,7 +629,7 @@ Eigen::MatrixXd Gpis::cholesky_factor() const {
   require_memory(storage_bytes(n_u_), memory_for(storage_bytes(n_u_)),
                  "a copy of the Cholesky factor of " + std::to_string(n_u_) + " unknowns",
                  kFewerPoints);
-  Eigen::MatrixXd L = chol_.topLeftCorner(n_u_, n_u_).triangularView<Eigen::Lower>();
+  Eigen::MatrixXd L = chol_.matrix().topLeftCorner(n_u_, n_u_).triangularView<Eigen::Lower>();
   return L;
 }
 

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "gpis/exact_gp.hpp"
+#include "gpis/factor_storage.hpp"
 #include "gpis/kernel.hpp"
 #include "gpis/memory.hpp"
 #include "gpis/observations.hpp"
@@ -111,7 +112,7 @@ class Gpis : public Potential {
   Observations obs_;
   std::vector<Eigen::Index> offset_;  ///< first unknown of each observation, plus n_u at the end
   Eigen::Index n_u_ = 0;
-  Eigen::MatrixXd chol_;   ///< lower factor in the top-left n_u x n_u corner; capacity = rows()
+  FactorStorage chol_;  ///< lower factor in the top-left n_u x n_u corner; capacity = rows()
   /// chol_'s storage when a refit computed the factor in it, null once an incremental add changed
   /// it (or in a copy): set_hyperparameters refits in place only there.
   const double* refit_storage_ = nullptr;

@@ -9,6 +9,8 @@
 #include <sstream>
 #include <string>
 
+#include "gpis/factor_storage.hpp"
+
 namespace gpis_grasp::gpis {
 namespace {
 
@@ -119,7 +121,13 @@ std::size_t available_memory() {
 }
 
 std::size_t memory_for(double bytes) {
-  return bytes < kCheckedBytes ? kUnknown : available_memory();
+  if (bytes < kCheckedBytes) return kUnknown;
+  const std::size_t avail = available_memory();
+  // The factor storage kept for reuse is memory the GP can give back: it is, when needed.
+  if (static_cast<double>(avail) < bytes && release_recycled_storage() > 0) {
+    return available_memory();
+  }
+  return avail;
 }
 
 std::string readable_bytes(double bytes) {

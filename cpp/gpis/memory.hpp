@@ -35,7 +35,8 @@ std::size_t available_memory();
 /// allocation this small either succeeds or fails in the allocator anyway.
 constexpr double kCheckedBytes = 64.0 * 1024 * 1024;
 
-/// available_memory() for work that needs `bytes`, SIZE_MAX (unknown) below kCheckedBytes.
+/// available_memory() for work that needs `bytes`, SIZE_MAX (unknown) below kCheckedBytes. When
+/// the work does not fit, the factor storage kept for reuse (factor_storage.hpp) is freed first.
 std::size_t memory_for(double bytes);
 
 /// A byte count for messages, in GiB with one decimal ("107.3 GiB"), MiB below 1 GiB.

@@ -22,6 +22,8 @@ from gpis_grasp._core import (  # noqa: E402
     SquaredExponential,
     ThinPlate,
     TranslatedPotential,
+    recycled_memory_bytes,
+    release_recycled_memory,
     winding_numbers,
 )
 from gpis_grasp.controller import ReachGraspController, rollout  # noqa: E402
@@ -66,6 +68,8 @@ __all__ = [
     "sample_prior_shape",
     "shape_similarity",
     "volume_iou",
+    "recycled_memory_bytes",
+    "release_recycled_memory",
     "winding_numbers",
     "zero_level_set",
 ]

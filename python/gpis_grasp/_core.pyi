@@ -6,7 +6,7 @@ import collections.abc
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['BoxPotential', 'ConstantPotential', 'CylinderPotential', 'GPIS', 'Hyperparameters', 'Kernel', 'Matern52', 'Potential', 'PotentialValues', 'REACH_GRASP_GAIN_NAMES', 'ReachGraspController', 'ReachGraspGains', 'RobotModel', 'ShapeKind', 'ShapePotential', 'SparseGPIS', 'SpherePotential', 'SquaredExponential', 'StepSolver', 'TASK_PARAMETER_NAMES', 'TactilePadSpec', 'TaskParameters', 'TaskVariable', 'ThinPlate', 'TranslatedPotential', 'World', 'WorldOptions', 'potential_profile', 'winding_numbers']
+__all__: list[str] = ['BoxPotential', 'ConstantPotential', 'CylinderPotential', 'GPIS', 'Hyperparameters', 'Kernel', 'Matern52', 'Potential', 'PotentialValues', 'REACH_GRASP_GAIN_NAMES', 'ReachGraspController', 'ReachGraspGains', 'RobotModel', 'ShapeKind', 'ShapePotential', 'SparseGPIS', 'SpherePotential', 'SquaredExponential', 'StepSolver', 'TASK_PARAMETER_NAMES', 'TactilePadSpec', 'TaskParameters', 'TaskVariable', 'ThinPlate', 'TranslatedPotential', 'World', 'WorldOptions', 'potential_profile', 'recycled_memory_bytes', 'release_recycled_memory', 'winding_numbers']
 class Kernel:
     """
     A stationary isotropic covariance k(x, x') = variance * psi(|x - x'| / length_scale), with the derivatives gradient observations need.
@@ -1115,6 +1115,14 @@ def _cholesky_lower_inplace(a: typing.Annotated[numpy.typing.NDArray[numpy.float
 def potential_profile(u: typing.SupportsFloat | typing.SupportsIndex) -> tuple[float, float, float]:
     """
     (phi, dphi/du, d2phi/du2) of phi(u) = 1 - exp(0.5 - 0.5 (u + 1)^2).
+    """
+def recycled_memory_bytes() -> int:
+    """
+    Bytes of the Cholesky factor storage that a freed dense GPIS left for the next fit to write into (one storage of at least 32 MiB at most; 0 when none is kept).
+    """
+def release_recycled_memory() -> int:
+    """
+    Frees the factor storage kept for the next fit (recycled_memory_bytes()) and returns its bytes. Work that would not fit beside it frees it by itself.
     """
 def winding_numbers(points: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], normals: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], areas: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], queries: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
     """

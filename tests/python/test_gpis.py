@@ -671,6 +671,26 @@ def test_adds_beyond_the_available_memory_raise_memory_error_and_keep_the_state(
     np.testing.assert_allclose(gp.predict(x).mean, 0.0, atol=1e-2)
 
 
+def test_a_freed_large_factor_is_kept_for_the_next_fit_until_released() -> None:
+    rng = np.random.default_rng(1058393)
+    x, nrm = sphere(420, rng)  # 1680 unknowns: a 35 MB factor storage
+    gg.release_recycled_memory()
+    first = gg.GPIS(gg.SquaredExponential(0.25)).add(x, normals=nrm)
+    mean = first.predict(x[:5]).mean
+    del first
+    kept = gg.recycled_memory_bytes()
+    assert kept >= 32 << 20
+    second = gg.GPIS(gg.SquaredExponential(0.25)).add(x, normals=nrm)
+    assert gg.recycled_memory_bytes() == 0  # the second fit writes into it
+    np.testing.assert_array_equal(second.predict(x[:5]).mean, mean)
+    del second
+    assert gg.release_recycled_memory() == kept
+    assert gg.recycled_memory_bytes() == 0
+    small = gg.GPIS(gg.SquaredExponential(0.25)).add(x[:50], normals=nrm[:50])
+    del small
+    assert gg.recycled_memory_bytes() == 0  # small factors are not kept
+
+
 def test_fit_hyperparameters_runs_numpy_and_scipy_blas_on_one_thread_and_restores_them() -> None:
     import scipy.optimize  # noqa: F401 - loads scipy's BLAS
     from gpis_grasp.gpis import _numpy_scipy_blas_on_one_thread

@@ -327,29 +327,74 @@ TEST(Gpis, RefitsWithOtherHyperparametersEqualFreshFitsBitForBit) {
 TEST(Gpis, FailedRefitKeepsTheFactorBitForBit) {
   // A thin-plate radius far below the data's diameter: the Gram matrix is indefinite even with
   // the largest jitter, so set_hyperparameters throws after writing the factor's storage.
-  auto gen = seeded_rng();
-  Data d = sphere_data(gen, 40);
-  Gpis gp = fitted(d, ThinPlate(1.5, 1.0));
-  Hyperparameters h = gp.hyperparameters();
-  h.length_scale = 2.0;
-  gp.set_hyperparameters(h);  // a factor that a refit computed: refitted in its storage
-  Data more = sphere_data(gen, 3);
-  Gpis grown = gp;
-  grown.add(more.points, more.normals, more.values, more.vnoise, more.gnoise, std::nullopt);
-  for (Gpis* g : {&gp, &grown}) {  // grown's factor comes from an incremental add
-    const Eigen::MatrixXd L = g->cholesky_factor();
-    const Eigen::VectorXd alpha = g->alpha();
-    const Prediction before = g->predict(d.points, false, false, true);
-    Hyperparameters bad = h;
-    bad.length_scale = 0.05;
-    EXPECT_THROW(g->set_hyperparameters(bad), std::runtime_error);
-    EXPECT_EQ(g->hyperparameters().length_scale, 2.0);
-    EXPECT_TRUE(matrices_near(g->cholesky_factor(), L, 0.0));
-    EXPECT_TRUE(matrices_near(g->alpha(), alpha, 0.0));
-    const Prediction after = g->predict(d.points, false, false, true);
-    EXPECT_TRUE(matrices_near(after.mean, before.mean, 0.0));
-    EXPECT_TRUE(matrices_near(after.variance, before.variance, 0.0));
+  // 420 points: a factor whose refit takes w from the factorisation (its residual row).
+  for (int n : {40, 420}) {
+    auto gen = seeded_rng();
+    Data d = sphere_data(gen, n);
+    Gpis gp = fitted(d, ThinPlate(1.5, 1.0));
+    Hyperparameters h = gp.hyperparameters();
+    h.length_scale = 2.0;
+    gp.set_hyperparameters(h);  // a factor that a refit computed: refitted in its storage
+    Data more = sphere_data(gen, 3);
+    Gpis grown = gp;
+    grown.add(more.points, more.normals, more.values, more.vnoise, more.gnoise, std::nullopt);
+    for (Gpis* g : {&gp, &grown}) {  // grown's factor comes from an incremental add
+      const Eigen::MatrixXd L = g->cholesky_factor();
+      const Eigen::VectorXd alpha = g->alpha();
+      const Prediction before = g->predict(d.points, false, false, true);
+      Hyperparameters bad = h;
+      bad.length_scale = 0.05;
+      EXPECT_THROW(g->set_hyperparameters(bad), std::runtime_error);
+      EXPECT_EQ(g->hyperparameters().length_scale, 2.0);
+      EXPECT_TRUE(matrices_near(g->cholesky_factor(), L, 0.0));
+      EXPECT_TRUE(matrices_near(g->alpha(), alpha, 0.0));
+      const Prediction after = g->predict(d.points, false, false, true);
+      EXPECT_TRUE(matrices_near(after.mean, before.mean, 0.0));
+      EXPECT_TRUE(matrices_near(after.variance, before.variance, 0.0));
+    }
   }
+}
+
+TEST(Gpis, ALargeFitTakesItsForwardSolveFromTheFactorisationAndMatchesTheDenseReference) {
+  // 1680 unknowns in a 35 MB storage: w = L^-1 r comes out of dpotrf as the factor's row n_u.
+  auto gen = seeded_rng();
+  const Data d = sphere_data(gen, 420);
+  const Kernel k = SquaredExponential(0.25, 1.0);
+  const Gpis gp = fitted(d, k);
+  const Dense ref(d, k, std::vector<bool>(420, true), 1.0);
+  const Eigen::LLT<Eigen::MatrixXd> llt(ref.K);
+  ASSERT_EQ(llt.info(), Eigen::Success);
+  const Eigen::VectorXd w = llt.matrixL().solve(ref.y);
+  const double log_det_half = llt.matrixL().toDenseMatrix().diagonal().array().log().sum();
+  const double lml = -0.5 * w.squaredNorm() - log_det_half - 0.5 * 1680.0 * std::log(2.0 * M_PI);
+  EXPECT_NEAR(gp.log_marginal_likelihood(), lml, 1e-9 * std::abs(lml));
+  const Eigen::VectorXd alpha = llt.solve(ref.y);
+  EXPECT_LE((gp.alpha() - alpha).norm(), 1e-9 * alpha.norm());
+  const RowMatrixXd q = uniform(gen, 5, 3, -0.5, 0.5);
+  const Prediction p = gp.predict(q, false, false, false);
+  for (int i = 0; i < 5; ++i) {
+    EXPECT_NEAR(p.mean(i), 1.0 + ref.kstar(q.row(i).transpose()).dot(alpha), 1e-9);
+  }
+}
+
+TEST(Gpis, AFitIntoAFreedGpsStorageGivesTheSameBitsAsAFreshOne) {
+  // 420 points with normals: 1680 unknowns in a storage of 2100^2 (35 MB), which is recycled.
+  auto gen = seeded_rng();
+  const Data d = sphere_data(gen, 420);
+  const Kernel k = SquaredExponential(0.25, 1.0);
+  release_recycled_storage();
+  Eigen::MatrixXd L;
+  Eigen::VectorXd alpha;
+  {
+    const Gpis fresh = fitted(d, k);
+    L = fresh.cholesky_factor();
+    alpha = fresh.alpha();
+  }
+  ASSERT_GT(recycled_storage_bytes(), 0u);
+  const Gpis recycled = fitted(d, k);
+  EXPECT_EQ(recycled_storage_bytes(), 0u);  // it took the freed storage
+  EXPECT_TRUE(matrices_near(recycled.cholesky_factor(), L, 0.0));
+  EXPECT_TRUE(matrices_near(recycled.alpha(), alpha, 0.0));
 }
 
 TEST(Gpis, LogMarginalLikelihoodGradientMatchesCentralDifferences) {

@@ -1,0 +1,133 @@
+#include "gpis/factor_storage.hpp"
+
+#include <cstdlib>
+#include <cstring>
+#include <mutex>
+#include <new>
+#include <utility>
+
+#include "gpis/memory.hpp"
+
+namespace gpis_grasp::gpis {
+namespace {
+
+/// The one kept storage. Never destroyed: a GP freed during the process's exit still finds it.
+struct Kept {
+  std::mutex mutex;
+  double* data = nullptr;
+  std::size_t bytes = 0;
+};
+
+Kept& kept() {
+  static Kept* k = new Kept;
+  return *k;
+}
+
+double* allocate(std::size_t need, std::size_t& bytes) {
+  if (need >= kRecycledBytes) {
+    Kept& k = kept();
+    double* stale = nullptr;
+    {
+      std::lock_guard<std::mutex> lock(k.mutex);
+      // At most twice the size asked for: a larger one would hold memory the factor never uses.
+      if (k.data != nullptr && k.bytes >= need && k.bytes / 2 <= need) {
+        bytes = std::exchange(k.bytes, 0);
+        return std::exchange(k.data, nullptr);
+      }
+      stale = std::exchange(k.data, nullptr);
+      k.bytes = 0;
+    }
+    std::free(stale);  // its memory back before the new storage takes some
+  }
+  void* p = std::malloc(need);
+  if (p == nullptr) throw std::bad_alloc();
+  bytes = need;
+  return static_cast<double*>(p);
+}
+
+void deallocate(double* data, std::size_t bytes) noexcept {
+  if (data == nullptr) return;
+  if (bytes >= kRecycledBytes) {
+    bool keep = false;
+    try {
+      // Kept only while it is a small part of what the machine has left.
+      keep = bytes <= available_memory() / 4;
+    } catch (...) {
+    }
+    if (keep) {
+      Kept& k = kept();
+      double* stale = nullptr;
+      {
+        std::lock_guard<std::mutex> lock(k.mutex);
+        stale = std::exchange(k.data, data);
+        k.bytes = bytes;
+      }
+      std::free(stale);
+      return;
+    }
+  }
+  std::free(data);
+}
+
+}  // namespace
+
+FactorStorage::FactorStorage(Eigen::Index capacity) : cap_(capacity) {
+  const std::size_t n = static_cast<std::size_t>(capacity);
+  if (n > 0) data_ = allocate(8 * n * n, bytes_);
+}
+
+FactorStorage::FactorStorage(const FactorStorage& other) : FactorStorage(other.cap_) {
+  if (cap_ > 0) {
+    std::memcpy(data_, other.data_, 8 * static_cast<std::size_t>(cap_) * std::size_t(cap_));
+  }
+}
+
+FactorStorage& FactorStorage::operator=(const FactorStorage& other) {
+  if (this != &other) {
+    FactorStorage copy(other);
+    swap(copy);
+  }
+  return *this;
+}
+
+FactorStorage::FactorStorage(FactorStorage&& other) noexcept
+    : data_(std::exchange(other.data_, nullptr)),
+      cap_(std::exchange(other.cap_, 0)),
+      bytes_(std::exchange(other.bytes_, 0)) {}
+
+FactorStorage& FactorStorage::operator=(FactorStorage&& other) noexcept {
+  if (this != &other) {
+    FactorStorage gone(std::move(other));
+    swap(gone);
+  }
+  return *this;
+}
+
+FactorStorage::~FactorStorage() { deallocate(data_, bytes_); }
+
+void FactorStorage::swap(FactorStorage& other) noexcept {
+  std::swap(data_, other.data_);
+  std::swap(cap_, other.cap_);
+  std::swap(bytes_, other.bytes_);
+}
+
+std::size_t recycled_storage_bytes() {
+  Kept& k = kept();
+  std::lock_guard<std::mutex> lock(k.mutex);
+  return k.bytes;
+}
+
+std::size_t release_recycled_storage() {
+  Kept& k = kept();
+  double* data = nullptr;
+  std::size_t bytes = 0;
+  {
+    std::lock_guard<std::mutex> lock(k.mutex);
+    data = std::exchange(k.data, nullptr);
+    bytes = std::exchange(k.bytes, 0);
+  }
+  std::free(data);
+  return bytes;
+}
+
+}  // namespace gpis_grasp::gpis

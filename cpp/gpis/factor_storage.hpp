@@ -1,0 +1,53 @@
+#pragma once
+/// @file Square column-major storage for the dense GP's Cholesky factor, recycled when large.
+///
+/// Fresh memory is faulted in page by page as the assembly first writes it (the kernel zeroes
+/// every page): at 1000-2000 points with normals that costs the fit 5-20 % beyond the
+/// factorisation (docs/gpis.md). A freed storage of at least kRecycledBytes is kept, one at a
+/// time, for the next storage that it holds, whose writes then land on pages already mapped.
+/// Only storages that the allocator maps by themselves are kept (glibc maps every block from 32
+/// MiB up), so a recycled one starts at the same offset within its page as a fresh one would,
+/// and is used with the same leading dimension: LAPACK sees the same layout and gives the same
+/// bits.
+
+#include <Eigen/Core>
+#include <cstddef>
+
+namespace gpis_grasp::gpis {
+
+/// Storages at least this large are recycled.
+constexpr std::size_t kRecycledBytes = std::size_t(32) << 20;
+
+/// Uninitialised cap x cap column-major doubles (leading dimension cap).
+class FactorStorage {
+ public:
+  FactorStorage() = default;
+  /// Throws std::bad_alloc when the allocator has no memory for it.
+  explicit FactorStorage(Eigen::Index capacity);
+  FactorStorage(const FactorStorage& other);
+  FactorStorage& operator=(const FactorStorage& other);
+  FactorStorage(FactorStorage&& other) noexcept;
+  FactorStorage& operator=(FactorStorage&& other) noexcept;
+  ~FactorStorage();
+  void swap(FactorStorage& other) noexcept;
+
+  double* data() { return data_; }
+  const double* data() const { return data_; }
+  /// Rows (= columns = leading dimension): the capacity in unknowns.
+  Eigen::Index rows() const { return cap_; }
+  Eigen::Map<Eigen::MatrixXd> matrix() { return {data_, cap_, cap_}; }
+  Eigen::Map<const Eigen::MatrixXd> matrix() const { return {data_, cap_, cap_}; }
+
+ private:
+  double* data_ = nullptr;
+  Eigen::Index cap_ = 0;
+  std::size_t bytes_ = 0;  ///< allocated, at least 8 cap^2 (more when recycled from a larger one)
+};
+
+/// Bytes of the storage kept for the next factor (0 when none is kept).
+std::size_t recycled_storage_bytes();
+
+/// Frees the kept storage; returns its bytes.
+std::size_t release_recycled_storage();
+
+}  // namespace gpis_grasp::gpis
