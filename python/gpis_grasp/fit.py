@@ -302,16 +302,22 @@ SIGMA_BOUNDS = (1e-2, 1.0)
 #: surface.
 SPARSE_ABOVE = 1000
 #: ... and with a TiledGPIS above this many, which no process holds whole: one SparseGPIS of
-#: 10^5 surface points with normals holds 2.6 GB of experts (bench/bench_dense.py, scale).
+#: 10^5 surface points with normals holds 3.5 GB of experts (bench/bench_dense.py, scale).
 TILED_ABOVE = 200_000
 #: Above SPARSE_ABOVE points the SparseGPIS on all points takes as its prior mean the exact GP
 #: on the hyperparameter points (whose residual reaches about three length scales off its data,
 #: where the sparse one's reaches a coarse cell or two: concave regions far from the data then
 #: follow the exact GP, not the convex superquadric), and this fraction of the fitted length
-#: scale (the fit on HYPER_POINTS points sees no detail at the spacing of many more). On the
-#: tuning objects with 30 000 scanned points (bench/bench_dense.py, quality) both raised the
-#: volume IoU; 0.5 of the length scale rounded sharp edges the wrong way (random object 008).
+#: scale (the fit on HYPER_POINTS points sees no detail at the spacing of many more), or less
+#: where the points lie closer: DENSE_SPACINGS times the ratio of their spacing to that of the
+#: HYPER_POINTS (sqrt(HYPER_POINTS / N) for N points on a surface): 0.7 up to 5500 points, 0.52
+#: at 10^4, 0.3 at 30 000. On the tuning objects (bench/bench_dense.py, quality): with 30 000
+#: scanned points 0.3 gave a higher volume IoU than 0.5 and than 0.7 on nine of ten; with 10^4
+#: 0.52 at least 0.7's on all ten; with 1500 0.7 higher than 0.3 on five, lower on three
+#: (docs/sparse_gpis.md). A TiledGPIS keeps DENSE_LENGTH_SCALE: at 10^6 points (0.05 of the
+#: length scale) its resolution-128 mesh of the duck had an edge of four faces.
 DENSE_LENGTH_SCALE = 0.7
+DENSE_SPACINGS = 3.0
 #: Above SPARSE_ABOVE points with normals, the dense fit is told which side of the surface it is
 #: on where it is wrong, by the points' generalised winding number (_core.winding_numbers of
 #: SIDE_SOURCES of them, each standing for its share of the area; > 0.8 inside, < 0.2 outside):
@@ -338,6 +344,12 @@ SIDE_NEAR = (0.015, 0.05)
 #: the far grid points' distance is taken to at most this many of the points (long by about
 #: their spacing, a few thousandths of the extent)
 SIDE_NEAREST = 20_000
+
+
+def _dense_length_fraction(surface_points: int) -> float:
+    """The dense GP's length scale over the fitted one for this many surface points."""
+    spacing = math.sqrt(HYPER_POINTS / max(surface_points, 1))
+    return min(DENSE_LENGTH_SCALE, DENSE_SPACINGS * spacing)
 
 
 def _side_observations(
@@ -574,16 +586,20 @@ def fit_shape(
     if len(sub) < n or method in ("sparse", "tiled"):
         h = gp.hyperparameters
         if kind != "exact" and n > SPARSE_ABOVE:  # dense: on the exact GP of the 300 points
+            on = np.ones(n, bool) if vals is None else vals == 0.0  # surface points
+            sided = winding and nrm is not None and np.count_nonzero(on) >= 3
+            # A TiledGPIS does not take the side observations next to the points (below), which
+            # keep thin parts' faces apart at the shorter length scales: it keeps 0.7.
+            tiled = kind != "sparse"
+            fraction = DENSE_LENGTH_SCALE if tiled else _dense_length_fraction(np.count_nonzero(on))
             d = _core.Hyperparameters(
-                DENSE_LENGTH_SCALE * h.length_scale,
+                fraction * h.length_scale,
                 h.variance,
                 h.value_noise_scale,
                 h.gradient_noise_scale,
                 h.normal_scale,
             )
             kern = k.with_parameters(d.length_scale, d.variance)
-            on = np.ones(n, bool) if vals is None else vals == 0.0  # surface points
-            sided = winding and nrm is not None and np.count_nonzero(on) >= 3
             if sided:
                 far = (SIDE_FAR, math.inf)
                 side = _side_observations(gp, pts[on], nrm[on], E, SIDE_FAR_GRID, far, SIDE_FAR_MAX)

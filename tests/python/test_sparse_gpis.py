@@ -222,6 +222,12 @@ def test_fit_shape_chooses_the_method_by_size(monkeypatch):
     assert auto.hyperparameters.length_scale == pytest.approx(
         fit.DENSE_LENGTH_SCALE * auto.prior_mean.hyperparameters.length_scale, rel=1e-12
     )
+    # Points closer than DENSE_SPACINGS of the hyperparameter points' spacing: shorter still.
+    monkeypatch.setattr(fit, "DENSE_SPACINGS", 1.0)
+    closer = gg.fit_shape(pts, nrm)
+    assert closer.hyperparameters.length_scale == pytest.approx(
+        np.sqrt(60 / 400) * closer.prior_mean.hyperparameters.length_scale, rel=1e-12
+    )
     np.testing.assert_allclose(auto.predict(pts).mean, exact.predict(pts).mean, atol=1e-5)
     with pytest.raises(ValueError, match="method must be"):
         gg.fit_shape(pts, nrm, method="dense")
