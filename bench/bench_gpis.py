@@ -162,9 +162,11 @@ def cholesky_section(sizes: list[int], rng: np.random.Generator, repeat: int) ->
     storage it holds. `repeat` rounds, each the four in turn (interleaved, so that a change of the
     machine's load hits them all); the ratios are the medians over the rounds of each / dpotrf
     within a round, with quartiles, in wall and in process CPU time (all threads, which a machine
-    busy with other work disturbs less). The fits start after settle(): OpenBLAS's worker keeps
-    spinning for about 0.1 s after a call and would take a core from the fit's assembly, which a
-    fit meets only right after other BLAS work; the refit meets it, as in the hyperparameter
+    busy with other work disturbs less). The fits and the factorisation start after settle():
+    OpenBLAS's worker keeps spinning for about 0.1 s after a call and would take a core from the
+    fit's assembly, which a fit meets only right after other BLAS work, and a worker still
+    spinning starts a factorisation sooner than one asleep, so both start with it asleep. The
+    refit runs right after the factorisation, the worker spinning, as in the hyperparameter
     search. The GPs are freed outside the timings, as the factorised matrix is."""
     print(f"fit and refit / Cholesky of the same matrix alone (dpotrf in place, {repeat} rounds):")
     for n in sizes:
@@ -188,6 +190,7 @@ def cholesky_section(sizes: list[int], rng: np.random.Generator, repeat: int) ->
                     x, normals=nrm, value_noise=VALUE_NOISE, gradient_noise=GRADIENT_NOISE
                 )
             A = np.array(K, order="F")
+            settle()
             with timers[2]:
                 _core._cholesky_lower_inplace(A)
             h = gp.hyperparameters

@@ -23,7 +23,8 @@ Kept& kept() {
   return *k;
 }
 
-double* allocate(std::size_t need, std::size_t& bytes) {
+double* allocate(std::size_t need, std::size_t& bytes, bool& recycled) {
+  recycled = false;
   if (need >= kRecycledBytes) {
     Kept& k = kept();
     double* stale = nullptr;
@@ -32,6 +33,7 @@ double* allocate(std::size_t need, std::size_t& bytes) {
       // At most twice the size asked for: a larger one would hold memory the factor never uses.
       if (k.data != nullptr && k.bytes >= need && k.bytes / 2 <= need) {
         bytes = std::exchange(k.bytes, 0);
+        recycled = true;
         return std::exchange(k.data, nullptr);
       }
       stale = std::exchange(k.data, nullptr);
@@ -73,7 +75,7 @@ void deallocate(double* data, std::size_t bytes) noexcept {
 
 FactorStorage::FactorStorage(Eigen::Index capacity) : cap_(capacity) {
   const std::size_t n = static_cast<std::size_t>(capacity);
-  if (n > 0) data_ = allocate(8 * n * n, bytes_);
+  if (n > 0) data_ = allocate(8 * n * n, bytes_, recycled_);
 }
 
 FactorStorage::FactorStorage(const FactorStorage& other) : FactorStorage(other.cap_) {
@@ -93,7 +95,8 @@ FactorStorage& FactorStorage::operator=(const FactorStorage& other) {
 FactorStorage::FactorStorage(FactorStorage&& other) noexcept
     : data_(std::exchange(other.data_, nullptr)),
       cap_(std::exchange(other.cap_, 0)),
-      bytes_(std::exchange(other.bytes_, 0)) {}
+      bytes_(std::exchange(other.bytes_, 0)),
+      recycled_(std::exchange(other.recycled_, false)) {}
 
 FactorStorage& FactorStorage::operator=(FactorStorage&& other) noexcept {
   if (this != &other) {
@@ -109,6 +112,7 @@ void FactorStorage::swap(FactorStorage& other) noexcept {
   std::swap(data_, other.data_);
   std::swap(cap_, other.cap_);
   std::swap(bytes_, other.bytes_);
+  std::swap(recycled_, other.recycled_);
 }
 
 std::size_t recycled_storage_bytes() {

@@ -37,11 +37,14 @@ class FactorStorage {
   Eigen::Index rows() const { return cap_; }
   Eigen::Map<Eigen::MatrixXd> matrix() { return {data_, cap_, cap_}; }
   Eigen::Map<const Eigen::MatrixXd> matrix() const { return {data_, cap_, cap_}; }
+  /// Whether this storage was a freed one's (its pages mapped already) rather than fresh memory.
+  bool recycled() const { return recycled_; }
 
  private:
   double* data_ = nullptr;
   Eigen::Index cap_ = 0;
   std::size_t bytes_ = 0;  ///< allocated, at least 8 cap^2 (more when recycled from a larger one)
+  bool recycled_ = false;
 };
 
 /// Bytes of the storage kept for the next factor (0 when none is kept).

@@ -2,6 +2,10 @@
 
 #include <omp.h>
 
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
 #include <algorithm>
 #include <atomic>
 #include <cmath>
@@ -196,15 +200,35 @@ void run_chunks(Index n, Index chunk, int threads, const Body& body) {
   for (std::thread& t : team) t.join();
 }
 
+/// Writes a, b, c, e to p[0..3]; with `stream`, past the caches where p is 16-byte aligned.
+inline void store4(double* p, double a, double b, double c, double e, bool stream) {
+#if defined(__SSE2__)
+  if (stream && (reinterpret_cast<std::uintptr_t>(p) & 15) == 0) {
+    _mm_stream_pd(p, _mm_set_pd(b, a));
+    _mm_stream_pd(p + 2, _mm_set_pd(e, c));
+    return;
+  }
+#endif
+  p[0] = a;
+  p[1] = b;
+  p[2] = c;
+  p[3] = e;
+}
+
 /// Fills the lower block triangle of K (column-major, leading dimension ld) at absolute unknown
 /// indices: rows of observations [obs_begin, n) against columns of observations [0, i], then adds
 /// diag_extra(i, component) on the diagonal. Only what the factorisation reads is written, in
 /// place. Column by column: the blocks of one column observation lie one below the other, so the
 /// writes stream through whole cache lines (row by row they would straddle 1 + d columns a leading
-/// dimension apart, filling each cache line half at a time).
+/// dimension apart, filling each cache line half at a time). With `stream` (a whole matrix, whose
+/// columns are written from top to bottom) the 4 x 4 blocks go past the caches: a matrix larger
+/// than them is read back from memory by the factorisation anyway, and ordinary stores would first
+/// read every line they fill (at 2000 unknowns the assembly took 2-3.5 ms against 1.6 ms for
+/// writing its 16 MB once).
 template <class DiagExtra>
 void assemble_lower(const Kernel& kernel, const Observations& o, const std::vector<Index>& off,
-                    Index obs_begin, double* K, Index ld, const DiagExtra& diag_extra) {
+                    Index obs_begin, double* K, Index ld, bool stream,
+                    const DiagExtra& diag_extra) {
   const Index n = o.points.rows();
   const int d = static_cast<int>(o.points.cols());
   const Index k = n - obs_begin;
@@ -225,13 +249,12 @@ void assemble_lower(const Kernel& kernel, const Observations& o, const std::vect
         if (d == 3 && grad_j && o.has_normal(i)) {
           // covariance_block's expressions for the common case, written here where the compiler
           // sees the block's shape: the same operations, so the same bits.
-          out[0] = g.g0;
-          for (int a = 0; a < 3; ++a) out[1 + a] = g.g1 * dv[a];
+          store4(out, g.g0, g.g1 * dv[0], g.g1 * dv[1], g.g1 * dv[2], stream);
           for (int b = 0; b < 3; ++b) {
-            double* col = out + (1 + b) * ld;
-            col[0] = -g.g1 * dv[b];
-            for (int a = 0; a < 3; ++a)
-              col[1 + a] = -((a == b ? g.g1 : 0.0) + g.g2 * dv[a] * dv[b]);
+            store4(out + (1 + b) * ld, -g.g1 * dv[b],
+                   -((0 == b ? g.g1 : 0.0) + g.g2 * dv[0] * dv[b]),
+                   -((1 == b ? g.g1 : 0.0) + g.g2 * dv[1] * dv[b]),
+                   -((2 == b ? g.g1 : 0.0) + g.g2 * dv[2] * dv[b]), stream);
           }
         } else {
           covariance_block(g, dv, d, o.has_normal(i) != 0, grad_j, out, ld);
@@ -241,6 +264,9 @@ void assemble_lower(const Kernel& kernel, const Observations& o, const std::vect
         for (Index u = off[j]; u < off[j + 1]; ++u) K[u + u * ld] += diag_extra(j, int(u - off[j]));
       }
     }
+#if defined(__SSE2__)
+    if (stream) _mm_sfence();  // the streamed stores visible before the factorisation reads them
+#endif
   };
   // Columns hold from k (old observations) down to 1 block: small chunks balance that. Inside an
   // OpenMP parallel region the caller's threads are busy already, as OpenMP's own nesting assumes.
@@ -338,9 +364,13 @@ void Gpis::refit(Observations obs, double start_jitter, bool in_place) {
   Eigen::VectorXd diag(nu);
   const Hyperparameters h = hyperparameters();
   const bool folded = folds_residuals(nu, cap);
+  // Streamed stores only into pages mapped already: a fresh page's first write faults it in and
+  // the kernel zeroes it through the caches, where ordinary stores then find it (at 2000 unknowns
+  // streaming made fits into fresh storage 1.38-1.40 times the factorisation, against 1.29-1.38).
+  const bool stream = in_place || L.recycled();
   const double jitter =
       exact_gp::factor_with_jitter(start_jitter, "the Gram matrix", [&](double j) {
-        assemble_lower(kernel_, obs, off, 0, L.data(), cap, [&](Index i, int comp) {
+        assemble_lower(kernel_, obs, off, 0, L.data(), cap, stream, [&](Index i, int comp) {
           return exact_gp::diag_noise(obs, i, comp, h) +
                  j * exact_gp::prior_variance(kernel_, comp);
         });
@@ -384,7 +414,7 @@ void Gpis::refit(Observations obs, double start_jitter, bool in_place) {
 void Gpis::recompute_factor() {
   const Index cap = chol_.rows();
   const Hyperparameters h = hyperparameters();
-  assemble_lower(kernel_, obs_, offset_, 0, chol_.data(), cap, [&](Index i, int comp) {
+  assemble_lower(kernel_, obs_, offset_, 0, chol_.data(), cap, true, [&](Index i, int comp) {
     return exact_gp::diag_noise(obs_, i, comp, h) +
            jitter_ * exact_gp::prior_variance(kernel_, comp);
   });
@@ -422,7 +452,7 @@ bool Gpis::try_incremental(Observations& obs, Index obs_begin) {
   // Rows of the new unknowns: [K21 K22]; the old factor L11 is not touched, so a failure below
   // leaves the GP as it was.
   const Hyperparameters h = hyperparameters();
-  assemble_lower(kernel_, obs, off, obs_begin, chol_.data(), ld, [&](Index i, int comp) {
+  assemble_lower(kernel_, obs, off, obs_begin, chol_.data(), ld, false, [&](Index i, int comp) {
     return exact_gp::diag_noise(obs, i, comp, h) +
            jitter_ * exact_gp::prior_variance(kernel_, comp);
   });
