@@ -364,10 +364,12 @@ void Gpis::refit(Observations obs, double start_jitter, bool in_place) {
   Eigen::VectorXd diag(nu);
   const Hyperparameters h = hyperparameters();
   const bool folded = folds_residuals(nu, cap);
-  // Streamed stores only into pages mapped already: a fresh page's first write faults it in and
-  // the kernel zeroes it through the caches, where ordinary stores then find it (at 2000 unknowns
-  // streaming made fits into fresh storage 1.38-1.40 times the factorisation, against 1.29-1.38).
-  const bool stream = in_place || L.recycled();
+  // Streamed stores only into a matrix larger than the caches (which the factorisation reads back
+  // from memory anyway) and into pages mapped already: a fresh page's first write faults it in
+  // and the kernel zeroes it through the caches, where ordinary stores then find it (at 2000
+  // unknowns streaming made fits into fresh storage 1.38-1.40 times the factorisation, against
+  // 1.28-1.32).
+  const bool stream = (in_place || L.recycled()) && folded;
   const double jitter =
       exact_gp::factor_with_jitter(start_jitter, "the Gram matrix", [&](double j) {
         assemble_lower(kernel_, obs, off, 0, L.data(), cap, stream, [&](Index i, int comp) {
@@ -414,12 +416,12 @@ void Gpis::refit(Observations obs, double start_jitter, bool in_place) {
 void Gpis::recompute_factor() {
   const Index cap = chol_.rows();
   const Hyperparameters h = hyperparameters();
-  assemble_lower(kernel_, obs_, offset_, 0, chol_.data(), cap, true, [&](Index i, int comp) {
+  const bool folded = folds_residuals(n_u_, cap);
+  assemble_lower(kernel_, obs_, offset_, 0, chol_.data(), cap, folded, [&](Index i, int comp) {
     return exact_gp::diag_noise(obs_, i, comp, h) +
            jitter_ * exact_gp::prior_variance(kernel_, comp);
   });
   // Factorised as the refit did, with the residual row where it had one: the same bits.
-  const bool folded = folds_residuals(n_u_, cap);
   if (folded) append_residual_row(resid_, n_u_, chol_.data(), cap);
   linalg::cholesky_lower({chol_.data(), int(n_u_ + folded), int(n_u_ + folded), int(cap)});
 }

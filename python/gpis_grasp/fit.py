@@ -498,7 +498,8 @@ def fit_shape(
     one up to TILED_ABOVE and the tiled one above. The hyperparameters are fitted with the exact
     GP on at most 300 of the points either way. Above SPARSE_ABOVE points the sparse or tiled
     GP's prior mean is that exact GP on the 300 points (so its reach decides far from the data),
-    and its length scale DENSE_LENGTH_SCALE of theirs. With normals and `winding`, both are then
+    and its length scale DENSE_LENGTH_SCALE of theirs, the sparse one's shorter where the points
+    lie closer (DENSE_SPACINGS). With normals and `winding`, both are then
     told the side of the surface by the points' winding number where they are wrong or shallow
     off the surface (SIDE_SOURCES): the returned GP holds those value observations after the
     points. The winding number needs every normal pointing out: pass winding=False for normals
@@ -590,8 +591,11 @@ def fit_shape(
             sided = winding and nrm is not None and np.count_nonzero(on) >= 3
             # A TiledGPIS does not take the side observations next to the points (below), which
             # keep thin parts' faces apart at the shorter length scales: it keeps 0.7.
-            tiled = kind != "sparse"
-            fraction = DENSE_LENGTH_SCALE if tiled else _dense_length_fraction(np.count_nonzero(on))
+            fraction = (
+                _dense_length_fraction(np.count_nonzero(on))
+                if kind == "sparse"
+                else DENSE_LENGTH_SCALE
+            )
             d = _core.Hyperparameters(
                 fraction * h.length_scale,
                 h.variance,
