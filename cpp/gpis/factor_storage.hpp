@@ -2,8 +2,8 @@
 /// @file Square column-major storage for the dense GP's Cholesky factor, recycled when large.
 ///
 /// Fresh memory is faulted in page by page as the assembly first writes it (the kernel zeroes
-/// every page): at 1000-2000 points with normals that costs the fit 5-20 % beyond the
-/// factorisation (docs/gpis.md). A freed storage of at least kRecycledBytes is kept, one at a
+/// every page): at 500-2000 points with normals that added 3-15 % of the factorisation's time to
+/// the fit (docs/gpis.md). A freed storage of at least kRecycledBytes is kept, one at a
 /// time, for the next storage that it holds, whose writes then land on pages already mapped.
 /// Only storages that the allocator maps by themselves are kept (glibc maps every block from 32
 /// MiB up), so a recycled one starts at the same offset within its page as a fresh one would,
