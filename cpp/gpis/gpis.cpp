@@ -307,15 +307,17 @@ Index factor_capacity(Index nu, double workspace, const std::string& what) {
   return std::clamp(fits, nu, want);
 }
 
+/// Whether a factor storage of capacity cap is a large one (kRecycledBytes or more): larger than
+/// the caches, recycled when freed.
+bool large_factor(Index cap) { return storage_bytes(cap) >= static_cast<double>(kRecycledBytes); }
+
 /// Whether a refit of nu unknowns in storage of capacity cap computes w = L^-1 r within the
 /// factorisation: the residuals r appended as row nu of the matrix make row nu of its factor w^T
 /// (the Cholesky factor of [K, r; r^T, c] is [L, 0; w^T, sqrt(c - w^T w)]), which saves the
 /// separate forward solve, a pass over the factor (1-3 % of a fit). Only for factors from
 /// kRecycledBytes up (over 1600 unknowns): the summation order differs from dtrsv's in the last
 /// bits, and the smaller GPs of the simulated grasps, which are chaotic, keep dtrsv's.
-bool folds_residuals(Index nu, Index cap) {
-  return cap > nu && storage_bytes(cap) >= static_cast<double>(kRecycledBytes);
-}
+bool folds_residuals(Index nu, Index cap) { return cap > nu && large_factor(cap); }
 
 /// Writes r^T as row nu of the lower triangle (columns 0..nu-1) and a corner c so large that
 /// c - w^T w is c: the last pivot is positive whatever w is, and stays far from overflow.
@@ -369,7 +371,7 @@ void Gpis::refit(Observations obs, double start_jitter, bool in_place) {
   // and the kernel zeroes it through the caches, where ordinary stores then find it (at 2000
   // unknowns streaming made fits into fresh storage 1.38-1.40 times the factorisation, against
   // 1.28-1.32).
-  const bool stream = (in_place || L.recycled()) && folded;
+  const bool stream = (in_place || L.recycled()) && large_factor(cap);
   const double jitter =
       exact_gp::factor_with_jitter(start_jitter, "the Gram matrix", [&](double j) {
         assemble_lower(kernel_, obs, off, 0, L.data(), cap, stream, [&](Index i, int comp) {
@@ -417,7 +419,8 @@ void Gpis::recompute_factor() {
   const Index cap = chol_.rows();
   const Hyperparameters h = hyperparameters();
   const bool folded = folds_residuals(n_u_, cap);
-  assemble_lower(kernel_, obs_, offset_, 0, chol_.data(), cap, folded, [&](Index i, int comp) {
+  const bool stream = large_factor(cap);  // in place: its pages are mapped
+  assemble_lower(kernel_, obs_, offset_, 0, chol_.data(), cap, stream, [&](Index i, int comp) {
     return exact_gp::diag_noise(obs_, i, comp, h) +
            jitter_ * exact_gp::prior_variance(kernel_, comp);
   });

@@ -588,14 +588,11 @@ def fit_shape(
         h = gp.hyperparameters
         if kind != "exact" and n > SPARSE_ABOVE:  # dense: on the exact GP of the 300 points
             on = np.ones(n, bool) if vals is None else vals == 0.0  # surface points
-            sided = winding and nrm is not None and np.count_nonzero(on) >= 3
+            n_on = int(np.count_nonzero(on))
+            sided = winding and nrm is not None and n_on >= 3
             # A TiledGPIS does not take the side observations next to the points (below), which
             # keep thin parts' faces apart at the shorter length scales: it keeps 0.7.
-            fraction = (
-                _dense_length_fraction(np.count_nonzero(on))
-                if kind == "sparse"
-                else DENSE_LENGTH_SCALE
-            )
+            fraction = _dense_length_fraction(n_on) if kind == "sparse" else DENSE_LENGTH_SCALE
             d = _core.Hyperparameters(
                 fraction * h.length_scale,
                 h.variance,
