@@ -2,13 +2,16 @@
 
 A touch of a target point p with estimated outward normal n (both in world) by one fingertip:
 
-1. **transit**: the tip rises to a safe height (``clearance`` above the estimate's top), moves over
-   the pre-touch point p + standoff n and descends to it, turning its contact face to -n;
-2. **approach** along -n at ``approach_speed`` until a pad reads ``contact_force``, at most
-   ``overshoot`` beyond p (no contact by then: the touch *missed*; a pad contact already in
-   transit: *blocked*, no approach);
+1. **transit** to the pre-touch point p + standoff n, turning the contact face to -n: straight
+   there when that line keeps ``direct_clearance`` from the estimate, or else up to a safe height
+   (``clearance`` above the estimate's top), over the pre-touch point and down to it;
+2. **approach** along -n until a pad reads ``contact_force``, at most ``overshoot`` beyond p (no
+   contact by then: the touch *missed*; a pad contact already in transit: *blocked*, no
+   approach): at ``lead_speed`` while the tip is farther than ``slow_from`` from p (the caller's
+   margin for the surface's error there, by default the whole standoff), then at
+   ``approach_speed``;
 3. **retract** the way the hand came: the commands it followed, backwards, out along the
-   approach and up the descent.
+   approach and back along the straight transit or up the descent.
 
 Every control step is one solve of the task-variable controller's step (the C++
 :class:`~gpis_grasp._core.StepSolver`, the same per-step solve as Algorithm 1) for the task
@@ -70,6 +73,10 @@ class TouchConfig:
     #: m/s along -n: the pads read contact within a control step, so the tip presses at most
     #: a few tenths of a millimetre further before it stops
     approach_speed: float = 0.03
+    #: m/s along -n while the tip is farther from the target than the caller's margin for the
+    #: surface's error (``slow_from``); a contact there comes early, from a surface well outside
+    #: the estimate, and is read as at approach_speed, a step later
+    lead_speed: float = 0.08
     overshoot: float = 0.02  #: m past the target before the touch counts as missed
     contact_force: float = 0.05  #: N read by any pad: contact, the approach stops
     settle_time: float = 0.3  #: s at most waited at the pre-touch pose for the joints to arrive
@@ -87,12 +94,16 @@ class TouchConfig:
     max_joint_step: float = 0.03  #: rad per iteration
     #: rad, the other fingers' proximal joints while one touches (negative: bent back, open)
     open_angle: float = -1.3
+    #: f the touching face keeps on a straight transit to the pre-touch point (f 0.1: 1 cm); a
+    #: line that comes closer to the estimate goes over its top instead (None: always over)
+    direct_clearance: float | None = 0.1
 
     def __post_init__(self) -> None:
         for name in (
             "standoff",
             "transit_speed",
             "approach_speed",
+            "lead_speed",
             "overshoot",
             "contact_force",
             "settle_time",
@@ -111,6 +122,9 @@ class TouchConfig:
                 raise ValueError(f"TouchConfig.{name} must be finite and >= 0, got {v!r}")
         if self.iterations < 1:
             raise ValueError(f"TouchConfig.iterations must be >= 1, got {self.iterations!r}")
+        v = self.direct_clearance
+        if v is not None and not (math.isfinite(v) and v >= 0):
+            raise ValueError(f"TouchConfig.direct_clearance must be >= 0 or None, got {v!r}")
 
 
 @dataclass
@@ -124,7 +138,8 @@ class TouchPlan:
     transit: np.ndarray  #: (T, n) commands
     approach: np.ndarray  #: (A, n) commands
     error: float  #: m, the largest distance of the planned tip from its path
-    descent: int = 0  #: index in transit where the descent to the pre-touch point begins
+    #: index in transit where the descent to the pre-touch point begins (0: a straight transit)
+    descent: int = 0
 
 
 @dataclass
@@ -413,15 +428,20 @@ class TouchMotion:
         segments: list[_Segment],
         q_rest: np.ndarray,
         clear: bool = True,
+        wait: str = "each",
     ) -> tuple[np.ndarray, float]:
         """Commands (T, n) that follow the segments kinematically from q, and the largest
-        tracking error at the segments' ends (clear: with the hand kept off the estimate)."""
+        tracking error at the segments' ends (clear: with the hand kept off the estimate; wait
+        "each": every segment's end waits for joints still on their way, "last": only the
+        last's, the segments run as one path)."""
         out, worst = [], 0.0
-        for seg in segments:
+        for i, seg in enumerate(segments):
             for k in range(seg.steps):
                 p, z = seg.at(k)
                 q, err = self._step(q, finger, p, z, q_rest, clear)
                 out.append(q)
+            if wait == "last" and i + 1 < len(segments):
+                continue
             # a segment's end waits for joints still on their way (at most 0.2 s)
             for _ in range(int(round(0.2 / self.cfg.control_dt))):
                 if err < 0.5 * self.cfg.tolerance:
@@ -439,12 +459,32 @@ class TouchMotion:
         return float(np.asarray(self.potential.evaluate(pts).value).min())
 
     # ---- planning ----
+    def _line_clear(self, a: np.ndarray, b: np.ndarray) -> bool:
+        """Whether the straight line from a to b (3,) keeps f >= cfg.direct_clearance all the
+        way (every 5 mm)."""
+        if self.cfg.direct_clearance is None:
+            return False
+        n = max(2, int(math.ceil(float(np.linalg.norm(b - a)) / 0.005)) + 1)
+        line = a[None] + np.linspace(0.0, 1.0, n)[:, None] * (b - a)[None]
+        f = np.asarray(self.potential.evaluate(line).value)
+        return bool(f.min() >= self.cfg.direct_clearance)
+
     def _overshoot(self, overshoot: float | None) -> float:
         """m the approach goes past the target: overshoot, or by default cfg.overshoot."""
         v = self.cfg.overshoot if overshoot is None else float(overshoot)
         if not (math.isfinite(v) and v > 0.0):
             raise ValueError(f"overshoot must be positive and finite, got {overshoot!r}")
         return v
+
+    def _slow_from(self, slow_from: float | None) -> float:
+        """m before the target the approach slows to cfg.approach_speed: slow_from, at most the
+        standoff, or by default the whole standoff."""
+        if slow_from is None:
+            return self.cfg.standoff
+        v = float(slow_from)
+        if not (math.isfinite(v) and v >= 0.0):
+            raise ValueError(f"slow_from must be finite and >= 0, got {slow_from!r}")
+        return min(v, self.cfg.standoff)
 
     def _waypoints(
         self,
@@ -454,7 +494,10 @@ class TouchMotion:
         normal: np.ndarray,
         top: float,
         overshoot: float,
-    ) -> tuple[list[_Segment], list[_Segment]]:
+        slow_from: float,
+    ) -> tuple[list[_Segment], list[_Segment], list[_Segment]]:
+        """The transit over the top (up, over, down), the straight one (empty when its line
+        comes closer to the estimate than cfg.direct_clearance) and the approach."""
         cfg = self.cfg
         x0, z0 = self.face(q, finger)
         pre = target + cfg.standoff * normal
@@ -468,13 +511,20 @@ class TouchMotion:
             _Segment.between(w1, w2, z0, zt, sp, dt),
             _Segment.between(w2, pre, zt, zt, sp, dt),
         ]
+        direct = [_Segment.between(x0, pre, z0, zt, sp, dt)] if self._line_clear(x0, pre) else []
         end = target - overshoot * normal
+        slow = target + slow_from * normal
         step = cfg.approach_speed * dt  # linear timing: constant speed
+        lead = cfg.standoff - slow_from
         approach = [
-            _Segment(pre, target, zt, zt, max(1, int(math.ceil(cfg.standoff / step)))),
+            _Segment(pre, slow, zt, zt, max(1, int(math.ceil(lead / (cfg.lead_speed * dt))))),
+            _Segment(slow, target, zt, zt, max(1, int(math.ceil(slow_from / step)))),
             _Segment(target, end, zt, zt, max(1, int(math.ceil(overshoot / step)))),
         ]
-        return transit, approach
+        if lead <= 0.0:
+            approach[1] = _Segment(pre, target, zt, zt, approach[1].steps)
+            del approach[0]
+        return transit, direct, approach
 
     def plan(
         self,
@@ -483,10 +533,12 @@ class TouchMotion:
         normal: np.ndarray,
         top: float,
         overshoot: float | None = None,
+        slow_from: float | None = None,
     ) -> TouchPlan | str:
         """The motion that touches target (3,) with estimated outward normal (3,) from joints q
         (n,), the transit above height top (m; the estimate's highest point), the approach going
-        on overshoot (m; default cfg.overshoot) past the target: the plan of the
+        on overshoot (m; default cfg.overshoot) past the target, at cfg.approach_speed from
+        slow_from (m; default the standoff) before it: the plan of the
         first finger (the one whose pre-touch pose is closest in joint space) that follows its
         path within cfg.transit_tolerance and reaches the target within cfg.tolerance; or, when
         none can, the reason (a str)."""
@@ -497,6 +549,7 @@ class TouchMotion:
         q = np.clip(np.asarray(q, dtype=float), self.lo, self.hi)
         cfg = self.cfg
         overshoot = self._overshoot(overshoot)
+        slow_from = self._slow_from(slow_from)
         pre = target + cfg.standoff * normal
         # rank the fingers by how far the joints move to put each at the pre-touch pose
         ranked = []
@@ -510,22 +563,32 @@ class TouchMotion:
         for _, _, k in sorted(ranked):
             name = FINGERS[k].name
             q_rest = self.rest_posture(q, k)
-            transit, approach = self._waypoints(q, k, target, normal, top, overshoot)
-            q_over, err_over = self._run(q, k, transit[:2], q_rest)
-            q_down, err_down = self._run(q_over[-1], k, transit[2:], q_rest)
-            qt, err_t = np.vstack([q_over, q_down]), max(err_over, err_down)
-            if err_t > cfg.transit_tolerance:
-                reasons.append(f"{name} {1000 * err_t:.0f} mm off in transit")
+            transit, direct, approach = self._waypoints(
+                q, k, target, normal, top, overshoot, slow_from
+            )
+            # straight when the line is clear, else (or when that plan fails) over the top
+            paths = ([([], direct)] if direct else []) + [(transit[:2], transit[2:])]
+            for over, down in paths:
+                q_over, err_over = (
+                    self._run(q, k, over, q_rest) if over else (np.zeros((0, self.n)), 0.0)
+                )
+                q_down, err_down = self._run(q_over[-1] if over else q, k, down, q_rest)
+                qt, err_t = np.vstack([q_over, q_down]), max(err_over, err_down)
+                if err_t > cfg.transit_tolerance:
+                    reasons.append(f"{name} {1000 * err_t:.0f} mm off in transit")
+                    continue
+                if self._inside(qt, k) < 0.0:
+                    reasons.append(f"{name}'s hand enters the estimate in transit")
+                    continue
+                break
+            else:
                 continue
-            if self._inside(qt, k) < 0.0:
-                reasons.append(f"{name}'s hand enters the estimate in transit")
-                continue
-            qa, err_a = self._run(qt[-1], k, approach[:1], q_rest)
+            qa, err_a = self._run(qt[-1], k, approach[:-1], q_rest, wait="last")
             if err_a > cfg.tolerance:
                 reasons.append(f"{name} {1000 * err_a:.0f} mm off at the target")
                 continue
             # past the target, inside the estimate: the tip's line only (a contact stops it)
-            qo, _ = self._run(qa[-1], k, approach[1:], q_rest, clear=False)
+            qo, _ = self._run(qa[-1], k, approach[-1:], q_rest, clear=False)
             return TouchPlan(
                 k, target, normal, qt, np.vstack([qa, qo]), max(err_t, err_a), len(q_over)
             )
@@ -542,11 +605,14 @@ class TouchMotion:
         on_step: Callable[[str, np.ndarray, TactileState], None] | None = None,
         on_touch: Callable[[TactileState], None] | None = None,
         overshoot: float | None = None,
+        slow_from: float | None = None,
     ) -> TouchResult:
         """Plans and runs one touch of target with estimated normal on the object `body` in the
         simulation, from the joints where they stand, the approach going on overshoot (m; default
-        cfg.overshoot) past the target before the touch counts as missed. on_step(phase, q_cmd,
-        tactile) is called after every control step (phase "transit", "approach" or "retract"),
+        cfg.overshoot) past the target before the touch counts as missed, at cfg.approach_speed
+        from slow_from (m; default the standoff) before the target and at cfg.lead_speed until
+        then. on_step(phase, q_cmd, tactile) is called after every control step (phase
+        "transit", "approach" or "retract"),
         e.g. to record; on_touch(reading) once with the touch the pads read (one touch point: the
         pressure-weighted centre of the pad that read most, the object's normal opposite the
         pad's), e.g. to fuse it. The hand ends at the safe height above the pre-touch point."""
@@ -556,7 +622,7 @@ class TouchMotion:
         n_sub = max(1, int(round(cfg.control_dt / sim.time_step)))
         t0 = sim.time
         overshoot = self._overshoot(overshoot)
-        plan = self.plan(sim.q(), target, normal, top, overshoot)
+        plan = self.plan(sim.q(), target, normal, top, overshoot, slow_from)
         if isinstance(plan, str):
             return TouchResult("unreachable", target, normal, reason=plan)
         finger = FINGERS[plan.finger]
@@ -632,8 +698,8 @@ class TouchMotion:
             if on_touch is not None:
                 on_touch(reading)
         # retract: the way the hand came, backwards (commands it has followed, clear of the
-        # object): out along the approach and up the descent to the safe height; blocked in
-        # transit, back to where that leg began
+        # object): out along the approach and up the descent to the safe height (back along a
+        # straight transit to where it began); blocked in transit, back to where that leg began
         if blocked:
             back = plan.transit[sent_index[0] :: -1]
             start = plan.descent if sent_index[0] >= plan.descent else 0
@@ -643,7 +709,7 @@ class TouchMotion:
                 [
                     # away from the surface: the approach 3x and the descent 2x as fast
                     plan.approach[sent_index[1] :: -3],
-                    plan.transit[: plan.descent - 1 : -2],
+                    plan.transit[: plan.descent - 1 if plan.descent else None : -2],
                 ]
             )
         for q_cmd in back:

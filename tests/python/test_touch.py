@@ -134,6 +134,53 @@ def test_a_deeper_search_finds_a_surface_beyond_the_default_overshoot(robot) -> 
     assert abs(deep.error - 0.03) < 0.004  # read on the true surface, 3 cm beyond the target
 
 
+def test_the_transit_goes_straight_past_a_clear_line_and_over_the_top_past_the_object(robot):
+    scene, potential, b = _can_scene(robot)
+    c, radius = b.mean(axis=0), 0.5 * (b[1, 0] - b[0, 0])
+    motion = TouchMotion(robot, potential, TABLE_TOP_Z)
+    q = scene.sim.q()
+    plans = {}
+    for name, n in (("front", (-1.0, 0.0, 0.0)), ("side", (0.0, 1.0, 0.0)), ("back", (1.0, 0, 0))):
+        n = np.array(n)
+        target = c + radius * n
+        plans[name] = motion.plan(q, target, n, b[1, 2])
+        assert not isinstance(plans[name], str), plans[name]
+
+    def tip_path(plan):
+        return np.array([motion.face(qk, plan.finger)[0] for qk in plan.transit])
+
+    # the hand faces the can's front and sides: straight to the pre-touch point, 1 cm clear
+    for name in ("front", "side"):
+        plan = plans[name]
+        assert plan.descent == 0, name
+        f = np.asarray(potential.evaluate(tip_path(plan)).value)
+        assert f.min() > 0.08, (name, f.min())
+    # the back lies behind the can: over its top (clearance 4 cm), then down
+    back = plans["back"]
+    assert back.descent > 0
+    assert tip_path(back)[:, 2].max() > b[1, 2] + 0.035
+
+
+def test_the_approach_slows_only_near_the_target(robot) -> None:
+    # the same touch with the default (slow over the whole 2 cm standoff) and slowing 5 mm
+    # before the target: the second is shorter and reads the same point, the can unmoved
+    scene, potential, b = _can_scene(robot)
+    c, radius = b.mean(axis=0), 0.5 * (b[1, 0] - b[0, 0])
+    n = np.array([0.0, 1.0, 0.0])
+    target = c + radius * n
+    motion = TouchMotion(robot, potential, TABLE_TOP_Z)
+    slow = motion.touch(scene.sim, target, n, b[1, 2], scene.body)
+    fast = motion.touch(scene.sim, target, n, b[1, 2], scene.body, slow_from=0.005)
+    assert slow.status == fast.status == "touched", (slow.reason, fast.reason)
+    plan_slow = motion.plan(scene.sim.q(), target, n, b[1, 2])
+    plan_fast = motion.plan(scene.sim.q(), target, n, b[1, 2], slow_from=0.005)
+    # 2 cm at 3 cm/s against 1.5 cm at 8 cm/s and 5 mm at 3 cm/s (control steps of 10 ms)
+    assert len(plan_slow.approach) - len(plan_fast.approach) > 30
+    assert fast.duration < slow.duration - 0.2
+    assert fast.error < 0.002 and fast.object_displacement < 0.002
+    assert np.linalg.norm(fast.contact - slow.contact) < 0.001
+
+
 def test_touch_refuses_bad_input(robot) -> None:
     scene, potential, b = _can_scene(robot)
     motion = TouchMotion(robot, potential, TABLE_TOP_Z)
@@ -143,7 +190,13 @@ def test_touch_refuses_bad_input(robot) -> None:
         motion.touch(scene.sim, b.mean(axis=0), np.array([0, 0, 1.0]), 0.8, 2, overshoot=-0.01)
     with pytest.raises(ValueError, match="overshoot"):
         motion.plan(scene.sim.q(), b.mean(axis=0), np.array([0, 0, 1.0]), 0.8, overshoot=np.nan)
+    with pytest.raises(ValueError, match="slow_from"):
+        motion.touch(scene.sim, b.mean(axis=0), np.array([0, 0, 1.0]), 0.8, 2, slow_from=-0.01)
     with pytest.raises(ValueError, match="approach_speed"):
         TouchConfig(approach_speed=0.0)
+    with pytest.raises(ValueError, match="lead_speed"):
+        TouchConfig(lead_speed=float("inf"))
+    with pytest.raises(ValueError, match="direct_clearance"):
+        TouchConfig(direct_clearance=-0.1)
     with pytest.raises(ValueError, match="hand_margin"):
         TouchConfig(hand_margin=float("nan"))

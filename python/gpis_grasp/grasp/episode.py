@@ -89,6 +89,9 @@ class Episode:
         self.tracker: ObjectTracker | None = None
         #: the camera lost sight of the object during the exploration (off the table)
         self.lost = False
+        #: (M, 3) the estimate's frame: points the exploration's missed touches found free,
+        #: kept outside every refit of the view superquadric
+        self.free_space = np.zeros((0, 3))
         self.track_rng: np.random.Generator | None = None
 
     @property
@@ -134,13 +137,15 @@ class Episode:
             free=free,
         )
 
-    def refit(self, stereo: RayReading, free: np.ndarray | None = None) -> None:
+    def refit(self, stereo: RayReading) -> None:
         """The estimate fitted anew to the stereo reading and every touch fused so far (the view
-        superquadric pinned by them, the GPIS conditioned on them), in place of the one the
-        controller, the touch fusion, the tracker and the recorder follow. Only the gpis mode's
-        estimate about the view superquadric is refitted; others stay as they are."""
+        superquadric pinned by them and kept off free_space, the GPIS conditioned on them), in
+        place of the one the controller, the touch fusion, the tracker and the recorder follow.
+        Only the gpis mode's estimate about the view superquadric is refitted; others stay as
+        they are."""
         if self.cfg.preset.estimate != "gpis" or self.cfg.perception.prior_mean != "superquadric":
             return  # only the view superquadric is fitted to touches
+        free = self.free_space if len(self.free_space) else None
         potential, _ = self.estimate(stereo, self.fusion.used, free)
         self.potential = potential
         self.fusion.potential = potential

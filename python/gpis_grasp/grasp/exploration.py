@@ -73,7 +73,8 @@ class ExploreConfig:
     register: bool = False
     #: after every touch the estimate is fitted anew to the stereo view and all touches (the
     #: view superquadric pinned by them): a touch then corrects the shape's size and pose, not
-    #: only the surface within a length scale of it
+    #: only the surface within a length scale of it; and so after the grasp's squeeze, with the
+    #: grasp's touches too (FusionConfig.refit_after_squeeze)
     refit: bool = True
     #: m: the camera's look after a touch follows the object once it finds it this far from
     #: where it was tracked (finer than the reach's looks: the hand is out of the way)
@@ -89,6 +90,9 @@ class ExploreConfig:
     #: raised the 5% tail of the similarity from 0.29 to 0.69 (docs/exploration.md)
     search_sd: float = 2.0
     max_overshoot: float = 0.06
+    #: m: the approach slows to touch.approach_speed search_sd standard deviations before the
+    #: target, and at least this far before it (closer in at touch.lead_speed)
+    min_slow: float = 0.005
     #: a missed touch's path (the touching point's, from the pre-touch point to as deep as it
     #: went) is kept outside the refitted view superquadric when the camera's look after it
     #: finds the object where it was: nothing was there. On two tuning sets of 12 boxes (base
@@ -120,6 +124,7 @@ class ExploreConfig:
             "edge_clearance",
             "stop_moved",
             "search_sd",
+            "min_slow",
         ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
@@ -211,7 +216,6 @@ def _explore(
     cfg = ep.cfg.explore
     rec, sim = ep.recorder, ep.sim
     excluded = np.zeros((0, 3))
-    free = np.zeros((0, 3))  # the estimate's frame: where missed touches found nothing
     records: list[dict] = []
     for cycle in range(cfg.touches):
         estimate = ep.potential  # the estimate's frame (refitted after every touch)
@@ -247,16 +251,25 @@ def _explore(
             w1 = time.perf_counter()
             i = idx[strategy.select(model, sub, rng)]
             select_wall += time.perf_counter() - w1
-            depth = cfg.touch.overshoot
+            depth, slow_from = cfg.touch.overshoot, None
             if cfg.search_sd > 0.0:
                 var = float(model.predict(cands.points[i][None], False, False, True).variance[0])
                 sd = math.sqrt(max(var, 0.0)) / ep.cfg.perception.normal_scale
                 depth = float(np.clip(cfg.search_sd * sd, cfg.touch.overshoot, cfg.max_overshoot))
+                slow_from = max(cfg.search_sd * sd, cfg.min_slow)
             offset = ep.offset()
             target = cands.points[i] + offset
             top = float(cands.points[:, 2].max() + offset[2])
             result = motion.touch(
-                sim, target, cands.normals[i], top, ep.scene.body, on_step, readings.append, depth
+                sim,
+                target,
+                cands.normals[i],
+                top,
+                ep.scene.body,
+                on_step,
+                readings.append,
+                depth,
+                slow_from,
             )
             if result.status == "touched":
                 if result.error > cfg.exclusion:
@@ -295,14 +308,14 @@ def _explore(
         }
         refit = False
         if cfg.misses_as_free_space and missed_path is not None and not moved:
-            free = np.vstack([free, missed_path])
+            ep.free_space = np.vstack([ep.free_space, missed_path])
             refit = cfg.refit
         if result is not None and result.status == "touched":
             rec.event("touched", point=result.contact.tolist(), error=result.error)
             row["fused"] = fused
             refit |= fused and cfg.refit
         if refit:
-            ep.refit(stereo, free)
+            ep.refit(stereo)
         rec.metric(f"explored {cycle + 1}")
         row["similarity"] = rec.metrics[-1]["similarity"]
         row["iou"] = rec.metrics[-1]["iou"]
