@@ -484,8 +484,11 @@ VIEW_FREE_DISTANCES = (0.01, 0.02, 0.04)
 
 
 #: A touch's weight in the view superquadric's fit, relative to a stereo point's (its residual
-#: is multiplied by this)
-VIEW_TOUCH_WEIGHT = 3.0
+#: is multiplied by this). On the exploration's tuning sets (base seeds 7 and 11, 20 scenes each,
+#: 8 active touches) 4 took the box's median similarity after 8 touches from 0.85 / 0.84 (3) to
+#: 0.87 / 0.88, the ball's from 0.89 to 0.90, the can's from 0.94 / 0.93 to 0.93 / 0.94
+#: (docs/exploration.md)
+VIEW_TOUCH_WEIGHT = 4.0
 
 
 def view_superquadric(
