@@ -74,8 +74,8 @@ class TouchConfig:
     #: a few tenths of a millimetre further before it stops
     approach_speed: float = 0.03
     #: m/s along -n while the tip is farther from the target than the caller's margin for the
-    #: surface's error (``slow_from``); a contact there comes early, from a surface well outside
-    #: the estimate, and is read as at approach_speed, a step later
+    #: surface's error (``slow_from``): a contact there (a surface well outside the estimate)
+    #: stops the approach as at approach_speed, the tip at most 0.8 mm further in
     lead_speed: float = 0.08
     overshoot: float = 0.02  #: m past the target before the touch counts as missed
     contact_force: float = 0.05  #: N read by any pad: contact, the approach stops
