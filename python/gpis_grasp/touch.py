@@ -428,11 +428,11 @@ class TouchMotion:
         segments: list[_Segment],
         q_rest: np.ndarray,
         clear: bool = True,
-        wait: str = "each",
+        wait_each: bool = True,
     ) -> tuple[np.ndarray, float]:
         """Commands (T, n) that follow the segments kinematically from q, and the largest
-        tracking error at the segments' ends (clear: with the hand kept off the estimate; wait
-        "each": every segment's end waits for joints still on their way, "last": only the
+        tracking error at the segments' ends (clear: with the hand kept off the estimate;
+        wait_each: every segment's end waits for joints still on their way, else only the
         last's, the segments run as one path)."""
         out, worst = [], 0.0
         for i, seg in enumerate(segments):
@@ -440,7 +440,7 @@ class TouchMotion:
                 p, z = seg.at(k)
                 q, err = self._step(q, finger, p, z, q_rest, clear)
                 out.append(q)
-            if wait == "last" and i + 1 < len(segments):
+            if not wait_each and i + 1 < len(segments):
                 continue
             # a segment's end waits for joints still on their way (at most 0.2 s)
             for _ in range(int(round(0.2 / self.cfg.control_dt))):
@@ -515,15 +515,15 @@ class TouchMotion:
         end = target - overshoot * normal
         slow = target + slow_from * normal
         step = cfg.approach_speed * dt  # linear timing: constant speed
-        lead = cfg.standoff - slow_from
-        approach = [
-            _Segment(pre, slow, zt, zt, max(1, int(math.ceil(lead / (cfg.lead_speed * dt))))),
+        lead = cfg.standoff - slow_from  # 0: slow is the pre-touch point, no lead
+        approach = []
+        if lead > 0.0:
+            steps = int(math.ceil(lead / (cfg.lead_speed * dt)))
+            approach.append(_Segment(pre, slow, zt, zt, steps))
+        approach += [
             _Segment(slow, target, zt, zt, max(1, int(math.ceil(slow_from / step)))),
             _Segment(target, end, zt, zt, max(1, int(math.ceil(overshoot / step)))),
         ]
-        if lead <= 0.0:
-            approach[1] = _Segment(pre, target, zt, zt, approach[1].steps)
-            del approach[0]
         return transit, direct, approach
 
     def plan(
@@ -583,7 +583,7 @@ class TouchMotion:
                 break
             else:
                 continue
-            qa, err_a = self._run(qt[-1], k, approach[:-1], q_rest, wait="last")
+            qa, err_a = self._run(qt[-1], k, approach[:-1], q_rest, wait_each=False)
             if err_a > cfg.tolerance:
                 reasons.append(f"{name} {1000 * err_a:.0f} mm off at the target")
                 continue
