@@ -135,14 +135,11 @@ class ObjectTracker:
         """(3,) world translation of the object since it was perceived (z = 0)."""
         return np.asarray(self.potential.offset)
 
-    def look(
-        self, sim: Any, rng: np.random.Generator | None, deadband: float | None = None
-    ) -> bool:
-        """Re-perceives the object; moves the potential when the fitted translation differs from
-        the current one by more than the deadband (config.deadband unless given). Returns whether
-        it moved."""
+    def measure(self, sim: Any, rng: np.random.Generator | None) -> np.ndarray | None:
+        """Re-perceives the object without following it: the fitted translation (2,) in the
+        table plane, or None when fewer than config.min_points of it are in sight (the hand in
+        front)."""
         cfg = self.config
-        deadband = cfg.deadband if deadband is None else float(deadband)
         offset = self.offset
         centre = self.centre + offset
         pixels = self.camera.pixels_near(centre, self.radius)
@@ -156,8 +153,18 @@ class ObjectTracker:
         self.looks += 1
         self.seen = len(obs)
         if len(obs) < cfg.min_points:
-            return False
-        return self._follow(obs.points, rng, offset[:2], deadband)
+            return None
+        return self._translation(obs.points, rng, offset[:2])
+
+    def look(
+        self, sim: Any, rng: np.random.Generator | None, deadband: float | None = None
+    ) -> bool:
+        """Re-perceives the object; moves the potential when the fitted translation differs from
+        the current one by more than the deadband (config.deadband unless given). Returns whether
+        it moved."""
+        deadband = self.config.deadband if deadband is None else float(deadband)
+        t = self.measure(sim, rng)
+        return t is not None and self._move_to(t, deadband)
 
     def find(self, sim: Any, rng: np.random.Generator | None) -> bool:
         """Looks for the object in the camera's whole view (a push may have rolled it out of the
@@ -174,17 +181,27 @@ class ObjectTracker:
         self._follow(obs.points, rng, shift[:2], self.config.deadband)
         return True
 
+    def _translation(
+        self, pts: np.ndarray, rng: np.random.Generator | None, start: np.ndarray
+    ) -> np.ndarray:
+        """The translation (2,) fitted to the points (N, 3) (thinned to config.points) from
+        start (2,)."""
+        cfg = self.config
+        if rng is not None and len(pts) > cfg.points:
+            pts = pts[rng.choice(len(pts), cfg.points, replace=False)]
+        return estimate_translation(self.estimate, pts, start)[0]
+
     def _follow(
         self, pts: np.ndarray, rng: np.random.Generator | None, start: np.ndarray, deadband: float
     ) -> bool:
         """Fits the translation to the points (N, 3) from start (2,); moves the potential when it
         differs from the current offset by more than deadband. Returns whether it moved."""
-        cfg = self.config
-        offset = self.offset
-        if rng is not None and len(pts) > cfg.points:
-            pts = pts[rng.choice(len(pts), cfg.points, replace=False)]
-        t, _ = estimate_translation(self.estimate, pts, start)
-        if float(np.linalg.norm(t - offset[:2])) <= deadband:
+        return self._move_to(self._translation(pts, rng, start), deadband)
+
+    def _move_to(self, t: np.ndarray, deadband: float) -> bool:
+        """Moves the potential to the translation t (2,) when it differs from the current offset
+        by more than deadband. Returns whether it moved."""
+        if float(np.linalg.norm(t - self.offset[:2])) <= deadband:
             return False
         self.potential.offset = np.array([t[0], t[1], 0.0])
         self.moves += 1

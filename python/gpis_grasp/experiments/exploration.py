@@ -13,7 +13,8 @@ Writes to OUT:
   touches, similarity, iou`` (touches 0: the stereo estimate; an exploration that stopped early,
   after a touch pushed the object more than 2 cm, keeps its last estimate);
 - ``touches.csv``: one row per touch cycle: its status, finger, the contact's distance from the
-  target, the object's displacement (the simulation's truth), simulated time, selection wall time;
+  target, the object's displacement (the simulation's truth), how far the camera saw the object
+  move before the pads read, simulated time, selection wall time;
 - ``grasps.csv`` (``--grasp``): the grasp after exploring: success, failure, final shape;
 - ``table.md`` / ``table.json``: per strategy and object the median similarity with its 5-95%
   band at a few touch counts, the touch statistics and the grasp success (Wilson interval);
@@ -43,6 +44,14 @@ __all__ = ["add_arguments", "exploration_task", "make_tasks", "padded", "run", "
 OBJECT_NAMES = ("ball", "can", "box")
 #: touch counts the table reports (those <= K)
 TABLE_TOUCHES = (0, 2, 4, 8, 16)
+#: grid points per axis of the similarity and IoU. On 24 (7 mm apart on a box's bounds) a box's
+#: faces stand at a fixed fraction of the spacing and a 2 mm error of its position costs 0.12
+#: similarity; on the tuning sets' estimates after 8 touches (base seeds 7 and 11, 20 boxes
+#: each) the median similarity on 24 / 64 / 96 points was 0.87 / 0.91 / 0.90 and 0.88 / 0.90 /
+#: 0.90 (docs/exploration.md)
+METRIC_RESOLUTION = 64
+#: touch-cycle outcomes the table gives the shares of
+SHARE_STATUSES = ("touched", "pushed", "missed", "blocked", "unreachable")
 
 
 def _placement(base_seed: int, obj: str, seed: int) -> tuple[Any, int]:
@@ -70,7 +79,9 @@ def _config(params: dict, base_seed: int, capture: bool = False) -> Any:
         mode="gpis",
         seed=noise_seed,
         explore=ExploreConfig(touches=params["touches"], strategy=params["strategy"]),
-        record=RecordConfig(metric_every=1e9, capture_estimates=capture),
+        record=RecordConfig(
+            metric_every=1e9, metric_resolution=METRIC_RESOLUTION, capture_estimates=capture
+        ),
     )
 
 
@@ -89,7 +100,15 @@ def exploration_task(key: str, params: dict, base_seed: int) -> list[dict]:
     cycles = s["exploration"]
     curve = [(0, s["similarity_perceived"], result.log["metrics"][0]["iou"])]
     curve += [(r["cycle"], r["similarity"], r["iou"]) for r in cycles]
-    keep = ("status", "finger", "error", "object_displacement", "duration", "select_wall_time")
+    keep = (
+        "status",
+        "finger",
+        "error",
+        "object_displacement",
+        "moved_before_reading",
+        "duration",
+        "select_wall_time",
+    )
     record = {
         "strategy": params["strategy"],
         "object": params["object"],
@@ -174,7 +193,7 @@ def summarise(records: list[dict]) -> dict:
                 row[f"iou@{k}"] = _band([r["curve"][k]["iou"] for r in rs if len(r["curve"]) > k])
             cycles = [c for r in rs for c in r["cycles"]]
             n = max(len(cycles), 1)
-            for status in ("touched", "missed", "blocked", "unreachable"):
+            for status in SHARE_STATUSES:
                 row[f"share_{status}"] = sum(c["status"] == status for c in cycles) / n
             row["share_fused"] = sum(bool(c["fused"]) for c in cycles) / n
             touched = [c for c in cycles if c["status"] == "touched"]
@@ -209,7 +228,7 @@ def format_table(table: dict) -> str:
         }
     )
     head = ["strategy", "object", "runs"] + [f"similarity @{k}" for k in ks]
-    head += ["touched / missed / blocked / unreachable", "contact error mm", "moved mm", "cycle s"]
+    head += [" / ".join(SHARE_STATUSES), "contact error mm", "moved mm", "cycle s"]
     grasp = any("grasp" in r for s in table.values() for r in s.values())
     if grasp:
         head += ["grasp success", "final similarity"]
@@ -227,12 +246,7 @@ def format_table(table: dict) -> str:
         for obj, r in by_obj.items():
             cells = [strategy, obj, str(r["runs"])]
             cells += [band(r[f"similarity@{k}"]) if f"similarity@{k}" in r else "-" for k in ks]
-            cells.append(
-                " / ".join(
-                    f"{100 * r[f'share_{s}']:.0f}%"
-                    for s in ("touched", "missed", "blocked", "unreachable")
-                )
-            )
+            cells.append(" / ".join(f"{100 * r[f'share_{s}']:.0f}%" for s in SHARE_STATUSES))
             cells.append(
                 f"{1000 * r['contact_error']['median']:.1f}"
                 if r["contact_error"]["median"] is not None
@@ -274,6 +288,7 @@ def write_csvs(records: list[dict], out: Path) -> None:
         "finger",
         "error",
         "object_displacement",
+        "moved_before_reading",
         "duration",
         "select_wall_time",
     ]

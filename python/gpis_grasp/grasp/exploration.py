@@ -11,7 +11,9 @@ frame; registration off) and the estimate refitted to the view and every touch
 (:meth:`~gpis_grasp.grasp.episode.Episode.refit`); then the camera looks again (the tracker
 follows an object the touch moved). A target no finger reaches is reported and the next
 candidate tried, its neighbourhood excluded; a touch that missed or was blocked counts as a
-cycle (the hand moved) and its neighbourhood is excluded too; a touch that pushed the object
+cycle (the hand moved) and its neighbourhood is excluded too, and so does one whose pads read
+after the camera saw the object move (``pushed``: the finger met it beside its pad first; the
+reading is not fused); a touch that pushed the object
 more than ``stop_moved`` ends the exploration, and so does one after which the camera finds the
 object nowhere in its view (knocked off the table: the episode is ``lost``, no grasp follows).
 Then the arm returns to the start posture and Algorithm 1 runs on the refined estimate. Why each
@@ -29,12 +31,17 @@ import numpy as np
 
 from gpis_grasp.explore import STRATEGIES, Candidates, make_strategy, surface_candidates
 from gpis_grasp.scene import TABLE_TOP_Z
-from gpis_grasp.touch import TouchConfig, TouchMotion
+from gpis_grasp.touch import TOUCH_STATUSES, TouchConfig, TouchMotion
 
 if TYPE_CHECKING:
     from gpis_grasp.grasp.episode import Episode
 
-__all__ = ["ExploreConfig", "explore", "return_to_start", "uncertainty_model"]
+__all__ = ["CYCLE_STATUSES", "ExploreConfig", "explore", "return_to_start", "uncertainty_model"]
+
+#: What a touch cycle ended as: a touch's status (gpis_grasp.touch.TOUCH_STATUSES), "pushed" (the
+#: pads read, but the camera saw the object move before they did: not fused) or "no candidate
+#: left".
+CYCLE_STATUSES = TOUCH_STATUSES[:1] + ("pushed",) + TOUCH_STATUSES[1:] + ("no candidate left",)
 
 
 @dataclass(frozen=True)
@@ -82,6 +89,15 @@ class ExploreConfig:
     #: m: a cycle after which the camera finds the object this much further away ends the
     #: exploration (a touch that pushes that far may next tip the object over)
     stop_moved: float = 0.02
+    #: m: the camera also looks when the fingertip stands at the pre-touch pose and at the touch's
+    #: first contact; a reading taken when the object had moved farther than this between the
+    #: two is not fused (the cycle is ``pushed``): the finger met the object beside its pad and
+    #: pushed it, unfelt, before the pad read (a tall box tips and falls back upright when the
+    #: finger retracts, so the look after the touch finds it where it was). math.inf: no looks.
+    #: On the tuning sets (base seeds 7 and 11, 20 boxes each, 8 active touches) the camera's
+    #: measure of the motion was within 1.5 mm of the simulation's for pushes of 7-15 mm, and
+    #: at most 6.6 mm for the objects that moved less than 1 mm (docs/exploration.md)
+    push_tolerance: float = 0.005
     #: the approach goes on past the target for this many posterior standard deviations of the
     #: surface's position there (the uncertainty model's, in m: sd of f over the normal scale),
     #: at least touch.overshoot and at most max_overshoot (m): where the estimate is unsure, the
@@ -129,6 +145,11 @@ class ExploreConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"ExploreConfig.{name} must be finite and >= 0, got {v!r}")
+        if not self.push_tolerance > 0:
+            raise ValueError(
+                f"ExploreConfig.push_tolerance must be > 0 (inf: no looks), got "
+                f"{self.push_tolerance!r}"
+            )
         if not (math.isfinite(self.max_overshoot) and self.max_overshoot >= self.touch.overshoot):
             raise ValueError(
                 f"ExploreConfig.max_overshoot must be finite and >= touch.overshoot "
@@ -175,6 +196,46 @@ def uncertainty_model(estimate: Any, stereo: Any, normal_scale: float) -> Any:
     return model
 
 
+class _PushCheck:
+    """A touch's callbacks (on_step, on_touch: passed on) with the camera's looks at the
+    pre-touch pose (the first approach step) and at the first contact (the reading): how far the
+    object moved in between, by the tracker's fit of its translation. No looks without a
+    tracker or with look False."""
+
+    def __init__(
+        self,
+        ep: Episode,
+        rng: np.random.Generator | None,
+        on_step: Any,
+        on_touch: Any,
+        look: bool,
+    ) -> None:
+        self.ep, self.rng = ep, rng
+        self.forward_step, self.forward_touch = on_step, on_touch
+        self.look = look and ep.tracker is not None
+        self.before: np.ndarray | None = None
+        self.after: np.ndarray | None = None
+        self.looked = False
+
+    def on_step(self, phase: str, q_cmd: np.ndarray, state: Any) -> None:
+        if self.look and phase == "approach" and not self.looked:
+            self.looked = True
+            self.before = self.ep.tracker.measure(self.ep.sim, self.rng)
+        self.forward_step(phase, q_cmd, state)
+
+    def on_touch(self, reading: Any) -> None:
+        if self.look:
+            self.after = self.ep.tracker.measure(self.ep.sim, self.rng)
+        self.forward_touch(reading)
+
+    @property
+    def moved(self) -> float | None:
+        """m the object moved between the looks, or None."""
+        if self.before is None or self.after is None:
+            return None
+        return float(np.linalg.norm(self.after - self.before))
+
+
 def explore(ep: Episode, stereo: Any) -> list[dict]:
     """Runs ep.cfg.explore.touches touch cycles on the running episode (after Episode.start) from
     its stereo reading;
@@ -198,8 +259,10 @@ def explore(ep: Episode, stereo: Any) -> list[dict]:
 
     fusion_cfg = ep.fusion.cfg
     ep.fusion.cfg = replace(fusion_cfg, normals=cfg.normals, register=cfg.register)
+    # the looks for pushes: their own noise stream, the other looks' noise unchanged
+    look_rng = np.random.default_rng([ep.cfg.seed, 3]) if ep.cfg.perception.noise else None
     try:
-        return _explore(ep, stereo, motion, strategy, rng, box, on_step)
+        return _explore(ep, stereo, motion, strategy, rng, box, on_step, look_rng)
     finally:
         ep.fusion.cfg = fusion_cfg
 
@@ -212,17 +275,20 @@ def _explore(
     rng: np.random.Generator,
     box: np.ndarray,
     on_step: Any,
+    look_rng: np.random.Generator | None,
 ) -> list[dict]:
     cfg = ep.cfg.explore
     rec, sim = ep.recorder, ep.sim
     excluded = np.zeros((0, 3))
     records: list[dict] = []
+
     for cycle in range(cfg.touches):
         estimate = ep.potential  # the estimate's frame (refitted after every touch)
         motion.potential = ep.tracker.potential if ep.tracker is not None else estimate
         skipped: list[dict] = []
         result = None
         missed_path = None
+        moved_before_reading = None  # m, the camera's measure, when it saw both times
         readings: list[Any] = []
         w0 = time.perf_counter()
         cands = surface_candidates(
@@ -260,17 +326,33 @@ def _explore(
             offset = ep.offset()
             target = cands.points[i] + offset
             top = float(cands.points[:, 2].max() + offset[2])
+            check = _PushCheck(
+                ep, look_rng, on_step, readings.append, math.isfinite(cfg.push_tolerance)
+            )
             result = motion.touch(
                 sim,
                 target,
                 cands.normals[i],
                 top,
                 ep.scene.body,
-                on_step,
-                readings.append,
+                check.on_step,
+                check.on_touch,
                 depth,
                 slow_from,
             )
+            moved_before_reading = check.moved
+            if (
+                result.status == "touched"
+                and moved_before_reading is not None
+                and moved_before_reading > cfg.push_tolerance
+            ):
+                readings.clear()  # read on an object the finger had moved
+                result = replace(
+                    result,
+                    status="pushed",
+                    reason=f"the camera saw the object move {1000 * moved_before_reading:.0f} mm "
+                    "before the pad read",
+                )
             if result.status == "touched":
                 if result.error > cfg.exclusion:
                     excluded = np.vstack([excluded, cands.points[i]])
@@ -282,7 +364,7 @@ def _explore(
                 missed_path = p[None] - along[:, None] * n[None]
             skipped.append(result.as_row())
             rec.event(f"touch {result.status}", target=target.tolist(), reason=result.reason)
-            if result.status in ("missed", "blocked"):
+            if result.status in ("missed", "blocked", "pushed"):
                 break  # the hand moved: the cycle is spent
         # the touch was read at its first contact, before the finger could push the object: it
         # is fused where the object stood then; then the camera looks again, and the next touches
@@ -297,7 +379,7 @@ def _explore(
             moved = bool(np.any(ep.offset() != before))
         if moved:
             rec.event("object moved", offset=ep.tracker.offset.tolist())
-        pushed = float(np.linalg.norm(ep.offset() - before)) > cfg.stop_moved
+        pushed_away = float(np.linalg.norm(ep.offset() - before)) > cfg.stop_moved
         row: dict[str, Any] = {
             "cycle": cycle + 1,
             "candidates": len(cands),
@@ -305,6 +387,7 @@ def _explore(
             "skipped": skipped,
             **(result.as_row() if result is not None else {"status": "no candidate left"}),
             "fused": False,
+            "moved_before_reading": moved_before_reading,
         }
         refit = False
         if cfg.misses_as_free_space and missed_path is not None and not moved:
@@ -324,7 +407,7 @@ def _explore(
             ep.lost = True
             rec.event("exploration stopped: the object is out of the camera's view")
             break
-        if pushed:
+        if pushed_away:
             rec.event("exploration stopped: a touch pushed the object", offset=ep.offset().tolist())
             break
     return records

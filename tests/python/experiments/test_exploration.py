@@ -31,6 +31,41 @@ def test_two_chosen_touches_make_the_can_estimate_better(explored) -> None:
     assert s["similarity_final"] > s["similarity_perceived"] + 0.05
     assert len(explored.observations["touches"]) >= len(touched)
     assert "explore" in explored.log["phase"]
+    # the camera saw the can stand still until the pads read (noise of its looks: millimetres)
+    assert all(r["moved_before_reading"] < 0.003 for r in touched)
+
+
+def test_a_reading_after_the_finger_moved_the_object_unfelt_is_not_fused(monkeypatch) -> None:
+    """Between the pre-touch pose and the contact the can is moved 12 mm away from the finger (as
+    a push beside the pad moves it before the pad reads): the camera's two looks see it, the
+    reading is dropped and the cycle is reported pushed."""
+    import gpis_grasp.touch as touch_module
+
+    real_touch = touch_module.TouchMotion.touch
+    shift = []
+
+    def touch(self, sim, target, normal, top, body, on_step=None, *rest):
+        def step(phase, q_cmd, state):
+            on_step(phase, q_cmd, state)  # the exploration's look comes first
+            if phase == "approach" and not shift:
+                away = -np.array([normal[0], normal[1], 0.0])
+                shift.append(0.012 * away / np.linalg.norm(away))
+                T = sim.body_pose(body).copy()
+                T[:3, 3] += shift[0]
+                sim.world.set_body_pose(body, T)
+
+        return real_touch(self, sim, target, normal, top, body, step, *rest)
+
+    monkeypatch.setattr(touch_module.TouchMotion, "touch", touch)
+    r = run_exploration(GraspConfig(obj="can", seed=2, explore=ExploreConfig(touches=1)))
+    (row,) = r.summary["exploration"]
+    assert row["status"] == "pushed" and not row["fused"], row
+    assert abs(row["moved_before_reading"] - 0.012) < 0.004
+    assert "before the pad read" in row["reason"]
+    assert len(r.observations["touches"]) == 0
+    # the look after the touch follows the can to where it was moved
+    (moved,) = [e for e in r.events if e["event"] == "object moved"]
+    np.testing.assert_allclose(moved["offset"][:2], shift[0][:2], atol=0.004)
 
 
 def test_an_object_knocked_off_the_table_ends_the_exploration_and_the_grasp(monkeypatch) -> None:
@@ -81,6 +116,10 @@ def test_explore_config_refuses_bad_input() -> None:
         ExploreConfig(search_sd=float("nan"))
     with pytest.raises(ValueError, match="max_overshoot"):
         ExploreConfig(max_overshoot=0.01)  # below the touch's own overshoot
+    with pytest.raises(ValueError, match="push_tolerance"):
+        ExploreConfig(push_tolerance=float("nan"))
+    with pytest.raises(ValueError, match="push_tolerance"):
+        ExploreConfig(push_tolerance=0.0)
 
 
 def _rows(path) -> list[list[str]]:
