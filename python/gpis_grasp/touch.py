@@ -644,8 +644,9 @@ class TouchMotion:
             if float(st.force.max()) >= cfg.contact_force:
                 break  # the hand met something on the way: no approach from here
         blocked = float(st.force.max()) >= cfg.contact_force
-        # the arm lags its commands: wait at the pre-touch pose until it stands there
-        for _ in range(int(round(cfg.settle_time / cfg.control_dt))):
+        # the arm lags its commands: wait at the pre-touch pose until it stands there (not when
+        # blocked: that pose lies beyond what the hand met)
+        for _ in range(0 if blocked else int(round(cfg.settle_time / cfg.control_dt))):
             if float(np.abs(sim.q() - plan.transit[-1]).max()) < cfg.settle_tolerance:
                 break
             st = run("transit", plan.transit[-1])

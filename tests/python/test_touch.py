@@ -11,6 +11,7 @@ from gpis_grasp import _core
 from gpis_grasp.objects import resolve_object
 from gpis_grasp.robot import load_default_robot, start_posture
 from gpis_grasp.scene import DEFAULT_PLACEMENT, TABLE_TOP_Z
+from gpis_grasp.sensors import pose
 from gpis_grasp.sim import build_scene
 from gpis_grasp.touch import TouchConfig, TouchMotion
 
@@ -117,6 +118,33 @@ def test_a_target_in_free_space_is_missed_and_one_out_of_reach_is_unreachable(ro
     result = motion.touch(scene.sim, far, np.array([1.0, 0.0, 0.0]), b[1, 2], scene.body)
     assert result.status == "unreachable" and "no finger reaches it" in result.reason
     assert scene.sim.time == t0  # nothing moved
+
+
+def test_a_touch_blocked_in_transit_goes_no_further(robot) -> None:
+    """A fixed block stands on the fingertip's way to the pre-touch point: the pad meets it, the
+    touch is blocked and retracts from there (the hand is not driven on to the pre-touch pose
+    through the block), and the can is not touched."""
+    scene, potential, b = _can_scene(robot)
+    c, radius = b.mean(axis=0), 0.5 * (b[1, 0] - b[0, 0])
+    n = np.array([0.0, 1.0, 0.0])
+    target = c + radius * n
+    motion = TouchMotion(robot, potential, TABLE_TOP_Z)
+    plan = motion.plan(scene.sim.q(), target, n, b[1, 2])
+    tips = np.array([motion.face(q, plan.finger)[0] for q in plan.transit])
+    scene.sim.world.add_box(np.full(3, 0.03), pose(tips[int(0.6 * len(tips))]), 0.0, 0.8)
+    steps = []
+    result = motion.touch(
+        scene.sim,
+        target,
+        n,
+        b[1, 2],
+        scene.body,
+        on_step=lambda phase, q, st: steps.append((phase, float(st.force.max()))),
+    )
+    assert result.status == "blocked", result.reason
+    first = next(i for i, (_, f) in enumerate(steps) if f >= motion.cfg.contact_force)
+    assert all(phase == "retract" for phase, _ in steps[first + 1 :])
+    assert result.object_displacement < 0.001
 
 
 def test_a_deeper_search_finds_a_surface_beyond_the_default_overshoot(robot) -> None:
