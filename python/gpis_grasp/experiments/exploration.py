@@ -50,6 +50,16 @@ TABLE_TOUCHES = (0, 2, 4, 8, 16)
 #: each) the median similarity on 24 / 64 / 96 points was 0.87 / 0.91 / 0.90 and 0.88 / 0.90 /
 #: 0.90 (docs/exploration.md)
 METRIC_RESOLUTION = 64
+#: what a record keeps of each touch cycle (with its number and whether it was fused)
+CYCLE_FIELDS = (
+    "status",
+    "finger",
+    "error",
+    "object_displacement",
+    "moved_before_reading",
+    "duration",
+    "select_wall_time",
+)
 #: touch-cycle outcomes the table gives the shares of
 SHARE_STATUSES = ("touched", "pushed", "missed", "blocked", "unreachable")
 
@@ -100,15 +110,6 @@ def exploration_task(key: str, params: dict, base_seed: int) -> list[dict]:
     cycles = s["exploration"]
     curve = [(0, s["similarity_perceived"], result.log["metrics"][0]["iou"])]
     curve += [(r["cycle"], r["similarity"], r["iou"]) for r in cycles]
-    keep = (
-        "status",
-        "finger",
-        "error",
-        "object_displacement",
-        "moved_before_reading",
-        "duration",
-        "select_wall_time",
-    )
     record = {
         "strategy": params["strategy"],
         "object": params["object"],
@@ -116,7 +117,11 @@ def exploration_task(key: str, params: dict, base_seed: int) -> list[dict]:
         "placement": cfg.placement.__dict__,
         "curve": [{"touches": k, "similarity": sim, "iou": iou} for k, sim, iou in curve],
         "cycles": [
-            {**{k: _finite(r.get(k)) for k in keep}, "fused": r["fused"], "cycle": r["cycle"]}
+            {
+                **{k: _finite(r.get(k)) for k in CYCLE_FIELDS},
+                "fused": r["fused"],
+                "cycle": r["cycle"],
+            }
             for r in cycles
         ],
         "wall_time": s["wall_time"],
@@ -281,17 +286,7 @@ def write_csvs(records: list[dict], out: Path) -> None:
                 w.writerow(
                     [r["strategy"], r["object"], r["seed"], c["touches"], c["similarity"], c["iou"]]
                 )
-    cols = [
-        "cycle",
-        "status",
-        "fused",
-        "finger",
-        "error",
-        "object_displacement",
-        "moved_before_reading",
-        "duration",
-        "select_wall_time",
-    ]
+    cols = ["cycle", "fused", *CYCLE_FIELDS]
     with open(out / "touches.csv", "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["strategy", "object", "seed", *cols])
