@@ -146,7 +146,9 @@ class TouchPlan:
 class TouchResult:
     """What one touch did."""
 
-    status: str  #: one of TOUCH_STATUSES
+    #: one of TOUCH_STATUSES (the exploration marks a touch read on an object the finger had
+    #: moved "pushed": gpis_grasp.grasp.exploration.CYCLE_STATUSES)
+    status: str
     target: np.ndarray  #: (3,) world
     normal: np.ndarray  #: (3,)
     finger: str | None = None  #: the finger that touched (None: unreachable)

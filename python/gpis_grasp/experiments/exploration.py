@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from gpis_grasp.experiments.runner import Task, add_cluster_arguments, run_tasks
+from gpis_grasp.grasp.exploration import CYCLE_STATUSES
 
 __all__ = ["add_arguments", "exploration_task", "make_tasks", "padded", "run", "summarise"]
 
@@ -61,7 +62,7 @@ CYCLE_FIELDS = (
     "select_wall_time",
 )
 #: touch-cycle outcomes the table gives the shares of
-SHARE_STATUSES = ("touched", "pushed", "missed", "blocked", "unreachable")
+SHARE_STATUSES = tuple(s for s in CYCLE_STATUSES if s != "no candidate left")
 
 
 def _placement(base_seed: int, obj: str, seed: int) -> tuple[Any, int]:

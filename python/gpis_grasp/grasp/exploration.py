@@ -281,7 +281,6 @@ def _explore(
     rec, sim = ep.recorder, ep.sim
     excluded = np.zeros((0, 3))
     records: list[dict] = []
-
     for cycle in range(cfg.touches):
         estimate = ep.potential  # the estimate's frame (refitted after every touch)
         motion.potential = ep.tracker.potential if ep.tracker is not None else estimate
