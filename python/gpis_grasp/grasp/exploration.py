@@ -95,7 +95,7 @@ class ExploreConfig:
     #: pushed it, unfelt, before the pad read (a tall box tips and falls back upright when the
     #: finger retracts, so the look after the touch finds it where it was). math.inf: no looks.
     #: On the tuning sets (base seeds 7 and 11, 20 boxes each, 8 active touches) the camera's
-    #: measure of the motion was within 1.5 mm of the simulation's for pushes of 7-15 mm, and
+    #: measure of the motion was within 3.1 mm of the simulation's for pushes of 7-15 mm, and
     #: at most 6.6 mm for the objects that moved less than 1 mm (docs/exploration.md)
     push_tolerance: float = 0.005
     #: the approach goes on past the target for this many posterior standard deviations of the
