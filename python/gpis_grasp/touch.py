@@ -471,6 +471,28 @@ class TouchMotion:
         f = np.asarray(self.potential.evaluate(line).value)
         return bool(f.min() >= self.cfg.direct_clearance)
 
+    def _transit(
+        self,
+        q: np.ndarray,
+        finger: int,
+        over: list[_Segment],
+        down: list[_Segment],
+        q_rest: np.ndarray,
+    ) -> tuple[np.ndarray, float, int] | str:
+        """The transit's commands (T, n) from q along the legs over (up and over the top, or
+        none) and down (to the pre-touch point), their largest tracking error and the index
+        where down begins; or why the finger cannot take it (off its path, or the hand inside
+        the estimate)."""
+        q_over, err_over = self._run(q, finger, over, q_rest)
+        q_down, err_down = self._run(q_over[-1] if len(q_over) else q, finger, down, q_rest)
+        qt, err = np.vstack([q_over, q_down]), max(err_over, err_down)
+        name = FINGERS[finger].name
+        if err > self.cfg.transit_tolerance:
+            return f"{name} {1000 * err:.0f} mm off in transit"
+        if self._inside(qt, finger) < 0.0:
+            return f"{name}'s hand enters the estimate in transit"
+        return qt, err, len(q_over)
+
     def _overshoot(self, overshoot: float | None) -> float:
         """m the approach goes past the target: overshoot, or by default cfg.overshoot."""
         v = self.cfg.overshoot if overshoot is None else float(overshoot)
@@ -569,31 +591,22 @@ class TouchMotion:
                 q, k, target, normal, top, overshoot, slow_from
             )
             # straight when the line is clear, else (or when that plan fails) over the top
-            paths = ([([], direct)] if direct else []) + [(transit[:2], transit[2:])]
-            for over, down in paths:
-                q_over, err_over = (
-                    self._run(q, k, over, q_rest) if over else (np.zeros((0, self.n)), 0.0)
-                )
-                q_down, err_down = self._run(q_over[-1] if over else q, k, down, q_rest)
-                qt, err_t = np.vstack([q_over, q_down]), max(err_over, err_down)
-                if err_t > cfg.transit_tolerance:
-                    reasons.append(f"{name} {1000 * err_t:.0f} mm off in transit")
-                    continue
-                if self._inside(qt, k) < 0.0:
-                    reasons.append(f"{name}'s hand enters the estimate in transit")
-                    continue
-                break
+            legs = ([([], direct)] if direct else []) + [(transit[:2], transit[2:])]
+            for over, down in legs:
+                found = self._transit(q, k, over, down, q_rest)
+                if not isinstance(found, str):
+                    break
+                reasons.append(found)
             else:
                 continue
+            qt, err_t, descent = found
             qa, err_a = self._run(qt[-1], k, approach[:-1], q_rest, wait_each=False)
             if err_a > cfg.tolerance:
                 reasons.append(f"{name} {1000 * err_a:.0f} mm off at the target")
                 continue
             # past the target, inside the estimate: the tip's line only (a contact stops it)
             qo, _ = self._run(qa[-1], k, approach[-1:], q_rest, clear=False)
-            return TouchPlan(
-                k, target, normal, qt, np.vstack([qa, qo]), max(err_t, err_a), len(q_over)
-            )
+            return TouchPlan(k, target, normal, qt, np.vstack([qa, qo]), max(err_t, err_a), descent)
         return "no finger reaches it: " + "; ".join(reasons)
 
     # ---- running it in the simulation ----

@@ -183,6 +183,13 @@ class GraspConfig:
         v = self.perception.length_scale
         return self.preset.length_scale if v is None else v
 
+    @property
+    def refit_after_squeeze(self) -> bool:
+        """Whether the estimate is fitted anew after the squeeze: the fusion part asks for it, or
+        an exploration refits after its touches (the grasp's touches then refit it too)."""
+        explored = self.explore.touches > 0 and self.explore.refit
+        return self.fusion.refit_after_squeeze or explored
+
     def with_parts(self, **parts: dict[str, Any]) -> GraspConfig:
         """A copy with fields of parts replaced: ``cfg.with_parts(lift={"hold_time": 1.0})``."""
         unknown = sorted(set(parts) - set(self._PARTS))

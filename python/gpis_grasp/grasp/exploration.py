@@ -81,7 +81,7 @@ class ExploreConfig:
     #: after every touch the estimate is fitted anew to the stereo view and all touches (the
     #: view superquadric pinned by them): a touch then corrects the shape's size and pose, not
     #: only the surface within a length scale of it; and so after the grasp's squeeze, with the
-    #: grasp's touches too (FusionConfig.refit_after_squeeze)
+    #: grasp's touches too (GraspConfig.refit_after_squeeze)
     refit: bool = True
     #: m: the camera's look after a touch follows the object once it finds it this far from
     #: where it was tracked (finer than the reach's looks: the hand is out of the way)

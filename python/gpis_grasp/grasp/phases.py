@@ -176,8 +176,7 @@ def squeeze(ep: Episode) -> tuple[np.ndarray, np.ndarray]:
             touches += ep.fuse(st)
         ep.note_first_touch(st)
         rec.step("squeeze", q_sq.copy(), st)
-    explored = ep.cfg.explore.touches > 0 and ep.cfg.explore.refit
-    if (ep.cfg.fusion.refit_after_squeeze or explored) and len(ep.touches()):
+    if ep.cfg.refit_after_squeeze and len(ep.touches()):
         ep.refit(ep.stereo)
         touches += 1  # a new estimate to measure
     if touches and math.isfinite(ep.cfg.record.metric_every):
