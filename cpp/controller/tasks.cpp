@@ -9,9 +9,9 @@ namespace gpis_grasp::controller {
 
 const std::array<const char*, kNumTasks>& task_names() {
   static const std::array<const char*, kNumTasks> names{
-      {"palm_position", "hand_axis", "tip_surface", "opposition", "tip_alignment",
-       "proximal_alignment", "joint_limits", "table_collision", "object_collision",
-       "finger_collision", "posture", "tactile"}};
+      {"palm_position", "hand_axis", "grasp_axis_level", "tip_surface", "opposition",
+       "tip_alignment", "proximal_alignment", "joint_limits", "table_collision",
+       "object_collision", "finger_collision", "posture", "tactile"}};
   return names;
 }
 
@@ -107,6 +107,7 @@ GraspTasks::GraspTasks(const RobotModel& model, GraspFrames frames, TaskParamete
   state_.world_z = Points::Zero(P, 3);
   state_.J_p.assign(P, Eigen::Matrix<double, 3, Eigen::Dynamic>::Zero(3, n_));
   state_.J_z.assign(num_oriented_, Eigen::Matrix<double, 3, Eigen::Dynamic>::Zero(3, n_));
+  state_.J_palm_x = Eigen::Matrix<double, 3, Eigen::Dynamic>::Zero(3, n_);
   state_.f = Eigen::VectorXd::Zero(num_f_points_);
   state_.grad_f = Points::Zero(num_f_points_, 3);
   state_.hess_f.setZero(kHessianPoints, 9);
@@ -114,6 +115,7 @@ GraspTasks::GraspTasks(const RobotModel& model, GraspFrames frames, TaskParamete
   tasks_.resize(kNumTasks);
   add_task(kPalmPosition, 3);
   add_task(kHandAxis, 1);
+  add_task(kGraspAxisLevel, 1);
   add_task(kTipSurface, 3);
   add_task(kOpposition, 1);
   add_task(kTipAlignment, 3);
@@ -272,6 +274,14 @@ void GraspTasks::update(const Eigen::Ref<const Eigen::VectorXd>& q, const gpis::
       alignment_row(kProximal0 + k, y, tasks_[kProximalAlignment].J.row(k));
       tasks_[kProximalAlignment].y[k] = y;
     }
+  }
+  // grasp axis level: y = <x_palm, e_z>, J = e_z^T dx_palm/dq
+  {
+    const int fr = point_frame_[kPalm];
+    model_.axis_jacobian(s.ws, fr, Eigen::Vector3d::UnitX(), s.J_palm_x);
+    TaskVariable& t = tasks_[kGraspAxisLevel];
+    t.y[0] = model_.world_R_frame(s.ws, fr)(2, 0);
+    t.J.row(0) = s.J_palm_x.row(2);
   }
   // tips on the surface: y = f(tip), J = grad f^T J_p
   {

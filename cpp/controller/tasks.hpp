@@ -37,6 +37,7 @@ struct TaskVariable {
 enum TaskId : int {
   kPalmPosition = 0,   ///< (3) palm-centre position
   kHandAxis,           ///< (1) <z_palm, n(palm)> -> -1
+  kGraspAxisLevel,     ///< (1) <x_palm, e_z> -> 0: thumb and fingers at one height
   kTipSurface,         ///< (3) f(tip_k) -> 0
   kOpposition,         ///< (1) |z_tip1 + z_tip2 + w z_thumb|^2 -> 0 (w = thumb_opposition)
   kTipAlignment,       ///< (3) <n(tip_k), z_tip_k> -> -1, Jacobian with the Hessian term
@@ -125,6 +126,7 @@ struct GraspState {
   Points world_z;                                       ///< (P, 3) z axes (zero for plain points)
   std::vector<Eigen::Matrix<double, 3, Eigen::Dynamic>> J_p;  ///< per point, (3, n)
   std::vector<Eigen::Matrix<double, 3, Eigen::Dynamic>> J_z;  ///< per oriented point, (3, n)
+  Eigen::Matrix<double, 3, Eigen::Dynamic> J_palm_x;   ///< (3, n) the palm frame's x axis
   Eigen::VectorXd f;                                    ///< (Q,) potential at points 0..Q-1
   Points grad_f;                                        ///< (Q, 3)
   Eigen::Matrix<double, Eigen::Dynamic, 9, Eigen::RowMajor> hess_f;  ///< (kHessianPoints, 9)

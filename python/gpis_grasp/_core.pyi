@@ -535,6 +535,14 @@ class ReachGraspGains:
     def finger_collision(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
+    def grasp_axis_level(self) -> float:
+        """
+        precision of the palm's x axis (from the thumb to the fingers) held level, <x_palm, e_z> -> 0: the thumb and the fingers close at one height. 0 (the paper): the hand's roll is free
+        """
+    @grasp_axis_level.setter
+    def grasp_axis_level(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
     def hand_axis(self) -> float:
         """
         precision of the hand axis; not in the original's table, Algorithm 1 makes it prop. to f(palm)
@@ -1128,5 +1136,5 @@ def winding_numbers(points: typing.Annotated[numpy.typing.NDArray[numpy.float64]
     """
     Generalised winding numbers (M,) at queries (M, 3) of points (N, 3) with outward normals (N, 3), each standing for areas (N,) of surface: about 1 inside a closed, densely sampled surface and 0 outside (Barill et al. 2018).
     """
-REACH_GRASP_GAIN_NAMES: tuple = ('dt', 'palm_position', 'palm_step', 'palm_depth', 'palm_gradient_ref', 'hand_axis', 'tip_surface', 'tip_palm_near', 'opposition', 'opposition_floor', 'tip_alignment', 'proximal_alignment', 'joint_limits', 'table_collision', 'object_collision', 'finger_collision', 'posture', 'tactile', 'tactile_target', 'tactile_near', 'tip_press', 'tip_press_near', 'max_step', 'dynamic', 'acceleration_weight', 'W')
+REACH_GRASP_GAIN_NAMES: tuple = ('dt', 'palm_position', 'palm_step', 'palm_depth', 'palm_gradient_ref', 'hand_axis', 'grasp_axis_level', 'tip_surface', 'tip_palm_near', 'opposition', 'opposition_floor', 'tip_alignment', 'proximal_alignment', 'joint_limits', 'table_collision', 'object_collision', 'finger_collision', 'posture', 'tactile', 'tactile_target', 'tactile_near', 'tip_press', 'tip_press_near', 'max_step', 'dynamic', 'acceleration_weight', 'W')
 TASK_PARAMETER_NAMES: tuple = ('joint_limit_margin', 'table_margin', 'object_margin', 'finger_distance', 'tactile_stiffness', 'hand_axis_up', 'thumb_opposition', 'posture_target')

@@ -181,6 +181,43 @@ TEST_F(ControllerTest, HandAxisUpTiltsTheHandAxisTargetTowardsApproachingFromAbo
   }
 }
 
+TEST_F(ControllerTest, GraspAxisLevelHoldsTheThumbAndFingersAtOneHeight) {
+  // A can-like box beside and below the palm: the palm tilts to face it, and without the task its
+  // roll follows wherever the arm's steps take it.
+  Eigen::VectorXd q = q_;
+  q[5] += 0.6;  // the wrist bent: the palm tilts about its y axis, its x axis 0.6 from level
+  const Eigen::Vector3d c = frame_at(q, "palm_centre") + Eigen::Vector3d(0.08, 0.06, -0.12);
+  auto box = std::make_shared<gpis::BoxPotential>(c, Eigen::Vector3d(0.07, 0.07, 0.12),
+                                                  Eigen::Matrix3d::Identity());
+  ReachGraspGains gains;
+  ReachGraspController free_roll(*model_, box, 0.5, gains);
+  gains.grasp_axis_level = 1e3;
+  ReachGraspController level(*model_, box, 0.5, gains);
+  level.step(q);
+  // y is the palm's x axis against e_z, its precision the gain, constant
+  RobotWorkspace ws = model_->make_workspace();
+  model_->update(q, ws);
+  const double x_z = model_->world_R_frame(ws, model_->frame_index("palm_centre"))(2, 0);
+  ASSERT_GT(std::abs(x_z), 0.2);
+  EXPECT_NEAR(level.tasks()[kGraspAxisLevel].y[0], x_z, 1e-12);
+  EXPECT_EQ(level.tasks()[kGraspAxisLevel].rho[0], 1e3);
+  EXPECT_EQ(level.tasks()[kGraspAxisLevel].y_target[0], 0.0);
+  free_roll.step(q);
+  EXPECT_EQ(free_roll.tasks()[kGraspAxisLevel].rho[0], 0.0);  // the paper's default: off
+  // Many steps: the palm's x axis ends level with the task, not without it.
+  const Eigen::VectorXd qa = roll_out(free_roll, q, 400), qb = roll_out(level, q, 400);
+  model_->update(qa, ws);
+  const double za = model_->world_R_frame(ws, model_->frame_index("palm_centre"))(2, 0);
+  model_->update(qb, ws);
+  const double zb = model_->world_R_frame(ws, model_->frame_index("palm_centre"))(2, 0);
+  EXPECT_LT(std::abs(zb), 0.08) << "palm x . e_z with the task " << zb << ", without " << za;
+  EXPECT_GT(std::abs(za), 0.3) << "palm x . e_z without it " << za;
+  for (const double bad : {-1.0, std::nan(""), std::numeric_limits<double>::infinity()}) {
+    gains.grasp_axis_level = bad;
+    EXPECT_THROW(ReachGraspController(*model_, box, 0.5, gains), std::invalid_argument) << bad;
+  }
+}
+
 TEST_F(ControllerTest, ThumbOppositionTwoOpensTheKnuckleTowardsTheParallelGrasp) {
   // A box below the palm; the same gains and posture, only the thumb's weight in the opposition
   // differs: with 2 the fingers turn side by side against the thumb (knuckle towards 0).
@@ -395,7 +432,7 @@ TEST(ReachGraspGains, NamesListEveryFieldOnceInDeclarationOrder) {
   const std::set<std::string> unique(std::begin(kReachGraspGainNames),
                                      std::end(kReachGraspGainNames));
   EXPECT_EQ(unique.size(), std::size(kReachGraspGainNames));
-  EXPECT_EQ(std::size(kReachGraspGainNames), 26u);
+  EXPECT_EQ(std::size(kReachGraspGainNames), 27u);
   EXPECT_EQ(std::string(kReachGraspGainNames[0]), "dt");
   EXPECT_EQ(std::string(std::end(kReachGraspGainNames)[-1]), "W");
   EXPECT_EQ(std::size(kTaskParameterNames), 8u);
