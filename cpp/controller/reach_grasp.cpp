@@ -47,7 +47,7 @@ ReachGraspController::ReachGraspController(const RobotModel& model,
   if (!std::isfinite(gains_.palm_depth) || gains_.palm_depth > 0.0)
     throw std::invalid_argument("palm_depth must be finite and <= 0, got " + std::to_string(gains_.palm_depth));
   check_gain(gains_.hand_axis, "hand_axis");
-  check_gain(gains_.grasp_axis_level, "grasp_axis_level");
+  check_gain(gains_.thumb_height, "thumb_height");
   check_gain(gains_.tip_surface, "tip_surface");
   check_gain(gains_.tip_palm_near, "tip_palm_near");
   check_gain(gains_.opposition, "opposition");
@@ -109,7 +109,7 @@ void ReachGraspController::blend(bool have_pressure) {
   }
   palm.rho.setConstant(g.palm_position * std::max(f_palm - g.palm_depth, 0.0));
   t[kHandAxis].rho.setConstant(g.hand_axis * far);
-  t[kGraspAxisLevel].rho.setConstant(g.grasp_axis_level);
+  t[kThumbHeight].rho.setConstant(g.thumb_height);
   t[kOpposition].rho.setConstant(g.opposition * far + g.opposition_floor);
 
   const double pi = 3.14159265358979323846;

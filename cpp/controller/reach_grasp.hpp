@@ -10,7 +10,7 @@
 ///   hand axis       y* = -1                          rho = hand_axis max(f_palm, 0)
 ///                   (y = <z_palm, n>; <z_palm, m>, m = n + hand_axis_up e_z normalised, with
 ///                   TaskParameters::hand_axis_up > 0)
-///   grasp axis      y* = 0 (y = <x_palm, e_z>)       rho = grasp_axis_level
+///   thumb height    y = min(0, <x_palm, e_z> + thumb_rise), y* = 0   rho = thumb_height
 ///   opposition      y* = 0                           rho = opposition max(f_palm, 0) + opposition_floor
 ///   tip on surface  y*_k = -tip_press clip(1 - p_k / tactile_target, 0, 1)
 ///                                      clip(1 - max_j f_tip_j / tip_press_near, 0, 1)
@@ -52,10 +52,10 @@ namespace gpis_grasp::controller {
   X(double, hand_axis, 1e2,                                                                        \
     "precision of the hand axis; not in the original's table, Algorithm 1 makes it prop. to "      \
     "f(palm)")                                                                                     \
-  X(double, grasp_axis_level, 0.0,                                                                 \
-    "precision of the palm's x axis (from the thumb to the fingers) held level, <x_palm, "         \
-    "e_z> -> 0: the thumb and the fingers close at one height. 0 (the paper): the hand's "         \
-    "roll is free")                                                                                \
+  X(double, thumb_height, 0.0,                                                                     \
+    "precision of the thumb-height hinge, min(0, <x_palm, e_z> + thumb_rise) -> 0 (x_palm "        \
+    "from the thumb to the fingers): a hand tilted towards the object does not roll its "          \
+    "thumb above the fingers. 0 (the paper): the roll is free")                                    \
   X(double, tip_surface, 4e2, "precision of the fingertips on the surface")                        \
   X(double, tip_palm_near, 0.0,                                                                    \
     "the fingertips wait for the palm: their surface and alignment precisions are scaled by "      \

@@ -9,7 +9,7 @@ namespace gpis_grasp::controller {
 
 const std::array<const char*, kNumTasks>& task_names() {
   static const std::array<const char*, kNumTasks> names{
-      {"palm_position", "hand_axis", "grasp_axis_level", "tip_surface", "opposition",
+      {"palm_position", "hand_axis", "thumb_height", "tip_surface", "opposition",
        "tip_alignment", "proximal_alignment", "joint_limits", "table_collision",
        "object_collision", "finger_collision", "posture", "tactile"}};
   return names;
@@ -36,6 +36,10 @@ GraspTasks::GraspTasks(const RobotModel& model, GraspFrames frames, TaskParamete
   if (!(params_.hand_axis_up >= 0.0) || !std::isfinite(params_.hand_axis_up)) {
     throw std::invalid_argument("hand_axis_up must be finite and >= 0, got " +
                                 std::to_string(params_.hand_axis_up));
+  }
+  if (!(params_.thumb_rise >= -1.0 && params_.thumb_rise <= 1.0)) {
+    throw std::invalid_argument("thumb_rise must be in [-1, 1], got " +
+                                std::to_string(params_.thumb_rise));
   }
   if (!(params_.thumb_opposition >= 0.0) || !std::isfinite(params_.thumb_opposition)) {
     throw std::invalid_argument("thumb_opposition must be finite and >= 0, got " +
@@ -115,7 +119,7 @@ GraspTasks::GraspTasks(const RobotModel& model, GraspFrames frames, TaskParamete
   tasks_.resize(kNumTasks);
   add_task(kPalmPosition, 3);
   add_task(kHandAxis, 1);
-  add_task(kGraspAxisLevel, 1);
+  add_task(kThumbHeight, 1);
   add_task(kTipSurface, 3);
   add_task(kOpposition, 1);
   add_task(kTipAlignment, 3);
@@ -275,13 +279,19 @@ void GraspTasks::update(const Eigen::Ref<const Eigen::VectorXd>& q, const gpis::
       tasks_[kProximalAlignment].y[k] = y;
     }
   }
-  // grasp axis level: y = <x_palm, e_z>, J = e_z^T dx_palm/dq
+  // thumb height: y = min(0, <x_palm, e_z> + thumb_rise), J = e_z^T dx_palm/dq when active
   {
     const int fr = point_frame_[kPalm];
-    model_.axis_jacobian(s.ws, fr, Eigen::Vector3d::UnitX(), s.J_palm_x);
-    TaskVariable& t = tasks_[kGraspAxisLevel];
-    t.y[0] = model_.world_R_frame(s.ws, fr)(2, 0);
-    t.J.row(0) = s.J_palm_x.row(2);
+    TaskVariable& t = tasks_[kThumbHeight];
+    const double h = model_.world_R_frame(s.ws, fr)(2, 0) + params_.thumb_rise;
+    if (h < 0.0) {
+      model_.axis_jacobian(s.ws, fr, Eigen::Vector3d::UnitX(), s.J_palm_x);
+      t.y[0] = h;
+      t.J.row(0) = s.J_palm_x.row(2);
+    } else {
+      t.y[0] = 0.0;
+      t.J.row(0).setZero();
+    }
   }
   // tips on the surface: y = f(tip), J = grad f^T J_p
   {

@@ -37,7 +37,7 @@ struct TaskVariable {
 enum TaskId : int {
   kPalmPosition = 0,   ///< (3) palm-centre position
   kHandAxis,           ///< (1) <z_palm, n(palm)> -> -1
-  kGraspAxisLevel,     ///< (1) <x_palm, e_z> -> 0: thumb and fingers at one height
+  kThumbHeight,        ///< (1) hinge min(0, <x_palm, e_z> + thumb_rise) -> 0: thumb not raised
   kTipSurface,         ///< (3) f(tip_k) -> 0
   kOpposition,         ///< (1) |z_tip1 + z_tip2 + w z_thumb|^2 -> 0 (w = thumb_opposition)
   kTipAlignment,       ///< (3) <n(tip_k), z_tip_k> -> -1, Jacobian with the Hessian term
@@ -98,6 +98,9 @@ struct GraspFrames {
     "the hand axis task measures <z_palm, m>, m = (n + hand_axis_up e_z) / |n + hand_axis_up "     \
     "e_z|, instead of <z_palm, n>: driven to -1, the palm tilts towards approaching from above. "  \
     "0 (the paper): the surface normal")                                                           \
+  X(double, thumb_rise, 0.2,                                                                       \
+    "the thumb-height task's hinge: <x_palm, e_z> (x from the thumb to the fingers) is kept "      \
+    "above -thumb_rise, so the thumb rises above the fingers by at most asin(thumb_rise)")         \
   X(double, thumb_opposition, 1.0,                                                                 \
     "weight w of the thumb in the opposition task, y = |z_tip1 + z_tip2 + w z_thumb|^2. 1 (the "   \
     "paper): three equal normals cancel at 120 degrees, the tripod (knuckle near pi/3); 2: the "   \

@@ -535,14 +535,6 @@ class ReachGraspGains:
     def finger_collision(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
-    def grasp_axis_level(self) -> float:
-        """
-        precision of the palm's x axis (from the thumb to the fingers) held level, <x_palm, e_z> -> 0: the thumb and the fingers close at one height. 0 (the paper): the hand's roll is free
-        """
-    @grasp_axis_level.setter
-    def grasp_axis_level(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
-        ...
-    @property
     def hand_axis(self) -> float:
         """
         precision of the hand axis; not in the original's table, Algorithm 1 makes it prop. to f(palm)
@@ -671,6 +663,14 @@ class ReachGraspGains:
     def tactile_target(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
+    def thumb_height(self) -> float:
+        """
+        precision of the thumb-height hinge, min(0, <x_palm, e_z> + thumb_rise) -> 0 (x_palm from the thumb to the fingers): a hand tilted towards the object does not roll its thumb above the fingers. 0 (the paper): the roll is free
+        """
+    @thumb_height.setter
+    def thumb_height(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
     def tip_alignment(self) -> float:
         """
         precision of the tip normals against the surface normal
@@ -779,6 +779,14 @@ class TaskParameters:
         """
     @thumb_opposition.setter
     def thumb_opposition(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def thumb_rise(self) -> float:
+        """
+        the thumb-height task's hinge: <x_palm, e_z> (x from the thumb to the fingers) is kept above -thumb_rise, so the thumb rises above the fingers by at most asin(thumb_rise)
+        """
+    @thumb_rise.setter
+    def thumb_rise(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
 class ReachGraspController:
     """
@@ -1136,5 +1144,5 @@ def winding_numbers(points: typing.Annotated[numpy.typing.NDArray[numpy.float64]
     """
     Generalised winding numbers (M,) at queries (M, 3) of points (N, 3) with outward normals (N, 3), each standing for areas (N,) of surface: about 1 inside a closed, densely sampled surface and 0 outside (Barill et al. 2018).
     """
-REACH_GRASP_GAIN_NAMES: tuple = ('dt', 'palm_position', 'palm_step', 'palm_depth', 'palm_gradient_ref', 'hand_axis', 'grasp_axis_level', 'tip_surface', 'tip_palm_near', 'opposition', 'opposition_floor', 'tip_alignment', 'proximal_alignment', 'joint_limits', 'table_collision', 'object_collision', 'finger_collision', 'posture', 'tactile', 'tactile_target', 'tactile_near', 'tip_press', 'tip_press_near', 'max_step', 'dynamic', 'acceleration_weight', 'W')
-TASK_PARAMETER_NAMES: tuple = ('joint_limit_margin', 'table_margin', 'object_margin', 'finger_distance', 'tactile_stiffness', 'hand_axis_up', 'thumb_opposition', 'posture_target')
+REACH_GRASP_GAIN_NAMES: tuple = ('dt', 'palm_position', 'palm_step', 'palm_depth', 'palm_gradient_ref', 'hand_axis', 'thumb_height', 'tip_surface', 'tip_palm_near', 'opposition', 'opposition_floor', 'tip_alignment', 'proximal_alignment', 'joint_limits', 'table_collision', 'object_collision', 'finger_collision', 'posture', 'tactile', 'tactile_target', 'tactile_near', 'tip_press', 'tip_press_near', 'max_step', 'dynamic', 'acceleration_weight', 'W')
+TASK_PARAMETER_NAMES: tuple = ('joint_limit_margin', 'table_margin', 'object_margin', 'finger_distance', 'tactile_stiffness', 'hand_axis_up', 'thumb_rise', 'thumb_opposition', 'posture_target')

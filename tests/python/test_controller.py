@@ -93,7 +93,7 @@ def test_tasks_and_log_entry_cover_every_task(robot, ball) -> None:
     names = {
         "palm_position",
         "hand_axis",
-        "grasp_axis_level",
+        "thumb_height",
         "tip_surface",
         "opposition",
         "tip_alignment",

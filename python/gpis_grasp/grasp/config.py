@@ -51,11 +51,10 @@ class ModePreset:
 # Gains shared by every mode on the simulated robot: while a finger's pads read less than the
 # tactile target, its tip target lies 1 cm (f 0.1) inside the estimated surface, once every tip is
 # within f 0.05 of it (the paper: at the surface, close the fingers until the pressure sensors
-# indicate contact; together, so that one finger alone does not push the object away). The palm's
-# x axis is held level (thumb and fingers close at one height): a hand tilted towards an object
-# with its thumb raised puts the thumb's tip on the top rim, and the object slips out in the lift
-# (docs/failures.md, "Fingers on the top").
-_PRESS = {"tip_press": 0.1, "tip_press_near": 0.05, "grasp_axis_level": 100.0}
+# indicate contact; together, so that one finger alone does not push the object away). The thumb
+# is kept from rolling above the fingers: a hand tilted towards an object with its thumb raised
+# puts the thumb's tip on the top rim, and the object slips out in the lift (docs/grasp_loop.md).
+_PRESS = {"tip_press": 0.1, "tip_press_near": 0.05, "thumb_height": 1000.0}
 
 #: The gpis mode's gains for the estimate about the constant prior
 #: (``cfg.with_parts(**perception.CONSTANT_PRIOR)``), whose zero set lies inside the object: the

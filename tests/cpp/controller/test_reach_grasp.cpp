@@ -181,40 +181,61 @@ TEST_F(ControllerTest, HandAxisUpTiltsTheHandAxisTargetTowardsApproachingFromAbo
   }
 }
 
-TEST_F(ControllerTest, GraspAxisLevelHoldsTheThumbAndFingersAtOneHeight) {
-  // A can-like box beside and below the palm: the palm tilts to face it, and without the task its
-  // roll follows wherever the arm's steps take it.
+TEST_F(ControllerTest, ThumbHeightKeepsTheThumbFromRisingAboveTheFingers) {
+  // The wrist bent so that the palm's x axis (thumb to fingers) points 0.5 below level: the
+  // thumb is raised. Every other precision 0, so that only the thumb-height task acts.
   Eigen::VectorXd q = q_;
-  q[5] += 0.6;  // the wrist bent: the palm tilts about its y axis, its x axis 0.6 from level
-  const Eigen::Vector3d c = frame_at(q, "palm_centre") + Eigen::Vector3d(0.08, 0.06, -0.12);
-  auto box = std::make_shared<gpis::BoxPotential>(c, Eigen::Vector3d(0.07, 0.07, 0.12),
-                                                  Eigen::Matrix3d::Identity());
-  ReachGraspGains gains;
-  ReachGraspController free_roll(*model_, box, 0.5, gains);
-  gains.grasp_axis_level = 1e3;
-  ReachGraspController level(*model_, box, 0.5, gains);
-  level.step(q);
-  // y is the palm's x axis against e_z, its precision the gain, constant
+  q[5] -= 0.6;
+  auto ball = std::make_shared<gpis::SpherePotential>(Eigen::Vector3d(0.5, 0.0, 0.2), 0.045);
   RobotWorkspace ws = model_->make_workspace();
-  model_->update(q, ws);
-  const double x_z = model_->world_R_frame(ws, model_->frame_index("palm_centre"))(2, 0);
-  ASSERT_GT(std::abs(x_z), 0.2);
-  EXPECT_NEAR(level.tasks()[kGraspAxisLevel].y[0], x_z, 1e-12);
-  EXPECT_EQ(level.tasks()[kGraspAxisLevel].rho[0], 1e3);
-  EXPECT_EQ(level.tasks()[kGraspAxisLevel].y_target[0], 0.0);
+  auto x_z = [&](const Eigen::VectorXd& qq) {
+    model_->update(qq, ws);
+    return model_->world_R_frame(ws, model_->frame_index("palm_centre"))(2, 0);
+  };
+  ASSERT_LT(x_z(q), -0.4);
+  ReachGraspGains gains;
+  gains.palm_position = gains.hand_axis = gains.tip_surface = gains.opposition = 0.0;
+  gains.opposition_floor = gains.tip_alignment = gains.proximal_alignment = 0.0;
+  gains.object_collision = gains.posture = gains.tactile = 0.0;
+  gains.joint_limits = gains.table_collision = gains.finger_collision = 0.0;
+  ReachGraspController free_roll(*model_, ball, 0.3, gains);
+  gains.thumb_height = 1e3;
+  ReachGraspController kept(*model_, ball, 0.3, gains);
+  kept.step(q);
+  // y is the hinge min(0, x_palm . e_z + thumb_rise), its precision the gain, its Jacobian the
+  // central differences of y
+  const TaskVariable t = kept.tasks()[kThumbHeight];
+  EXPECT_NEAR(t.y[0], x_z(q) + 0.2, 1e-12);
+  EXPECT_EQ(t.rho[0], 1e3);
+  EXPECT_EQ(t.y_target[0], 0.0);
+  const double h = 1e-6;
+  for (int j = 0; j < q.size(); ++j) {
+    Eigen::VectorXd qp = q, qm = q;
+    qp[j] += h;
+    qm[j] -= h;
+    EXPECT_NEAR(t.J(0, j), (x_z(qp) - x_z(qm)) / (2 * h), 1e-6) << "joint " << j;
+  }
   free_roll.step(q);
-  EXPECT_EQ(free_roll.tasks()[kGraspAxisLevel].rho[0], 0.0);  // the paper's default: off
-  // Many steps: the palm's x axis ends level with the task, not without it.
-  const Eigen::VectorXd qa = roll_out(free_roll, q, 400), qb = roll_out(level, q, 400);
-  model_->update(qa, ws);
-  const double za = model_->world_R_frame(ws, model_->frame_index("palm_centre"))(2, 0);
-  model_->update(qb, ws);
-  const double zb = model_->world_R_frame(ws, model_->frame_index("palm_centre"))(2, 0);
-  EXPECT_LT(std::abs(zb), 0.08) << "palm x . e_z with the task " << zb << ", without " << za;
-  EXPECT_GT(std::abs(za), 0.3) << "palm x . e_z without it " << za;
+  EXPECT_EQ(free_roll.tasks()[kThumbHeight].rho[0], 0.0);  // the paper's default: off
+  // Many steps: the thumb comes down to the hinge's edge and no further with the task; without
+  // it the thumb stays raised.
+  EXPECT_NEAR(x_z(roll_out(kept, q, 300)), -0.2, 0.01);
+  EXPECT_LT(x_z(roll_out(free_roll, q, 300)), -0.45);
+  // A thumb below the fingers is left alone: the hinge is inactive, its row zero.
+  Eigen::VectorXd q_low = q_;
+  q_low[5] += 0.6;
+  ASSERT_GT(x_z(q_low), 0.4);
+  kept.step(q_low);
+  EXPECT_EQ(kept.tasks()[kThumbHeight].y[0], 0.0);
+  EXPECT_TRUE(kept.tasks()[kThumbHeight].J.isZero());
   for (const double bad : {-1.0, std::nan(""), std::numeric_limits<double>::infinity()}) {
-    gains.grasp_axis_level = bad;
-    EXPECT_THROW(ReachGraspController(*model_, box, 0.5, gains), std::invalid_argument) << bad;
+    gains.thumb_height = bad;
+    EXPECT_THROW(ReachGraspController(*model_, ball, 0.3, gains), std::invalid_argument) << bad;
+  }
+  for (const double bad : {-1.5, 1.5, std::nan("")}) {
+    TaskParameters params;
+    params.thumb_rise = bad;
+    EXPECT_THROW(GraspTasks(*model_, GraspFrames{}, params), std::invalid_argument) << bad;
   }
 }
 
@@ -435,7 +456,7 @@ TEST(ReachGraspGains, NamesListEveryFieldOnceInDeclarationOrder) {
   EXPECT_EQ(std::size(kReachGraspGainNames), 27u);
   EXPECT_EQ(std::string(kReachGraspGainNames[0]), "dt");
   EXPECT_EQ(std::string(std::end(kReachGraspGainNames)[-1]), "W");
-  EXPECT_EQ(std::size(kTaskParameterNames), 8u);
+  EXPECT_EQ(std::size(kTaskParameterNames), 9u);
   EXPECT_EQ(std::string(kTaskParameterNames[0]), "joint_limit_margin");
   EXPECT_EQ(std::string(std::end(kTaskParameterNames)[-1]), "posture_target");
 }

@@ -142,7 +142,7 @@ def test_lift_outcome_from_poses() -> None:
 # ---- the squeeze ----
 def test_blocked_fingers_follow_the_object_at_most_squeeze_follow() -> None:
     # One seed of the chaotic loop where it matters: the grasp of a box turned by 1.2 rad on the
-    # GPIS about the constant prior, the hand's roll free (grasp_axis_level 0).
+    # GPIS about the constant prior, the thumb free to rise (thumb_height 0).
     # With the squeeze's whole offset left, finger 1 and the thumb, blocked on the box at their
     # torque limits, pushed it through the grasp during the lift (their proximal joints closed
     # 0.17 rad, the box turned in the hand).
@@ -152,7 +152,7 @@ def test_blocked_fingers_follow_the_object_at_most_squeeze_follow() -> None:
         placement=Placement(0.5, 0.0, 1.2),
         seed=1767119888,
         lift=LiftConfig(hold_time=0.5),
-        controller_gains={**CONSTANT_PRIOR_GAINS, "grasp_axis_level": 0.0},
+        controller_gains={**CONSTANT_PRIOR_GAINS, "thumb_height": 0.0},
     ).with_parts(**CONSTANT_PRIOR)
     runs = {f: run_grasp(base.with_parts(lift={"squeeze_follow": f})) for f in (0.08, math.inf)}
     closed = {}
