@@ -182,10 +182,11 @@ TEST_F(ControllerTest, HandAxisUpTiltsTheHandAxisTargetTowardsApproachingFromAbo
 }
 
 TEST_F(ControllerTest, ThumbHeightKeepsTheThumbFromRisingAboveTheFingers) {
-  // The wrist bent so that the palm's x axis (thumb to fingers) points 0.5 below level: the
-  // thumb is raised. Every other precision 0, so that only the thumb-height task acts.
+  // The elbow bent (within its limits) so that the palm's x axis (thumb to fingers) points 0.5
+  // below level: the thumb is raised. Every other precision 0, so that only the thumb-height
+  // task acts.
   Eigen::VectorXd q = q_;
-  q[5] -= 0.6;
+  q[3] -= 0.6;
   auto ball = std::make_shared<gpis::SpherePotential>(Eigen::Vector3d(0.5, 0.0, 0.2), 0.045);
   RobotWorkspace ws = model_->make_workspace();
   auto x_z = [&](const Eigen::VectorXd& qq) {
@@ -218,9 +219,9 @@ TEST_F(ControllerTest, ThumbHeightKeepsTheThumbFromRisingAboveTheFingers) {
   free_roll.step(q);
   EXPECT_EQ(free_roll.tasks()[kThumbHeight].rho[0], 0.0);  // the paper's default: off
   // Many steps: the thumb comes down to the hinge's edge and no further with the task; without
-  // it the thumb stays raised.
+  // it nothing moves.
   EXPECT_NEAR(x_z(roll_out(kept, q, 300)), -0.2, 0.01);
-  EXPECT_LT(x_z(roll_out(free_roll, q, 300)), -0.45);
+  EXPECT_EQ(roll_out(free_roll, q, 300), q);
   // A thumb below the fingers is left alone: the hinge is inactive, its row zero.
   Eigen::VectorXd q_low = q_;
   q_low[5] += 0.6;
