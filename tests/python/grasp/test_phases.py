@@ -141,11 +141,12 @@ def test_lift_outcome_from_poses() -> None:
 
 # ---- the squeeze ----
 def test_blocked_fingers_follow_the_object_at_most_squeeze_follow() -> None:
-    # One seed of the chaotic loop where it matters: the grasp of a box turned by 1.2 rad on the
-    # GPIS about the constant prior, the thumb free to rise (thumb_height 0).
-    # With the squeeze's whole offset left, finger 1 and the thumb, blocked on the box at their
-    # torque limits, pushed it through the grasp during the lift (their proximal joints closed
-    # 0.17 rad, the box turned in the hand).
+    # A box turned by 1.2 rad grasped on the GPIS about the constant prior, the thumb free to
+    # rise (thumb_height 0): fingers end the squeeze blocked on the box. How far a blocked
+    # finger then closes in the lift is the chaotic loop's (docs/grasp_loop.md); what the bound
+    # does is not: the two runs are the same until the squeeze ends, then the lift's targets
+    # stand at most squeeze_follow beyond the joints, below the squeeze's targets for a blocked
+    # finger, and the joints never close further than the bound and the motors' lag.
     idx = [load_default_robot().joint_index(j) for j in HAND_FLEXION_JOINTS]
     base = GraspConfig(
         obj="box",
@@ -155,20 +156,24 @@ def test_blocked_fingers_follow_the_object_at_most_squeeze_follow() -> None:
         controller_gains={**CONSTANT_PRIOR_GAINS, "thumb_height": 0.0},
     ).with_parts(**CONSTANT_PRIOR)
     runs = {f: run_grasp(base.with_parts(lift={"squeeze_follow": f})) for f in (0.08, math.inf)}
-    closed = {}
+    starts = []
     for f, r in runs.items():
         assert r.summary["grasp_triggered"]
         phase = np.asarray(r.log["phase"])
         q, q_cmd = r.log["q"][:, idx], r.log["q_cmd"][:, idx]
         start = np.flatnonzero(phase == "lift")[0]
+        starts.append(start)
         q0 = q[start - 1]  # where the fingers stood when the squeeze ended
-        if math.isfinite(f):  # the lift's targets: at most f beyond that
+        if math.isfinite(f):  # the lift's targets: at most f beyond that ...
             assert np.all(q_cmd[start:] <= q0 + f + 1e-12)
+            # ... which holds a blocked finger back from the squeeze's targets
+            assert np.max(q_cmd[start - 1] - q_cmd[start]) > 0.05
+            # the motors' lag behind their targets: < 0.01 rad
+            assert float((q[start:] - q0).max()) <= f + 0.01
         else:  # the squeeze's targets throughout
             np.testing.assert_array_equal(
                 q_cmd[start:], np.broadcast_to(q_cmd[start - 1], q_cmd[start:].shape)
             )
-        closed[f] = float((q[start:] - q0).max())  # the farthest a flexion joint closed
-    assert closed[0.08] <= 0.08 + 0.01  # the motors' lag behind their targets: < 0.01 rad
-    assert closed[math.inf] > 0.12
-    assert runs[0.08].summary["drift"] < 0.5 * runs[math.inf].summary["drift"]
+    assert starts[0] == starts[1]
+    a, b = (r.log["q"][: starts[0]] for r in runs.values())
+    np.testing.assert_array_equal(a, b)
