@@ -801,13 +801,27 @@ def fuse_touches(
     outside along n (inside the pad) also gets f = normal_scale * touch_free_distance."""
     if len(touches) == 0 or not is_gpis(potential):
         return 0
+    return _condition_on_touches(
+        potential, _gated(potential, touches, cfg, normal_scale), cfg, normal_scale
+    )
+
+
+def _gated(
+    potential: Any, touches: Observation, cfg: FusionConfig, normal_scale: float
+) -> Observation:
+    """The touches that pass cfg.gate (all of them without a gate or observations to gate on)."""
+    if cfg.gate is None or not potential.num_observations or len(touches) == 0:
+        return touches
+    return touches.subset(np.flatnonzero(touch_consistent(potential, touches, cfg, normal_scale)))
+
+
+def _condition_on_touches(
+    potential: Any, touches: Observation, cfg: FusionConfig, normal_scale: float
+) -> int:
+    """fuse_touches without the gate."""
+    if len(touches) == 0:
+        return 0
     s = normal_scale
-    if cfg.gate is not None and potential.num_observations:
-        touches = touches.subset(
-            np.flatnonzero(touch_consistent(potential, touches, cfg, normal_scale))
-        )
-        if len(touches) == 0:
-            return 0
     if touches.normals is None or not cfg.normals:
         potential.add(touches.points, value_noise=cfg.value_noise + (s * cfg.point_sigma) ** 2)
     else:
@@ -887,7 +901,11 @@ class TouchFusion:
         self.rng = rng
         self.to_estimate_frame = to_estimate_frame
         self.is_gpis = is_gpis(potential)
-        self.used = np.zeros((0, 3))  #: (K, 3) the touches used, in the estimate's frame
+        #: (K, 3) the touches read so far (new ones are cfg.spacing from these), in the
+        #: estimate's frame
+        self.used = np.zeros((0, 3))
+        #: (J, 3) those of them the estimate is conditioned on (all but the ones cfg.gate dropped)
+        self.fused = np.zeros((0, 3))
         #: (3,) the registration's estimate of how far the object moved (cfg.register)
         self.shift = np.zeros(3)
 
@@ -914,6 +932,8 @@ class TouchFusion:
         new = select_new_touches(obs, touch_forces(state, self.body), self.used, cfg.spacing)
         if not len(new):
             return 0
-        added = fuse_touches(self.potential, new, cfg, self.normal_scale)
         self.used = np.vstack([self.used, new.points])
+        new = _gated(self.potential, new, cfg, self.normal_scale)
+        added = _condition_on_touches(self.potential, new, cfg, self.normal_scale)
+        self.fused = np.vstack([self.fused, new.points])
         return added

@@ -182,6 +182,25 @@ def test_touch_fusion_registers_touches_of_a_pushed_object():
     np.testing.assert_allclose(fusion.used, [[0.545, 0.0, 0.78], [0.455, 0.0, 0.78]], atol=5e-4)
 
 
+def test_touch_fusion_keeps_the_gated_touches_apart_from_the_fused_ones():
+    # A confident ball estimate (touches all round it): a touch on it passes the gate, one 3 cm
+    # outside it does not. Both are read (used: the spacing is kept from them), only the first
+    # conditions the estimate (fused: what a refit uses).
+    centre = np.array([0.5, 0.0, 0.78])
+    ball = gg.SpherePotential(centre, 0.045, 0.1)
+    gp = gg.GPIS(gg.SquaredExponential(0.03, 0.03), prior_mean=ball, normal_scale=10.0)
+    a = np.linspace(0, 2 * np.pi, 12, endpoint=False)
+    ring = np.stack([np.cos(a), np.sin(a), np.zeros_like(a)], axis=1)
+    gp.add(centre + 0.045 * ring, value_noise=1e-6)
+    fusion = TouchFusion(gp, FusionConfig(register=False, gate=2.0), NORMAL_SCALE, BODY, None)
+    on = centre + 0.045 * np.array([0.0, 0.0, 1.0])
+    off = centre + 0.075 * np.array([-np.sqrt(0.5), np.sqrt(0.5), 0.0])
+    assert fusion.fuse(_tactile(np.array([on, off]))) == 1
+    np.testing.assert_allclose(fusion.used, [on, off])
+    np.testing.assert_allclose(fusion.fused, [on])
+    assert gp.num_observations == 13
+
+
 def test_free_space_keeps_f_positive_on_the_camera_side(ball_stereo):
     scene, stereo, eye = ball_stereo
     gp, info = _estimate(stereo, eye)
