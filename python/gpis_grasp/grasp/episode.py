@@ -29,11 +29,11 @@ import numpy as np
 from gpis_grasp.controller import ReachGraspController
 from gpis_grasp.grasp import phases
 from gpis_grasp.grasp.config import GraspConfig
-from gpis_grasp.grasp.exploration import explore, return_to_start
+from gpis_grasp.grasp.exploration import curvature, explore, return_to_start, surface_foot
 from gpis_grasp.grasp.phases import LiftOutcome
 from gpis_grasp.grasp.recorder import Recorder
 from gpis_grasp.objects import Primitive, SceneObject, resolve_object
-from gpis_grasp.perception import TouchFusion, estimate_shape
+from gpis_grasp.perception import TouchFusion, estimate_shape, is_gpis
 from gpis_grasp.robot import FINGERS, Robot, load_default_robot, start_posture
 from gpis_grasp.scene import TABLE_TOP_Z
 from gpis_grasp.sensors import RayReading
@@ -93,6 +93,9 @@ class Episode:
         #: kept outside every refit of the view superquadric
         self.free_space = np.zeros((0, 3))
         self.track_rng: np.random.Generator | None = None
+        #: the estimate after the exploration (a copy) and how many touches it had
+        #: (:meth:`mark_explored`)
+        self.explored: tuple[Any, int] | None = None
 
     @property
     def noise_rng(self) -> np.random.Generator | None:
@@ -137,16 +140,16 @@ class Episode:
             free=free,
         )
 
-    def refit(self, stereo: RayReading) -> None:
-        """The estimate fitted anew to the stereo reading and every touch fused so far (the view
-        superquadric pinned by them and kept off free_space, the GPIS conditioned on them), in
-        place of the one the controller, the touch fusion, the tracker and the recorder follow.
-        Only the gpis mode's estimate about the view superquadric is refitted; others stay as
-        they are."""
+    def refit(self, stereo: RayReading, touches: np.ndarray | None = None) -> None:
+        """The estimate fitted anew to the stereo reading and the touches (K, 3) (by default
+        every touch fused so far; the view superquadric pinned by them and kept off free_space,
+        the GPIS conditioned on them), in place of the one the controller, the touch fusion, the
+        tracker and the recorder follow. Only the gpis mode's estimate about the view
+        superquadric is refitted; others stay as they are."""
         if self.cfg.preset.estimate != "gpis" or self.cfg.perception.prior_mean != "superquadric":
             return  # only the view superquadric is fitted to touches
         free = self.free_space if len(self.free_space) else None
-        potential, _ = self.estimate(stereo, self.fusion.used, free)
+        potential, _ = self.estimate(stereo, self.touches() if touches is None else touches, free)
         self.potential = potential
         self.fusion.potential = potential
         self.recorder.potential = potential
@@ -195,7 +198,29 @@ class Episode:
 
     def touches(self) -> np.ndarray:
         """(K, 3) the touches fused so far, in the estimate's frame."""
-        return self.fusion.used
+        return self.fusion.fused
+
+    def mark_explored(self) -> None:
+        """Keeps the estimate the exploration left (a copy) and its touches: the refit after the
+        squeeze checks the grasp's touches against it (cfg.explore.grasp_touch_min_radius)."""
+        if self.cfg.explore.grasp_touch_min_radius is not None and is_gpis(self.potential):
+            self.explored = (self.potential.copy(), len(self.touches()))
+
+    def squeezed_touches(self) -> np.ndarray:
+        """(K, 3) the touches the refit after the squeeze fits: every touch fused, but after an
+        exploration (cfg.explore.grasp_touch_min_radius) the grasp's only where the explored
+        estimate is smooth: the fingers close on a box near its edges, and a value-only touch
+        at an edge pulls the smooth estimate out over a length scale."""
+        touches = self.touches()
+        if self.explored is None:
+            return touches
+        explored, n = self.explored
+        grasp = touches[n:]
+        if not len(grasp):
+            return touches
+        k = curvature(explored, surface_foot(explored, grasp))
+        keep = k <= 1.0 / self.cfg.explore.grasp_touch_min_radius
+        return np.vstack([touches[:n], grasp[keep]])
 
     def fuse(self, state: Any) -> int:
         """Fuses the new touches of a tactile reading; returns how many were added."""
@@ -263,6 +288,7 @@ def _run(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
     if cfg.explore.touches > 0 and cfg.preset.estimate is not None:
         exploration = explore(ep, stereo)
         return_to_start(ep, ep.q_start)
+        ep.mark_explored()
         rec.event("explored", touches=len(exploration))
         rec.snapshot("explored")
         rec.metric("explored")

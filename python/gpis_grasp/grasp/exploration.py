@@ -16,8 +16,9 @@ after the camera saw the object move (``pushed``: the finger met it beside its p
 reading is not fused); a touch that pushed the object
 more than ``stop_moved`` ends the exploration, and so does one after which the camera finds the
 object nowhere in its view (knocked off the table: the episode is ``lost``, no grasp follows).
-Then the arm returns to the start posture and Algorithm 1 runs on the refined estimate. Why each
-choice: docs/exploration.md.
+Then the arm returns to the start posture and Algorithm 1 runs on the refined estimate; after its
+squeeze the estimate is refitted once more with the grasp's touches where the explored estimate
+is smooth (``grasp_touch_min_radius``). Why each choice: docs/exploration.md.
 """
 
 from __future__ import annotations
@@ -36,7 +37,15 @@ from gpis_grasp.touch import TOUCH_STATUSES, TouchConfig, TouchMotion
 if TYPE_CHECKING:
     from gpis_grasp.grasp.episode import Episode
 
-__all__ = ["CYCLE_STATUSES", "ExploreConfig", "explore", "return_to_start", "uncertainty_model"]
+__all__ = [
+    "CYCLE_STATUSES",
+    "ExploreConfig",
+    "curvature",
+    "explore",
+    "return_to_start",
+    "surface_foot",
+    "uncertainty_model",
+]
 
 #: What a touch cycle ended as: a touch's status (gpis_grasp.touch.TOUCH_STATUSES), "pushed" (the
 #: pads read, but the camera saw the object move before they did: not fused) or "no candidate
@@ -115,6 +124,16 @@ class ExploreConfig:
     #: seeds 7 and 11, 8 active touches) the median similarity stayed (0.86, 0.84) and the 5%
     #: tail rose (0.69 -> 0.70, 0.52 -> 0.64; docs/exploration.md)
     misses_as_free_space: bool = True
+    #: m: the refit after the grasp's squeeze fits a touch of the grasp only where the explored
+    #: estimate curves less tightly than this (its largest principal curvature at the touch's
+    #: foot on its surface; None: every touch). The fingers close on a box near its edges, and a
+    #: value-only touch there pulls the smooth estimate out over a length scale (the reason the
+    #: exploration's candidates avoid edges, min_radius). The grasp is the same either way: the
+    #: controller does not follow the estimate after the squeeze. On the tuning sets (base
+    #: seeds 7 and 11, 8 active touches, 88 grasps of a box, can or ball) 0.03 raised the final
+    #: similarity in 32 and lowered it in 15 (mean +0.006; 0.02: 24 and 14, +0.005;
+    #: docs/exploration.md)
+    grasp_touch_min_radius: float | None = 0.03
     touch: TouchConfig = field(default_factory=TouchConfig)
 
     def __post_init__(self) -> None:
@@ -155,6 +174,14 @@ class ExploreConfig:
                 f"ExploreConfig.max_overshoot must be finite and >= touch.overshoot "
                 f"({self.touch.overshoot}), got {self.max_overshoot!r}"
             )
+        r = self.grasp_touch_min_radius
+        if r is not None and (
+            isinstance(r, bool) or not (isinstance(r, (int, float)) and math.isfinite(r) and r > 0)
+        ):
+            raise ValueError(
+                f"ExploreConfig.grasp_touch_min_radius must be positive and finite or None, "
+                f"got {r!r}"
+            )
         if not isinstance(self.touch, TouchConfig):
             raise ValueError("ExploreConfig.touch must be a TouchConfig")
 
@@ -181,6 +208,17 @@ def curvature(potential: Any, points: np.ndarray) -> np.ndarray:
     P = np.eye(3)[None] - n[:, :, None] * n[:, None, :]
     S = P @ H @ P / norm[:, None, None]
     return np.abs(np.linalg.eigvalsh(0.5 * (S + S.transpose(0, 2, 1)))).max(axis=1)
+
+
+def surface_foot(potential: Any, points: np.ndarray, steps: int = 3) -> np.ndarray:
+    """(K, 3) points (K, 3) moved onto the potential's zero level set: Newton steps along the
+    gradient, p - f grad f / |grad f|^2 (points within a few mm of it land within microns)."""
+    q = np.array(points, dtype=float).reshape(-1, 3)
+    for _ in range(steps):
+        v = potential.evaluate(q, gradient=True)
+        g = np.asarray(v.gradient)
+        q -= (np.asarray(v.value) / np.maximum(np.einsum("ij,ij->i", g, g), 1e-12))[:, None] * g
+    return q
 
 
 def uncertainty_model(estimate: Any, stereo: Any, normal_scale: float) -> Any:

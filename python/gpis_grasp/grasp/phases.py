@@ -177,7 +177,7 @@ def squeeze(ep: Episode) -> tuple[np.ndarray, np.ndarray]:
         ep.note_first_touch(st)
         rec.step("squeeze", q_sq.copy(), st)
     if ep.cfg.refit_after_squeeze and len(ep.touches()):
-        ep.refit(ep.stereo)
+        ep.refit(ep.stereo, ep.squeezed_touches())
         touches += 1  # a new estimate to measure
     if touches and math.isfinite(ep.cfg.record.metric_every):
         rec.metric("squeezed")

@@ -6,13 +6,16 @@ from __future__ import annotations
 
 import csv
 import json
+from dataclasses import replace
 
+import gpis_grasp as gg
 import numpy as np
 import pytest
 from gpis_grasp.cli import main
 from gpis_grasp.grasp import ExploreConfig, GraspConfig, run_exploration, run_grasp
 from gpis_grasp.grasp.episode import Episode
-from gpis_grasp.grasp.exploration import uncertainty_model
+from gpis_grasp.grasp.exploration import curvature, surface_foot, uncertainty_model
+from gpis_grasp.objects import yaw_rotation
 
 
 @pytest.fixture(scope="module")
@@ -157,3 +160,54 @@ def test_explore_command_writes_its_table_and_resumes_to_the_same_rows(tmp_path)
 def test_explore_command_refuses_bad_arguments(tmp_path, extra, message) -> None:
     with pytest.raises(SystemExit, match=message):
         main(["explore", "--workers", "0", "--out", str(tmp_path), *extra])
+
+
+def test_the_refit_after_the_squeeze_leaves_out_grasp_touches_at_edges_of_the_explored_estimate():
+    # An exploration that touched the box's faces (24 points of its true surface, 1.5 cm or more
+    # from its edges; the estimate refitted to them); then two touches of the grasp: one at the
+    # middle of a side face, one 2 mm from a vertical edge. The refit after the squeeze fits the
+    # first and leaves the second out (the explored estimate curves tightly there); without the
+    # radius it fits both.
+    cfg = GraspConfig(obj="box", seed=2, explore=ExploreConfig(touches=1))
+    assert cfg.explore.grasp_touch_min_radius == 0.03
+    ep = Episode(cfg)
+    stereo = ep.perceive()
+    ep.start(stereo, ep.estimate(stereo)[0])
+    box, pl = ep.obj, cfg.placement
+    points, normals = box.sample_surface(pl, 400, np.random.default_rng(0))
+    R = yaw_rotation(pl.yaw)
+    centre = box.centre(pl)
+    local = np.abs((points - centre) @ R)  # in the box's frame
+    h = 0.5 * np.asarray(box.size)
+    on_face = np.isclose(local, h)
+    margin = np.where(on_face, np.inf, h - local).min(axis=1)
+    explored = points[(margin > 0.015) & (normals[:, 2] > -0.5)][:24]
+    face_middle = centre + R @ np.array([h[0], 0.0, 0.0])
+    at_edge = centre + R @ np.array([h[0], h[1] - 0.002, 0.0])
+    ep.fusion.used = ep.fusion.fused = explored
+    ep.refit(stereo)
+    ep.mark_explored()
+    assert ep.explored is not None and ep.explored[1] == 24
+    ep.fusion.used = ep.fusion.fused = np.vstack([explored, face_middle, at_edge])
+    np.testing.assert_array_equal(ep.squeezed_touches(), np.vstack([explored, face_middle]))
+    every = Episode(replace(cfg, explore=ExploreConfig(touches=1, grasp_touch_min_radius=None)))
+    every.potential, every.fusion = ep.potential, ep.fusion
+    every.mark_explored()
+    assert every.explored is None
+    np.testing.assert_array_equal(every.squeezed_touches(), ep.fusion.fused)
+    for bad in (0.0, -0.01, float("nan"), True):
+        with pytest.raises(ValueError, match="grasp_touch_min_radius"):
+            ExploreConfig(grasp_touch_min_radius=bad)
+
+
+def test_surface_foot_and_curvature_on_a_sphere() -> None:
+    centre = np.array([0.5, 0.0, 0.8])
+    ball = gg.SpherePotential(centre, 0.04, 0.1)
+    rng = np.random.default_rng(3)
+    u = rng.normal(size=(20, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    off = centre + (0.04 + rng.uniform(-0.004, 0.004, (20, 1))) * u
+    foot = surface_foot(ball, off)
+    np.testing.assert_allclose(np.linalg.norm(foot - centre, axis=1), 0.04, atol=1e-6)
+    np.testing.assert_allclose(foot, centre + 0.04 * u, atol=1e-6)  # along the normal
+    np.testing.assert_allclose(curvature(ball, foot), 1 / 0.04, rtol=1e-3)
