@@ -281,6 +281,7 @@ struct MeanWeights {
   Eigen::MatrixXd points;  ///< (n, d)
   Eigen::VectorXd value;   ///< (n,)
   Eigen::MatrixXd grad;    ///< (n, d)
+  bool has_gradient = false;  ///< some observation has a normal (grad is not all zero)
   std::size_t bytes() const {
     return sizeof(double) * (points.size() + value.size() + grad.size());
   }
@@ -304,6 +305,7 @@ inline MeanWeights mean_weights(const Observations& o, const std::vector<Index>*
     w.value(k) = alpha(offset[k]);
     if (o.has_normal(members ? (*members)[k] : k)) {
       for (int b = 0; b < d; ++b) w.grad(k, b) = alpha(offset[k] + 1 + b);
+      w.has_gradient = true;
     }
   }
   return w;
@@ -331,6 +333,27 @@ inline void add_data_term(const Kernel& kernel, const MeanWeights& w, const doub
   Arr r2(scratch + d * ns, n), g0(scratch + (d + 1) * ns, n), g1(scratch + (d + 2) * ns, n),
       g2(scratch + (d + 3) * ns, n), g3(scratch + (d + 4) * ns, n), s(scratch + (d + 5) * ns, n),
       u(scratch + (d + 6) * ns, n), t(scratch + (d + 7) * ns, n);
+  const CArr av(w.value.data(), n);
+  if (gradient == nullptr && hessian == nullptr && !w.has_gradient) {
+    // The value alone of a GP without gradient observations: s = 0, so the sum below reduces
+    // to that of g0 a_v, in a third of the passes (the same terms, summed to rounding: the
+    // compiler may vectorise and fuse the two sums differently).
+    if (d == 3) {  // one pass, the same sums in the same order
+      const double *x = w.points.col(0).data(), *y = w.points.col(1).data(),
+                   *z = w.points.col(2).data();
+      for (Index j = 0; j < n; ++j) {
+        const double a = q[0] - x[j], b = q[1] - y[j], c = q[2] - z[j];
+        r2[j] = a * a + b * b + c * c;
+      }
+    } else {
+      r2.setZero();
+      for (int c = 0; c < d; ++c) r2 += (q[c] - w.points.col(c).array()).square();
+    }
+    if (r2.minCoeff() > kernel.far_squared_distance()) return;
+    kernel.radial_value(r2.data(), n, g0.data(), g1.data(), g2.data());
+    *value += (g0 * av).sum();
+    return;
+  }
   r2.setZero();
   s.setZero();
   for (int c = 0; c < d; ++c) {
@@ -343,7 +366,6 @@ inline void add_data_term(const Kernel& kernel, const MeanWeights& w, const doub
   // zeros by s, which may overflow there (0 * inf).
   if (r2.minCoeff() > kernel.far_squared_distance()) return;
   kernel.radial(r2.data(), n, g0.data(), g1.data(), g2.data(), hessian ? g3.data() : nullptr);
-  const CArr av(w.value.data(), n);
   *value += (g0 * av - g1 * s).sum();
   if (gradient == nullptr && hessian == nullptr) return;
   u = g1 * av - g2 * s;

@@ -105,6 +105,35 @@ Radial Kernel::radial(double r2) const {
   return {0, 0, 0, 0};
 }
 
+namespace {
+
+// The squared exponential's phi at n squared distances: s2 exp(-r2 / (2 l^2)), 0 where the
+// vectorised exp underflows.
+void squared_exponential_value(const double* r2_ptr, Eigen::Index n, double s2, double l,
+                               double* g0_ptr) {
+  const Eigen::Map<const Eigen::ArrayXd> r2(r2_ptr, n);
+  Eigen::Map<Eigen::ArrayXd> g0(g0_ptr, n);
+  const double il2 = 1.0 / (l * l);
+  g0 = s2 * (-0.5 * il2 * r2).exp();
+  // Far away (a separate pass: the vectorised exp above must stay as it is) exp underflows.
+  if (r2.maxCoeff() > 0.999 * (-2.0 * kVectorExpMin) * l * l) {
+    for (Eigen::Index i = 0; i < n; ++i) {
+      if (-0.5 * il2 * r2[i] < kVectorExpMin) g0[i] = 0.0;
+    }
+  }
+}
+
+}  // namespace
+
+void Kernel::radial_value(const double* r2, Eigen::Index n, double* g0, double* g1,
+                          double* g2) const {
+  if (type_ == Type::SquaredExponential) {
+    squared_exponential_value(r2, n, variance_, length_scale_, g0);
+  } else {
+    radial(r2, n, g0, g1, g2, nullptr);
+  }
+}
+
 void Kernel::radial(const double* r2_ptr, Eigen::Index n, double* g0_ptr, double* g1_ptr,
                     double* g2_ptr, double* g3_ptr) const {
   using Eigen::ArrayXd;
@@ -116,13 +145,7 @@ void Kernel::radial(const double* r2_ptr, Eigen::Index n, double* g0_ptr, double
   switch (type_) {
     case Type::SquaredExponential: {
       const double il2 = 1.0 / (l * l);
-      g0 = s2 * (-0.5 * il2 * r2).exp();
-      // Far away (a separate pass: the vectorised exp above must stay as it is) exp underflows.
-      if (r2.maxCoeff() > 0.999 * (-2.0 * kVectorExpMin) * l * l) {
-        for (Eigen::Index i = 0; i < n; ++i) {
-          if (-0.5 * il2 * r2[i] < kVectorExpMin) g0[i] = 0.0;
-        }
-      }
+      squared_exponential_value(r2_ptr, n, s2, l, g0_ptr);
       g1 = -il2 * g0;
       g2 = (il2 * il2) * g0;
       if (g3_ptr) Map(g3_ptr, n) = -(il2 * il2 * il2) * g0;

@@ -63,6 +63,10 @@ class Kernel {
   void radial(const double* r2, Eigen::Index n, double* g0, double* g1, double* g2,
               double* g3) const;
 
+  /// The vectorised radial()'s g0 alone, the same bits (g1 and g2: n doubles of scratch, which
+  /// the kernels other than the squared exponential fill on the way).
+  void radial_value(const double* r2, Eigen::Index n, double* g0, double* g1, double* g2) const;
+
   /// The derivatives of g0, g1, g2 with respect to log(length_scale), as radial functions of the
   /// same form: for a scale family, d/dlog(l) of an m-th derivative F of phi is -m F - d . grad F.
   Radial radial_dlog_length_scale(double r2) const;

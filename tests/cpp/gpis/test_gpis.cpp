@@ -442,6 +442,31 @@ TEST(Gpis, ParallelAndSerialPredictionAgree) {
   }
 }
 
+TEST(Gpis, ValueOnlyMeanOfValueObservationsEqualsTheGeneralPath) {
+  // Without gradient observations the mean alone takes a shorter path (no alpha_grad term, one
+  // pass for the squared distances in 3D): the same terms as the mean computed beside the
+  // gradient, summed to rounding (the compiler may vectorise and fuse the two sums differently),
+  // and the dense reference's value. In 2D and 3D, every kernel.
+  auto gen = seeded_rng();
+  for (int dim : {2, 3}) {
+    for (const Kernel& k : kernels()) {
+      Data d = sphere_data(gen, 40, dim);
+      Gpis gp = fitted(d, k, false);
+      Dense ref(d, k, std::vector<bool>(40, false), 1.0);
+      const RowMatrixXd q = uniform(gen, 300, dim, -0.5, 0.5);
+      const Prediction value = gp.predict(q, false, false, false);
+      const Prediction full = gp.predict(q, true, false, false);
+      for (int i = 0; i < 300; ++i) {
+        EXPECT_NEAR(value.mean(i), full.mean(i), 1e-14)
+            << k.name() << " dim " << dim << " query " << i;
+      }
+      for (int i = 0; i < 300; i += 29) {
+        EXPECT_NEAR(value.mean(i), ref.mean(q.row(i).transpose(), 1.0), 1e-9) << k.name();
+      }
+    }
+  }
+}
+
 TEST(Gpis, InputNoiseAddsFirstOrderValueNoise) {
   // A point with position covariance Sigma and normal n gets value noise n^T Sigma n.
   Gpis gp(SquaredExponential(0.3), 1.0);
