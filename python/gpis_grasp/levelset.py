@@ -9,7 +9,13 @@ from numpy.typing import ArrayLike
 
 from gpis_grasp._arrays import real_array
 
-__all__ = ["evaluate_grid", "grid_points", "zero_level_set", "potential_values"]
+__all__ = [
+    "evaluate_grid",
+    "grid_points",
+    "potential_values",
+    "project_to_surface",
+    "zero_level_set",
+]
 
 
 def _bounds(bounds: ArrayLike) -> np.ndarray:
@@ -92,3 +98,14 @@ def zero_level_set(potential: Any, bounds: ArrayLike, resolution: int | ArrayLik
     verts, faces, normals, _ = measure.marching_cubes(values, 0.0, spacing=tuple(step))
     # skimage's normals point towards decreasing values (into the object here); flip them outwards.
     return verts + origin, faces.astype(np.int64), -normals
+
+
+def project_to_surface(potential: Any, points: ArrayLike, iterations: int = 4) -> np.ndarray:
+    """(N, d) points (N, d) moved onto the potential's zero level set by Newton steps
+    x <- x - f grad f / |grad f|^2, batched (points within a few mm of it land within microns)."""
+    x = np.array(points, dtype=np.float64)
+    for _ in range(iterations):
+        p = potential.evaluate(x, gradient=True)
+        g = np.asarray(p.gradient)
+        x = x - (np.asarray(p.value) / np.maximum(np.sum(g * g, axis=1), 1e-12))[:, None] * g
+    return x

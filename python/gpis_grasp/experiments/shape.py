@@ -45,6 +45,7 @@ from gpis_grasp.explore import (
     make_strategy,
     surface_candidates,
 )
+from gpis_grasp.levelset import project_to_surface
 
 __all__ = [
     "SAMPLINGS",
@@ -209,16 +210,6 @@ def random_object(
 def _border_mask(resolution: int, d: int) -> np.ndarray:
     idx = np.indices((resolution,) * d).reshape(d, -1)
     return np.any((idx == 0) | (idx == resolution - 1), axis=0)
-
-
-def project_to_surface(potential: Any, points: np.ndarray, iterations: int = 4) -> np.ndarray:
-    """Newton steps x <- x - f grad f / |grad f|^2 onto f = 0, batched over the points."""
-    x = np.array(points, dtype=np.float64)
-    for _ in range(iterations):
-        p = potential.predict(x, gradient=True, variance=False)
-        g = np.asarray(p.gradient)
-        x = x - (np.asarray(p.mean) / np.maximum(np.sum(g * g, axis=1), 1e-12))[:, None] * g
-    return x
 
 
 def surface_points(

@@ -29,9 +29,10 @@ import numpy as np
 from gpis_grasp.controller import ReachGraspController
 from gpis_grasp.grasp import phases
 from gpis_grasp.grasp.config import GraspConfig
-from gpis_grasp.grasp.exploration import curvature, explore, return_to_start, surface_foot
+from gpis_grasp.grasp.exploration import curvature, explore, return_to_start
 from gpis_grasp.grasp.phases import LiftOutcome
 from gpis_grasp.grasp.recorder import Recorder
+from gpis_grasp.levelset import project_to_surface
 from gpis_grasp.objects import Primitive, SceneObject, resolve_object
 from gpis_grasp.perception import TouchFusion, estimate_shape, is_gpis
 from gpis_grasp.robot import FINGERS, Robot, load_default_robot, start_posture
@@ -218,7 +219,7 @@ class Episode:
         grasp = touches[n:]
         if not len(grasp):
             return touches
-        k = curvature(explored, surface_foot(explored, grasp))
+        k = curvature(explored, project_to_surface(explored, grasp, iterations=3))
         keep = k <= 1.0 / self.cfg.explore.grasp_touch_min_radius
         return np.vstack([touches[:n], grasp[keep]])
 

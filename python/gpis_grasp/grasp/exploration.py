@@ -43,7 +43,6 @@ __all__ = [
     "curvature",
     "explore",
     "return_to_start",
-    "surface_foot",
     "uncertainty_model",
 ]
 
@@ -208,17 +207,6 @@ def curvature(potential: Any, points: np.ndarray) -> np.ndarray:
     P = np.eye(3)[None] - n[:, :, None] * n[:, None, :]
     S = P @ H @ P / norm[:, None, None]
     return np.abs(np.linalg.eigvalsh(0.5 * (S + S.transpose(0, 2, 1)))).max(axis=1)
-
-
-def surface_foot(potential: Any, points: np.ndarray, steps: int = 3) -> np.ndarray:
-    """(K, 3) points (K, 3) moved onto the potential's zero level set: Newton steps along the
-    gradient, p - f grad f / |grad f|^2 (points within a few mm of it land within microns)."""
-    q = np.array(points, dtype=float).reshape(-1, 3)
-    for _ in range(steps):
-        v = potential.evaluate(q, gradient=True)
-        g = np.asarray(v.gradient)
-        q -= (np.asarray(v.value) / np.maximum(np.einsum("ij,ij->i", g, g), 1e-12))[:, None] * g
-    return q
 
 
 def uncertainty_model(estimate: Any, stereo: Any, normal_scale: float) -> Any:

@@ -457,6 +457,7 @@ TEST(Gpis, ValueOnlyMeanOfValueObservationsEqualsTheGeneralPath) {
       const Prediction value = gp.predict(q, false, false, false);
       const Prediction full = gp.predict(q, true, false, false);
       for (int i = 0; i < 300; ++i) {
+        // 40 terms of at most the kernel variance (1) summed in another order: 40 eps ~ 1e-14
         EXPECT_NEAR(value.mean(i), full.mean(i), 1e-14)
             << k.name() << " dim " << dim << " query " << i;
       }

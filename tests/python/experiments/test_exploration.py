@@ -14,7 +14,8 @@ import pytest
 from gpis_grasp.cli import main
 from gpis_grasp.grasp import ExploreConfig, GraspConfig, run_exploration, run_grasp
 from gpis_grasp.grasp.episode import Episode
-from gpis_grasp.grasp.exploration import curvature, surface_foot, uncertainty_model
+from gpis_grasp.grasp.exploration import curvature, uncertainty_model
+from gpis_grasp.levelset import project_to_surface
 from gpis_grasp.objects import yaw_rotation
 
 
@@ -200,14 +201,14 @@ def test_the_refit_after_the_squeeze_leaves_out_grasp_touches_at_edges_of_the_ex
             ExploreConfig(grasp_touch_min_radius=bad)
 
 
-def test_surface_foot_and_curvature_on_a_sphere() -> None:
+def test_projection_to_the_surface_and_curvature_on_a_sphere() -> None:
     centre = np.array([0.5, 0.0, 0.8])
     ball = gg.SpherePotential(centre, 0.04, 0.1)
     rng = np.random.default_rng(3)
     u = rng.normal(size=(20, 3))
     u /= np.linalg.norm(u, axis=1, keepdims=True)
     off = centre + (0.04 + rng.uniform(-0.004, 0.004, (20, 1))) * u
-    foot = surface_foot(ball, off)
+    foot = project_to_surface(ball, off)
     np.testing.assert_allclose(np.linalg.norm(foot - centre, axis=1), 0.04, atol=1e-6)
     np.testing.assert_allclose(foot, centre + 0.04 * u, atol=1e-6)  # along the normal
     np.testing.assert_allclose(curvature(ball, foot), 1 / 0.04, rtol=1e-3)
