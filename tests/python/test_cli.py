@@ -7,7 +7,7 @@ import argparse
 
 import pytest
 from gpis_grasp.cli import COMMANDS, build_parser, main
-from gpis_grasp.experiments import fusion_in_the_loop
+from gpis_grasp.experiments import fusion_in_the_loop, touch_attribution
 
 
 def _subparsers(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
@@ -18,7 +18,11 @@ def _subparsers(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentP
 def _parsers() -> list:
     subs = _subparsers(build_parser(list(COMMANDS)))
     assert sorted(subs) == sorted(COMMANDS)
-    pairs = [*subs.items(), ("fusion_in_the_loop", fusion_in_the_loop.build_parser())]
+    pairs = [
+        *subs.items(),
+        ("fusion_in_the_loop", fusion_in_the_loop.build_parser()),
+        ("touch_attribution", touch_attribution.build_parser()),
+    ]
     return [pytest.param(name, parser, id=name) for name, parser in pairs]
 
 

@@ -23,6 +23,7 @@ from gpis_grasp.scene import Placement, placement_grid
 
 __all__ = [
     "add_arguments",
+    "grasp_config",
     "grasp_task",
     "make_tasks",
     "random_placement",
@@ -69,10 +70,10 @@ def mesh_objects(directory: Path) -> dict[str, Any]:
     return out
 
 
-def grasp_task(key: str, params: dict, base_seed: int) -> list[dict]:
-    """One grasp; returns one result row."""
+def grasp_config(key: str, params: dict, base_seed: int) -> Any:
+    """The GraspConfig of one experiment B task (its object, placement, mode and seed)."""
     from gpis_grasp.experiments.runner import rng_for
-    from gpis_grasp.grasp import GraspConfig, RecordConfig, run_grasp
+    from gpis_grasp.grasp import GraspConfig, RecordConfig
     from gpis_grasp.objects import scaled
     from gpis_grasp.perception import PerceptionConfig
 
@@ -86,7 +87,7 @@ def grasp_task(key: str, params: dict, base_seed: int) -> list[dict]:
     if params.get("scale", 1.0) != 1.0:
         obj = scaled(obj, params["scale"])
     seed = int(rng_for(base_seed, key).integers(2**31))
-    cfg = GraspConfig(
+    return GraspConfig(
         obj=obj,
         placement=Placement(params["x"], params["y"], params["yaw"]),
         mode=params["mode"],
@@ -94,7 +95,13 @@ def grasp_task(key: str, params: dict, base_seed: int) -> list[dict]:
         perception=PerceptionConfig(noise=params.get("noise", True)),
         record=RecordConfig(metric_every=1e9),
     )
-    s = run_grasp(cfg).summary
+
+
+def grasp_task(key: str, params: dict, base_seed: int) -> list[dict]:
+    """One grasp; returns one result row."""
+    from gpis_grasp.grasp import run_grasp
+
+    s = run_grasp(grasp_config(key, params, base_seed)).summary
     keep = (
         "success",
         "failure",
