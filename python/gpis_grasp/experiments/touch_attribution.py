@@ -7,6 +7,9 @@ similarity of the estimate to the object where it was placed:
   experiment B's table);
 - ``exact``: the perceived estimate conditioned on the same touches moved onto the true surface
   (each to its nearest point there), so with no error of position or registration;
+  ``exact_normals``: the same with the true surface normals too, at 5 times the touch normals'
+  nominal noise (``FusionConfig(normals=True, normal_noise_factor=5)``: with the nominal noise
+  each normal is a stiff tangent plane over a length scale, docs/perception.md);
 - ``refit``: the view superquadric fitted again to the stereo points and the touches, a GPIS
   about it on them (the estimate ``FusionConfig.refit_after_squeeze`` makes);
   ``refit_exact``: the same with the exact touches.
@@ -35,7 +38,14 @@ import numpy as np
 __all__ = ["VARIANTS", "attribution_task", "build_parser", "format_table", "main", "summarise"]
 
 #: The estimates compared, in the table's order.
-VARIANTS: tuple[str, ...] = ("perceived", "final", "exact", "refit", "refit_exact")
+VARIANTS: tuple[str, ...] = (
+    "perceived",
+    "final",
+    "exact",
+    "exact_normals",
+    "refit",
+    "refit_exact",
+)
 
 
 def attribution_task(key: str, params: dict, base_seed: int) -> list[dict]:
@@ -53,10 +63,13 @@ def attribution_task(key: str, params: dict, base_seed: int) -> list[dict]:
 
 
 def _attribution(cfg: Any, params: dict) -> list[dict]:
+    from dataclasses import replace
+
     from gpis_grasp.grasp import run_grasp
     from gpis_grasp.grasp.episode import Episode
     from gpis_grasp.grasp.recorder import shape_metric
     from gpis_grasp.levelset import project_to_surface
+    from gpis_grasp.perception import Observation, fuse_touches
 
     result = run_grasp(cfg)
     # The perceived estimate again: perception is deterministic for the grasp's seed.
@@ -72,6 +85,16 @@ def _attribution(cfg: Any, params: dict) -> list[dict]:
         pot = perceived.copy()
         if len(points):
             pot.add(points, value_noise=noise)
+        return pot
+
+    def with_normals(points: np.ndarray) -> Any:
+        pot = perceived.copy()
+        if len(points):
+            g = np.asarray(truth.evaluate(points).gradient)
+            cov = np.broadcast_to(cfg.fusion.point_sigma**2 * np.eye(3), (len(points), 3, 3))
+            felt = Observation("touch", points, cov.copy(), g / np.linalg.norm(g, axis=1)[:, None])
+            fusion = replace(cfg.fusion, normals=True, normal_noise_factor=5.0, gate=None)
+            fuse_touches(pot, felt, fusion, cfg.perception.normal_scale)
         return pot
 
     def refitted(points: np.ndarray) -> Any:
@@ -101,6 +124,7 @@ def _attribution(cfg: Any, params: dict) -> list[dict]:
             "perceived": similarity(perceived),
             "final": s["similarity_final"],
             "exact": similarity(conditioned(exact)),
+            "exact_normals": similarity(with_normals(exact)),
             "refit": similarity(refitted(touches)),
             "refit_exact": similarity(refitted(exact)),
         }
