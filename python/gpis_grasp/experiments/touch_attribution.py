@@ -35,7 +35,15 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["VARIANTS", "attribution_task", "build_parser", "format_table", "main", "summarise"]
+__all__ = [
+    "VARIANTS",
+    "attribution_task",
+    "build_parser",
+    "format_table",
+    "main",
+    "onto_surface",
+    "summarise",
+]
 
 #: The estimates compared, in the table's order.
 VARIANTS: tuple[str, ...] = (
@@ -46,6 +54,28 @@ VARIANTS: tuple[str, ...] = (
     "refit",
     "refit_exact",
 )
+
+
+def onto_surface(obj: Any, placement: Any, points: np.ndarray, iterations: int = 6) -> np.ndarray:
+    """Points (N, 3) moved to the nearest point of obj's surface at placement: steps along the
+    exact signed distance's gradient (central differences), one of which lands on a face; the
+    analytic potentials' Newton steps stall at a box's and a can's edges."""
+    x = np.array(points, dtype=float).reshape(-1, 3)
+    h = 1e-6
+    for _ in range(iterations):
+        d = obj.signed_distance(x, placement)
+        if not len(x) or np.max(np.abs(d)) < 1e-12:
+            break
+        g = np.stack(
+            [
+                obj.signed_distance(x + h * e, placement)
+                - obj.signed_distance(x - h * e, placement)
+                for e in np.eye(3)
+            ],
+            axis=1,
+        )
+        x -= d[:, None] * g / np.maximum(np.linalg.norm(g, axis=1), 1e-12)[:, None]
+    return x
 
 
 def attribution_task(key: str, params: dict, base_seed: int) -> list[dict]:
@@ -68,7 +98,6 @@ def _attribution(cfg: Any, params: dict) -> list[dict]:
     from gpis_grasp.grasp import run_grasp
     from gpis_grasp.grasp.episode import Episode
     from gpis_grasp.grasp.recorder import shape_metric
-    from gpis_grasp.levelset import project_to_surface
     from gpis_grasp.perception import Observation, fuse_touches
 
     result = run_grasp(cfg)
@@ -78,7 +107,7 @@ def _attribution(cfg: Any, params: dict) -> list[dict]:
     perceived, _ = ep.estimate(stereo)
     touches = np.asarray(result.observations["touches"], dtype=float).reshape(-1, 3)
     truth = ep.obj.potential(cfg.placement)
-    exact = project_to_surface(truth, touches, iterations=8) if len(touches) else touches
+    exact = onto_surface(ep.obj, cfg.placement, touches)
     noise = cfg.fusion.value_noise + (cfg.perception.normal_scale * cfg.fusion.point_sigma) ** 2
 
     def conditioned(points: np.ndarray) -> Any:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 from gpis_grasp.experiments import touch_attribution as ta
 from gpis_grasp.experiments.grasp_experiment import grasp_task, make_tasks
@@ -59,3 +60,19 @@ def test_bad_arguments_are_refused_by_name() -> None:
         ta.main(["--objects", "teapot", "--workers", "0"])
     with pytest.raises(SystemExit, match="--placements"):
         ta.main(["--placements", "0", "--workers", "0"])
+
+
+@pytest.mark.parametrize("name", ["box", "can", "ball"])
+def test_onto_surface_moves_points_to_their_nearest_surface_point(name: str) -> None:
+    from gpis_grasp.objects import resolve_object
+    from gpis_grasp.scene import Placement
+
+    obj, pl = resolve_object(name), Placement(0.5, 0.05, 0.6)
+    rng = np.random.default_rng(3)
+    # around the object, inside and out, edges and corners included
+    points = np.array([0.5, 0.05, 0.78]) + 0.04 * rng.normal(size=(500, 3))
+    on = ta.onto_surface(obj, pl, points)
+    np.testing.assert_allclose(obj.signed_distance(on, pl), 0.0, atol=1e-9)
+    # the nearest point: moved by exactly the distance (an exact signed distance's property)
+    moved = np.linalg.norm(on - points, axis=1)
+    np.testing.assert_allclose(moved, np.abs(obj.signed_distance(points, pl)), atol=1e-9)
