@@ -21,7 +21,7 @@ leaves out.
 
 ``python -m gpis_grasp.experiments.touch_attribution [--objects box,can,ball] [--seed 2011]
 [--workers 2] [--out out/touch_attribution]`` prints the table and writes the rows
-(``rows.jsonl``, resumable with ``--resume``) and the table (``table.md``).
+(``rows.jsonl``, resumable with ``--resume``) and the table (``table.md``, ``table.json``).
 """
 
 from __future__ import annotations
