@@ -155,11 +155,12 @@ def numpy_section(args: argparse.Namespace, rng: np.random.Generator) -> None:
 def cholesky_section(sizes: list[int], rng: np.random.Generator, repeat: int) -> None:
     """The fit against dpotrf of its own Gram matrix in place, on memory already written: the
     factorisation alone, which the fit (assembly, factorisation, two triangular solves) cannot go
-    below. The fit twice: into fresh memory (the first fit of a process, which faults in every
-    page it writes), and into the storage a freed GP of the same size left (any later fit of a
-    factor of 32 MiB or more). Then a refit of the same GP (set_hyperparameters, as
+    below. The fit three times: into fresh memory (the first fit of a process, which faults in
+    every page it writes), advised to transparent huge pages as the GP maps it and, the
+    baseline for that choice, on 4 KiB pages; and into the storage a freed GP of the same size
+    left (any later fit of a factor of 32 MiB or more). Then a refit of the same GP (set_hyperparameters, as
     fit_hyperparameters() calls it, here to the same hyperparameters, so the same matrix) in the
-    storage it holds. `repeat` rounds, each the four in turn (interleaved, so that a change of the
+    storage it holds. `repeat` rounds, each the five in turn (interleaved, so that a change of the
     machine's load hits them all); the ratios are the medians over the rounds of each / dpotrf
     within a round, with quartiles, in wall and in process CPU time (all threads, which a machine
     busy with other work disturbs less). The fits and the factorisation start after settle():
@@ -173,11 +174,25 @@ def cholesky_section(sizes: list[int], rng: np.random.Generator, repeat: int) ->
         x, nrm = surface(n, rng)
         kern = gg.SquaredExponential(LENGTH_SCALE)
         K = gram_matrix(kern, x)
-        rows = {"fit, fresh memory": 0, "fit, recycled storage": 1, "refit in place": 3}
-        wall, cpu = [], []  # (fresh fit, recycled fit, dpotrf, refit) per round
+        rows = {
+            "fit, fresh memory": 0,
+            "  on 4 KiB pages": 4,
+            "fit, recycled storage": 1,
+            "refit in place": 3,
+        }
+        wall, cpu = [], []  # (fresh fit, recycled fit, dpotrf, refit, fresh 4 KiB) per round
         for _ in range(repeat):
+            timers = [Timer() for _ in range(5)]
             gg.release_recycled_memory()
-            timers = [Timer() for _ in range(4)]
+            _core._set_huge_page_storage(False)
+            settle()
+            with timers[4]:
+                gp = gg.GPIS(kern).add(
+                    x, normals=nrm, value_noise=VALUE_NOISE, gradient_noise=GRADIENT_NOISE
+                )
+            del gp
+            gg.release_recycled_memory()
+            _core._set_huge_page_storage(True)
             settle()
             with timers[0]:
                 gp = gg.GPIS(kern).add(

@@ -1,10 +1,16 @@
 #include "gpis/factor_storage.hpp"
 
+#include <atomic>
+#include <cstdint>
 #include <cstdlib>
 #include <cstring>
 #include <mutex>
 #include <new>
 #include <utility>
+
+#if defined(__linux__)
+#include <sys/mman.h>
+#endif
 
 #include "gpis/memory.hpp"
 
@@ -23,11 +29,51 @@ Kept& kept() {
   return *k;
 }
 
+constexpr std::size_t kHugePage = std::size_t(2) << 20;
+
+std::atomic<bool>& huge_pages() {
+  static std::atomic<bool> on{true};
+  return on;
+}
+
+/// A large storage: its own mapping, 2 MiB aligned and advised to transparent huge pages.
+double* map_large(std::size_t& bytes) {
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+  bytes = (bytes + kHugePage - 1) / kHugePage * kHugePage;
+  const std::size_t span = bytes + kHugePage;
+  void* raw = mmap(nullptr, span, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+  if (raw == MAP_FAILED) throw std::bad_alloc();
+  const auto base = reinterpret_cast<std::uintptr_t>(raw);
+  const std::uintptr_t start = (base + kHugePage - 1) / kHugePage * kHugePage;
+  if (start > base) munmap(raw, start - base);
+  if (base + span > start + bytes) {
+    munmap(reinterpret_cast<void*>(start + bytes), base + span - start - bytes);
+  }
+  if (huge_pages()) madvise(reinterpret_cast<void*>(start), bytes, MADV_HUGEPAGE);
+  return reinterpret_cast<double*>(start);
+#else
+  void* p = std::malloc(bytes);
+  if (p == nullptr) throw std::bad_alloc();
+  return static_cast<double*>(p);
+#endif
+}
+
+void unmap_large(double* data, std::size_t bytes) noexcept {
+  if (data == nullptr) return;
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+  munmap(data, bytes);
+#else
+  (void)bytes;
+  std::free(data);
+#endif
+}
+
 double* allocate(std::size_t need, std::size_t& bytes, bool& recycled) {
   recycled = false;
   if (need >= kRecycledBytes) {
     Kept& k = kept();
     double* stale = nullptr;
+    std::size_t stale_bytes = 0;
     {
       std::lock_guard<std::mutex> lock(k.mutex);
       // At most twice the size asked for: a larger one would hold memory the factor never uses.
@@ -37,9 +83,11 @@ double* allocate(std::size_t need, std::size_t& bytes, bool& recycled) {
         return std::exchange(k.data, nullptr);
       }
       stale = std::exchange(k.data, nullptr);
-      k.bytes = 0;
+      stale_bytes = std::exchange(k.bytes, 0);
     }
-    std::free(stale);  // its memory back before the new storage takes some
+    unmap_large(stale, stale_bytes);  // its memory back before the new storage takes some
+    bytes = need;
+    return map_large(bytes);
   }
   void* p = std::malloc(need);
   if (p == nullptr) throw std::bad_alloc();
@@ -59,14 +107,17 @@ void deallocate(double* data, std::size_t bytes) noexcept {
     if (keep) {
       Kept& k = kept();
       double* stale = nullptr;
+      std::size_t stale_bytes = 0;
       {
         std::lock_guard<std::mutex> lock(k.mutex);
         stale = std::exchange(k.data, data);
-        k.bytes = bytes;
+        stale_bytes = std::exchange(k.bytes, bytes);
       }
-      std::free(stale);
+      unmap_large(stale, stale_bytes);
       return;
     }
+    unmap_large(data, bytes);
+    return;
   }
   std::free(data);
 }
@@ -130,8 +181,10 @@ std::size_t release_recycled_storage() {
     data = std::exchange(k.data, nullptr);
     bytes = std::exchange(k.bytes, 0);
   }
-  std::free(data);
+  unmap_large(data, bytes);
   return bytes;
 }
+
+bool set_huge_page_storage(bool on) { return huge_pages().exchange(on); }
 
 }  // namespace gpis_grasp::gpis

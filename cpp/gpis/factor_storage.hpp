@@ -1,14 +1,14 @@
 #pragma once
 /// @file Square column-major storage for the dense GP's Cholesky factor, recycled when large.
 ///
-/// Fresh memory is faulted in page by page as the assembly first writes it (the kernel zeroes
-/// every page): at 500-2000 points with normals that added 3-15 % of the factorisation's time to
-/// the fit (docs/gpis.md). A freed storage of at least kRecycledBytes is kept, one at a
-/// time, for the next storage that it holds, whose writes then land on pages already mapped.
-/// Only storages that the allocator maps by themselves are kept (glibc maps every block from 32
-/// MiB up), so a recycled one starts at the same offset within its page as a fresh one would,
-/// and is used with the same leading dimension: LAPACK sees the same layout and gives the same
-/// bits.
+/// Fresh memory is faulted in as the assembly first writes it (the kernel zeroes every page):
+/// at 500-2000 points with normals that added 3-25 % of the factorisation's time to the fit
+/// (docs/gpis.md). A storage of at least kRecycledBytes is its own mapping, 2 MiB aligned and
+/// advised to transparent huge pages (a 512th of the faults; fresh fits closer to the
+/// factorisation's time than on 4 KiB pages in the same benchmark run), and a freed one is kept,
+/// one at a time, for the next storage that it holds, whose writes then land on pages already mapped. A
+/// recycled storage and a fresh one start at the same alignment and are used with the same
+/// leading dimension: LAPACK sees the same layout and gives the same bits.
 
 #include <Eigen/Core>
 #include <cstddef>
@@ -52,5 +52,9 @@ std::size_t recycled_storage_bytes();
 
 /// Frees the kept storage; returns its bytes.
 std::size_t release_recycled_storage();
+
+/// Whether storages from kRecycledBytes up that are mapped from now on are advised to
+/// transparent huge pages (on by default; Linux); returns the setting it replaces.
+bool set_huge_page_storage(bool on);
 
 }  // namespace gpis_grasp::gpis

@@ -1128,6 +1128,10 @@ def _cholesky_lower_inplace(a: typing.Annotated[numpy.typing.NDArray[numpy.float
     """
     The GP's own Cholesky (LAPACK dpotrf, lower) in place on a Fortran-ordered float64 array; returns LAPACK's info. For benchmarks.
     """
+def _set_huge_page_storage(on: bool) -> bool:
+    """
+    Whether factor storages of 32 MiB or more mapped from now on are advised to transparent huge pages (default True); returns the previous setting. For benchmarks.
+    """
 def potential_profile(u: typing.SupportsFloat | typing.SupportsIndex) -> tuple[float, float, float]:
     """
     (phi, dphi/du, d2phi/du2) of phi(u) = 1 - exp(0.5 - 0.5 (u + 1)^2).

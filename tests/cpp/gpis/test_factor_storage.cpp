@@ -2,7 +2,11 @@
 // they hold; small ones never kept; the kept one given back when work needs its memory.
 #include <gtest/gtest.h>
 
+#include <cstdint>
 #include <cstring>
+#include <fstream>
+#include <sstream>
+#include <string>
 
 #include "gpis/factor_storage.hpp"
 #include "gpis/memory.hpp"
@@ -14,6 +18,30 @@ namespace {
 constexpr Eigen::Index kLarge = 2100;  // 35.3 MB
 static_assert(8 * kLarge * kLarge >= Eigen::Index(kRecycledBytes));
 
+/// A large storage's bytes: its own mapping, whole 2 MiB pages.
+constexpr std::size_t mapped_bytes(Eigen::Index cap) {
+  const std::size_t huge = std::size_t(2) << 20;
+  return (8 * std::size_t(cap) * std::size_t(cap) + huge - 1) / huge * huge;
+}
+
+/// The VmFlags of the mapping of /proc/self/smaps that holds p ("" when none does).
+std::string vm_flags(const void* p) {
+  std::ifstream smaps("/proc/self/smaps");
+  const auto at = reinterpret_cast<std::uintptr_t>(p);
+  bool inside = false;
+  for (std::string line; std::getline(smaps, line);) {
+    std::uintptr_t lo = 0, hi = 0;
+    char dash = 0;
+    std::istringstream head(line);
+    if (head >> std::hex >> lo >> dash >> hi && dash == '-') {
+      inside = lo <= at && at < hi;
+    } else if (inside && line.rfind("VmFlags:", 0) == 0) {
+      return line.substr(8) + " ";
+    }
+  }
+  return "";
+}
+
 TEST(FactorStorage, ALargeFreedStorageIsKeptAndHandedToTheNextOfItsSize) {
   release_recycled_storage();
   const double* first = nullptr;
@@ -22,7 +50,7 @@ TEST(FactorStorage, ALargeFreedStorageIsKeptAndHandedToTheNextOfItsSize) {
     first = a.data();
     EXPECT_EQ(a.rows(), kLarge);
   }
-  EXPECT_EQ(recycled_storage_bytes(), std::size_t(8 * kLarge * kLarge));
+  EXPECT_EQ(recycled_storage_bytes(), mapped_bytes(kLarge));
   FactorStorage b(kLarge);
   EXPECT_EQ(b.data(), first);
   EXPECT_EQ(recycled_storage_bytes(), 0u);
@@ -48,12 +76,36 @@ TEST(FactorStorage, TheKeptOneServesUpToTwiceItsNeedAndIsFreedForALargerOne) {
     EXPECT_EQ(recycled_storage_bytes(), 0u);
   }
   // slightly_smaller kept its allocation's full size.
-  EXPECT_EQ(recycled_storage_bytes(), std::size_t(8 * kLarge * kLarge));
+  EXPECT_EQ(recycled_storage_bytes(), mapped_bytes(kLarge));
   {
     FactorStorage larger(kLarge + 10);  // does not fit in the kept one: freed first
     EXPECT_EQ(recycled_storage_bytes(), 0u);
   }
   release_recycled_storage();
+}
+
+TEST(FactorStorage, ALargeStorageIsItsOwnMappingOnHugePages) {
+  release_recycled_storage();
+  {
+    FactorStorage a(kLarge);
+    EXPECT_EQ(reinterpret_cast<std::uintptr_t>(a.data()) % (std::size_t(2) << 20), 0u);
+#if defined(__linux__)
+    EXPECT_NE(vm_flags(a.data()).find(" hg "), std::string::npos) << vm_flags(a.data());
+    a.data()[8 * kLarge * kLarge / 8 - 1] = 1.0;  // its last byte is its own
+#endif
+  }
+  release_recycled_storage();
+#if defined(__linux__)
+  const bool was = set_huge_page_storage(false);
+  EXPECT_TRUE(was);
+  {
+    FactorStorage b(kLarge);
+    EXPECT_EQ(vm_flags(b.data()).find(" hg "), std::string::npos) << vm_flags(b.data());
+    EXPECT_NE(vm_flags(b.data()), "");  // the mapping was found
+  }
+  release_recycled_storage();
+  EXPECT_FALSE(set_huge_page_storage(true));
+#endif
 }
 
 TEST(FactorStorage, CopiesAndMovesKeepTheContents) {
