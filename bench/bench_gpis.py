@@ -156,18 +156,18 @@ def cholesky_section(sizes: list[int], rng: np.random.Generator, repeat: int) ->
     """The fit against dpotrf of its own Gram matrix in place, on memory already written: the
     factorisation alone, which the fit (assembly, factorisation, two triangular solves) cannot go
     below. The fit three times: into fresh memory (the first fit of a process, which faults in
-    every page it writes), advised to transparent huge pages as the GP maps it and, the
-    baseline for that choice, on 4 KiB pages; and into the storage a freed GP of the same size
-    left (any later fit of a factor of 32 MiB or more). Then a refit of the same GP (set_hyperparameters, as
-    fit_hyperparameters() calls it, here to the same hyperparameters, so the same matrix) in the
-    storage it holds. `repeat` rounds, each the five in turn (interleaved, so that a change of the
-    machine's load hits them all); the ratios are the medians over the rounds of each / dpotrf
-    within a round, with quartiles, in wall and in process CPU time (all threads, which a machine
-    busy with other work disturbs less). The fits and the factorisation start after settle():
-    OpenBLAS's worker keeps spinning for about 0.1 s after a call and would take a core from the
-    fit's assembly, which a fit meets only right after other BLAS work, and a worker still
-    spinning starts a factorisation sooner than one asleep, so both start with it asleep. The
-    refit runs right after the factorisation, the worker spinning, as in the hyperparameter
+    every page it writes), advised to transparent huge pages as the GP maps it and, the baseline
+    for that choice, on 4 KiB pages; and into the storage a freed GP of the same size left (any
+    later fit of a factor of 32 MiB or more). Then a refit of the same GP (set_hyperparameters,
+    as fit_hyperparameters() calls it, here to the same hyperparameters, so the same matrix) in
+    the storage it holds. `repeat` rounds, each the five in turn (interleaved, so that a change
+    of the machine's load hits them all); the ratios are the medians over the rounds of each /
+    dpotrf within a round, with quartiles, in wall and in process CPU time (all threads, which a
+    machine busy with other work disturbs less). The fits and the factorisation start after
+    settle(): OpenBLAS's worker keeps spinning for about 0.1 s after a call and would take a core
+    from the fit's assembly, which a fit meets only right after other BLAS work, and a worker
+    still spinning starts a factorisation sooner than one asleep, so both start with it asleep.
+    The refit runs right after the factorisation, the worker spinning, as in the hyperparameter
     search. The GPs are freed outside the timings, as the factorised matrix is."""
     print(f"fit and refit / Cholesky of the same matrix alone (dpotrf in place, {repeat} rounds):")
     for n in sizes:
