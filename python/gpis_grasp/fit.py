@@ -74,6 +74,12 @@ class SuperquadricPotential(_core.Potential):
     scale B1 (|z| - B1 |z| / r) far away, and smooth through the centre, where it is about
     -scale a_g. With saturate, tanh of that: the same zero set and slope at it, bounded by +-1
     like the analytic shape potentials (whose scale the controller's gains are set for).
+
+    taper in (-1, 1) narrows the cross-section along the third axis (a cone, a bottle's
+    shoulder: Jaklic et al.'s linear tapering, smoothly bounded beyond the ends so that the
+    potential stays finite everywhere): z1 and z2 are divided by f = 1 + taper h(z3 / a3) before
+    F, h(v) = v (1 + v^8)^(-1/8) (about v within the shape, 0.917 at its ends, bounded by 1), so
+    a negative taper makes the top the narrow end. 0 (the default) is the plain superquadric.
     """
 
     def __init__(
@@ -84,6 +90,7 @@ class SuperquadricPotential(_core.Potential):
         exponents: ArrayLike = (1.0, 1.0),
         scale: float = 1.0,
         saturate: bool = False,
+        taper: float = 0.0,
     ) -> None:
         super().__init__()
         self.scale = float(scale)
@@ -98,6 +105,9 @@ class SuperquadricPotential(_core.Potential):
             raise ValueError(f"semi_axes must be positive and finite, got {self.semi_axes}")
         if not np.all((self.exponents > 0.0) & (self.exponents <= 1.0)):
             raise ValueError(f"exponents must be in (0, 1], got {self.exponents}")
+        self.taper = float(taper)
+        if not (np.isfinite(self.taper) and abs(self.taper) < 1.0):
+            raise ValueError(f"taper must be in (-1, 1), got {taper!r}")
         self._delta = 0.5
         self._kappa = self._delta * float(np.prod(self.semi_axes) ** (1.0 / 3.0))
 
@@ -127,9 +137,10 @@ class SuperquadricPotential(_core.Potential):
         z = (np.asarray(points) - self.centre) @ R
         inv_a = 1.0 / self.semi_axes
         order = 2 if hessian else (1 if gradient else 0)
-        F, dF, HF = _superquadric_F(z * inv_a, e1, e2, order)
+        u, J, Hu = self._frame(z, order)
+        F, dF, HF = _superquadric_F(u, e1, e2, order)
         F = np.maximum(F, _FLOOR)
-        s = F**e1  # r^2, homogeneous of degree 2 in z
+        s = F**e1  # r^2 (homogeneous of degree 2 in z when untapered)
         d2 = self._delta**2
         B1 = np.sqrt(1.0 + d2)
         B = np.sqrt(s + d2)
@@ -139,7 +150,8 @@ class SuperquadricPotential(_core.Potential):
         if order == 0:
             return value, None, None
         sF = e1 * s / F  # ds/dF
-        ds = sF[:, None] * dF * inv_a
+        ds_du = sF[:, None] * dF
+        ds = ds_du * inv_a if J is None else np.einsum("nk,nkj->nj", ds_du, J)
         dA = z / A[:, None]
         dB = ds / (2.0 * B[:, None])
         dP = dA / B[:, None] - (A / B**2)[:, None] * dB
@@ -151,7 +163,11 @@ class SuperquadricPotential(_core.Potential):
             return x[:, :, None] * y[:, None, :]
 
         sFF = e1 * (e1 - 1.0) * s / F**2
-        Hs = (sF[:, None, None] * HF + sFF[:, None, None] * outer(dF, dF)) * np.outer(inv_a, inv_a)
+        Hs_u = sF[:, None, None] * HF + sFF[:, None, None] * outer(dF, dF)
+        if J is None:
+            Hs = Hs_u * np.outer(inv_a, inv_a)
+        else:
+            Hs = np.einsum("nki,nkl,nlj->nij", J, Hs_u, J) + np.einsum("nk,nkij->nij", ds_du, Hu)
         HB = Hs / (2.0 * B[:, None, None]) - outer(ds, ds) / (4.0 * B**3)[:, None, None]
         HA = (np.eye(3)[None] - outer(dA, dA)) / A[:, None, None]
         HP = (
@@ -163,22 +179,70 @@ class SuperquadricPotential(_core.Potential):
         H = np.einsum("ij,njk,lk->nil", R, B1 * (HA - B1 * HP), R)
         return value, grad, H
 
+    def _frame(self, z: np.ndarray, order: int) -> tuple:
+        """The shape's coordinates u (N, 3) at z (N, 3) in its frame and, when tapered, their
+        Jacobian du/dz (N, 3, 3) (order >= 1) and second derivatives (N, 3, 3, 3) (order 2);
+        untapered u = z / semi_axes and both are None (diagonal and zero)."""
+        a = self.semi_axes
+        if self.taper == 0.0:
+            return z * (1.0 / a), None, None
+        t = self.taper
+        v = z[:, 2] / a[2]
+        v8 = v**8
+        q = 1.0 + v8
+        h = v * q ** (-0.125)
+        f = 1.0 + t * h
+        g = 1.0 / f
+        u = np.column_stack([z[:, 0] * g / a[0], z[:, 1] * g / a[1], v])
+        if order == 0:
+            return u, None, None
+        dh = q ** (-1.125)  # dh/dv
+        df = t * dh / a[2]
+        dg = -df * g * g
+        n = len(z)
+        J = np.zeros((n, 3, 3))
+        J[:, 0, 0] = g / a[0]
+        J[:, 1, 1] = g / a[1]
+        J[:, 0, 2] = z[:, 0] * dg / a[0]
+        J[:, 1, 2] = z[:, 1] * dg / a[1]
+        J[:, 2, 2] = 1.0 / a[2]
+        if order == 1:
+            return u, J, None
+        d2h = -9.0 * v**7 * q ** (-2.125)
+        d2f = t * d2h / a[2] ** 2
+        d2g = (2.0 * df * df * g - d2f) * g * g
+        Hu = np.zeros((n, 3, 3, 3))
+        for k in (0, 1):
+            Hu[:, k, k, 2] = Hu[:, k, 2, k] = dg / a[k]
+            Hu[:, k, 2, 2] = z[:, k] * d2g / a[k]
+        return u, J, Hu
+
     def radial_distance(self, points: np.ndarray) -> np.ndarray:
         e1, e2 = self.exponents
         z = (np.asarray(points) - self.centre) @ self.rotation
-        F = np.maximum(_superquadric_F(z / self.semi_axes, e1, e2, 0)[0], _TINY)
+        u = z / self.semi_axes if self.taper == 0.0 else self._frame(z, 0)[0]
+        F = np.maximum(_superquadric_F(u, e1, e2, 0)[0], _TINY)
         r = F ** (0.5 * e1)
         return (r - 1.0) * np.linalg.norm(z, axis=1) / r
 
     def __reduce__(self) -> tuple:
         return (
             type(self),
-            (self.centre, self.rotation, self.semi_axes, self.exponents, self.scale, self.saturate),
+            (
+                self.centre,
+                self.rotation,
+                self.semi_axes,
+                self.exponents,
+                self.scale,
+                self.saturate,
+                self.taper,
+            ),
         )
 
     def __repr__(self) -> str:
         scale = "" if self.scale == 1.0 else f", scale={self.scale:g}"
         scale += ", saturate=True" if self.saturate else ""
+        scale += f", taper={self.taper:.3g}" if self.taper else ""
         return (
             f"SuperquadricPotential(centre={np.round(self.centre, 6).tolist()}, "
             f"semi_axes={np.round(self.semi_axes, 6).tolist()}, "

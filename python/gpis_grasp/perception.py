@@ -68,6 +68,15 @@ __all__ = [
     "view_superquadric",
 ]
 
+#: The view superquadric's taper (fit.SuperquadricPotential) is refined from the untapered fit and
+#: kept only when it lowers the fit's cost to this fraction or less: the extra degree of freedom
+#: lowers any fit's cost a little. At 20 random placements and sizes (tuning seeds 77 and 78) the
+#: cone's costs fell to 0.53-0.72, those of ball, can, box, capsule, hexagonal prism, cup, duck and
+#: bunny to 0.88 or more (docs/perception.md).
+VIEW_TAPER_GAIN = 0.8
+#: The taper's bound: 0.9 leaves the narrow end 0.17 times the wide one's width.
+VIEW_TAPER_BOUND = 0.9
+
 #: The shape estimates :func:`estimate_shape` builds from a stereo reading.
 ESTIMATES = ("gpis", "primitive", "gpis+primitive")
 
@@ -117,9 +126,16 @@ class PerceptionConfig:
     #: superquadric's shape more than it adds)
     stereo_observations: bool | None = None
     length_scale_bounds: tuple[float, float] = (0.02, 0.15)
+    #: the view superquadric's taper is kept when it lowers the fit's cost to this fraction or
+    #: less (:data:`VIEW_TAPER_GAIN`; 0: never tapered)
+    view_taper_gain: float = VIEW_TAPER_GAIN
 
     def __post_init__(self) -> None:
         _check_finite_fields(self)
+        if not 0.0 <= self.view_taper_gain <= 1.0:
+            raise ValueError(
+                f"PerceptionConfig.view_taper_gain must be in [0, 1], got {self.view_taper_gain!r}"
+            )
         if self.prior_mean not in PRIOR_MEANS:
             raise ValueError(
                 f"PerceptionConfig.prior_mean is {self.prior_mean!r}, expected one of "
@@ -499,6 +515,8 @@ def view_superquadric(
     saturate: bool = False,
     touches: np.ndarray | None = None,
     free: np.ndarray | None = None,
+    taper_gain: float = VIEW_TAPER_GAIN,
+    info: dict | None = None,
 ) -> Any:
     """An upright superquadric standing on the table fitted to one view of an object: stereo
     points (N >= 5) seen from eye (3,), and touches (K, 3) of its surface if any. Shape-agnostic
@@ -511,9 +529,11 @@ def view_superquadric(
     across the view as two strong residuals, hinges that keep the rays' free space before each
     hit outside, a pull towards a footprint as deep as it is wide and a weak pull towards small
     semi-axes (from one side the far extent is otherwise free). Starts: an ellipsoid, a cylinder
-    and a box of the silhouette's width; the best fit wins (docs/perception.md). Returns a
+    and a box of the silhouette's width; the best fit wins, then is refined with a taper, kept
+    when it lowers the cost to taper_gain or less (0: never; docs/perception.md). Returns a
     :class:`gpis_grasp.SuperquadricPotential` whose slope at the surface is `scale` (bounded by
-    +-1 with saturate)."""
+    +-1 with saturate). info, when given, gets the fits' costs: "cost" (the best untapered one's)
+    and "tapered_cost" (the tapered refinement's; absent when taper_gain is 0)."""
     from scipy.optimize import least_squares
 
     from gpis_grasp.fit import SuperquadricPotential
@@ -546,16 +566,19 @@ def view_superquadric(
         a = np.exp(th[3:6])
         c, s_ = math.cos(yaw), math.sin(yaw)
         R = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
-        return SuperquadricPotential([cx, cy, table_z + a[2]], R, a, th[6:8])
+        taper = float(th[8]) if len(th) > 8 else 0.0
+        return SuperquadricPotential([cx, cy, table_z + a[2]], R, a, th[6:8], taper=taper)
 
     def half_width(th: np.ndarray) -> float:
         """The footprint's support function across the view: (|a1 w1|^q + |a2 w2|^q)^(1/q),
-        q = 2 / (2 - e2), w the direction in the superquadric's frame."""
+        q = 2 / (2 - e2), w the direction in the superquadric's frame; of the widest
+        cross-section when tapered (1 + |taper| h(1) times the middle one's)."""
         yaw, a, e2 = th[2], np.exp(th[3:5]), th[7]
         c, s_ = math.cos(yaw), math.sin(yaw)
         w = np.array([c * across[0] + s_ * across[1], -s_ * across[0] + c * across[1]])
         q = 2.0 / (2.0 - e2)
-        return float(np.sum(np.abs(a * w) ** q) ** (1.0 / q))
+        widest = 1.0 + abs(float(th[8])) * 2.0**-0.125 if len(th) > 8 else 1.0
+        return widest * float(np.sum(np.abs(a * w) ** q) ** (1.0 / q))
 
     def residual(th: np.ndarray) -> np.ndarray:
         sq = shape(th)
@@ -589,9 +612,29 @@ def view_superquadric(
             )
             if best is None or res.cost < best.cost:
                 best = res
+    # The taper, refined from the best untapered fit, narrowing upwards and downwards.
+    tapered = None
+    for t0 in (-0.5, 0.5) if taper_gain > 0.0 else ():
+        th0 = np.clip(np.r_[best.x, t0], np.r_[lo, -VIEW_TAPER_BOUND], np.r_[hi, VIEW_TAPER_BOUND])
+        res = least_squares(
+            residual,
+            th0,
+            loss="soft_l1",
+            f_scale=0.005,
+            bounds=(np.r_[lo, -VIEW_TAPER_BOUND], np.r_[hi, VIEW_TAPER_BOUND]),
+            max_nfev=80,
+        )
+        if tapered is None or res.cost < tapered.cost:
+            tapered = res
+    if info is not None:
+        info["cost"] = float(best.cost)
+        if tapered is not None:
+            info["tapered_cost"] = float(tapered.cost)
+    if tapered is not None and tapered.cost <= taper_gain * best.cost:
+        best = tapered
     sq = shape(best.x)
     return SuperquadricPotential(
-        sq.centre, sq.rotation, sq.semi_axes, sq.exponents, scale, saturate
+        sq.centre, sq.rotation, sq.semi_axes, sq.exponents, scale, saturate, sq.taper
     )
 
 
@@ -685,12 +728,19 @@ def estimate_shape(
             gp = _new_gpis(cfg, sphere_prior(stereo, eye, cfg), *kernel)
         elif cfg.prior_mean == "superquadric" and len(stereo) >= 5:
             prior = view_superquadric(
-                stereo, eye, scale=cfg.normal_scale, saturate=True, touches=touches, free=free
+                stereo,
+                eye,
+                scale=cfg.normal_scale,
+                saturate=True,
+                touches=touches,
+                free=free,
+                taper_gain=cfg.view_taper_gain,
             )
             info["superquadric"] = {
                 "centre": prior.centre.tolist(),
                 "semi_axes": prior.semi_axes.tolist(),
                 "exponents": prior.exponents.tolist(),
+                "taper": prior.taper,
             }
             gp = _new_gpis(cfg, prior, *kernel)
             about_view = True

@@ -7,7 +7,7 @@ import argparse
 
 import pytest
 from gpis_grasp.cli import COMMANDS, build_parser, main
-from gpis_grasp.experiments import fusion_in_the_loop, touch_attribution
+from gpis_grasp.experiments import fusion_in_the_loop, touch_attribution, view_fit
 
 
 def _subparsers(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
@@ -22,6 +22,7 @@ def _parsers() -> list:
         *subs.items(),
         ("fusion_in_the_loop", fusion_in_the_loop.build_parser()),
         ("touch_attribution", touch_attribution.build_parser()),
+        ("view_fit", view_fit.build_parser()),
     ]
     return [pytest.param(name, parser, id=name) for name, parser in pairs]
 

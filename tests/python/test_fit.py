@@ -3,6 +3,7 @@ calibration of its variance; fit_hyperparameters' default bounds under a constan
 
 from __future__ import annotations
 
+import math
 import pickle
 
 import gpis_grasp as gg
@@ -144,12 +145,15 @@ def test_variance_is_calibrated_on_a_sphere():
     assert 0.85 <= np.mean(np.abs(z) < 1.96) <= 0.99
 
 
-@pytest.mark.parametrize(("scale", "saturate"), [(1.0, False), (10.0, False), (3.0, True)])
-def test_superquadric_potential_derivatives_match_finite_differences(scale, saturate):
+@pytest.mark.parametrize(
+    ("scale", "saturate", "taper"),
+    [(1.0, False, 0.0), (10.0, False, 0.0), (3.0, True, 0.0), (1.0, False, -0.8), (3.0, True, 0.6)],
+)
+def test_superquadric_potential_derivatives_match_finite_differences(scale, saturate, taper):
     rng = np.random.default_rng(1058390)
     R = np.linalg.qr(rng.normal(size=(3, 3)))[0]
     for e in [(1.0, 1.0), (0.5, 0.8), (0.25, 0.25)]:
-        p = SuperquadricPotential(CENTRE, R, [0.3, 0.2, 0.1], e, scale, saturate)
+        p = SuperquadricPotential(CENTRE, R, [0.3, 0.2, 0.1], e, scale, saturate, taper)
         x = CENTRE + rng.normal(scale=0.3, size=(50, 3))
         v = p.evaluate(x, gradient=True, hessian=True)
         h = 1e-6  # central differences: error ~ h^2 |f'''| ~ 1e-10, rounding ~ 1e-16 / h
@@ -178,10 +182,39 @@ def test_superquadric_potential_derivatives_match_finite_differences(scale, satu
         assert np.all(np.isfinite(c.value)) and np.all(np.isfinite(c.hessian))
         assert np.all(c.value < 0.0)
         if saturate:  # tanh of the scaled potential: bounded, the same zero set
-            plain = SuperquadricPotential(CENTRE, R, [0.3, 0.2, 0.1], e, scale)
+            plain = SuperquadricPotential(CENTRE, R, [0.3, 0.2, 0.1], e, scale, taper=taper)
             np.testing.assert_allclose(v.value, np.tanh(plain.evaluate(x).value), atol=1e-15)
         p2 = pickle.loads(pickle.dumps(p))
         np.testing.assert_array_equal(p2.evaluate(x, hessian=True).hessian, v.hessian)
+
+
+@pytest.mark.parametrize("taper", [-0.7, 0.4])
+def test_a_tapered_superquadric_is_the_cross_section_scaled_along_its_axis(taper):
+    """On a tapered ellipsoid's surface (the untapered one's points, x and y times f(z)) f = 0;
+    the cross-section at height z is the middle one times f(z) = 1 + taper h(z / a3): narrower at
+    the top for a negative taper; far outside f stays finite and positive."""
+    rng = np.random.default_rng(5)
+    a = np.array([0.04, 0.03, 0.06])
+    u = rng.normal(size=(300, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)  # the unit sphere: F(u) = 1 for e = (1, 1)
+    v = u[:, 2]
+    f = 1.0 + taper * v * (1.0 + v**8) ** -0.125
+    z = np.column_stack([a[0] * u[:, 0] * f, a[1] * u[:, 1] * f, a[2] * v])
+    p = SuperquadricPotential(CENTRE, np.eye(3), a, (1.0, 1.0), taper=taper)
+    np.testing.assert_allclose(p.evaluate(CENTRE + z).value, 0.0, atol=1e-12)
+    np.testing.assert_allclose(p.radial_distance(CENTRE + z), 0.0, atol=1e-12)
+    assert np.all(p.evaluate(CENTRE + 0.97 * z).value < 0.0)
+    # 10% beyond the untapered ellipsoid's cross-section at heights +-0.8 a3: outside at the
+    # narrow end, inside at the wide one
+    w = 1.1 * a[0] * math.sqrt(1.0 - 0.8**2)
+    top_bottom = p.evaluate(CENTRE + np.array([[w, 0.0, 0.8 * a[2]], [w, 0.0, -0.8 * a[2]]]))
+    outside = top_bottom.value > 0.0
+    assert outside[0] == (taper < 0.0) and outside[1] == (taper > 0.0)
+    far = CENTRE + rng.normal(size=(50, 3)) * 10.0
+    assert np.all(np.isfinite(p.evaluate(far, hessian=True).hessian))
+    assert np.all(p.evaluate(far).value > 0.0)
+    back = pickle.loads(pickle.dumps(p))
+    assert back.taper == taper and "taper" in repr(back)
 
 
 def test_fit_shape_pickles_and_keeps_its_prior():
@@ -253,6 +286,12 @@ def test_bad_input_is_refused_naming_the_argument(kwargs, message):
 def test_superquadric_potential_refuses_bad_parameters(semi_axes, exponents, message):
     with pytest.raises(ValueError, match=message):
         SuperquadricPotential(CENTRE, np.eye(3), semi_axes, exponents)
+
+
+@pytest.mark.parametrize("taper", [1.0, -1.0, np.nan, np.inf])
+def test_superquadric_potential_refuses_a_taper_outside_the_open_interval(taper):
+    with pytest.raises(ValueError, match=r"taper must be in \(-1, 1\)"):
+        SuperquadricPotential(CENTRE, np.eye(3), [0.1, 0.1, 0.1], taper=taper)
 
 
 def test_dense_hyperparameters_start_from_fewer_points_and_reach_the_same_fit():

@@ -100,6 +100,7 @@ def test_view_superquadric_recovers_each_shape_from_one_side(obj, placement, exp
     else:
         assert e1 < 0.4 and e2 < 0.4, sq.exponents
     assert shape_metric(sq, scene, 24)["similarity"] > 0.7
+    assert sq.taper == 0.0  # a taper would lower the cost by too little to be kept
     # f = 0 on the surface with slope `scale`; bounded by +-1 when saturated
     sat = view_superquadric(stereo, eye, scale=10.0, saturate=True)
     far = centre + np.array([[0.0, 0.0, 0.5], [0.5, 0.0, 0.0]])
@@ -107,6 +108,30 @@ def test_view_superquadric_recovers_each_shape_from_one_side(obj, placement, exp
     np.testing.assert_array_equal(
         np.sign(sat.evaluate(stereo.points).value), np.sign(sq.evaluate(stereo.points).value)
     )
+
+
+def test_view_superquadric_tapers_to_a_cone(tmp_path):
+    """A cone (trimesh's, 4 cm radius, 11 cm tall) seen from one side at four placements: the
+    fit narrows to the top each time, and the tapered estimate is the more similar one, by 0.1
+    or more in the median."""
+    from gpis_grasp.experiments.grasp_experiment import mesh_objects
+
+    cone = mesh_objects(tmp_path)["cone"]
+    tapered, plain = [], []
+    for pl in [
+        Placement(0.5, 0.0, 0.0),
+        Placement(0.5, 0.05, 0.3),
+        Placement(0.45, -0.08, 1.0),
+        Placement(0.55, 0.1, 2.0),
+    ]:
+        scene, stereo, eye = _view(cone, pl)
+        sq = view_superquadric(stereo, eye, scale=10.0, saturate=True)
+        assert sq.taper < -0.3
+        tapered.append(shape_metric(sq, scene, 24)["similarity"])
+        sq0 = view_superquadric(stereo, eye, scale=10.0, saturate=True, taper_gain=0.0)
+        assert sq0.taper == 0.0
+        plain.append(shape_metric(sq0, scene, 24)["similarity"])
+    assert np.median(tapered) > np.median(plain) + 0.1
 
 
 def test_view_superquadric_keeps_free_points_out():
