@@ -71,10 +71,10 @@ __all__ = [
 #: The view superquadric's taper (fit.SuperquadricPotential) is refined from the untapered fit and
 #: kept only when it lowers the fit's cost to this fraction or less: the extra degree of freedom
 #: lowers any fit's cost a little. At 20 random placements and sizes (tuning seeds 77 and 78) the
-#: cone's costs fell to 0.53-0.72, those of ball, can, box, capsule, hexagonal prism, cup, duck and
-#: bunny to 0.88 or more (docs/perception.md).
+#: cone's costs fell to 0.53-0.79, those of ball, can, box, capsule, hexagonal prism, cup,
+#: bracket, ring, duck and bunny to 0.88 or more (docs/perception.md).
 VIEW_TAPER_GAIN = 0.8
-#: The taper's bound: 0.9 leaves the narrow end 0.17 times the wide one's width.
+#: The taper's bound: 0.9 leaves the narrow end a tenth of the wide one's width.
 VIEW_TAPER_BOUND = 0.9
 
 #: The shape estimates :func:`estimate_shape` builds from a stereo reading.
