@@ -126,7 +126,8 @@ def test_gpis_mode_adds_touches_incrementally(gpis_run) -> None:
     # the default estimate: the stereo points are in the superquadric fitted to them, the prior
     # mean; the GPIS holds the touches alone
     assert size[0] == 0 and s["stereo_points"] > 100
-    assert set(s["superquadric"]) == {"centre", "semi_axes", "exponents"}
+    assert set(s["superquadric"]) == {"centre", "semi_axes", "exponents", "taper"}
+    assert s["superquadric"]["taper"] == 0.0  # a can's fit is not tapered
     assert np.all(np.diff(size) >= 0)  # observations only ever come in
     assert size[-1] > size[0]  # touches were fused
     # ... during the reach and the squeeze, while the object stands where the camera saw it, and
