@@ -181,29 +181,23 @@ def cholesky_section(sizes: list[int], rng: np.random.Generator, repeat: int) ->
             "refit in place": 3,
         }
         wall, cpu = [], []  # (fresh fit, recycled fit, dpotrf, refit, fresh 4 KiB) per round
+
+        def fit(timer: Timer) -> gg.GPIS:
+            settle()
+            with timer:
+                return gg.GPIS(kern).add(
+                    x, normals=nrm, value_noise=VALUE_NOISE, gradient_noise=GRADIENT_NOISE
+                )
+
         for _ in range(repeat):
             timers = [Timer() for _ in range(5)]
             gg.release_recycled_memory()
             _core._set_huge_page_storage(False)
-            settle()
-            with timers[4]:
-                gp = gg.GPIS(kern).add(
-                    x, normals=nrm, value_noise=VALUE_NOISE, gradient_noise=GRADIENT_NOISE
-                )
-            del gp
+            fit(timers[4])
             gg.release_recycled_memory()
             _core._set_huge_page_storage(True)
-            settle()
-            with timers[0]:
-                gp = gg.GPIS(kern).add(
-                    x, normals=nrm, value_noise=VALUE_NOISE, gradient_noise=GRADIENT_NOISE
-                )
-            del gp
-            settle()
-            with timers[1]:
-                gp = gg.GPIS(kern).add(
-                    x, normals=nrm, value_noise=VALUE_NOISE, gradient_noise=GRADIENT_NOISE
-                )
+            fit(timers[0])
+            gp = fit(timers[1])  # into the storage the last one left
             A = np.array(K, order="F")
             settle()
             with timers[2]:
