@@ -5,10 +5,10 @@
 /// at 500-2000 points with normals that added 3-25 % of the factorisation's time to the fit
 /// (docs/gpis.md). A storage of at least kRecycledBytes is its own mapping, 2 MiB aligned and
 /// advised to transparent huge pages (a 512th of the faults; fresh fits closer to the
-/// factorisation's time than on 4 KiB pages in the same benchmark run), and a freed one is kept,
-/// one at a time, for the next storage that it holds, whose writes then land on pages already mapped. A
-/// recycled storage and a fresh one start at the same alignment and are used with the same
-/// leading dimension: LAPACK sees the same layout and gives the same bits.
+/// factorisation's time than on 4 KiB pages in the same benchmark run), and a freed one is
+/// kept, one at a time, for the next storage that it holds, whose writes then land on pages
+/// already mapped. A recycled storage and a fresh one start at the same alignment and are used
+/// with the same leading dimension: LAPACK sees the same layout and gives the same bits.
 
 #include <Eigen/Core>
 #include <cstddef>

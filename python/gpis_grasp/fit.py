@@ -80,6 +80,8 @@ class SuperquadricPotential(_core.Potential):
     potential stays finite everywhere): z1 and z2 are divided by f = 1 + taper h(z3 / a3) before
     F, h(v) = v (1 + v^8)^(-1/8) (about v within the shape, 0.917 at its ends, bounded by 1), so
     a negative taper makes the top the narrow end. 0 (the default) is the plain superquadric.
+    Tapered, r is no longer homogeneous: the zero set is exact, and radial_distance is a
+    distance only near the surface.
     """
 
     def __init__(

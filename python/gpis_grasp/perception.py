@@ -541,6 +541,8 @@ def view_superquadric(
     pts = stereo.points
     if len(pts) < 5:
         raise ValueError(f"stereo has {len(pts)} points: too few to fit a superquadric")
+    if not 0.0 <= taper_gain <= 1.0:  # NaN too
+        raise ValueError(f"taper_gain must be in [0, 1], got {taper_gain!r}")
     eye = real_array("eye", eye).reshape(3)
     keep = np.unique(np.linspace(0, len(pts) - 1, min(len(pts), 150)).astype(int))
     x = pts[keep]

@@ -154,6 +154,15 @@ def test_view_superquadric_keeps_free_points_out():
     assert np.prod(sq1.semi_axes) < 0.9 * np.prod(sq0.semi_axes)
 
 
+@pytest.mark.parametrize("gain", [-0.1, 1.5, float("nan")])
+def test_view_superquadric_refuses_a_taper_gain_outside_0_1(ball_stereo, gain):
+    _, stereo, eye = ball_stereo
+    with pytest.raises(ValueError, match=r"taper_gain must be in \[0, 1\]"):
+        view_superquadric(stereo, eye, taper_gain=gain)
+    with pytest.raises(ValueError, match="PerceptionConfig.view_taper_gain"):
+        PerceptionConfig(view_taper_gain=gain)
+
+
 def test_view_superquadric_refuses_too_few_points(ball_stereo):
     _, stereo, eye = ball_stereo
     with pytest.raises(ValueError, match="stereo has 4 points"):
