@@ -59,6 +59,12 @@ def _superquadric_F(u: np.ndarray, e1: float, e2: float, order: int) -> tuple:
     return F, grad, H
 
 
+def taper_profile(v: np.ndarray | float) -> np.ndarray | float:
+    """h(v) = v (1 + v^8)^(-1/8): a superquadric's linear taper coordinate, about v within the
+    shape (|v| <= 1; 0.917 at its ends) and bounded by 1 beyond it."""
+    return v * (1.0 + v**8) ** (-0.125)
+
+
 class SuperquadricPotential(_core.Potential):
     """A superquadric as a prior-mean potential, about a signed distance: 0 on the surface, < 0
     inside, growing about like the distance far away; smooth everywhere (analytic gradient and
@@ -78,7 +84,7 @@ class SuperquadricPotential(_core.Potential):
     taper in (-1, 1) narrows the cross-section along the third axis (a cone, a bottle's
     shoulder: Jaklic et al.'s linear tapering, smoothly bounded beyond the ends so that the
     potential stays finite everywhere): z1 and z2 are divided by f = 1 + taper h(z3 / a3) before
-    F, h(v) = v (1 + v^8)^(-1/8) (about v within the shape, 0.917 at its ends, bounded by 1), so
+    F, h = taper_profile (about v within the shape, 0.917 at its ends, bounded by 1), so
     a negative taper makes the top the narrow end. 0 (the default) is the plain superquadric.
     Tapered, r is no longer homogeneous: the zero set is exact, and radial_distance is a
     distance only near the surface.
@@ -190,10 +196,8 @@ class SuperquadricPotential(_core.Potential):
             return z * (1.0 / a), None, None
         t = self.taper
         v = z[:, 2] / a[2]
-        v8 = v**8
-        q = 1.0 + v8
-        h = v * q ** (-0.125)
-        f = 1.0 + t * h
+        q = 1.0 + v**8
+        f = 1.0 + t * taper_profile(v)
         g = 1.0 / f
         u = np.column_stack([z[:, 0] * g / a[0], z[:, 1] * g / a[1], v])
         if order == 0:

@@ -536,7 +536,7 @@ def view_superquadric(
     and "tapered_cost" (the tapered refinement's; absent when taper_gain is 0)."""
     from scipy.optimize import least_squares
 
-    from gpis_grasp.fit import SuperquadricPotential
+    from gpis_grasp.fit import SuperquadricPotential, taper_profile
 
     pts = stereo.points
     if len(pts) < 5:
@@ -574,12 +574,12 @@ def view_superquadric(
     def half_width(th: np.ndarray) -> float:
         """The footprint's support function across the view: (|a1 w1|^q + |a2 w2|^q)^(1/q),
         q = 2 / (2 - e2), w the direction in the superquadric's frame; of the widest
-        cross-section when tapered (1 + |taper| h(1) times the middle one's)."""
+        cross-section when tapered (at most 1 + |taper| h(1) times the middle one's)."""
         yaw, a, e2 = th[2], np.exp(th[3:5]), th[7]
         c, s_ = math.cos(yaw), math.sin(yaw)
         w = np.array([c * across[0] + s_ * across[1], -s_ * across[0] + c * across[1]])
         q = 2.0 / (2.0 - e2)
-        widest = 1.0 + abs(float(th[8])) * 2.0**-0.125 if len(th) > 8 else 1.0
+        widest = 1.0 + abs(float(th[8])) * taper_profile(1.0) if len(th) > 8 else 1.0
         return widest * float(np.sum(np.abs(a * w) ** q) ** (1.0 / q))
 
     def residual(th: np.ndarray) -> np.ndarray:
