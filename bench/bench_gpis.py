@@ -10,6 +10,7 @@ Prints times and ratios measured in the same run; checks that the compared resul
 from __future__ import annotations
 
 import argparse
+import mmap
 import sys
 import time
 from pathlib import Path
@@ -54,6 +55,22 @@ def settle() -> None:
     libraries with a thread pool each; a pool keeps spinning for about 0.1 s after a call, and on a
     machine with few cores a call into the other library meanwhile runs several times slower."""
     time.sleep(0.3)
+
+
+def fresh_cholesky(K: np.ndarray) -> tuple[mmap.mmap, np.ndarray]:
+    """dpotrf of a copy of K in fresh memory, mapped and advised as the GP maps its storage (2 MiB
+    aligned, transparent huge pages): what a first factorisation of the matrix in a process does
+    (scipy's cho_factor copies too). Returns the mapping and the factor, to be freed after the
+    timing."""
+    huge = 2 << 20
+    mem = mmap.mmap(-1, K.nbytes + huge, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
+    start = -np.frombuffer(mem, dtype=np.uint8, count=1).ctypes.data % huge
+    if hasattr(mmap, "MADV_HUGEPAGE"):
+        mem.madvise(mmap.MADV_HUGEPAGE, start, K.nbytes // mmap.PAGESIZE * mmap.PAGESIZE)
+    A = np.ndarray(K.shape, dtype=np.float64, buffer=mem, offset=start, order="F")
+    A[...] = K
+    _core._cholesky_lower_inplace(A)
+    return mem, A
 
 
 def gram_matrix(kern, x: np.ndarray) -> np.ndarray:
@@ -160,13 +177,15 @@ def cholesky_section(sizes: list[int], rng: np.random.Generator, repeat: int) ->
     for that choice, on 4 KiB pages; and into the storage a freed GP of the same size left (any
     later fit of a factor of 32 MiB or more). Then a refit of the same GP (set_hyperparameters,
     as fit_hyperparameters() calls it, here to the same hyperparameters, so the same matrix) in
-    the storage it holds. `repeat` rounds, each the five in turn (interleaved, so that a change
-    of the machine's load hits them all); the ratios are the medians over the rounds of each /
-    dpotrf within a round, with quartiles, in wall and in process CPU time (all threads, which a
-    machine busy with other work disturbs less). The fits and the factorisation start after
-    settle(): OpenBLAS's worker keeps spinning for about 0.1 s after a call and would take a core
-    from the fit's assembly, which a fit meets only right after other BLAS work, and a worker
-    still spinning starts a factorisation sooner than one asleep, so both start with it asleep.
+    the storage it holds. And the fresh fit's baseline in its own memory state: dpotrf of a copy
+    of the matrix in fresh memory (fresh_cholesky). `repeat` rounds, each the six in turn
+    (interleaved, so that a change of the machine's load hits them all); the ratios are the
+    medians over the rounds of each / its baseline within a round, with quartiles, in wall and in
+    process CPU time (all threads, which a machine busy with other work disturbs less). The fits
+    and the factorisation start after settle(): OpenBLAS's worker keeps spinning for about 0.1 s
+    after a call and would take a core from the fit's assembly, which a fit meets only right
+    after other BLAS work, and a worker still spinning starts a factorisation sooner than one
+    asleep, so both start with it asleep.
     The refit runs right after the factorisation, the worker spinning, as in the hyperparameter
     search. The GPs are freed outside the timings, as the factorised matrix is."""
     print(f"fit and refit / Cholesky of the same matrix alone (dpotrf in place, {repeat} rounds):")
@@ -174,13 +193,16 @@ def cholesky_section(sizes: list[int], rng: np.random.Generator, repeat: int) ->
         x, nrm = surface(n, rng)
         kern = gg.SquaredExponential(LENGTH_SCALE)
         K = gram_matrix(kern, x)
+        # Each row: its column and its baseline's (dpotrf in place, or into fresh memory).
         rows = {
-            "fit, fresh memory": 0,
-            "  on 4 KiB pages": 4,
-            "fit, recycled storage": 1,
-            "refit in place": 3,
+            "fit, fresh memory": (0, 2),
+            "  on 4 KiB pages": (4, 2),
+            "fit, recycled storage": (1, 2),
+            "refit in place": (3, 2),
+            "fit, fresh memory ": (0, 5),
         }
-        wall, cpu = [], []  # (fresh fit, recycled fit, dpotrf, refit, fresh 4 KiB) per round
+        # (fresh fit, recycled fit, dpotrf, refit, fresh 4 KiB, fresh dpotrf) per round
+        wall, cpu = [], []
 
         def fit(timer: Timer) -> gg.GPIS:
             settle()
@@ -190,7 +212,7 @@ def cholesky_section(sizes: list[int], rng: np.random.Generator, repeat: int) ->
                 )
 
         for _ in range(repeat):
-            timers = [Timer() for _ in range(5)]
+            timers = [Timer() for _ in range(6)]
             gg.release_recycled_memory()
             _core._set_huge_page_storage(False)
             fit(timers[4])
@@ -202,6 +224,10 @@ def cholesky_section(sizes: list[int], rng: np.random.Generator, repeat: int) ->
             settle()
             with timers[2]:
                 _core._cholesky_lower_inplace(A)
+            settle()
+            with timers[5]:
+                held = fresh_cholesky(K)
+            del held
             h = gp.hyperparameters
             with timers[3]:
                 gp.set_hyperparameters(h)
@@ -210,12 +236,16 @@ def cholesky_section(sizes: list[int], rng: np.random.Generator, repeat: int) ->
             cpu.append([t.cpu for t in timers])
         w, c = np.array(wall), np.array(cpu)
         dpotrf = 1e3 * np.median(w[:, 2])
-        print(f"  N = {n:4d} ({4 * n} unknowns): dpotrf {dpotrf:7.1f} ms (median)")
-        for name, col in rows.items():
-            rw, rc = w[:, col] / w[:, 2], c[:, col] / c[:, 2]
+        print(
+            f"  N = {n:4d} ({4 * n} unknowns): dpotrf {dpotrf:7.1f} ms, into fresh memory "
+            f"(a copy of the matrix, then dpotrf) {1e3 * np.median(w[:, 5]):.1f} ms (medians)"
+        )
+        for name, (col, base) in rows.items():
+            rw, rc = w[:, col] / w[:, base], c[:, col] / c[:, base]
             q = np.percentile(rw, [25, 50, 75])
+            over = "dpotrf" if base == 2 else "fresh dpotrf"
             print(
-                f"    {name:<22} {1e3 * np.median(w[:, col]):7.1f} ms; / dpotrf {q[1]:.3f} "
+                f"    {name:<22} {1e3 * np.median(w[:, col]):7.1f} ms; / {over} {q[1]:.3f} "
                 f"(quartiles {q[0]:.3f}-{q[2]:.3f}; CPU time {np.median(rc):.3f})",
                 flush=True,
             )
