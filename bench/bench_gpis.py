@@ -193,14 +193,14 @@ def cholesky_section(sizes: list[int], rng: np.random.Generator, repeat: int) ->
         x, nrm = surface(n, rng)
         kern = gg.SquaredExponential(LENGTH_SCALE)
         K = gram_matrix(kern, x)
-        # Each row: its column and its baseline's (dpotrf in place, or into fresh memory).
-        rows = {
-            "fit, fresh memory": (0, 2),
-            "  on 4 KiB pages": (4, 2),
-            "fit, recycled storage": (1, 2),
-            "refit in place": (3, 2),
-            "fit, fresh memory ": (0, 5),
-        }
+        # Each row: its name, its column and its baseline's (dpotrf in place, or into fresh memory).
+        rows = [
+            ("fit, fresh memory", 0, 2),
+            ("  on 4 KiB pages", 4, 2),
+            ("fit, recycled storage", 1, 2),
+            ("refit in place", 3, 2),
+            ("fit, fresh memory", 0, 5),
+        ]
         # (fresh fit, recycled fit, dpotrf, refit, fresh 4 KiB, fresh dpotrf) per round
         wall, cpu = [], []
 
@@ -240,7 +240,7 @@ def cholesky_section(sizes: list[int], rng: np.random.Generator, repeat: int) ->
             f"  N = {n:4d} ({4 * n} unknowns): dpotrf {dpotrf:7.1f} ms, into fresh memory "
             f"(a copy of the matrix, then dpotrf) {1e3 * np.median(w[:, 5]):.1f} ms (medians)"
         )
-        for name, (col, base) in rows.items():
+        for name, col, base in rows:
             rw, rc = w[:, col] / w[:, base], c[:, col] / c[:, base]
             q = np.percentile(rw, [25, 50, 75])
             over = "dpotrf" if base == 2 else "fresh dpotrf"

@@ -183,6 +183,10 @@ class FusionConfig:
     register: bool = True
     register_sigma: float = 0.02  #: m, prior std of the object's motion since it was perceived
     register_min_touches: int = 1  #: fewer touches in a reading: no registration (the last shift)
+    #: m, the position std of a registered touch: its error after the registration (touches as
+    #: fused lay a median 1.7-2.6 mm off the true surface, docs/perception.md), assumed by the
+    #: registration's least squares and added to the touch's noise when it is fused
+    register_touch_sigma: float = 0.003
     #: fuse the touches of the squeeze too (the fingers close on an object they push)
     squeeze_touches: bool = True
     #: after the squeeze, fit the estimate anew to the stereo view and all the grasp's touches
@@ -193,7 +197,7 @@ class FusionConfig:
 
     def __post_init__(self) -> None:
         _check_finite_fields(self)
-        _check_range(self, positive=("register_sigma",))
+        _check_range(self, positive=("register_sigma", "register_touch_sigma"))
         if self.register_min_touches < 1:
             raise ValueError(
                 f"FusionConfig.register_min_touches must be >= 1, got {self.register_min_touches!r}"
@@ -868,19 +872,27 @@ def _gated(
 
 
 def _condition_on_touches(
-    potential: Any, touches: Observation, cfg: FusionConfig, normal_scale: float
+    potential: Any,
+    touches: Observation,
+    cfg: FusionConfig,
+    normal_scale: float,
+    registered: bool = False,
 ) -> int:
-    """fuse_touches without the gate."""
+    """fuse_touches without the gate; registered touches carry the registration's error too
+    (cfg.register_touch_sigma, as a distance)."""
     if len(touches) == 0:
         return 0
     s = normal_scale
+    extra = (s * cfg.register_touch_sigma) ** 2 if registered else 0.0
     if touches.normals is None or not cfg.normals:
-        potential.add(touches.points, value_noise=cfg.value_noise + (s * cfg.point_sigma) ** 2)
+        potential.add(
+            touches.points, value_noise=cfg.value_noise + (s * cfg.point_sigma) ** 2 + extra
+        )
     else:
         potential.add(
             touches.points,
             normals=touches.normals,
-            value_noise=cfg.value_noise,
+            value_noise=cfg.value_noise + extra,
             gradient_noise=(s * cfg.normal_sigma * cfg.normal_noise_factor) ** 2,
             point_covariance=touches.covariance,
         )
@@ -978,7 +990,11 @@ class TouchFusion:
         if cfg.register:
             if len(obs) >= cfg.register_min_touches:
                 self.shift = register_touches(
-                    self.potential, obs.points, self.shift, cfg.register_sigma
+                    self.potential,
+                    obs.points,
+                    self.shift,
+                    cfg.register_sigma,
+                    sigma_touch=cfg.register_touch_sigma,
                 )
             obs.points = obs.points - self.shift
         new = select_new_touches(obs, touch_forces(state, self.body), self.used, cfg.spacing)
@@ -986,6 +1002,8 @@ class TouchFusion:
             return 0
         self.used = np.vstack([self.used, new.points])
         new = _gated(self.potential, new, cfg, self.normal_scale)
-        added = _condition_on_touches(self.potential, new, cfg, self.normal_scale)
+        added = _condition_on_touches(
+            self.potential, new, cfg, self.normal_scale, registered=cfg.register
+        )
         self.fused = np.vstack([self.fused, new.points])
         return added

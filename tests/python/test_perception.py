@@ -216,6 +216,29 @@ def test_touch_fusion_registers_touches_of_a_pushed_object():
     np.testing.assert_allclose(fusion.used, [[0.545, 0.0, 0.78], [0.455, 0.0, 0.78]], atol=5e-4)
 
 
+@pytest.mark.parametrize("register", [True, False])
+def test_a_registered_touch_carries_the_registrations_error(register: bool):
+    # A touch on the prior's surface (no shift to find) is fused with the value noise of its
+    # position std, and with the registration's too when it was registered: the posterior
+    # variance there is that of a GPIS given the same point at that noise.
+    centre = np.array([0.5, 0.0, 0.78])
+    ball = gg.SpherePotential(centre, 0.045, 0.1)
+
+    def gpis() -> gg.GPIS:
+        return gg.GPIS(gg.SquaredExponential(0.03, 1e-3), prior_mean=ball, normal_scale=10.0)
+
+    cfg = FusionConfig(register=register)
+    gp = gpis()
+    touch = centre + np.array([0.045, 0.0, 0.0])
+    assert TouchFusion(gp, cfg, NORMAL_SCALE, BODY, None).fuse(_tactile(touch)) == 1
+    sigma2 = cfg.point_sigma**2 + (cfg.register_touch_sigma**2 if register else 0.0)
+    ref = gpis().add(touch[None], value_noise=cfg.value_noise + NORMAL_SCALE**2 * sigma2)
+    q = touch[None] + np.array([[0.0, 0.0, 0.0], [0.01, 0.005, 0.0]])
+    np.testing.assert_allclose(
+        gp.predict(q, variance=True).variance, ref.predict(q, variance=True).variance, rtol=1e-9
+    )
+
+
 def test_touch_fusion_keeps_the_gated_touches_apart_from_the_fused_ones():
     # A confident ball estimate (touches all round it): a touch on it passes the gate, one 3 cm
     # outside it does not. Both are read (used: the spacing is kept from them), only the first
@@ -395,7 +418,9 @@ def test_perception_config_names_a_bad_field(field: str, value, match: str) -> N
         PerceptionConfig(**{field: value})
 
 
-@pytest.mark.parametrize("field", ["point_sigma", "spacing", "gate", "free_distance"])
+@pytest.mark.parametrize(
+    "field", ["point_sigma", "spacing", "gate", "free_distance", "register_touch_sigma"]
+)
 def test_fusion_config_names_a_non_finite_field(field: str) -> None:
     with pytest.raises(ValueError, match=f"FusionConfig.{field} is nan"):
         FusionConfig(**{field: math.nan})
