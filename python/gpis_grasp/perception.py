@@ -22,7 +22,8 @@ thinned points of the visible side), per estimate kind:
 
 Touch (:class:`TouchFusion`): each tactile reading's contacts become observations with normals
 (:func:`touch_observations`); those farther than ``spacing`` from every touch used are added to the
-GPIS as they happen (:func:`fuse_touches`: point + normal, about 0.5 mm).
+GPIS as they happen (:func:`fuse_touches`: point + normal, about 0.5 mm), registered to the
+estimate first (:func:`register_touches`), and then with the registration's error (3 mm) too.
 """
 
 from __future__ import annotations
@@ -184,7 +185,7 @@ class FusionConfig:
     register_sigma: float = 0.02  #: m, prior std of the object's motion since it was perceived
     register_min_touches: int = 1  #: fewer touches in a reading: no registration (the last shift)
     #: m, the position std of a registered touch: its error after the registration (touches as
-    #: fused lay a median 1.7-2.6 mm off the true surface, docs/perception.md), assumed by the
+    #: fused lay a median 1.6-2.6 mm off the true surface, docs/perception.md), assumed by the
     #: registration's least squares and added to the touch's noise when it is fused
     register_touch_sigma: float = 0.003
     #: fuse the touches of the squeeze too (the fingers close on an object they push)
