@@ -64,6 +64,7 @@ __all__ = [
     "stereo_normals",
     "table_observations",
     "touch_consistent",
+    "touch_position_variance",
     "touch_observations",
     "register_touches",
     "view_superquadric",
@@ -833,8 +834,18 @@ def select_new_touches(
     return touches.subset(np.array(new, dtype=int))
 
 
+def touch_position_variance(cfg: FusionConfig, registered: bool) -> float:
+    """A touch's position variance (m^2) as fused and gated: the pads' cfg.point_sigma, and the
+    registration's cfg.register_touch_sigma when it was registered."""
+    return cfg.point_sigma**2 + (cfg.register_touch_sigma**2 if registered else 0.0)
+
+
 def touch_consistent(
-    potential: Any, touches: Observation, cfg: FusionConfig, normal_scale: float
+    potential: Any,
+    touches: Observation,
+    cfg: FusionConfig,
+    normal_scale: float,
+    registered: bool = False,
 ) -> np.ndarray:
     """Gate (N,) bool: a touch is consistent with the current estimate when its f is within
     cfg.gate standard deviations of 0 (posterior variance plus the touch's own noise
@@ -842,7 +853,8 @@ def touch_consistent(
     object that has been pushed away from where the camera saw it fail the gate (the GPIS assumes
     a static object), as do those far inside the estimate."""
     pr = potential.predict(touches.points, gradient=False, variance=True)
-    sd = np.sqrt(np.maximum(pr.variance, 0.0) + (normal_scale * cfg.point_sigma) ** 2)
+    noise = normal_scale**2 * touch_position_variance(cfg, registered)
+    sd = np.sqrt(np.maximum(pr.variance, 0.0) + noise)
     return np.abs(pr.mean) <= np.maximum(cfg.gate * sd, cfg.gate_floor)
 
 
@@ -864,12 +876,17 @@ def fuse_touches(
 
 
 def _gated(
-    potential: Any, touches: Observation, cfg: FusionConfig, normal_scale: float
+    potential: Any,
+    touches: Observation,
+    cfg: FusionConfig,
+    normal_scale: float,
+    registered: bool = False,
 ) -> Observation:
     """The touches that pass cfg.gate (all of them without a gate or observations to gate on)."""
     if cfg.gate is None or not potential.num_observations or len(touches) == 0:
         return touches
-    return touches.subset(np.flatnonzero(touch_consistent(potential, touches, cfg, normal_scale)))
+    ok = touch_consistent(potential, touches, cfg, normal_scale, registered)
+    return touches.subset(np.flatnonzero(ok))
 
 
 def _condition_on_touches(
@@ -880,7 +897,8 @@ def _condition_on_touches(
     registered: bool = False,
 ) -> int:
     """fuse_touches without the gate; registered touches carry the registration's error too
-    (cfg.register_touch_sigma, as a distance)."""
+    (cfg.register_touch_sigma, as a distance: touch_position_variance, summed here term by term
+    as the loop's measured grasps were)."""
     if len(touches) == 0:
         return 0
     s = normal_scale
@@ -1002,7 +1020,7 @@ class TouchFusion:
         if not len(new):
             return 0
         self.used = np.vstack([self.used, new.points])
-        new = _gated(self.potential, new, cfg, self.normal_scale)
+        new = _gated(self.potential, new, cfg, self.normal_scale, registered=cfg.register)
         added = _condition_on_touches(
             self.potential, new, cfg, self.normal_scale, registered=cfg.register
         )

@@ -29,6 +29,7 @@ from gpis_grasp.perception import (
     touch_consistent,
     touch_forces,
     touch_observations,
+    touch_position_variance,
     view_superquadric,
 )
 from gpis_grasp.robot import load_default_robot
@@ -237,6 +238,23 @@ def test_a_registered_touch_carries_the_registrations_error(register: bool):
     np.testing.assert_allclose(
         gp.predict(q, variance=True).variance, ref.predict(q, variance=True).variance, rtol=1e-9
     )
+
+
+def test_the_gate_allows_a_registered_touch_the_registrations_error():
+    # A confident ball estimate (touches all round it); a touch 4 mm outside it, 0.039 in f, lies
+    # beyond 1.5 sd with the pads' 0.5 mm alone (0.032), within it with the registration's 3 mm
+    # too (0.055).
+    centre = np.array([0.5, 0.0, 0.78])
+    ball = gg.SpherePotential(centre, 0.045, 0.1)
+    gp = gg.GPIS(gg.SquaredExponential(0.03, 0.03), prior_mean=ball, normal_scale=10.0)
+    a = np.linspace(0, 2 * np.pi, 12, endpoint=False)
+    gp.add(centre + 0.045 * np.stack([np.cos(a), np.sin(a), 0 * a], axis=1), value_noise=1e-6)
+    touch = _tactile(centre + np.array([0.049, 0.0, 0.0]))
+    cfg = FusionConfig(gate=1.5, gate_floor=0.0)
+    obs = touch_observations(touch, None, body=BODY)
+    assert not touch_consistent(gp, obs, cfg, NORMAL_SCALE)[0]
+    assert touch_consistent(gp, obs, cfg, NORMAL_SCALE, registered=True)[0]
+    assert touch_position_variance(cfg, True) == pytest.approx(0.0005**2 + 0.003**2)
 
 
 def test_touch_fusion_keeps_the_gated_touches_apart_from_the_fused_ones():
