@@ -178,7 +178,9 @@ def cholesky_section(sizes: list[int], rng: np.random.Generator, repeat: int) ->
     later fit of a factor of 32 MiB or more). Then a refit of the same GP (set_hyperparameters,
     as fit_hyperparameters() calls it, here to the same hyperparameters, so the same matrix) in
     the storage it holds. And the fresh fit's baseline in its own memory state: dpotrf of a copy
-    of the matrix in fresh memory (fresh_cholesky). `repeat` rounds, each the six in turn
+    of the matrix in fresh memory (fresh_cholesky). Last, the fit into recycled storage with the
+    Gram matrix assembled from the kernel's scalar radial functions, as small factors are: the
+    vectorised assembly's baseline. `repeat` rounds, each the seven in turn
     (interleaved, so that a change of the machine's load hits them all); the ratios are the
     medians over the rounds of each / its baseline within a round, with quartiles, in wall and in
     process CPU time (all threads, which a machine busy with other work disturbs less). The fits
@@ -200,8 +202,11 @@ def cholesky_section(sizes: list[int], rng: np.random.Generator, repeat: int) ->
             ("fit, recycled storage", 1, 2),
             ("refit in place", 3, 2),
             ("fit, fresh memory", 0, 5),
+            ("fit, recycled, scalar kernel", 6, 2),
+            ("vectorised / scalar kernel", 1, 6),
         ]
-        # (fresh fit, recycled fit, dpotrf, refit, fresh 4 KiB, fresh dpotrf) per round
+        # (fresh fit, recycled fit, dpotrf, refit, fresh 4 KiB, fresh dpotrf, recycled fit with
+        # the scalar kernel) per round
         wall, cpu = [], []
 
         def fit(timer: Timer) -> gg.GPIS:
@@ -212,7 +217,7 @@ def cholesky_section(sizes: list[int], rng: np.random.Generator, repeat: int) ->
                 )
 
         for _ in range(repeat):
-            timers = [Timer() for _ in range(6)]
+            timers = [Timer() for _ in range(7)]
             gg.release_recycled_memory()
             _core._set_huge_page_storage(False)
             fit(timers[4])
@@ -232,6 +237,9 @@ def cholesky_section(sizes: list[int], rng: np.random.Generator, repeat: int) ->
             with timers[3]:
                 gp.set_hyperparameters(h)
             del gp, A
+            _core._set_vector_radial_assembly(False)
+            fit(timers[6])  # into the storage the last one left, freed after its timing
+            _core._set_vector_radial_assembly(True)
             wall.append([t.wall for t in timers])
             cpu.append([t.cpu for t in timers])
         w, c = np.array(wall), np.array(cpu)
@@ -243,9 +251,9 @@ def cholesky_section(sizes: list[int], rng: np.random.Generator, repeat: int) ->
         for name, col, base in rows:
             rw, rc = w[:, col] / w[:, base], c[:, col] / c[:, base]
             q = np.percentile(rw, [25, 50, 75])
-            over = "dpotrf" if base == 2 else "fresh dpotrf"
+            over = {2: "dpotrf", 5: "fresh dpotrf", 6: "scalar"}[base]
             print(
-                f"    {name:<22} {1e3 * np.median(w[:, col]):7.1f} ms; / {over} {q[1]:.3f} "
+                f"    {name:<28} {1e3 * np.median(w[:, col]):7.1f} ms; / {over} {q[1]:.3f} "
                 f"(quartiles {q[0]:.3f}-{q[2]:.3f}; CPU time {np.median(rc):.3f})",
                 flush=True,
             )

@@ -261,6 +261,10 @@ void bind_gpis(py::module_& m) {
         py::call_guard<py::gil_scoped_release>(),
         "Frees the factor storage kept for the next fit (recycled_memory_bytes()) and returns its "
         "bytes. Work that would not fit beside it frees it by itself.");
+  m.def("_set_vector_radial_assembly", &set_vector_radial_assembly, "on"_a,
+        "Whether Gram matrices of factors of 32 MiB or more are assembled with the kernel's "
+        "vectorised radial functions (default True) rather than scalar ones; returns the previous "
+        "setting. For benchmarks.");
   m.def("_set_huge_page_storage", &set_huge_page_storage, "on"_a,
         "Whether factor storages of 32 MiB or more mapped from now on are advised to transparent "
         "huge pages (default True); returns the previous setting. For benchmarks.");

@@ -215,6 +215,32 @@ inline void store4(double* p, double a, double b, double c, double e, bool strea
   p[3] = e;
 }
 
+/// The 4 x 4 block of a pair of 3-D observations with normals at out (leading dimension ld):
+/// covariance_block's expressions for the common case, written here where the compiler sees the
+/// block's shape (the same operations, so the same bits).
+inline void store_gradient_pair(double* out, Index ld, const Radial& g, const double* dv,
+                                bool stream) {
+  store4(out, g.g0, g.g1 * dv[0], g.g1 * dv[1], g.g1 * dv[2], stream);
+  for (int b = 0; b < 3; ++b) {
+    store4(out + (1 + b) * ld, -g.g1 * dv[b], -((0 == b ? g.g1 : 0.0) + g.g2 * dv[0] * dv[b]),
+           -((1 == b ? g.g1 : 0.0) + g.g2 * dv[1] * dv[b]),
+           -((2 == b ? g.g1 : 0.0) + g.g2 * dv[2] * dv[b]), stream);
+  }
+}
+
+/// Bytes of a cap x cap factor storage.
+double storage_bytes(Index cap) { return 8.0 * double(cap) * double(cap); }
+
+/// Whether a factor storage of capacity cap is a large one (kRecycledBytes or more): larger than
+/// the caches, recycled when freed.
+bool large_factor(Index cap) { return storage_bytes(cap) >= static_cast<double>(kRecycledBytes); }
+
+/// set_vector_radial_assembly()'s setting.
+std::atomic<bool>& vector_radial_assembly() {
+  static std::atomic<bool> on{true};
+  return on;
+}
+
 /// Fills the lower block triangle of K (column-major, leading dimension ld) at absolute unknown
 /// indices: rows of observations [obs_begin, n) against columns of observations [0, i], then adds
 /// diag_extra(i, component) on the diagonal. Only what the factorisation reads is written, in
@@ -225,6 +251,12 @@ inline void store4(double* p, double a, double b, double c, double e, bool strea
 /// than them is read back from memory by the factorisation anyway, and ordinary stores would first
 /// read every line they fill (at 2000 unknowns the assembly took 2-3.5 ms against 1.6 ms for
 /// writing its 16 MB once).
+/// In a large factor (large_factor(ld)) the radial functions come from the kernel's vectorised
+/// radial(), kRadialBatch rows of a column at a time: a scalar exp per pair made most of the
+/// assembly's time there (bench_gpis.py, "vectorised / scalar kernel"). Smaller factors keep the
+/// scalar radial() (set_vector_radial_assembly(false) gives it to all), whose bits the simulated
+/// grasps' GPs were measured with (those grasps are chaotic); the two agree to the vectorised
+/// exp's rounding.
 template <class DiagExtra>
 void assemble_lower(const Kernel& kernel, const Observations& o, const std::vector<Index>& off,
                     Index obs_begin, double* K, Index ld, bool stream,
@@ -233,31 +265,49 @@ void assemble_lower(const Kernel& kernel, const Observations& o, const std::vect
   const int d = static_cast<int>(o.points.cols());
   const Index k = n - obs_begin;
   const bool par = k * obs_begin + k * (k + 1) / 2 >= kParallelPairs;
+  const bool vector_radial = large_factor(ld) && vector_radial_assembly().load();
+  // One pair's block of column observation j at row observation i, dv = x_i - x_j.
+  auto block = [&](Index i, bool grad_j, const Radial& g, const double* dv, double* column) {
+    double* out = column + off[i];
+    if (d == 3 && grad_j && o.has_normal(i)) {
+      store_gradient_pair(out, ld, g, dv, stream);
+    } else {
+      covariance_block(g, dv, d, o.has_normal(i) != 0, grad_j, out, ld);
+    }
+  };
   auto columns = [&](Index j0, Index j1) {
     double dv[3];
+    constexpr Index kRadialBatch = 256;
+    double r2[kRadialBatch], g0[kRadialBatch], g1[kRadialBatch], g2[kRadialBatch];
     for (Index j = j0; j < j1; ++j) {
       const bool grad_j = o.has_normal(j) != 0;
       double* column = K + off[j] * ld;
-      for (Index i = std::max(j, obs_begin); i < n; ++i) {
-        double r2 = 0.0;
-        for (int c = 0; c < d; ++c) {
-          dv[c] = o.points(i, c) - o.points(j, c);
-          r2 += dv[c] * dv[c];
-        }
-        const Radial g = kernel.radial(r2);
-        double* out = column + off[i];
-        if (d == 3 && grad_j && o.has_normal(i)) {
-          // covariance_block's expressions for the common case, written here where the compiler
-          // sees the block's shape: the same operations, so the same bits.
-          store4(out, g.g0, g.g1 * dv[0], g.g1 * dv[1], g.g1 * dv[2], stream);
-          for (int b = 0; b < 3; ++b) {
-            store4(out + (1 + b) * ld, -g.g1 * dv[b],
-                   -((0 == b ? g.g1 : 0.0) + g.g2 * dv[0] * dv[b]),
-                   -((1 == b ? g.g1 : 0.0) + g.g2 * dv[1] * dv[b]),
-                   -((2 == b ? g.g1 : 0.0) + g.g2 * dv[2] * dv[b]), stream);
+      const Index i_first = std::max(j, obs_begin);
+      if (vector_radial) {
+        for (Index b0 = i_first; b0 < n; b0 += kRadialBatch) {
+          const Index b1 = std::min(n, b0 + kRadialBatch);
+          for (Index i = b0; i < b1; ++i) {
+            double s = 0.0;
+            for (int c = 0; c < d; ++c) {
+              const double t = o.points(i, c) - o.points(j, c);
+              s += t * t;
+            }
+            r2[i - b0] = s;
           }
-        } else {
-          covariance_block(g, dv, d, o.has_normal(i) != 0, grad_j, out, ld);
+          kernel.radial(r2, b1 - b0, g0, g1, g2, nullptr);
+          for (Index i = b0; i < b1; ++i) {
+            for (int c = 0; c < d; ++c) dv[c] = o.points(i, c) - o.points(j, c);
+            block(i, grad_j, Radial{g0[i - b0], g1[i - b0], g2[i - b0], 0.0}, dv, column);
+          }
+        }
+      } else {
+        for (Index i = i_first; i < n; ++i) {
+          double s = 0.0;
+          for (int c = 0; c < d; ++c) {
+            dv[c] = o.points(i, c) - o.points(j, c);
+            s += dv[c] * dv[c];
+          }
+          block(i, grad_j, kernel.radial(s), dv, column);
         }
       }
       if (j >= obs_begin) {
@@ -291,9 +341,6 @@ std::string unknowns_phrase(const Observations& o, Index nu) {
 
 constexpr const char* kFewerPoints = "use fewer points or a sparse GPIS";
 
-/// Bytes of a cap x cap factor storage.
-double storage_bytes(Index cap) { return 8.0 * double(cap) * double(cap); }
-
 /// Rows (= columns) of the factor storage for nu unknowns beside `workspace` bytes: nu plus 25 %
 /// headroom, so that a stream of incremental adds copies the factor rarely, less headroom where
 /// the memory available does not hold it. Throws InsufficientMemory, naming `what`, when nu
@@ -306,10 +353,6 @@ Index factor_capacity(Index nu, double workspace, const std::string& what) {
   const auto fits = static_cast<Index>(std::sqrt((static_cast<double>(avail) - workspace) / 8.0));
   return std::clamp(fits, nu, want);
 }
-
-/// Whether a factor storage of capacity cap is a large one (kRecycledBytes or more): larger than
-/// the caches, recycled when freed.
-bool large_factor(Index cap) { return storage_bytes(cap) >= static_cast<double>(kRecycledBytes); }
 
 /// Whether a refit of nu unknowns in storage of capacity cap computes w = L^-1 r within the
 /// factorisation: the residuals r appended as row nu of the matrix make row nu of its factor w^T
@@ -673,5 +716,7 @@ std::vector<std::string> Gpis::take_warnings() const {
   out.swap(warnings_);
   return out;
 }
+
+bool set_vector_radial_assembly(bool on) { return vector_radial_assembly().exchange(on); }
 
 }  // namespace gpis_grasp::gpis

@@ -124,4 +124,9 @@ class Gpis : public Potential {
   mutable std::vector<std::string> warnings_;
 };
 
+/// Whether factors from 32 MiB up are assembled with the kernel's vectorised radial functions
+/// (on by default) rather than the scalar ones that smaller factors use; returns the setting it
+/// replaces. For benchmarks: the scalar assembly is the vectorised one's baseline.
+bool set_vector_radial_assembly(bool on);
+
 }  // namespace gpis_grasp::gpis

@@ -1132,6 +1132,10 @@ def _set_huge_page_storage(on: bool) -> bool:
     """
     Whether factor storages of 32 MiB or more mapped from now on are advised to transparent huge pages (default True); returns the previous setting. For benchmarks.
     """
+def _set_vector_radial_assembly(on: bool) -> bool:
+    """
+    Whether Gram matrices of factors of 32 MiB or more are assembled with the kernel's vectorised radial functions (default True) rather than scalar ones; returns the previous setting. For benchmarks.
+    """
 def potential_profile(u: typing.SupportsFloat | typing.SupportsIndex) -> tuple[float, float, float]:
     """
     (phi, dphi/du, d2phi/du2) of phi(u) = 1 - exp(0.5 - 0.5 (u + 1)^2).

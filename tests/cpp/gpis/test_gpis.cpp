@@ -377,6 +377,65 @@ TEST(Gpis, ALargeFitTakesItsForwardSolveFromTheFactorisationAndMatchesTheDenseRe
   }
 }
 
+TEST(Gpis, ALargeFactorsVectorisedAssemblyMatchesTheDenseReferenceForEachKernel) {
+  // Factors from 32 MiB assemble with the kernel's vectorised radial functions: 1680 unknowns of
+  // points with normals (a storage of 2100^2), then 60 value-only points added incrementally into
+  // the same storage, which take covariance_block's mixed blocks. In 3-D for each kernel, and in
+  // 2-D (points in a square, random unit normals).
+  auto gen = seeded_rng();
+  std::vector<std::pair<int, Kernel>> cases;
+  for (const Kernel& k : kernels()) cases.emplace_back(3, k);
+  cases.emplace_back(2, SquaredExponential(0.25, 1.0));
+  for (const auto& [dim, k] : cases) {
+    const int with = dim == 3 ? 420 : 560, without = 60;
+    Data d = sphere_data(gen, with + without, dim);
+    if (dim == 2) d.points = uniform(gen, with + without, 2, -0.3, 0.3);
+    Gpis gp(k, 1.0);
+    gp.add(d.points.topRows(with), RowMatrixXd(d.normals.topRows(with)),
+           Eigen::VectorXd(d.values.head(with)), Eigen::VectorXd(d.vnoise.head(with)),
+           RowMatrixXd(d.gnoise.topRows(with)), std::nullopt);
+    const Eigen::MatrixXd L0 = gp.cholesky_factor();
+    gp.add(d.points.bottomRows(without), std::nullopt, Eigen::VectorXd(d.values.tail(without)),
+           Eigen::VectorXd(d.vnoise.tail(without)), RowMatrixXd(d.gnoise.bottomRows(without)),
+           std::nullopt);
+    ASSERT_EQ(gp.jitter(), 0.0) << k.name();
+    // The incremental add kept the first factor: it wrote into the same storage.
+    EXPECT_TRUE(matrices_near(gp.cholesky_factor().topLeftCorner(L0.rows(), L0.cols()), L0, 0.0));
+    std::vector<bool> has(with + without, false);
+    std::fill(has.begin(), has.begin() + with, true);
+    const Dense ref(d, k, has, 1.0);
+    const Eigen::MatrixXd L = gp.cholesky_factor();
+    ASSERT_EQ(L.rows(), ref.K.rows());
+    // Every 29th column of L L^T against the reference's: the assembled matrix to rounding.
+    const double scale = ref.K.cwiseAbs().maxCoeff();
+    double worst = 0.0;
+    for (Index c = 0; c < L.cols(); c += 29) {
+      const Eigen::VectorXd col = L * L.row(c).transpose();
+      worst = std::max(worst, (col - ref.K.col(c)).cwiseAbs().maxCoeff());
+    }
+    EXPECT_LE(worst, 1e-12 * scale) << k.name() << " in " << dim << "-D";
+    // The weights solve the reference's system (a residual: the thin-plate Gram matrix is too
+    // ill-conditioned here for the weights of two factorisations to agree to 1e-9).
+    EXPECT_LE((ref.K * gp.alpha() - ref.y).norm(), 1e-10 * ref.y.norm())
+        << k.name() << " in " << dim << "-D";
+  }
+}
+
+TEST(Gpis, ALargeFactorsScalarAndVectorisedAssembliesAgreeToRounding) {
+  auto gen = seeded_rng();
+  const Data d = sphere_data(gen, 420);  // 1680 unknowns in a storage of 2100^2
+  const Kernel k = SquaredExponential(0.25, 1.0);
+  const Gpis vectorised = fitted(d, k);
+  EXPECT_TRUE(set_vector_radial_assembly(false));  // on by default
+  const Gpis scalar = fitted(d, k);
+  EXPECT_FALSE(set_vector_radial_assembly(true));
+  const Eigen::MatrixXd a = vectorised.cholesky_factor(), b = scalar.cholesky_factor();
+  const double largest = (a - b).cwiseAbs().maxCoeff();
+  EXPECT_GT(largest, 0.0);  // two ways of computing exp
+  EXPECT_LE(largest, 1e-11 * a.cwiseAbs().maxCoeff());
+  EXPECT_TRUE(matrices_near(vectorised.alpha(), scalar.alpha(), 1e-8, 1e-8));
+}
+
 TEST(Gpis, AFitIntoAFreedGpsStorageGivesTheSameBitsAsAFreshOne) {
   // 420 points with normals: 1680 unknowns in a storage of 2100^2 (35 MB), which is recycled.
   auto gen = seeded_rng();
