@@ -12,7 +12,12 @@ similarity of the estimate to the object where it was placed:
   each normal is a stiff tangent plane over a length scale, docs/perception.md);
 - ``refit``: the view superquadric fitted again to the stereo points and the touches, a GPIS
   about it on them (the estimate ``FusionConfig.refit_after_squeeze`` makes);
-  ``refit_exact``: the same with the exact touches.
+  ``refit_exact``: the same with the exact touches;
+- ``local``: the perceived estimate corrected by the grasp's touches (value-only, with the noise of
+  a registered touch) through a residual GPIS of length scale LOCAL_LENGTH_SCALE whose prior
+  mean is the perceived estimate: each touch moves the surface within about a centimetre of it,
+  where the estimate's own GP moves it over its 5 cm length scale; ``exact_local``: the same
+  with the exact touches at the pads' noise.
 
 The gap between ``final`` and ``exact`` is what the touches' errors cost (the object pushed or
 turned in the hand, the registration's translation); the gap between ``exact`` and ``refit_exact``
@@ -36,6 +41,7 @@ from typing import Any
 import numpy as np
 
 __all__ = [
+    "LOCAL_LENGTH_SCALE",
     "VARIANTS",
     "attribution_task",
     "build_parser",
@@ -53,7 +59,14 @@ VARIANTS: tuple[str, ...] = (
     "exact_normals",
     "refit",
     "refit_exact",
+    "local",
+    "exact_local",
 )
+
+#: The residual GPIS's length scale (m) of the ``local`` variants: of 1, 2 and 3 cm, the one whose
+#: exact touches improved the box's estimate in most grasps of experiment B's grid at seed 2012
+#: (89%, 48%, 41%; similarity on 48 points per axis).
+LOCAL_LENGTH_SCALE = 0.01
 
 
 def onto_surface(obj: Any, placement: Any, points: np.ndarray, iterations: int = 6) -> np.ndarray:
@@ -95,10 +108,11 @@ def attribution_task(key: str, params: dict, base_seed: int) -> list[dict]:
 def _attribution(cfg: Any, params: dict) -> list[dict]:
     from dataclasses import replace
 
+    import gpis_grasp as gg
     from gpis_grasp.grasp import run_grasp
     from gpis_grasp.grasp.episode import Episode
     from gpis_grasp.grasp.recorder import shape_metric
-    from gpis_grasp.perception import Observation, fuse_touches
+    from gpis_grasp.perception import Observation, fuse_touches, touch_position_variance
 
     result = run_grasp(cfg)
     # The perceived estimate again: perception is deterministic for the grasp's seed.
@@ -125,6 +139,17 @@ def _attribution(cfg: Any, params: dict) -> list[dict]:
             fusion = replace(cfg.fusion, normals=True, normal_noise_factor=5.0, gate=None)
             fuse_touches(pot, felt, fusion, cfg.perception.normal_scale)
         return pot
+
+    s_n = cfg.perception.normal_scale
+    felt_noise = cfg.fusion.value_noise + s_n**2 * touch_position_variance(
+        cfg.fusion, cfg.fusion.register
+    )
+
+    def local(points: np.ndarray, value_noise: float) -> Any:
+        if not len(points):
+            return perceived
+        residual = gg.GPIS(gg.SquaredExponential(LOCAL_LENGTH_SCALE), prior_mean=perceived)
+        return residual.add(points, value_noise=value_noise)
 
     def refitted(points: np.ndarray) -> Any:
         return ep.estimate(stereo, points)[0] if len(points) else perceived
@@ -156,6 +181,8 @@ def _attribution(cfg: Any, params: dict) -> list[dict]:
             "exact_normals": similarity(with_normals(exact)),
             "refit": similarity(refitted(touches)),
             "refit_exact": similarity(refitted(exact)),
+            "local": similarity(local(touches, felt_noise)),
+            "exact_local": similarity(local(exact, noise)),
         }
     ]
 
