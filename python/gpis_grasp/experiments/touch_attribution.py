@@ -122,7 +122,13 @@ def _attribution(cfg: Any, params: dict) -> list[dict]:
     touches = np.asarray(result.observations["touches"], dtype=float).reshape(-1, 3)
     truth = ep.obj.potential(cfg.placement)
     exact = onto_surface(ep.obj, cfg.placement, touches)
-    noise = cfg.fusion.value_noise + (cfg.perception.normal_scale * cfg.fusion.point_sigma) ** 2
+
+    def value_noise(registered: bool) -> float:
+        """A value-only touch's noise: its position variance through the slope normal_scale."""
+        s = cfg.perception.normal_scale
+        return cfg.fusion.value_noise + s**2 * touch_position_variance(cfg.fusion, registered)
+
+    noise = value_noise(False)
 
     def conditioned(points: np.ndarray) -> Any:
         pot = perceived.copy()
@@ -140,16 +146,11 @@ def _attribution(cfg: Any, params: dict) -> list[dict]:
             fuse_touches(pot, felt, fusion, cfg.perception.normal_scale)
         return pot
 
-    s_n = cfg.perception.normal_scale
-    felt_noise = cfg.fusion.value_noise + s_n**2 * touch_position_variance(
-        cfg.fusion, cfg.fusion.register
-    )
-
-    def local(points: np.ndarray, value_noise: float) -> Any:
+    def local(points: np.ndarray, variance: float) -> Any:
         if not len(points):
             return perceived
         residual = gg.GPIS(gg.SquaredExponential(LOCAL_LENGTH_SCALE), prior_mean=perceived)
-        return residual.add(points, value_noise=value_noise)
+        return residual.add(points, value_noise=variance)
 
     def refitted(points: np.ndarray) -> Any:
         return ep.estimate(stereo, points)[0] if len(points) else perceived
@@ -181,7 +182,7 @@ def _attribution(cfg: Any, params: dict) -> list[dict]:
             "exact_normals": similarity(with_normals(exact)),
             "refit": similarity(refitted(touches)),
             "refit_exact": similarity(refitted(exact)),
-            "local": similarity(local(touches, felt_noise)),
+            "local": similarity(local(touches, value_noise(cfg.fusion.register))),
             "exact_local": similarity(local(exact, noise)),
         }
     ]
