@@ -73,6 +73,26 @@ def fresh_cholesky(K: np.ndarray) -> tuple[mmap.mmap, np.ndarray]:
     return mem, A
 
 
+def fault_in(unknowns: int) -> mmap.mmap:
+    """Maps fresh memory as the fit maps its factor storage (unknowns plus the headroom for
+    incremental adds, max(64, unknowns / 4), squared; 2 MiB aligned, advised to transparent huge
+    pages) and writes one byte in each 4 KiB page of what the fit's lower triangle spans (its
+    first unknowns columns): the pages a first fit faults in, and the kernel zeroes, before it
+    can factorise. Returns the mapping, to be freed after the timing."""
+    huge = 2 << 20
+    cap = unknowns + max(64, unknowns // 4)
+    nbytes = 8 * cap * cap
+    mem = mmap.mmap(-1, nbytes + huge, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
+    buf = np.frombuffer(mem, dtype=np.uint8)
+    start = -buf.ctypes.data % huge
+    if hasattr(mmap, "MADV_HUGEPAGE"):
+        mem.madvise(mmap.MADV_HUGEPAGE, start, nbytes // mmap.PAGESIZE * mmap.PAGESIZE)
+    span = 8 * ((unknowns - 1) * cap + unknowns)
+    buf[start : start + span : mmap.PAGESIZE] = 1
+    del buf
+    return mem
+
+
 def gram_matrix(kern, x: np.ndarray) -> np.ndarray:
     """The GP's noisy Gram matrix of points x with normals, Fortran-ordered: what the fit builds."""
     K = kern.joint_covariance(x, True)
@@ -180,7 +200,8 @@ def cholesky_section(sizes: list[int], rng: np.random.Generator, repeat: int) ->
     the storage it holds. And the fresh fit's baseline in its own memory state: dpotrf of a copy
     of the matrix in fresh memory (fresh_cholesky). Last, the fit into recycled storage with the
     Gram matrix assembled from the kernel's scalar radial functions, as small factors are: the
-    vectorised assembly's baseline. `repeat` rounds, each the seven in turn
+    vectorised assembly's baseline. And the fresh fit's floor: faulting in fresh memory the
+    pages its factor spans, alone (fault_in). `repeat` rounds, each the eight in turn
     (interleaved, so that a change of the machine's load hits them all); the ratios are the
     medians over the rounds of each / its baseline within a round, with quartiles, in wall and in
     process CPU time (all threads, which a machine busy with other work disturbs less). The fits
@@ -204,9 +225,10 @@ def cholesky_section(sizes: list[int], rng: np.random.Generator, repeat: int) ->
             ("fit, fresh memory", 0, 5),
             ("fit, recycled, scalar kernel", 6, 2),
             ("vectorised / scalar kernel", 1, 6),
+            ("fault-in of its pages alone", 7, 2),
         ]
         # (fresh fit, recycled fit, dpotrf, refit, fresh 4 KiB, fresh dpotrf, recycled fit with
-        # the scalar kernel) per round
+        # the scalar kernel, the fresh fit's fault-in alone) per round
         wall, cpu = [], []
 
         def fit(timer: Timer) -> gg.GPIS:
@@ -217,11 +239,15 @@ def cholesky_section(sizes: list[int], rng: np.random.Generator, repeat: int) ->
                 )
 
         for _ in range(repeat):
-            timers = [Timer() for _ in range(7)]
+            timers = [Timer() for _ in range(8)]
             gg.release_recycled_memory()
             _core._set_huge_page_storage(False)
             fit(timers[4])
             gg.release_recycled_memory()
+            settle()
+            with timers[7]:  # in the memory state the fresh fit meets, which follows
+                held = fault_in(4 * n)
+            del held
             _core._set_huge_page_storage(True)
             fit(timers[0])
             gp = fit(timers[1])  # into the storage the last one left
