@@ -219,6 +219,9 @@ void bind_controller(py::module_& m) {
             c.set_potential(std::shared_ptr<const gpis_grasp::gpis::Potential>(std::move(p)));
           },
           "potential"_a)
+      .def("set_gains", &ReachGraspController::set_gains, "gains"_a,
+           "Replaces the gains from the next step on; ValueError for a bad gain (the old ones "
+           "kept).")
       .def_property_readonly("tasks", &ReachGraspController::tasks)
       .def_property_readonly("palm_f", &ReachGraspController::palm_f)
       .def_property_readonly("tip_f", &ReachGraspController::tip_f)

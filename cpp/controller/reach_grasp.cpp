@@ -20,6 +20,46 @@ void check_gain(double v, const char* name) {
   }
 }
 
+/// g with its default W filled in; throws std::invalid_argument for a bad gain (n: joints).
+ReachGraspGains checked_gains(ReachGraspGains g, int n) {
+  if (!(g.dt > 0.0) || !std::isfinite(g.dt)) throw std::invalid_argument("dt must be > 0");
+  if (!(g.max_step > 0.0)) throw std::invalid_argument("max_step must be > 0");
+  check_gain(g.palm_position, "palm_position");
+  check_gain(g.palm_step, "palm_step");
+  check_gain(g.palm_gradient_ref, "palm_gradient_ref");
+  if (!std::isfinite(g.palm_depth) || g.palm_depth > 0.0)
+    throw std::invalid_argument("palm_depth must be finite and <= 0, got " + std::to_string(g.palm_depth));
+  check_gain(g.hand_axis, "hand_axis");
+  check_gain(g.thumb_height, "thumb_height");
+  check_gain(g.tip_surface, "tip_surface");
+  check_gain(g.tip_palm_near, "tip_palm_near");
+  check_gain(g.opposition, "opposition");
+  check_gain(g.opposition_floor, "opposition_floor");
+  check_gain(g.tip_alignment, "tip_alignment");
+  check_gain(g.proximal_alignment, "proximal_alignment");
+  check_gain(g.joint_limits, "joint_limits");
+  check_gain(g.table_collision, "table_collision");
+  check_gain(g.object_collision, "object_collision");
+  check_gain(g.finger_collision, "finger_collision");
+  check_gain(g.posture, "posture");
+  check_gain(g.tactile, "tactile");
+  check_gain(g.acceleration_weight, "acceleration_weight");
+  if (!std::isfinite(g.tactile_target)) throw std::invalid_argument("tactile_target must be finite");
+  if (!(g.tactile_near > 0.0)) throw std::invalid_argument("tactile_near must be > 0");
+  if (!(g.tip_press >= 0.0) || !std::isfinite(g.tip_press) || !(g.tip_press_near > 0.0)) {
+    throw std::invalid_argument("tip_press must be finite and >= 0, tip_press_near > 0");
+  }
+  if (g.W.size() == 0) {
+    if (n != 14) throw std::invalid_argument("W must be given for a robot with other than 14 joints");
+    g.W.resize(14);
+    g.W << 0.1, 0.1, 0.2, 0.2, 0.2, 1.0, 1.0, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1;
+  }
+  if (g.W.size() != n || !(g.W.array() > 0.0).all() || !g.W.allFinite()) {
+    throw std::invalid_argument("W must have " + std::to_string(n) + " finite entries > 0");
+  }
+  return g;
+}
+
 }  // namespace
 
 Eigen::VectorXd ReachGraspController::default_hand_posture() {
@@ -39,47 +79,18 @@ ReachGraspController::ReachGraspController(const RobotModel& model,
       solver_(model.num_joints()) {
   const int n = model.num_joints();
   if (!std::isfinite(table_z)) throw std::invalid_argument("table_z must be finite");
-  if (!(gains_.dt > 0.0) || !std::isfinite(gains_.dt)) throw std::invalid_argument("dt must be > 0");
-  if (!(gains_.max_step > 0.0)) throw std::invalid_argument("max_step must be > 0");
-  check_gain(gains_.palm_position, "palm_position");
-  check_gain(gains_.palm_step, "palm_step");
-  check_gain(gains_.palm_gradient_ref, "palm_gradient_ref");
-  if (!std::isfinite(gains_.palm_depth) || gains_.palm_depth > 0.0)
-    throw std::invalid_argument("palm_depth must be finite and <= 0, got " + std::to_string(gains_.palm_depth));
-  check_gain(gains_.hand_axis, "hand_axis");
-  check_gain(gains_.thumb_height, "thumb_height");
-  check_gain(gains_.tip_surface, "tip_surface");
-  check_gain(gains_.tip_palm_near, "tip_palm_near");
-  check_gain(gains_.opposition, "opposition");
-  check_gain(gains_.opposition_floor, "opposition_floor");
-  check_gain(gains_.tip_alignment, "tip_alignment");
-  check_gain(gains_.proximal_alignment, "proximal_alignment");
-  check_gain(gains_.joint_limits, "joint_limits");
-  check_gain(gains_.table_collision, "table_collision");
-  check_gain(gains_.object_collision, "object_collision");
-  check_gain(gains_.finger_collision, "finger_collision");
-  check_gain(gains_.posture, "posture");
-  check_gain(gains_.tactile, "tactile");
-  check_gain(gains_.acceleration_weight, "acceleration_weight");
-  if (!std::isfinite(gains_.tactile_target)) throw std::invalid_argument("tactile_target must be finite");
-  if (!(gains_.tactile_near > 0.0)) throw std::invalid_argument("tactile_near must be > 0");
-  if (!(gains_.tip_press >= 0.0) || !std::isfinite(gains_.tip_press) || !(gains_.tip_press_near > 0.0)) {
-    throw std::invalid_argument("tip_press must be finite and >= 0, tip_press_near > 0");
-  }
-  if (gains_.W.size() == 0) {
-    if (n != 14) throw std::invalid_argument("W must be given for a robot with other than 14 joints");
-    gains_.W.resize(14);
-    gains_.W << 0.1, 0.1, 0.2, 0.2, 0.2, 1.0, 1.0, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1;
-  }
-  if (gains_.W.size() != n || !(gains_.W.array() > 0.0).all() || !gains_.W.allFinite()) {
-    throw std::invalid_argument("W must have " + std::to_string(n) + " finite entries > 0");
-  }
+  gains_ = checked_gains(std::move(gains_), n);
   H_ = gains_.dynamic ? Eigen::VectorXd(gains_.acceleration_weight * gains_.W) : Eigen::VectorXd();
   delta_ = Eigen::VectorXd::Zero(n);
   delta_prev_ = Eigen::VectorXd::Zero(n);
   saved_delta_ = delta_;
   saved_delta_prev_ = delta_prev_;
   set_potential(std::move(potential));
+}
+
+void ReachGraspController::set_gains(ReachGraspGains gains) {
+  gains_ = checked_gains(std::move(gains), static_cast<int>(delta_.size()));
+  H_ = gains_.dynamic ? Eigen::VectorXd(gains_.acceleration_weight * gains_.W) : Eigen::VectorXd();
 }
 
 void ReachGraspController::set_potential(std::shared_ptr<const gpis::Potential> potential) {

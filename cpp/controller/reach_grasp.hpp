@@ -125,6 +125,9 @@ class ReachGraspController {
                        const Eigen::Ref<const Eigen::VectorXd>& dq = Eigen::VectorXd(),
                        const Eigen::Ref<const Eigen::VectorXd>& pressure = Eigen::VectorXd());
 
+  /// Replaces the gains from the next step on (the last steps' state is kept); throws
+  /// std::invalid_argument for a bad gain, as the constructor does, and then keeps the old ones.
+  void set_gains(ReachGraspGains gains);
   /// Swaps the potential (e.g. a GPIS refit); throws for null or dim != 3.
   void set_potential(std::shared_ptr<const gpis::Potential> potential);
   const std::shared_ptr<const gpis::Potential>& potential() const { return potential_; }

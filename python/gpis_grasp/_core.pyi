@@ -797,6 +797,10 @@ class ReachGraspController:
         ...
     def __init__(self, model: RobotModel, potential: Potential, table_z: typing.SupportsFloat | typing.SupportsIndex, gains: ReachGraspGains, parameters: TaskParameters) -> None:
         ...
+    def set_gains(self, gains: ReachGraspGains) -> None:
+        """
+        Replaces the gains from the next step on; ValueError for a bad gain (the old ones kept).
+        """
     def set_potential(self, potential: Potential) -> None:
         ...
     def step(self, q: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"], dq: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"] | None = None, pressure: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"] | None = None) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:

@@ -42,6 +42,15 @@ PARAMETER_NAMES: tuple[str, ...] = tuple(_core.TASK_PARAMETER_NAMES)
 Pressure = Union[Mapping[str, float], Sequence[float], np.ndarray, None]
 
 
+def _gain_value(name: str, value: Any) -> Any:
+    """A keyword gain's value as the core takes it (arrays, a bool, or a real scalar)."""
+    if name in ("W", "posture_target"):
+        return real_array(name, value)
+    if name == "dynamic":
+        return bool(value)
+    return real_scalar(name, value)
+
+
 @dataclass(frozen=True)
 class TaskState:
     """One task variable's current value y (d,), target y_target (d,) and precision rho (d,)."""
@@ -80,14 +89,7 @@ class ReachGraspController:
         home = robot.home_posture()
         p.posture_target = np.array([home[robot.joint_index(j)] for j in HAND_JOINTS], dtype=float)
         for name, value in gains.items():
-            target = g if name in GAIN_NAMES else p
-            if name in ("W", "posture_target"):
-                value = real_array(name, value)
-            elif name == "dynamic":
-                value = bool(value)
-            else:
-                value = real_scalar(name, value)
-            setattr(target, name, value)
+            setattr(g if name in GAIN_NAMES else p, name, _gain_value(name, value))
         self._robot = robot
         self._potential = potential
         self._core = _core.ReachGraspController(
@@ -105,6 +107,29 @@ class ReachGraspController:
         q = self._vector(q, "q")
         dq = None if dq is None else self._vector(dq, "dq")
         return np.asarray(self._core.step(q, dq, self._pressure(pressure)))
+
+    @property
+    def gains(self) -> dict[str, Any]:
+        """name -> value of every ``GAIN_NAMES`` gain (a copy; ``set_gains`` changes them)."""
+        g = self._core.gains
+        return {name: getattr(g, name) for name in GAIN_NAMES}
+
+    def set_gains(self, **gains: Any) -> None:
+        """Changes some of the ``GAIN_NAMES`` gains from the next step on; the others, and the
+        last steps' state, stay. The task geometry (``PARAMETER_NAMES``) is fixed at
+        construction. ValueError for an unknown name or a bad value, the gains then unchanged."""
+        unknown = sorted(set(gains) - set(GAIN_NAMES))
+        if unknown:
+            fixed = sorted(set(unknown) & set(PARAMETER_NAMES))
+            if fixed:
+                raise ValueError(f"{fixed} set the task geometry, fixed at construction")
+            raise ValueError(f"unknown gains {unknown}; known: {sorted(GAIN_NAMES)}")
+        g = _core.ReachGraspGains()
+        for name, value in self.gains.items():
+            setattr(g, name, value)
+        for name, value in gains.items():
+            setattr(g, name, _gain_value(name, value))
+        self._core.set_gains(g)
 
     def set_potential(self, potential: _core.Potential) -> None:
         """Swap the potential (the next step uses it)."""

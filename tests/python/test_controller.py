@@ -202,6 +202,36 @@ def test_set_potential_swaps_the_shape(robot, ball) -> None:
     )
 
 
+def test_set_gains_changes_the_named_gains_from_the_next_step(robot, ball) -> None:
+    ctrl = ReachGraspController(robot, ball, tip_palm_near=0.01)  # the tips wait for the palm
+    q = robot.home_posture()
+    q1 = ctrl.step(q)
+    assert ctrl.palm_f > 0.01 and not ctrl.tasks["tip_surface"].rho.any()
+    before = ctrl.gains
+    ctrl.set_gains(tip_palm_near=0.0)
+    after = ctrl.gains
+    assert after["tip_palm_near"] == 0.0
+    for name in GAIN_NAMES:
+        if name != "tip_palm_near":
+            np.testing.assert_array_equal(after[name], before[name], err_msg=name)
+    # the next step is the one a controller built with those gains takes (tip_palm_near 0 is
+    # the default)
+    np.testing.assert_array_equal(ctrl.step(q1), ReachGraspController(robot, ball).step(q1))
+    assert ctrl.tasks["tip_surface"].rho.all()
+    with pytest.raises(ValueError, match="tip_surface must be finite and >= 0"):
+        ctrl.set_gains(tip_surface=-1.0)
+    with pytest.raises(ValueError, match="W must have 14"):
+        ctrl.set_gains(W=np.ones(3))
+    with pytest.raises(ValueError, match="unknown gains"):
+        ctrl.set_gains(tip_push=1.0)
+    with pytest.raises(ValueError, match="task geometry, fixed at construction"):
+        ctrl.set_gains(posture_target=robot.home_posture()[7:])
+    with pytest.raises(ValueError, match="max_step holds complex"):
+        ctrl.set_gains(max_step=0.01 + 0j)
+    for name in GAIN_NAMES:  # every refusal left the gains as they were
+        np.testing.assert_array_equal(ctrl.gains[name], after[name], err_msg=name)
+
+
 def test_dynamic_form_also_grasps(robot, ball) -> None:
     log = rollout(robot, ball, steps=600, dynamic=True)
     assert grasp_criteria(robot, log)["success"]

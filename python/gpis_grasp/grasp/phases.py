@@ -61,10 +61,26 @@ class ReachConfig:
     close_near: float = 0.06
     close_pressure: float = 0.02
     close_max: float = 0.6
+    #: s: when f at the palm centre, still above stall_f, has fallen by less than stall_drop over
+    #: this long, the palm is blocked (the fingers on the table beside a low object, or the palm
+    #: on a part the estimate puts in its way) and the fingertips stop waiting for it
+    #: (tip_palm_near 0) for the rest of the reach; 0: they wait until the timeout
+    stall_time: float = 1.0
+    stall_drop: float = 0.01
+    stall_f: float = 0.1
 
     def __post_init__(self) -> None:
         _check_positive(self, "timeout", "control_dt")
         _check_non_negative(self, "close_rate", "close_near", "close_pressure", "close_max")
+        _check_non_negative(self, "stall_time", "stall_drop", "stall_f")
+
+    def stalled(self, palm_f: list[float]) -> bool:
+        """Whether f at the palm over the reach's steps so far (one per control period) says the
+        palm is blocked (stall_time)."""
+        back = int(round(self.stall_time / self.control_dt))
+        if self.stall_time <= 0 or len(palm_f) <= back or palm_f[-1] <= self.stall_f:
+            return False
+        return palm_f[-1 - back] - palm_f[-1] < self.stall_drop
 
 
 @dataclass(frozen=True)
@@ -132,8 +148,15 @@ def reach(ep: Episode) -> bool:
     next_look = tracking.every
     st = sim.tactile()
     t0 = rec.t  # after an exploration, later than time zero
+    palm_f: list[float] = []
+    waiting = ctrl.gains["tip_palm_near"] > 0
     while rec.t - t0 < cfg.timeout:
         q_cmd = ctrl.step(sim.q(), sim.dq(), st.totals)
+        palm_f.append(ctrl.palm_f)
+        if waiting and cfg.stalled(palm_f):
+            ctrl.set_gains(tip_palm_near=0.0)  # from the next step on
+            waiting = False
+            rec.event("palm stalled: the fingertips go on alone", palm_f=palm_f[-1])
         if cfg.close_rate > 0 and float(np.max(ctrl.tip_f)) < cfg.close_near:
             for k, finger in enumerate(FINGERS):
                 if st.totals[list(finger.pad_indices)].sum() < cfg.close_pressure:

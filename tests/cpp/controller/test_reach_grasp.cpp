@@ -148,6 +148,37 @@ TEST_F(ControllerTest, PalmDepthGradientRefAndTipGateFollowTheirRules) {
   EXPECT_THROW(ReachGraspController(*model_, ball, 0.7, gains), std::invalid_argument);
 }
 
+TEST_F(ControllerTest, SetGainsTakesEffectAtTheNextStepAndRefusesBadGainsKeepingTheOld) {
+  auto ball = std::make_shared<gpis::SpherePotential>(Eigen::Vector3d(0.5, 0.0, 0.745), 0.045);
+  ReachGraspGains gains;
+  gains.tip_palm_near = 0.01;  // far below f(palm) at home: the tips wait
+  ReachGraspController ctrl(*model_, ball, 0.7, gains);
+  const Eigen::VectorXd q1 = ctrl.step(q_);
+  ASSERT_GT(ctrl.palm_f(), 0.01);
+  EXPECT_TRUE(ctrl.tasks()[kTipSurface].rho.isZero());
+
+  gains.tip_palm_near = 0.0;  // released: the tips no longer wait for the palm
+  ctrl.set_gains(gains);
+  EXPECT_EQ(ctrl.gains().tip_palm_near, 0.0);
+  EXPECT_EQ(ctrl.gains().W.size(), q_.size());  // the default W filled in, as at construction
+  const Eigen::VectorXd q2 = ctrl.step(q1);
+  for (int k = 0; k < 3; ++k) {
+    EXPECT_NEAR(ctrl.tasks()[kTipSurface].rho[k], 4e2 * (1.0 - ctrl.tip_f()[k]), 1e-9);
+  }
+  // The same step as a controller built with those gains takes from the same q.
+  ReachGraspController fresh(*model_, ball, 0.7, gains);
+  EXPECT_TRUE(fresh.step(q1).isApprox(q2, 1e-12));
+
+  ReachGraspGains bad = gains;
+  bad.tip_surface = -1.0;
+  EXPECT_THROW(ctrl.set_gains(bad), std::invalid_argument);
+  bad = gains;
+  bad.W = Eigen::VectorXd::Ones(3);
+  EXPECT_THROW(ctrl.set_gains(bad), std::invalid_argument);
+  EXPECT_EQ(ctrl.gains().tip_surface, gains.tip_surface);
+  EXPECT_EQ(ctrl.gains().W.size(), q_.size());
+}
+
 TEST_F(ControllerTest, HandAxisUpTiltsTheHandAxisTargetTowardsApproachingFromAbove) {
   // A ball beside the palm: its normal at the palm is nearly horizontal.
   auto ball = std::make_shared<gpis::SpherePotential>(Eigen::Vector3d(0.5, 0.25, 0.9), 0.045);

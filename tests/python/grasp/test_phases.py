@@ -33,6 +33,8 @@ NAN = float("nan")
         (ReachConfig, "control_dt", NAN, "ReachConfig.control_dt must be positive and finite"),
         (ReachConfig, "close_rate", -1.0, "ReachConfig.close_rate must be finite and >= 0"),
         (ReachConfig, "close_max", math.inf, "ReachConfig.close_max must be finite"),
+        (ReachConfig, "stall_time", -1.0, "ReachConfig.stall_time must be finite and >= 0"),
+        (ReachConfig, "stall_drop", NAN, "ReachConfig.stall_drop must be finite"),
         (TriggerConfig, "pressure_threshold", 0.0, "pressure_threshold must be positive"),
         (TriggerConfig, "pressure_threshold", NAN, "pressure_threshold must be positive"),
         (TriggerConfig, "share", -0.1, "TriggerConfig.share must be finite and >= 0"),
@@ -53,6 +55,16 @@ def test_a_bad_phase_setting_names_its_field(part, field: str, value, match: str
 def test_infinite_settings_that_mean_off_are_accepted() -> None:
     assert math.isinf(LiftConfig(squeeze_follow=math.inf).squeeze_follow)
     assert TriggerConfig(palm_near=-math.inf).palm_near == -math.inf
+
+
+def test_the_palm_stalls_when_f_at_it_stays_above_stall_f_without_falling_stall_drop() -> None:
+    cfg = ReachConfig(stall_time=0.05, stall_drop=0.01, stall_f=0.1, control_dt=0.01)
+    assert not cfg.stalled([0.5] * 5)  # not yet stall_time of steps to compare
+    assert cfg.stalled([0.5] * 6)
+    assert cfg.stalled([0.5, 0.5, 0.5, 0.5, 0.5, 0.491])  # fell 0.009 in 0.05 s
+    assert not cfg.stalled([0.5, 0.5, 0.5, 0.5, 0.5, 0.489])
+    assert not cfg.stalled([0.09] * 10)  # at the surface: it waits for contact, not the palm
+    assert not ReachConfig(stall_time=0.0).stalled([0.5] * 1000)
 
 
 # ---- the trigger ----
