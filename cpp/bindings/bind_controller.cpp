@@ -228,7 +228,9 @@ void bind_controller(py::module_& m) {
       .def_property_readonly("opposition", &ReachGraspController::opposition)
       .def_property_readonly("dt", &ReachGraspController::dt)
       .def_property_readonly("table_z", &ReachGraspController::table_z)
-      .def_property_readonly("gains", &ReachGraspController::gains)
+      // A copy: set_gains replaces the controller's gains, and views into them would dangle.
+      .def_property_readonly("gains",
+                             [](const ReachGraspController& c) { return ReachGraspGains(c.gains()); })
       .def_property_readonly("last_delta", &ReachGraspController::last_delta)
       .def_property_readonly("last_clamp_scale", &ReachGraspController::last_clamp_scale)
       .def_property_readonly(

@@ -112,7 +112,10 @@ class ReachGraspController:
     def gains(self) -> dict[str, Any]:
         """name -> value of every ``GAIN_NAMES`` gain (a copy; ``set_gains`` changes them)."""
         g = self._core.gains
-        return {name: getattr(g, name) for name in GAIN_NAMES}
+        return {
+            name: np.array(getattr(g, name), copy=True) if name == "W" else getattr(g, name)
+            for name in GAIN_NAMES
+        }
 
     def set_gains(self, **gains: Any) -> None:
         """Changes some of the ``GAIN_NAMES`` gains from the next step on; the others, and the
