@@ -57,16 +57,22 @@ def settle() -> None:
     time.sleep(0.3)
 
 
-def fresh_cholesky(K: np.ndarray) -> tuple[mmap.mmap, np.ndarray]:
-    """dpotrf of a copy of K in fresh memory, mapped and advised as the GP maps its storage (2 MiB
-    aligned, transparent huge pages): what a first factorisation of the matrix in a process does
-    (scipy's cho_factor copies too). Returns the mapping and the factor, to be freed after the
-    timing."""
+def fresh_mapping(nbytes: int) -> tuple[mmap.mmap, int]:
+    """Fresh memory for nbytes mapped as the GP maps a factor storage: 2 MiB aligned and advised
+    to transparent huge pages. Returns the mapping and the offset of the aligned start in it."""
     huge = 2 << 20
-    mem = mmap.mmap(-1, K.nbytes + huge, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
+    mem = mmap.mmap(-1, nbytes + huge, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
     start = -np.frombuffer(mem, dtype=np.uint8, count=1).ctypes.data % huge
     if hasattr(mmap, "MADV_HUGEPAGE"):
-        mem.madvise(mmap.MADV_HUGEPAGE, start, K.nbytes // mmap.PAGESIZE * mmap.PAGESIZE)
+        mem.madvise(mmap.MADV_HUGEPAGE, start, nbytes // mmap.PAGESIZE * mmap.PAGESIZE)
+    return mem, start
+
+
+def fresh_cholesky(K: np.ndarray) -> tuple[mmap.mmap, np.ndarray]:
+    """dpotrf of a copy of K in fresh memory (fresh_mapping): what a first factorisation of the
+    matrix in a process does (scipy's cho_factor copies too). Returns the mapping and the factor,
+    to be freed after the timing."""
+    mem, start = fresh_mapping(K.nbytes)
     A = np.ndarray(K.shape, dtype=np.float64, buffer=mem, offset=start, order="F")
     A[...] = K
     _core._cholesky_lower_inplace(A)
@@ -74,19 +80,14 @@ def fresh_cholesky(K: np.ndarray) -> tuple[mmap.mmap, np.ndarray]:
 
 
 def fault_in(unknowns: int) -> mmap.mmap:
-    """Maps fresh memory as the fit maps its factor storage (unknowns plus the headroom for
-    incremental adds, max(64, unknowns / 4), squared; 2 MiB aligned, advised to transparent huge
-    pages) and writes one byte in each 4 KiB page of what the fit's lower triangle spans (its
-    first unknowns columns): the pages a first fit faults in, and the kernel zeroes, before it
-    can factorise. Returns the mapping, to be freed after the timing."""
-    huge = 2 << 20
+    """A fresh mapping of the fit's factor storage (fresh_mapping; unknowns plus the headroom for
+    incremental adds, max(64, unknowns / 4), squared) with one byte written in each 4 KiB page of
+    what the fit's lower triangle spans (its first unknowns columns): the pages a first fit
+    faults in, and the kernel zeroes, before it can factorise. Returns the mapping, to be freed
+    after the timing."""
     cap = unknowns + max(64, unknowns // 4)
-    nbytes = 8 * cap * cap
-    mem = mmap.mmap(-1, nbytes + huge, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
+    mem, start = fresh_mapping(8 * cap * cap)
     buf = np.frombuffer(mem, dtype=np.uint8)
-    start = -buf.ctypes.data % huge
-    if hasattr(mmap, "MADV_HUGEPAGE"):
-        mem.madvise(mmap.MADV_HUGEPAGE, start, nbytes // mmap.PAGESIZE * mmap.PAGESIZE)
     span = 8 * ((unknowns - 1) * cap + unknowns)
     buf[start : start + span : mmap.PAGESIZE] = 1
     del buf

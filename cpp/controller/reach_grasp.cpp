@@ -79,12 +79,11 @@ ReachGraspController::ReachGraspController(const RobotModel& model,
       solver_(model.num_joints()) {
   const int n = model.num_joints();
   if (!std::isfinite(table_z)) throw std::invalid_argument("table_z must be finite");
-  gains_ = checked_gains(std::move(gains_), n);
-  H_ = gains_.dynamic ? Eigen::VectorXd(gains_.acceleration_weight * gains_.W) : Eigen::VectorXd();
   delta_ = Eigen::VectorXd::Zero(n);
   delta_prev_ = Eigen::VectorXd::Zero(n);
   saved_delta_ = delta_;
   saved_delta_prev_ = delta_prev_;
+  set_gains(std::move(gains_));  // checks them against n = delta_.size()
   set_potential(std::move(potential));
 }
 

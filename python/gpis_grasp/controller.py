@@ -111,11 +111,8 @@ class ReachGraspController:
     @property
     def gains(self) -> dict[str, Any]:
         """name -> value of every ``GAIN_NAMES`` gain (a copy; ``set_gains`` changes them)."""
-        g = self._core.gains
-        return {
-            name: np.array(getattr(g, name), copy=True) if name == "W" else getattr(g, name)
-            for name in GAIN_NAMES
-        }
+        g = self._core.gains  # the core's copy: W views it, not the controller's own gains
+        return {name: getattr(g, name) for name in GAIN_NAMES}
 
     def set_gains(self, **gains: Any) -> None:
         """Changes some of the ``GAIN_NAMES`` gains from the next step on; the others, and the
