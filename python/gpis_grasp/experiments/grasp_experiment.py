@@ -87,7 +87,7 @@ def grasp_config(key: str, params: dict, base_seed: int) -> Any:
     if params.get("scale", 1.0) != 1.0:
         obj = scaled(obj, params["scale"])
     seed = int(rng_for(base_seed, key).integers(2**31))
-    return GraspConfig(
+    cfg = GraspConfig(
         obj=obj,
         placement=Placement(params["x"], params["y"], params["yaw"]),
         mode=params["mode"],
@@ -95,6 +95,9 @@ def grasp_config(key: str, params: dict, base_seed: int) -> Any:
         perception=PerceptionConfig(noise=params.get("noise", True)),
         record=RecordConfig(metric_every=1e9),
     )
+    if "attempts" in params:
+        cfg = cfg.with_parts(regrasp={"attempts": int(params["attempts"])})
+    return cfg
 
 
 def grasp_task(key: str, params: dict, base_seed: int) -> list[dict]:
@@ -105,6 +108,10 @@ def grasp_task(key: str, params: dict, base_seed: int) -> list[dict]:
     keep = (
         "success",
         "failure",
+        "attempts",
+        "first_attempt_success",
+        "attempt_failures",
+        "attempt_clearance",
         "grasp_triggered",
         "time_to_grasp",
         "touches_used",
@@ -118,7 +125,12 @@ def grasp_task(key: str, params: dict, base_seed: int) -> list[dict]:
         "simulated_time",
         "wall_time",
     )
-    row = {k: (None if isinstance(s[k], float) and not math.isfinite(s[k]) else s[k]) for k in keep}
+    def finite(v: Any) -> Any:  # JSON has no nan
+        if isinstance(v, list):
+            return [finite(x) for x in v]
+        return None if isinstance(v, float) and not math.isfinite(v) else v
+
+    row = {k: finite(s[k]) for k in keep}
     row.update(
         object=params["object"],
         mode=params["mode"],
@@ -138,9 +150,11 @@ def make_tasks(
     mesh_dir: str | None = None,
     scales: list[float] | None = None,
     concave: bool = False,
+    attempts: int | None = None,
 ) -> list[Task]:
     """One grasp per object and placement; scales (one per placement, or None: all 1) make the
-    object that many times as large at that placement."""
+    object that many times as large at that placement; attempts (None: the configuration's) the
+    grasps at most per placement."""
     tasks = []
     for name in objects:
         for k, p in enumerate(placements):
@@ -156,6 +170,8 @@ def make_tasks(
                 params["mesh_dir"] = mesh_dir
             if concave:
                 params["concave"] = True
+            if attempts is not None:
+                params["attempts"] = int(attempts)
             if scales is not None and scales[k] != 1.0:
                 params["scale"] = float(scales[k])
             tasks.append(Task(f"{mode}/{name}/{k:03d}", params))
@@ -168,6 +184,7 @@ def summarise(records: list[dict]) -> list[dict]:
     for mode, name in sorted({(r["mode"], r["object"]) for r in rows}):
         sel = [r for r in rows if r["object"] == name and r["mode"] == mode]
         k = sum(bool(r["success"]) for r in sel)
+        first = sum(bool(r.get("first_attempt_success", r["success"])) for r in sel)
         lo, hi = wilson_interval(k, len(sel))
         ok = [r for r in sel if r["success"]]
 
@@ -184,6 +201,8 @@ def summarise(records: list[dict]) -> list[dict]:
                 "rate": k / len(sel),
                 "wilson_lo": lo,
                 "wilson_hi": hi,
+                #: successes of the first attempt alone (RegraspConfig.attempts 1)
+                "first_attempt_successes": first,
                 "time_to_grasp_median": med("time_to_grasp", ok),
                 "touches_median": med("touches_used", sel),
                 "similarity_perceived_median": med("similarity_perceived", sel),
@@ -208,10 +227,10 @@ def _improved_share(rows: list[dict]) -> float:
 
 def format_table(table: list[dict]) -> str:
     lines = [
-        "| mode | object | n | success | 95% Wilson | time to grasp (median, s) "
+        "| mode | object | n | success | 95% Wilson | first attempt | time to grasp (median, s) "
         "| touches (median) | similarity perceived / final (median) | IoU final (median) "
         "| final better |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
 
     def num(x: float, fmt: str) -> str:  # a group without a success has no time to grasp
@@ -222,6 +241,7 @@ def format_table(table: list[dict]) -> str:
             f"| {t['mode']} | {t['object']} | {t['n']} "
             f"| {t['successes']}/{t['n']} ({100 * t['rate']:.0f}%) "
             f"| [{100 * t['wilson_lo']:.0f}%, {100 * t['wilson_hi']:.0f}%] "
+            f"| {t['first_attempt_successes']} "
             f"| {num(t['time_to_grasp_median'], '.2f')} | "
             f"{num(t['touches_median'], '.0f')} "
             f"| {num(t['similarity_perceived_median'], '.2f')} / "
@@ -282,6 +302,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--no-noise", action="store_true", help="perfect perception (no stereo depth noise)"
     )
     p.add_argument(
+        "--attempts",
+        type=int,
+        default=None,
+        metavar="K",
+        help="grasps at most per placement: another after one the robot senses failed "
+        "(RegraspConfig; default: the configuration's)",
+    )
+    p.add_argument(
         "--seed", type=int, default=2011, help="base seed; each grasp's seed derives from it"
     )
     add_cluster_arguments(
@@ -338,12 +366,22 @@ def run(args: argparse.Namespace) -> int:
         objects = tuple(concave_objects())
     else:
         objects = tuple(args.objects.split(","))
+    if args.attempts is not None and args.attempts < 1:
+        raise SystemExit("--attempts must be >= 1")
     tasks = make_tasks(
-        objects, placements, args.mode, not args.no_noise, mesh_dir, scales, args.concave
+        objects,
+        placements,
+        args.mode,
+        not args.no_noise,
+        mesh_dir,
+        scales,
+        args.concave,
+        args.attempts,
     )
     meshes = "-meshes" if args.meshes else "-concave" if args.concave else ""
     tag = f"{args.mode}{meshes}{'-random' if args.random else ''}"
     tag += f"-sizes{args.size_spread:g}" if args.size_spread else ""
+    tag += f"-attempts{args.attempts}" if args.attempts is not None else ""
     records = run_tasks(
         grasp_task,
         tasks,

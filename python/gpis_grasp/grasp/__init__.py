@@ -19,7 +19,13 @@ from gpis_grasp.grasp.config import (
 )
 from gpis_grasp.grasp.episode import Episode, GraspResult, run_exploration, run_grasp
 from gpis_grasp.grasp.exploration import ExploreConfig
-from gpis_grasp.grasp.phases import FAILURES, LiftConfig, ReachConfig, TriggerConfig
+from gpis_grasp.grasp.phases import (
+    FAILURES,
+    LiftConfig,
+    ReachConfig,
+    RegraspConfig,
+    TriggerConfig,
+)
 from gpis_grasp.grasp.recorder import RecordConfig, Recorder, shape_metric
 
 __all__ = [
@@ -36,6 +42,7 @@ __all__ = [
     "ReachConfig",
     "RecordConfig",
     "Recorder",
+    "RegraspConfig",
     "TriggerConfig",
     "run_exploration",
     "run_grasp",

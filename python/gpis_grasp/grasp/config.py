@@ -9,6 +9,7 @@ it, and one preset per mode.
 - ``reach``: the closed loop until the grasp forms (:mod:`gpis_grasp.grasp.phases`);
 - ``trigger``: when the grasp has formed (:mod:`gpis_grasp.grasp.phases`);
 - ``lift``: squeeze, lift, hold and the success test (:mod:`gpis_grasp.grasp.phases`);
+- ``regrasp``: another attempt after one the robot senses failed (:mod:`gpis_grasp.grasp.phases`);
 - ``physics``: Bullet's step and solver (:mod:`gpis_grasp.sim`);
 - ``record``: shape metrics and replay frames (:mod:`gpis_grasp.grasp.recorder`).
 
@@ -22,7 +23,7 @@ from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
 from gpis_grasp.grasp.exploration import ExploreConfig
-from gpis_grasp.grasp.phases import LiftConfig, ReachConfig, TriggerConfig
+from gpis_grasp.grasp.phases import LiftConfig, ReachConfig, RegraspConfig, TriggerConfig
 from gpis_grasp.grasp.recorder import RecordConfig
 from gpis_grasp.objects import DEFAULT_OBJECT, ObjectLike, SceneObject
 from gpis_grasp.perception import FusionConfig, PerceptionConfig
@@ -125,6 +126,7 @@ class GraspConfig:
     reach: ReachConfig = field(default_factory=ReachConfig)
     trigger: TriggerConfig = field(default_factory=TriggerConfig)
     lift: LiftConfig = field(default_factory=LiftConfig)
+    regrasp: RegraspConfig = field(default_factory=RegraspConfig)
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
     record: RecordConfig = field(default_factory=RecordConfig)
     #: ReachGraspController gains over the mode's preset, key by key
@@ -138,6 +140,7 @@ class GraspConfig:
         "reach": ReachConfig,
         "trigger": TriggerConfig,
         "lift": LiftConfig,
+        "regrasp": RegraspConfig,
         "physics": PhysicsConfig,
         "record": RecordConfig,
     }

@@ -97,6 +97,8 @@ class Episode:
         #: the estimate after the exploration (a copy) and how many touches it had
         #: (:meth:`mark_explored`)
         self.explored: tuple[Any, int] | None = None
+        #: touches fused in the attempts before this one (:meth:`restart`)
+        self.earlier_touches = 0
 
     @property
     def noise_rng(self) -> np.random.Generator | None:
@@ -162,6 +164,29 @@ class Episode:
 
     def start(self, stereo: RayReading, potential: Any) -> None:
         """Tracker, controller, touch fusion and recorder on the estimate; time zero."""
+        self._follow(stereo, potential)
+        self.recorder = Recorder(
+            self.cfg.record, self.scene, potential, self.offset, self.touches
+        )
+        self.recorder.start()
+        self.recorder.event("perceived", stereo_points=len(stereo))
+        self.recorder.snapshot("start")
+        self.recorder.metric("perceived")
+
+    def restart(self, stereo: RayReading, potential: Any) -> None:
+        """Another attempt: tracker, controller and touch fusion anew on the estimate of a new
+        view; the recorder and its clock run on. The shape metrics stay the first attempt's (the
+        recorder stops measuring): a later estimate is of the object where it lies then, which
+        the metric's true shape at the placement is not."""
+        self.earlier_touches += len(self.touches())
+        self._follow(stereo, potential)
+        rec = self.recorder
+        rec.potential, rec.is_gpis = potential, is_gpis(potential)
+        rec.measuring = False
+        rec.event("perceived again", stereo_points=len(stereo))
+        rec.snapshot("perceived again")
+
+    def _follow(self, stereo: RayReading, potential: Any) -> None:
         cfg = self.cfg
         self.potential = potential
         self.stereo = stereo
@@ -186,11 +211,6 @@ class Episode:
             self.noise_rng,
             self.tracker.to_estimate_frame if self.tracker else None,
         )
-        self.recorder = Recorder(cfg.record, self.scene, potential, self.offset, self.touches)
-        self.recorder.start()
-        self.recorder.event("perceived", stereo_points=len(stereo))
-        self.recorder.snapshot("start")
-        self.recorder.metric("perceived")
 
     # ---- what the phases share ----
     def offset(self) -> np.ndarray:
@@ -295,29 +315,34 @@ def _run(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
         rec.metric("explored")
 
     t_reach = rec.t
-    triggered = False
-    if not ep.lost:  # nothing to reach for
-        triggered = phases.reach(ep)
-        rec.event("grasp" if triggered else "timeout")
-        rec.snapshot("grasp" if triggered else "timeout")
-        rec.metric("grasp")
-    t_grasp = rec.t - t_reach if triggered else float("nan")
-    outcome = LiftOutcome.missing()
-    if triggered:
-        q_hold, q_hand = phases.squeeze(ep)
-        at_start = ep.palm_T_obj()
-        q_ref = phases.lift(ep, q_hold, q_hand)
-        lifted = ep.palm_T_obj()
-        phases.hold(ep, q_ref)
-        height = float(ep.scene.object_pose()[2, 3] - ep.object_start[2, 3])
-        outcome = LiftOutcome.from_poses((at_start, lifted, ep.palm_T_obj()), height)
+    #: each attempt's outcome by the success test (None: success), and its grasp's time
+    failures: list[str | None] = []
+    #: m, the object seen above the table at each attempt's end (nan: no grasp formed)
+    clearance: list[float] = []
+    triggered, outcome, t_trigger = False, LiftOutcome.missing(), float("nan")
+    for attempt in range(cfg.regrasp.attempts):
+        if attempt and not _look_again(ep):
+            break
+        triggered, outcome, t_trigger = _attempt(ep)
+        failures.append(phases.failure_reason(triggered, outcome, cfg.lift))
+        if attempt == 0:
+            perceived, final = rec.metrics[0], rec.metrics[-1]
+        if ep.lost:
+            break  # nothing to reach for
+        if not triggered:
+            clearance.append(float("nan"))
+            continue
+        view = ep.scene.camera.observe(ep.sim, ep.noise_rng, body=ep.scene.body).points
+        clearance.append(cfg.regrasp.clearance(view))
+        if cfg.regrasp.holds(view):
+            break  # the object is up with the hand
+    t_grasp = t_trigger - t_reach if triggered else float("nan")
     loop_wall = time.perf_counter() - loop_wall0 - rec.metric_wall
 
     lift_cfg = cfg.lift
     success = bool(
         triggered and outcome.drift <= lift_cfg.max_drift and outcome.height >= lift_cfg.min_height
     )
-    final = rec.metrics[-1]
     tracker = ep.tracker
     summary = {
         "success": success,
@@ -328,7 +353,12 @@ def _run(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
         "grasp_triggered": triggered,
         "time_to_grasp": t_grasp,
         "time_to_first_touch": ep.first_touch if ep.first_touch is not None else float("nan"),
-        "touches_used": int(len(ep.touches())),
+        "touches_used": ep.earlier_touches + int(len(ep.touches())),
+        #: grasps tried (cfg.regrasp), and each one's failure by the success test (None: success)
+        "attempts": len(failures),
+        "attempt_failures": failures,
+        "first_attempt_success": bool(failures) and failures[0] is None,
+        "attempt_clearance": clearance,
         #: touch cycles before the grasp (cfg.explore) that touched, and their records
         "explore_touches": sum(r["status"] == "touched" for r in exploration),
         "exploration": exploration,
@@ -342,7 +372,8 @@ def _run(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
         "drift": outcome.drift,
         "hold_drift": outcome.hold_drift,
         "lift_height": outcome.height,
-        "similarity_perceived": rec.metrics[0]["similarity"],
+        #: the first attempt's estimate when perceived and after its touches
+        "similarity_perceived": perceived["similarity"],
         "similarity_final": final["similarity"],
         "iou_final": final["iou"],
         "simulated_time": rec.t,
@@ -356,6 +387,41 @@ def _run(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
     }
     assert success == (summary["failure"] is None)
     return ep.result(summary, stereo, keep_scene)
+
+
+def _attempt(ep: Episode) -> tuple[bool, LiftOutcome, float]:
+    """One reach and grasp, and when it forms, the squeeze, the lift and the hold. Returns
+    whether the grasp formed, how the object moved, and the time it formed (nan: never)."""
+    rec = ep.recorder
+    if ep.lost:  # nothing to reach for
+        return False, LiftOutcome.missing(), float("nan")
+    triggered = phases.reach(ep)
+    t_trigger = rec.t if triggered else float("nan")
+    rec.event("grasp" if triggered else "timeout")
+    rec.snapshot("grasp" if triggered else "timeout")
+    rec.metric("grasp")
+    if not triggered:
+        return False, LiftOutcome.missing(), t_trigger
+    q_hold, q_hand = phases.squeeze(ep)
+    at_start = ep.palm_T_obj()
+    q_ref = phases.lift(ep, q_hold, q_hand)
+    lifted = ep.palm_T_obj()
+    phases.hold(ep, q_ref)
+    height = float(ep.scene.object_pose()[2, 3] - ep.object_start[2, 3])
+    return True, LiftOutcome.from_poses((at_start, lifted, ep.palm_T_obj()), height), t_trigger
+
+
+def _look_again(ep: Episode) -> bool:
+    """After a failed attempt: back to the start posture, a new view, an estimate of it, and
+    the episode on it. False when the camera sees nothing of the object on the table."""
+    phases.retreat(ep)
+    stereo = ep.perceive()
+    if len(stereo) == 0 or float(np.median(stereo.points[:, 2])) < TABLE_TOP_Z:
+        ep.recorder.event("not seen on the table: no further attempt")
+        return False
+    potential, _ = ep.estimate(stereo)
+    ep.restart(stereo, potential)
+    return True
 
 
 def run_exploration(cfg: GraspConfig, keep_scene: bool = False) -> GraspResult:
@@ -407,6 +473,10 @@ def _no_stereo_result(ep: Episode, wall0: float, keep_scene: bool) -> GraspResul
         "time_to_grasp": nan,
         "time_to_first_touch": nan,
         "touches_used": 0,
+        "attempts": 0,
+        "attempt_failures": [],
+        "first_attempt_success": False,
+        "attempt_clearance": [],
         "explore_touches": 0,
         "exploration": [],
         "gpis_size": 0,

@@ -9,6 +9,7 @@ is what it is: docs/grasp_loop.md.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -16,6 +17,7 @@ import numpy as np
 
 from gpis_grasp.controller import PalmLifter
 from gpis_grasp.robot import FINGERS
+from gpis_grasp.scene import TABLE_TOP_Z
 
 if TYPE_CHECKING:
     from gpis_grasp.grasp.episode import Episode
@@ -25,11 +27,13 @@ __all__ = [
     "LiftConfig",
     "LiftOutcome",
     "ReachConfig",
+    "RegraspConfig",
     "TriggerConfig",
     "failure_reason",
     "hold",
     "lift",
     "reach",
+    "retreat",
     "squeeze",
 ]
 
@@ -138,6 +142,83 @@ class LiftConfig:
             )
 
 
+@dataclass(frozen=True)
+class RegraspConfig:
+    """Another attempt when the robot itself senses that one failed: the reach timed out, or at
+    the hold's end the camera sees the object still on the table (:meth:`holds`). The hand then
+    opens, the palm rises, the arm goes back to the start posture and the camera looks again:
+    the next attempt reaches for the object where it now lies, on an estimate of the new view.
+    Whether the lifted object slipped in the hand (the success test's drift) is not sensed: a
+    grasp that lifted the object is never retried. The pads are no test of a hold: of 27 boxes
+    held at the hold's end, 2 were held with no pad reading anything (finger links outside the
+    pads' texels carried them)."""
+
+    attempts: int = 1  #: grasps at most; 1: the paper's single attempt
+    #: m: the object is up with the hand when its lowest seen points (the 5th percentile of the
+    #: view's heights) are this far above the table top, or when the camera sees none of it
+    held_clearance: float = 0.03
+    open_time: float = 0.5  #: s to open the hand to the start posture's flexion
+    rise: float = 0.10  #: m the palm centre rises, the hand open, before the arm goes back
+    rise_time: float = 1.0  #: s
+    return_time: float = 1.5  #: s to move every joint back to the start posture
+    settle_time: float = 0.5  #: s at the start posture before the camera looks
+
+    def __post_init__(self) -> None:
+        a = self.attempts
+        if isinstance(a, bool) or not isinstance(a, numbers.Integral) or a < 1:
+            raise ValueError(f"RegraspConfig.attempts must be an int >= 1, got {self.attempts!r}")
+        _check_positive(self, "held_clearance", "return_time")
+        _check_non_negative(self, "open_time", "rise", "rise_time", "settle_time")
+
+    def clearance(self, points: np.ndarray) -> float:
+        """m: the object's lowest seen points (the 5th percentile of the heights of the view's
+        points (N, 3)) above the table top; inf when the camera sees none of it."""
+        if not len(points):
+            return math.inf
+        return float(np.percentile(points[:, 2], 5.0)) - TABLE_TOP_Z
+
+    def holds(self, points: np.ndarray) -> bool:
+        """Whether the camera's view of the object (N, 3) at an attempt's end says it is up
+        with the hand."""
+        return self.clearance(points) >= self.held_clearance
+
+
+def retreat(ep: Episode) -> None:
+    """After a failed attempt: opens the hand to the start posture's flexion, raises the palm
+    (the arm by :class:`~gpis_grasp.controller.PalmLifter`), moves every joint back to the start
+    posture and waits there (RegraspConfig)."""
+    cfg, sim, rec = ep.cfg.regrasp, ep.sim, ep.recorder
+    dt, idx = ep.cfg.reach.control_dt, ep.flexion_joints
+
+    def run(steps: int, target) -> None:  # target(s) for s in (0, 1], smooth in time
+        for k in range(steps):
+            s = (k + 1) / steps
+            q_cmd = target(3 * s * s - 2 * s * s * s)
+            sim.set_targets(q_cmd)
+            sim.step(ep.n_sub)
+            rec.step("retreat", q_cmd, sim.tactile())
+            rec.frame_due("retreat")
+
+    q0 = sim.q()
+    q_open = q0.copy()
+    q_open[idx] = ep.q_start[idx]
+    run(max(1, round(cfg.open_time / dt)), lambda s: q0 + s * (q_open - q0))
+    lifter = PalmLifter(ep.robot, q_open)
+    q_ref = q_open.copy()
+
+    def up(s: float) -> np.ndarray:
+        nonlocal q_ref
+        q_ref = lifter.target(q_ref, cfg.rise * s)
+        q_ref[idx] = ep.q_start[idx]
+        return q_ref
+
+    run(max(1, round(cfg.rise_time / dt)), up)
+    q1 = q_ref.copy()
+    run(max(1, round(cfg.return_time / dt)), lambda s: q1 + s * (ep.q_start - q1))
+    run(max(1, round(cfg.settle_time / dt)), lambda s: ep.q_start)
+    rec.event("retreated")
+
+
 def reach(ep: Episode) -> bool:
     """Algorithm 1 in closed loop with the physics: control on the measured joints, the pads'
     pressure fed back, every new touch fused into the estimate as it happens, the object
@@ -147,10 +228,11 @@ def reach(ep: Episode) -> bool:
     closing = np.zeros(len(FINGERS))  # rad added to each finger's flexion targets
     next_look = tracking.every
     st = sim.tactile()
-    t0 = rec.t  # after an exploration, later than time zero
     palm_f: list[float] = []
     waiting = ctrl.gains["tip_palm_near"] > 0
-    while rec.t - t0 < cfg.timeout:
+    # steps counted, not time: after an exploration or an earlier attempt the clock's sum of
+    # steps is not a whole multiple of control_dt
+    for _ in range(math.ceil(cfg.timeout / cfg.control_dt - 1e-9)):
         q_cmd = ctrl.step(sim.q(), sim.dq(), st.totals)
         palm_f.append(ctrl.palm_f)
         if waiting and cfg.stalled(palm_f):

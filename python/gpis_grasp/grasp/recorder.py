@@ -108,6 +108,8 @@ class Recorder:
         self.next_snapshot = cfg.snapshot_every
         # a metric at every touch batch, unless metrics are off while reaching
         self.metric_on_touch = math.isfinite(cfg.metric_every) and cfg.metric_every < 1e6
+        #: False: :meth:`metric` records nothing (a later attempt's estimate, Episode.restart)
+        self.measuring = True
 
     def start(self) -> None:
         """Time zero: the controller takes over."""
@@ -138,6 +140,8 @@ class Recorder:
 
     def metric(self, tag: str) -> None:
         """The shape metric of the current estimate (and its zero level set when captured)."""
+        if not self.measuring:
+            return
         w0 = time.perf_counter()
         m = shape_metric(self.potential, self.scene, self.cfg.metric_resolution)
         m.update(t=self.t, tag=tag, gpis_size=self.gpis_size())

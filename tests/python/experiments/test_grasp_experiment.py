@@ -54,7 +54,10 @@ def test_make_tasks_one_per_object_and_placement() -> None:
         "mode": "primitive",
         "noise": False,
     }
-    assert "mesh_dir" not in tasks[0].params
+    assert "mesh_dir" not in tasks[0].params and "attempts" not in tasks[0].params
+    assert ge.make_tasks(("box",), placements[:1], "gpis", True, attempts=2)[0].params[
+        "attempts"
+    ] == 2
     assert (
         ge.make_tasks(("cone",), placements[:1], "gpis", True, "/m")[0].params["mesh_dir"] == "/m"
     )
@@ -82,7 +85,17 @@ def _row(
 
 RECORDS = [
     {"key": "a", "rows": [_row("can", True, 1.0, 3, 0.8)]},
-    {"key": "b", "rows": [_row("can", True, 3.0, 5, 0.6, perceived=0.75)]},
+    # grasped at the second attempt
+    {
+        "key": "b",
+        "rows": [
+            {
+                **_row("can", True, 3.0, 5, 0.6, perceived=0.75),
+                "first_attempt_success": False,
+                "attempts": 2,
+            }
+        ],
+    },
     {"key": "c", "rows": [_row("can", False, None, 9, None)]},
     {"key": "d", "rows": [_row("ball", True, 2.0, 2, 0.9)]},
     {"key": "e", "rows": [{**_row("ball", True, 2.5, 4, 0.7), "mode": "primitive"}]},
@@ -100,6 +113,9 @@ def test_summarise_counts_and_takes_medians_of_what_was_measured() -> None:
     assert (can["n"], can["successes"]) == (3, 2)
     assert can["rate"] == pytest.approx(2 / 3)
     assert (can["wilson_lo"], can["wilson_hi"]) == ge.wilson_interval(2, 3)
+    # rows without the attempts' fields (one attempt) count their success as the first's
+    assert can["first_attempt_successes"] == 1
+    assert table[0]["first_attempt_successes"] == 1
     assert can["time_to_grasp_median"] == 2.0  # of the successful grasps only
     assert can["touches_median"] == 5.0  # of every grasp, the failed one's 9 too
     assert can["similarity_final_median"] == pytest.approx(0.7)  # None left out
@@ -117,7 +133,7 @@ def test_format_table_one_line_per_mode_and_object() -> None:
     assert lines[0].count("|") == lines[1].count("|") == lines[3].count("|")
     lo, hi = ge.wilson_interval(2, 3)
     assert lines[3] == (
-        f"| gpis | can | 3 | 2/3 (67%) | [{100 * lo:.0f}%, {100 * hi:.0f}%] | 2.00 | 5 "
+        f"| gpis | can | 3 | 2/3 (67%) | [{100 * lo:.0f}%, {100 * hi:.0f}%] | 1 | 2.00 | 5 "
         "| 0.65 / 0.70 | 0.75 | 50% |"
     )
 

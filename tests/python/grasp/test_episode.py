@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import subprocess
 import sys
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -16,11 +18,13 @@ from gpis_grasp.grasp import (
     LiftConfig,
     ReachConfig,
     RecordConfig,
+    RegraspConfig,
     run_grasp,
     shape_metric,
 )
 from gpis_grasp.grasp.recorder import LOG_KEYS
 from gpis_grasp.objects import MeshObject
+from gpis_grasp.robot import load_default_robot, start_posture
 from gpis_grasp.scene import Placement
 
 #: What every grasp's summary holds (a primitive fit adds "primitive", perception extras their
@@ -32,6 +36,10 @@ SUMMARY_KEYS = {
     "time_to_grasp",
     "time_to_first_touch",
     "touches_used",
+    "attempts",
+    "attempt_failures",
+    "first_attempt_success",
+    "attempt_clearance",
     "gpis_size",
     "stereo_points",
     "explore_touches",
@@ -56,14 +64,15 @@ GPIS_CAN = GraspConfig(
 )
 
 
+#: The paper's robot mode on the ball: a fitted sphere as the potential; the full lift and hold.
+#: The loop is chaotic, so one seed is one grasp; this mode holds the ball on each of seeds 0-7
+#: (hold drift <= 0.4 mm), so the checks below are not a lucky seed's.
+BALL = GraspConfig(obj="ball", mode="primitive", seed=3, reach=ReachConfig(timeout=8.0))
+
+
 @pytest.fixture(scope="module")
 def ball_run():
-    # The paper's robot mode on the ball: a fitted sphere as the potential; the full lift and hold.
-    # The loop is chaotic, so one seed is one grasp; this mode holds the ball on each of seeds
-    # 0-7 (hold drift <= 0.4 mm), so the checks below are not a lucky seed's.
-    return run_grasp(
-        GraspConfig(obj="ball", mode="primitive", seed=3, reach=ReachConfig(timeout=8.0))
-    )
+    return run_grasp(BALL)
 
 
 @pytest.fixture(scope="module")
@@ -235,3 +244,78 @@ def test_a_reach_timeout_fails_and_tracking_switches_off() -> None:
     # command the same joints (tracking draws from its own generator)
     assert on.summary["track_moves"] == 0
     np.testing.assert_array_equal(np.asarray(on.log["q_cmd"]), np.asarray(off.log["q_cmd"]))
+
+
+#: A regrasp quick to run: the hand opens in 0.1 s, the palm rises for 0.2 s, the arm goes
+#: back for 0.6 s and waits 0.3 s
+QUICK_REGRASP = RegraspConfig(
+    attempts=2, open_time=0.1, rise_time=0.2, return_time=0.6, settle_time=0.3
+)
+
+
+def test_a_failed_attempt_retreats_looks_again_and_tries_again() -> None:
+    cfg = GraspConfig(
+        obj="ball",
+        placement=Placement(0.5, 0.0),
+        reach=ReachConfig(timeout=0.3),  # no grasp forms in 0.3 s
+        regrasp=QUICK_REGRASP,
+        record=RecordConfig(metric_every=math.inf),
+    )
+    r = run_grasp(cfg)
+    s = r.summary
+    assert s["attempts"] == 2 and not s["success"] and not s["first_attempt_success"]
+    assert s["attempt_failures"] == ["timeout before the grasp formed"] * 2
+    assert s["failure"] == "timeout before the grasp formed"
+    assert len(s["attempt_clearance"]) == 2 and all(math.isnan(c) for c in s["attempt_clearance"])
+    assert [e["event"] for e in r.events] == [
+        "perceived",
+        "timeout",
+        "retreated",
+        "perceived again",
+        "timeout",
+    ]
+    # reach, the retreat's four moves, reach again: steps of 10 ms
+    runs = [(k, len(list(g))) for k, g in itertools.groupby(r.log["phase"])]
+    assert runs == [("reach", 30), ("retreat", 10 + 20 + 60 + 30), ("reach", 30)]
+    assert s["simulated_time"] == pytest.approx(0.3 + 1.2 + 0.3, abs=0.011)
+    # the camera looked again with the arm back at the start posture
+    q_looked = r.log["q"][30 + 120 - 1]
+    np.testing.assert_allclose(q_looked, start_posture(load_default_robot()), atol=0.02)
+    # the shape metrics are the first attempt's: a later estimate is of the object where it lies
+    assert [m["tag"] for m in r.log["metrics"]] == ["perceived", "grasp"]
+    # one attempt: the reach alone, as before there were more
+    one = run_grasp(cfg.with_parts(regrasp={"attempts": 1}))
+    assert one.summary["attempts"] == 1 and set(one.log["phase"]) == {"reach"}
+    np.testing.assert_array_equal(one.log["q_cmd"], r.log["q_cmd"][:30])
+
+
+def test_a_grasp_that_lifts_the_object_is_not_tried_again(ball_run) -> None:
+    again = run_grasp(replace(BALL, regrasp=QUICK_REGRASP))
+    s = again.summary
+    assert s["success"] and s["first_attempt_success"] and s["attempts"] == 1
+    assert s["attempt_failures"] == [None]
+    # the camera saw the ball well above the table (or not at all, hidden in the hand)
+    (clearance,) = s["attempt_clearance"]
+    assert clearance >= QUICK_REGRASP.held_clearance
+    assert ball_run.summary["attempt_clearance"] == [clearance]
+    np.testing.assert_array_equal(again.log["q_cmd"], ball_run.log["q_cmd"])
+
+
+def test_no_further_attempt_when_the_camera_does_not_see_the_object() -> None:
+    # the exact shape needs no view to reach for an object out of the camera's view; after the
+    # first attempt times out the view has nothing to reach for
+    cfg = GraspConfig(
+        obj="can",
+        placement=Placement(1.0, -0.3),
+        mode="true-shape",
+        reach=ReachConfig(timeout=0.2),
+        regrasp=replace(QUICK_REGRASP, attempts=3),
+        record=RecordConfig(metric_every=math.inf),
+    ).with_parts(tracking={"every": math.inf})  # nothing seen to track
+    r = run_grasp(cfg)
+    s = r.summary
+    assert s["attempts"] == 1 and s["failure"] == "timeout before the grasp formed"
+    assert [e["event"] for e in r.events][-2:] == [
+        "retreated",
+        "not seen on the table: no further attempt",
+    ]

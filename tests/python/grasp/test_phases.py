@@ -13,13 +13,14 @@ from gpis_grasp.grasp import (
     GraspConfig,
     LiftConfig,
     ReachConfig,
+    RegraspConfig,
     TriggerConfig,
     run_grasp,
 )
 from gpis_grasp.grasp.phases import LiftOutcome, failure_reason
 from gpis_grasp.perception import CONSTANT_PRIOR
 from gpis_grasp.robot import HAND_FLEXION_JOINTS, PAD_ORDER, load_default_robot
-from gpis_grasp.scene import Placement
+from gpis_grasp.scene import TABLE_TOP_Z, Placement
 
 NAN = float("nan")
 
@@ -45,6 +46,13 @@ NAN = float("nan")
         (LiftConfig, "max_drift", math.inf, "LiftConfig.max_drift must be finite"),
         (LiftConfig, "squeeze_follow", -0.1, "LiftConfig.squeeze_follow must be >= 0"),
         (LiftConfig, "squeeze_follow", NAN, "LiftConfig.squeeze_follow must be >= 0"),
+        (RegraspConfig, "attempts", 0, "RegraspConfig.attempts must be an int >= 1"),
+        (RegraspConfig, "attempts", 1.5, "RegraspConfig.attempts must be an int >= 1"),
+        (RegraspConfig, "attempts", True, "RegraspConfig.attempts must be an int >= 1"),
+        (RegraspConfig, "held_clearance", 0.0, "RegraspConfig.held_clearance must be positive"),
+        (RegraspConfig, "return_time", NAN, "RegraspConfig.return_time must be positive"),
+        (RegraspConfig, "rise", -0.1, "RegraspConfig.rise must be finite and >= 0"),
+        (RegraspConfig, "settle_time", math.inf, "RegraspConfig.settle_time must be finite"),
     ],
 )
 def test_a_bad_phase_setting_names_its_field(part, field: str, value, match: str) -> None:
@@ -73,6 +81,24 @@ def _pads(**totals: float) -> np.ndarray:
     for pad, v in totals.items():
         p[PAD_ORDER.index(pad)] = v
     return p
+
+
+def test_the_object_is_held_when_its_lowest_seen_points_clear_the_table() -> None:
+    cfg = RegraspConfig()
+    rng = np.random.default_rng(0)
+    # a view of an object standing on the table: heights from the table top to 10 cm above
+    on_table = np.c_[rng.uniform(-0.03, 0.03, (200, 2)), TABLE_TOP_Z + rng.uniform(0, 0.1, 200)]
+    assert cfg.clearance(on_table) == pytest.approx(np.percentile(on_table[:, 2], 5) - TABLE_TOP_Z)
+    assert cfg.clearance(on_table) < 0.01 and not cfg.holds(on_table)
+    # the same object lifted 12 cm with the hand; a few points on a part still below (5% of
+    # the view) do not make it a drop
+    lifted = on_table + [0.0, 0.0, 0.12]
+    assert cfg.holds(lifted)
+    lifted[:5, 2] = TABLE_TOP_Z
+    assert cfg.holds(lifted)
+    assert not RegraspConfig(held_clearance=0.2).holds(lifted)
+    # nothing of it in view (in the hand behind the fingers): held, not tried again
+    assert cfg.clearance(np.zeros((0, 3))) == math.inf and cfg.holds(np.zeros((0, 3)))
 
 
 def test_trigger_needs_thumb_and_a_finger_or_the_palm_at_the_surface() -> None:
