@@ -70,6 +70,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--no-noise", action="store_true", help="perfect perception (no stereo depth noise)"
     )
     p.add_argument(
+        "--attempts",
+        type=int,
+        default=None,
+        metavar="K",
+        help="grasps at most: another after one the robot senses failed (default: RegraspConfig's)",
+    )
+    p.add_argument(
         "--require-success",
         action="store_true",
         help="exit with status 1 when the grasp fails (without it: 0 once the files are written; "
@@ -385,6 +392,10 @@ def outcome_lines(summary: Mapping[str, Any]) -> tuple[str, str]:
     failure = s.get("failure")
     outcome = "SUCCESS" if ok else (f"FAILED: {failure}" if failure else "FAILED")
     parts = []
+    failures = s.get("attempt_failures") or []
+    if len(failures) > 1:
+        earlier = "; ".join(f"{k + 1}: {f}" for k, f in enumerate(failures[:-1]))
+        parts.append(f"attempt {len(failures)} (earlier {earlier})")
     if _finite(s.get("time_to_grasp")):
         parts.append(f"time to grasp {s['time_to_grasp']:.2f} s")
     elif not s.get("grasp_triggered") and _finite(cfg.get("reach", {}).get("timeout")):
@@ -429,6 +440,11 @@ def run(args: argparse.Namespace) -> int:
         explore=explore,
         record=RecordConfig(capture_estimates=True),
     )
+    if args.attempts is not None:
+        try:
+            cfg = cfg.with_parts(regrasp={"attempts": args.attempts})
+        except ValueError as e:
+            raise SystemExit(f"--attempts: {e}") from None
     result = run_grasp(cfg)
     s = result.summary
     outcome, numbers = outcome_lines(s)

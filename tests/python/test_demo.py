@@ -84,6 +84,25 @@ def test_a_failed_lift_shows_the_limit_it_missed() -> None:
     )
 
 
+def test_a_grasp_at_a_later_attempt_says_why_the_earlier_ones_failed() -> None:
+    s = {
+        "success": True,
+        "failure": None,
+        "grasp_triggered": True,
+        "attempt_failures": ["timeout before the grasp formed", "dropped in the lift", None],
+        "time_to_grasp": 21.5,
+        "touches_used": 9,
+    }
+    outcome, numbers = outcome_lines(s)
+    assert outcome == "SUCCESS"
+    assert numbers == (
+        "attempt 3 (earlier 1: timeout before the grasp formed; 2: dropped in the lift), "
+        "time to grasp 21.50 s, touches used 9"
+    )
+    # one attempt: nothing said of attempts
+    assert outcome_lines({**s, "attempt_failures": [None]})[1].startswith("time to grasp")
+
+
 def test_demo_without_stereo_points_says_so(tmp_path: Path, capsys) -> None:
     # 3 m out, the object is beyond the table and out of the camera's view: nothing to fit to.
     # The demo says so and writes the summary (nothing else exists to draw); exit 1 only when

@@ -125,6 +125,7 @@ def grasp_task(key: str, params: dict, base_seed: int) -> list[dict]:
         "simulated_time",
         "wall_time",
     )
+
     def finite(v: Any) -> Any:  # JSON has no nan
         if isinstance(v, list):
             return [finite(x) for x in v]

@@ -52,7 +52,9 @@ class GraspResult:
     log: dict
     snapshots: list
     events: list
-    observations: dict  #: "stereo" (N, 3) points seen, "touches" (K, 3) touches fused
+    #: the first attempt's (as the shape metrics and the estimates): "stereo" (N, 3) points
+    #: seen, "touches" (K, 3) touches fused
+    observations: dict
     estimates: list = field(default_factory=list)
     potential: Any = None  #: the estimate the controller followed (refined by the touches)
     scene: Scene | None = None
@@ -97,8 +99,10 @@ class Episode:
         #: the estimate after the exploration (a copy) and how many touches it had
         #: (:meth:`mark_explored`)
         self.explored: tuple[Any, int] | None = None
-        #: touches fused in the attempts before this one (:meth:`restart`)
+        #: touches fused in the attempts before this one, and the first attempt's (K, 3)
+        #: (None: this is the first; :meth:`restart`)
         self.earlier_touches = 0
+        self.first_touches: np.ndarray | None = None
 
     @property
     def noise_rng(self) -> np.random.Generator | None:
@@ -165,9 +169,7 @@ class Episode:
     def start(self, stereo: RayReading, potential: Any) -> None:
         """Tracker, controller, touch fusion and recorder on the estimate; time zero."""
         self._follow(stereo, potential)
-        self.recorder = Recorder(
-            self.cfg.record, self.scene, potential, self.offset, self.touches
-        )
+        self.recorder = Recorder(self.cfg.record, self.scene, potential, self.offset, self.touches)
         self.recorder.start()
         self.recorder.event("perceived", stereo_points=len(stereo))
         self.recorder.snapshot("start")
@@ -178,6 +180,8 @@ class Episode:
         view; the recorder and its clock run on. The shape metrics stay the first attempt's (the
         recorder stops measuring): a later estimate is of the object where it lies then, which
         the metric's true shape at the placement is not."""
+        if self.first_touches is None:
+            self.first_touches = self.touches().copy()
         self.earlier_touches += len(self.touches())
         self._follow(stereo, potential)
         rec = self.recorder
@@ -260,15 +264,17 @@ class Episode:
             self.recorder.snapshot("first touch")
 
     def result(self, summary: dict, stereo: RayReading, keep_scene: bool) -> GraspResult:
-        """The run's result: the summary with the recorder's log, frames and events, what was
-        observed, the estimate followed at the end (refitted by the touches) and the scene."""
+        """The run's result: the summary with the recorder's log, frames and events, what the
+        first attempt observed (stereo: its view), the estimate followed at the end (refitted by
+        the touches) and the scene."""
         rec = self.recorder
+        touches = self.touches() if self.first_touches is None else self.first_touches
         return GraspResult(
             summary,
             rec.arrays(),
             rec.snapshots,
             rec.events,
-            {"stereo": stereo.points, "touches": self.touches()},
+            {"stereo": stereo.points, "touches": touches},
             rec.estimates,
             self.potential,
             self.scene if keep_scene else None,

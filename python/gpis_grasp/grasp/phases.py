@@ -153,10 +153,12 @@ class RegraspConfig:
     held at the hold's end, 2 were held with no pad reading anything (finger links outside the
     pads' texels carried them)."""
 
-    attempts: int = 1  #: grasps at most; 1: the paper's single attempt
+    attempts: int = 3  #: grasps at most; 1: the paper's single attempt
     #: m: the object is up with the hand when its lowest seen points (the 5th percentile of the
-    #: view's heights) are this far above the table top, or when the camera sees none of it
-    held_clearance: float = 0.03
+    #: view's heights) are this far above the table top, or when the camera sees none of it. A
+    #: lifted object that passes the success test has risen 0.10 m or more; of the attempts
+    #: that failed on the mesh objects' grid at seed 2012, the object lay at 0.04 m at most
+    held_clearance: float = 0.08
     open_time: float = 0.5  #: s to open the hand to the start posture's flexion
     rise: float = 0.10  #: m the palm centre rises, the hand open, before the arm goes back
     rise_time: float = 1.0  #: s

@@ -55,9 +55,9 @@ def test_make_tasks_one_per_object_and_placement() -> None:
         "noise": False,
     }
     assert "mesh_dir" not in tasks[0].params and "attempts" not in tasks[0].params
-    assert ge.make_tasks(("box",), placements[:1], "gpis", True, attempts=2)[0].params[
-        "attempts"
-    ] == 2
+    assert (
+        ge.make_tasks(("box",), placements[:1], "gpis", True, attempts=2)[0].params["attempts"] == 2
+    )
     assert (
         ge.make_tasks(("cone",), placements[:1], "gpis", True, "/m")[0].params["mesh_dir"] == "/m"
     )

@@ -226,6 +226,7 @@ def test_a_reach_timeout_fails_and_tracking_switches_off() -> None:
         obj="ball",
         placement=Placement(0.5, 0.0),
         reach=ReachConfig(timeout=0.3),
+        regrasp=RegraspConfig(attempts=1),
         record=RecordConfig(metric_every=math.inf),
     )
     on = run_grasp(cfg)
