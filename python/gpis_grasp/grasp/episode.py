@@ -13,6 +13,11 @@
 7. **evaluate**: success when the object moved with the hand (at most 2 cm relative to the palm)
    and rose at least 0.10 m; otherwise the reason (:data:`~gpis_grasp.grasp.phases.FAILURES`).
 
+When the robot senses that an attempt failed (a timeout, or the camera seeing the object still
+on the table after the hold) it backs off to the start posture, looks again and repeats 2-6 on
+the new view, up to ``cfg.regrasp.attempts`` times
+(:class:`~gpis_grasp.grasp.phases.RegraspConfig`).
+
 The :class:`~gpis_grasp.grasp.recorder.Recorder` logs every control step (q, commanded q, every
 task's y, y* and rho, the pads, contacts, the GPIS size) and keeps events, replay frames and the
 estimate's shape metric against the true shape at a few moments.
@@ -357,6 +362,7 @@ def _run(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
         if ep.lost
         else phases.failure_reason(triggered, outcome, lift_cfg),
         "grasp_triggered": triggered,
+        #: s from the first reach's start to the grasp of the last attempt (earlier ones too)
         "time_to_grasp": t_grasp,
         "time_to_first_touch": ep.first_touch if ep.first_touch is not None else float("nan"),
         "touches_used": ep.earlier_touches + int(len(ep.touches())),
