@@ -149,15 +149,15 @@ class RegraspConfig:
     opens, the palm rises, the arm goes back to the start posture and the camera looks again:
     the next attempt reaches for the object where it now lies, on an estimate of the new view.
     Whether the lifted object slipped in the hand (the success test's drift) is not sensed: a
-    grasp that lifted the object is never retried. The pads are no test of a hold: of 27 boxes
-    held at the hold's end, 2 were held with no pad reading anything (finger links outside the
-    pads' texels carried them)."""
+    grasp that lifted the object is never retried. The pads are no test of a hold: of the 25
+    boxes held on experiment B's grid at seed 2012, 4 read nothing on any pad at the hold's end
+    (finger links outside the pads' texels carried them)."""
 
     attempts: int = 3  #: grasps at most; 1: the paper's single attempt
     #: m: the object is up with the hand when its lowest seen points (the 5th percentile of the
     #: view's heights) are this far above the table top, or when the camera sees none of it. A
-    #: lifted object that passes the success test has risen 0.10 m or more; of the attempts
-    #: that failed on the mesh objects' grid at seed 2012, the object lay at 0.04 m at most
+    #: lifted object that passes the success test has risen 0.10 m or more; over experiment B's
+    #: sets (docs/grasp_loop.md) the dropped ones lay at 0.04 m at most, the held at 0.137 or more
     held_clearance: float = 0.08
     open_time: float = 0.5  #: s to open the hand to the start posture's flexion
     rise: float = 0.10  #: m the palm centre rises, the hand open, before the arm goes back
