@@ -104,10 +104,8 @@ class Episode:
         #: the estimate after the exploration (a copy) and how many touches it had
         #: (:meth:`mark_explored`)
         self.explored: tuple[Any, int] | None = None
-        #: touches fused in the attempts before this one, and the first attempt's (K, 3)
-        #: (None: this is the first; :meth:`restart`)
-        self.earlier_touches = 0
-        self.first_touches: np.ndarray | None = None
+        #: (K, 3) the touches fused in each attempt before this one (:meth:`restart`)
+        self.earlier_touches: list[np.ndarray] = []
 
     @property
     def noise_rng(self) -> np.random.Generator | None:
@@ -185,9 +183,7 @@ class Episode:
         view; the recorder and its clock run on. The shape metrics stay the first attempt's (the
         recorder stops measuring): a later estimate is of the object where it lies then, which
         the metric's true shape at the placement is not."""
-        if self.first_touches is None:
-            self.first_touches = self.touches().copy()
-        self.earlier_touches += len(self.touches())
+        self.earlier_touches.append(self.touches().copy())
         self._follow(stereo, potential)
         rec = self.recorder
         rec.potential, rec.is_gpis = potential, is_gpis(potential)
@@ -273,7 +269,7 @@ class Episode:
         first attempt observed (stereo: its view), the estimate followed at the end (refitted by
         the touches) and the scene."""
         rec = self.recorder
-        touches = self.touches() if self.first_touches is None else self.first_touches
+        touches = self.earlier_touches[0] if self.earlier_touches else self.touches()
         return GraspResult(
             summary,
             rec.arrays(),
@@ -365,7 +361,7 @@ def _run(cfg: GraspConfig, keep_scene: bool) -> GraspResult:
         #: s from the first reach's start to the grasp of the last attempt (earlier ones too)
         "time_to_grasp": t_grasp,
         "time_to_first_touch": ep.first_touch if ep.first_touch is not None else float("nan"),
-        "touches_used": ep.earlier_touches + int(len(ep.touches())),
+        "touches_used": sum(map(len, ep.earlier_touches)) + int(len(ep.touches())),
         #: grasps tried (cfg.regrasp), and each one's failure by the success test (None: success)
         "attempts": len(failures),
         "attempt_failures": failures,

@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from gpis_grasp.explore import STRATEGIES, Candidates, make_strategy, surface_candidates
+from gpis_grasp.grasp.phases import drive
 from gpis_grasp.scene import TABLE_TOP_Z
 from gpis_grasp.touch import TOUCH_STATUSES, TouchConfig, TouchMotion
 
@@ -441,14 +442,6 @@ def _explore(
 def return_to_start(ep: Episode, q_start: np.ndarray) -> None:
     """Moves every joint from where it stands to q_start in cfg.explore.return_time (a smooth
     joint-space path from the safe height the last touch ended at)."""
-    sim, rec = ep.sim, ep.recorder
-    q0 = sim.q()
+    q0 = ep.sim.q()
     steps = max(1, int(round(ep.cfg.explore.return_time / ep.cfg.reach.control_dt)))
-    for k in range(steps):
-        s = (k + 1) / steps
-        s = 3 * s * s - 2 * s * s * s
-        q_cmd = q0 + s * (q_start - q0)
-        sim.set_targets(q_cmd)
-        sim.step(ep.n_sub)
-        rec.step("explore", q_cmd, sim.tactile())
-        rec.frame_due("explore")
+    drive(ep, steps, lambda s: q0 + s * (q_start - q0), "explore", q0)

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 import numbers
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
@@ -29,6 +29,7 @@ __all__ = [
     "ReachConfig",
     "RegraspConfig",
     "TriggerConfig",
+    "drive",
     "failure_reason",
     "hold",
     "lift",
@@ -185,40 +186,54 @@ class RegraspConfig:
         return self.clearance(points) >= self.held_clearance
 
 
+def drive(
+    ep: Episode,
+    steps: int,
+    target: Callable[[float], np.ndarray],
+    phase: str,
+    q: np.ndarray,
+) -> np.ndarray:
+    """steps control periods of joint targets target(s) (n,), s rising smoothly (a cubic with
+    zero slope at both ends) from 1 / steps to 1, each step logged as phase. Returns the last
+    targets sent (q when steps is 0)."""
+    sim, rec = ep.sim, ep.recorder
+    for k in range(steps):
+        s = (k + 1) / steps
+        q = target(3 * s * s - 2 * s * s * s)
+        sim.set_targets(q)
+        sim.step(ep.n_sub)
+        rec.step(phase, q, sim.tactile())
+        rec.frame_due(phase)
+    return q
+
+
 def retreat(ep: Episode) -> None:
     """After a failed attempt: opens the hand to the start posture's flexion, raises the palm
     (the arm by :class:`~gpis_grasp.controller.PalmLifter`), moves every joint back to the start
     posture and waits there (RegraspConfig)."""
-    cfg, sim, rec = ep.cfg.regrasp, ep.sim, ep.recorder
-    dt, idx = ep.cfg.reach.control_dt, ep.flexion_joints
+    cfg, dt = ep.cfg.regrasp, ep.cfg.reach.control_dt
+    q_start = ep.q_start
 
-    def run(steps: int, target) -> None:  # target(s) for s in (0, 1], smooth in time
-        for k in range(steps):
-            s = (k + 1) / steps
-            q_cmd = target(3 * s * s - 2 * s * s * s)
-            sim.set_targets(q_cmd)
-            sim.step(ep.n_sub)
-            rec.step("retreat", q_cmd, sim.tactile())
-            rec.frame_due("retreat")
+    def steps(duration: float) -> int:
+        return max(1, round(duration / dt))
 
-    q0 = sim.q()
+    q0 = ep.sim.q()
     q_open = q0.copy()
-    q_open[idx] = ep.q_start[idx]
-    run(max(1, round(cfg.open_time / dt)), lambda s: q0 + s * (q_open - q0))
+    q_open[ep.flexion_joints] = q_start[ep.flexion_joints]
+    drive(ep, steps(cfg.open_time), lambda s: q0 + s * (q_open - q0), "retreat", q0)
     lifter = PalmLifter(ep.robot, q_open)
     q_ref = q_open.copy()
 
-    def up(s: float) -> np.ndarray:
+    def up(s: float) -> np.ndarray:  # the palm s * rise above where it stands, the hand open
         nonlocal q_ref
         q_ref = lifter.target(q_ref, cfg.rise * s)
-        q_ref[idx] = ep.q_start[idx]
+        q_ref[ep.flexion_joints] = q_start[ep.flexion_joints]
         return q_ref
 
-    run(max(1, round(cfg.rise_time / dt)), up)
-    q1 = q_ref.copy()
-    run(max(1, round(cfg.return_time / dt)), lambda s: q1 + s * (ep.q_start - q1))
-    run(max(1, round(cfg.settle_time / dt)), lambda s: ep.q_start)
-    rec.event("retreated")
+    q1 = drive(ep, steps(cfg.rise_time), up, "retreat", q_open).copy()
+    drive(ep, steps(cfg.return_time), lambda s: q1 + s * (q_start - q1), "retreat", q1)
+    drive(ep, steps(cfg.settle_time), lambda s: q_start, "retreat", q_start)
+    ep.recorder.event("retreated")
 
 
 def reach(ep: Episode) -> bool:
